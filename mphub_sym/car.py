@@ -1,0 +1,254 @@
+"""Double-track (four-wheel) car: slip angles, wheel loads with load transfer, tyre forces, body
+Newton–Euler equations.
+
+State ``x = [X, Y, psi, vx, vy, r]`` (global position in m, heading in rad, body-frame velocities in
+m/s, yaw rate in rad/s). Two actuator layers act on the same body, load transfer, tyres and aero:
+
+* the demo layer ``u = [delta, thr, hb]``: steer (rad), throttle as a fraction of each rear tyre's
+  friction-ellipse headroom (negative brakes), handbrake in [0, 1] that locks the rear wheels;
+* the lap-time layer ``u = [delta, F_drive, F_brake]``: total drive and brake forces in N, split per
+  axle by ``drive_split_f`` and ``brake_split_f``; its friction ellipse is a constraint of the OCP.
+
+Wheels are ordered ``[FL, FR, RL, RR]``. Axes: x forward, y left, yaw positive to the left; a
+positive lateral acceleration ``ay`` (a left turn) loads the right wheels.
+
+The loads depend on the accelerations and the accelerations on the tyre forces. The explicit model
+closes that loop with ``N_LOAD_ITER`` fixed-point iterations from ``ax = ay = 0``; the residual of the
+exact algebraic equation is returned by the diagnostics.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import casadi as ca
+
+from .aero import downforce, downforce_split, drag_force
+from .tyre import friction_ellipse_headroom, magic_formula, peak_force
+
+__all__ = [
+    "STATE_NAMES", "STATE_UNITS", "INPUT_NAMES", "INPUT_UNITS", "OCP_INPUT_NAMES", "OCP_INPUT_UNITS",
+    "WHEELS", "N_LOAD_ITER", "WheelForces",
+    "slip_angles", "static_axle_loads", "wheel_loads", "lateral_forces", "demo_longitudinal_forces",
+    "ocp_longitudinal_forces", "body_accelerations", "yaw_moment", "newton_euler",
+    "double_track", "double_track_rhs", "double_track_ocp_rhs", "check_vector",
+]
+
+STATE_NAMES = ("X", "Y", "psi", "vx", "vy", "r")
+STATE_UNITS = ("m", "m", "rad", "m/s", "m/s", "rad/s")
+INPUT_NAMES = ("delta", "thr", "hb")
+INPUT_UNITS = ("rad", "-", "-")
+OCP_INPUT_NAMES = ("delta", "F_drive", "F_brake")
+OCP_INPUT_UNITS = ("rad", "N", "N")
+WHEELS = ("FL", "FR", "RL", "RR")
+N_LOAD_ITER = 4
+
+
+def check_vector(v, n: int, what: str):
+    """Raise ``ValueError`` unless ``v`` has ``n`` entries (symbolic or numeric)."""
+    if isinstance(v, (ca.SX, ca.MX, ca.DM)):
+        size = v.numel()
+        if v.shape[1] != 1 and v.shape[0] != 1:
+            raise ValueError(f"{what} must be a vector of {n} entries, got shape {v.shape}")
+    else:
+        try:
+            size = len(v)
+        except TypeError:
+            raise ValueError(f"{what} must be a vector of {n} entries, got {v!r}") from None
+    if size != n:
+        raise ValueError(f"{what} must have {n} entries, got {size}")
+    return v
+
+
+def slip_angles(vx, vy, r, delta, p):
+    """Slip angles ``[FL, FR, RL, RR]`` in rad.
+
+    Front ``delta - atan2(vy + a r, vx_side)``, rear ``-atan2(vy - b r, vx_side)`` with the wheel's
+    forward speed ``vx_side = max(vx -/+ (track/2) r, vx_min_slip)`` (left minus, right plus).
+    """
+    vf = vy + p.a * r
+    vr = vy - p.b * r
+    fl = ca.fmax(vx - 0.5 * p.track_f * r, p.vx_min_slip)
+    fr = ca.fmax(vx + 0.5 * p.track_f * r, p.vx_min_slip)
+    rl = ca.fmax(vx - 0.5 * p.track_r * r, p.vx_min_slip)
+    rr = ca.fmax(vx + 0.5 * p.track_r * r, p.vx_min_slip)
+    return [delta - ca.atan2(vf, fl), delta - ca.atan2(vf, fr), -ca.atan2(vr, rl), -ca.atan2(vr, rr)]
+
+
+def static_axle_loads(p):
+    """Static front and rear axle loads ``m g b/L``, ``m g a/L`` in N."""
+    L = p.a + p.b
+    return p.m * p.g * p.b / L, p.m * p.g * p.a / L
+
+
+def wheel_loads(ax, ay, F_down, p):
+    """Wheel loads ``[FL, FR, RL, RR]`` in N, each clamped at 0.
+
+    Static axle loads plus the downforce split by the aero balance, longitudinal transfer
+    ``m ax h / L`` (the front loses under acceleration), lateral transfer ``m ay h / track`` split by
+    the front share ``tllt_f`` (``ay > 0`` loads the right wheels).
+    """
+    L = p.a + p.b
+    Ff_static, Fr_static = static_axle_loads(p)
+    Ff_aero, Fr_aero = downforce_split(F_down, p.aero_balance)
+    dlong = p.m * ax * p.h / L
+    front = Ff_static + Ff_aero - dlong
+    rear = Fr_static + Fr_aero + dlong
+    dlat_f = p.tllt_f * p.m * ay * p.h / p.track_f
+    dlat_r = (1 - p.tllt_f) * p.m * ay * p.h / p.track_r
+    return [ca.fmax(0, 0.5 * front - dlat_f), ca.fmax(0, 0.5 * front + dlat_f),
+            ca.fmax(0, 0.5 * rear - dlat_r), ca.fmax(0, 0.5 * rear + dlat_r)]
+
+
+def _axle_tyre(i: int, p):
+    """Magic Formula coefficients ``(B, C, E)`` of wheel i (front for 0, 1)."""
+    return (p.B_f, p.C_f, p.E_f) if i < 2 else (p.B_r, p.C_r, p.E_r)
+
+
+def lateral_forces(alpha, D, p):
+    """Pure lateral Magic Formula force of each wheel in N, given its slip angle and peak force."""
+    return [magic_formula(alpha[i], D[i], *_axle_tyre(i, p)) for i in range(4)]
+
+
+def demo_longitudinal_forces(Fy, D, vx, thr, hb, p):
+    """Demo actuator layer: rear-wheel drive on the friction-ellipse headroom, and the handbrake.
+
+    Rear ``Fx = (1 - hb) thr sqrt(max(0, D^2 - Fy^2)) - sign(vx) hb D``; the handbrake also scales
+    the rear lateral force by ``1 - hb_lat_loss hb``. Front ``Fx = 0``. Returns ``(Fx, Fy)``.
+    """
+    lat_keep = 1 - p.hb_lat_loss * hb
+    Fy = [Fy[0], Fy[1], Fy[2] * lat_keep, Fy[3] * lat_keep]
+    Fx = [0, 0]
+    for i in (2, 3):
+        drive = thr * friction_ellipse_headroom(D[i], Fy[i])
+        Fx.append((1 - hb) * drive - ca.sign(vx) * hb * D[i])
+    return Fx, Fy
+
+
+def ocp_longitudinal_forces(F_drive, F_brake, Fz, p):
+    """Lap-time actuator layer: per-wheel ``Fx`` in N from total drive and brake forces (brake
+    positive), split per axle, minus rolling resistance ``c_roll Fz`` on every wheel."""
+    drive = [p.drive_split_f / 2, p.drive_split_f / 2, (1 - p.drive_split_f) / 2, (1 - p.drive_split_f) / 2]
+    brake = [p.brake_split_f / 2, p.brake_split_f / 2, (1 - p.brake_split_f) / 2, (1 - p.brake_split_f) / 2]
+    return [drive[i] * F_drive - brake[i] * F_brake - p.c_roll * Fz[i] for i in range(4)]
+
+
+def body_accelerations(Fx, Fy, delta, F_drag, p):
+    """Body-frame accelerations from the tyre forces, in m/s^2.
+
+    ``ax = (Fx_front cos d + Fx_rear - Fy_front sin d - F_drag) / m``,
+    ``ay = (Fx_front sin d + Fy_front cos d + Fy_rear) / m``.
+    """
+    c, s = ca.cos(delta), ca.sin(delta)
+    fxf, fxr = Fx[0] + Fx[1], Fx[2] + Fx[3]
+    fyf, fyr = Fy[0] + Fy[1], Fy[2] + Fy[3]
+    ax = (fxf * c + fxr - fyf * s - F_drag) / p.m
+    ay = (fxf * s + fyf * c + fyr) / p.m
+    return ax, ay
+
+
+def yaw_moment(Fx, Fy, delta, p):
+    """Yaw moment about the CoG in N m:
+    ``a (Fy_front cos d + Fx_front sin d) - b Fy_rear + (track_f/2)(Fx_FR - Fx_FL) cos d
+    + (track_r/2)(Fx_RR - Fx_RL)``."""
+    c, s = ca.cos(delta), ca.sin(delta)
+    fxf, fyf, fyr = Fx[0] + Fx[1], Fy[0] + Fy[1], Fy[2] + Fy[3]
+    return (p.a * (fyf * c + fxf * s) - p.b * fyr
+            + 0.5 * p.track_f * (Fx[1] - Fx[0]) * c + 0.5 * p.track_r * (Fx[3] - Fx[2]))
+
+
+def newton_euler(x, ax, ay, Mz, p):
+    """State derivative: global kinematics and body-frame Newton–Euler equations.
+
+    ``X' = vx cos psi - vy sin psi``, ``Y' = vx sin psi + vy cos psi``, ``psi' = r``,
+    ``vx' = ax + vy r``, ``vy' = ay - vx r``, ``r' = Mz / Iz``.
+    """
+    psi, vx, vy, r = x[2], x[3], x[4], x[5]
+    c, s = ca.cos(psi), ca.sin(psi)
+    return ca.vertcat(vx * c - vy * s, vx * s + vy * c, r, ax + vy * r, ay - vx * r, Mz / p.Iz)
+
+
+@dataclass(frozen=True)
+class WheelForces:
+    """Everything the car's tyres and aero produce at one state, for the rhs and the displays."""
+
+    alpha: list
+    Fz: list
+    D: list
+    Fx: list
+    Fy: list
+    ax: object
+    ay: object
+    Mz: object
+    F_drag: object
+    F_down: object
+    lt_residual_ax: object
+    lt_residual_ay: object
+
+
+def double_track(x, delta, longitudinal, p, n_iter: int = N_LOAD_ITER, accel=None) -> WheelForces:
+    """Tyre, aero and load-transfer state of the double-track car.
+
+    Parameters
+    ----------
+    x : state (6). delta : steer in rad.
+    longitudinal : callable ``(Fy, D, Fz) -> (Fx, Fy)``, the actuator layer.
+    p : car parameters (``CarParams`` or a ``ParamView``).
+    n_iter : fixed-point iterations of the load-transfer loop, started from ``ax = ay = 0``.
+    accel : optional ``(ax, ay)`` that sets the load transfer directly (for an OCP that imposes the
+        algebraic equation exactly); then ``n_iter`` is ignored.
+
+    The returned ``lt_residual_*`` is the exact equation's residual: the acceleration the forces
+    produce minus the acceleration the loads were computed with.
+    """
+    vx, vy, r = x[3], x[4], x[5]
+    alpha = slip_angles(vx, vy, r, delta, p)
+    F_drag = drag_force(vx, p.rho, p.Cd, p.A)
+    F_down = downforce(vx, vy, p.rho, p.Cl, p.A)
+
+    def forces_at(ax_lt, ay_lt):
+        Fz = wheel_loads(ax_lt, ay_lt, F_down, p)
+        D = [peak_force(Fz[i], p.mu, p.k_load, p.Fz0) for i in range(4)]
+        Fx, Fy = longitudinal(lateral_forces(alpha, D, p), D, Fz)
+        return Fz, D, Fx, Fy, body_accelerations(Fx, Fy, delta, F_drag, p)
+
+    if accel is None:
+        ax_lt, ay_lt = 0, 0
+        for _ in range(n_iter):
+            Fz, D, Fx, Fy, (ax, ay) = forces_at(ax_lt, ay_lt)
+            if _ < n_iter - 1:
+                ax_lt, ay_lt = ax, ay
+    else:
+        ax_lt, ay_lt = accel
+        Fz, D, Fx, Fy, (ax, ay) = forces_at(ax_lt, ay_lt)
+    return WheelForces(alpha=alpha, Fz=Fz, D=D, Fx=Fx, Fy=Fy, ax=ax, ay=ay,
+                       Mz=yaw_moment(Fx, Fy, delta, p), F_drag=F_drag, F_down=F_down,
+                       lt_residual_ax=ax - ax_lt, lt_residual_ay=ay - ay_lt)
+
+
+def demo_forces(x, u, p, n_iter: int = N_LOAD_ITER) -> WheelForces:
+    """``double_track`` with the demo actuator layer ``u = [delta, thr, hb]``."""
+    check_vector(x, 6, "car state x = [X, Y, psi, vx, vy, r]")
+    check_vector(u, 3, "car input u = [delta, thr, hb]")
+    vx, thr, hb = x[3], u[1], u[2]
+    return double_track(x, u[0], lambda Fy, D, Fz: demo_longitudinal_forces(Fy, D, vx, thr, hb, p), p, n_iter)
+
+
+def ocp_forces(x, u, p, n_iter: int = N_LOAD_ITER, accel=None) -> WheelForces:
+    """``double_track`` with the lap-time actuator layer ``u = [delta, F_drive, F_brake]``."""
+    check_vector(x, 6, "car state x = [X, Y, psi, vx, vy, r]")
+    check_vector(u, 3, "car input u = [delta, F_drive, F_brake]")
+    return double_track(x, u[0], lambda Fy, D, Fz: (ocp_longitudinal_forces(u[1], u[2], Fz, p), Fy),
+                        p, n_iter, accel)
+
+
+def double_track_rhs(x, u, p, n_iter: int = N_LOAD_ITER):
+    """State derivative of the double-track car under the demo inputs ``[delta, thr, hb]``."""
+    w = demo_forces(x, u, p, n_iter)
+    return newton_euler(x, w.ax, w.ay, w.Mz, p)
+
+
+def double_track_ocp_rhs(x, u, p, n_iter: int = N_LOAD_ITER, accel=None):
+    """State derivative of the double-track car under the lap-time inputs
+    ``[delta, F_drive, F_brake]``."""
+    w = ocp_forces(x, u, p, n_iter, accel)
+    return newton_euler(x, w.ax, w.ay, w.Mz, p)

@@ -1,0 +1,282 @@
+"""Parameter sets as frozen dataclasses, convertible to a vector and back.
+
+Every field carries its SI unit and the physical range it must lie in (``metadata``). Values are
+validated on construction: a non-finite or out-of-range value raises ``ValueError`` naming the
+field and the value. A parameter set converts to a flat vector (``vector()``) so that a generated
+function can take the parameters as an input, and a symbolic vector can be viewed through the same
+field names (``symbolic_view``) so that the physics reads ``p.m``, ``p.mu`` whatever the backend.
+"""
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field, fields
+from typing import Any, Sequence
+
+import casadi as ca
+import numpy as np
+
+__all__ = [
+    "CarParams",
+    "BridgeParams",
+    "ParamView",
+    "seed_car",
+    "seed_bridge",
+    "tum_racecar",
+    "load_car_toml",
+]
+
+_INF = float("inf")
+
+
+def _p(unit: str, doc: str, lo: float = -_INF, hi: float = _INF, *, lo_open: bool = False,
+       allow_inf: bool = False, default: float | None = None):
+    """A parameter field with its unit, documentation and admissible range."""
+    meta = {"unit": unit, "doc": doc, "lo": lo, "hi": hi, "lo_open": lo_open, "allow_inf": allow_inf}
+    if default is None:
+        return field(metadata=meta)
+    return field(default=default, metadata=meta)
+
+
+class _ParamSet:
+    """Mixin: validation, vector conversion, symbolic views."""
+
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            value = getattr(self, f.name)
+            meta = f.metadata
+            try:
+                value = float(value)
+            except (TypeError, ValueError):
+                raise ValueError(f"{type(self).__name__}.{f.name} must be a real number, got {value!r}") from None
+            if np.isnan(value) or (np.isinf(value) and not (meta["allow_inf"] and value > 0)):
+                raise ValueError(f"{type(self).__name__}.{f.name} must be finite, got {value!r}")
+            lo, hi = meta["lo"], meta["hi"]
+            below = value <= lo if meta["lo_open"] else value < lo
+            if below or value > hi:
+                left = "(" if meta["lo_open"] else "["
+                raise ValueError(
+                    f"{type(self).__name__}.{f.name} = {value!r} {meta['unit']} is outside the physical "
+                    f"range {left}{lo}, {hi}]: {meta['doc']}"
+                )
+            object.__setattr__(self, f.name, value)
+        self._check_consistency()
+
+    def _check_consistency(self) -> None:
+        """Cross-field checks; overridden where needed."""
+
+    @classmethod
+    def names(cls) -> tuple[str, ...]:
+        """Field names in vector order."""
+        return tuple(f.name for f in fields(cls))
+
+    @classmethod
+    def units(cls) -> dict[str, str]:
+        return {f.name: f.metadata["unit"] for f in fields(cls)}
+
+    def vector(self) -> np.ndarray:
+        """The parameters as a flat float vector, in field order."""
+        return np.array([getattr(self, n) for n in self.names()], dtype=float)
+
+    @classmethod
+    def from_vector(cls, v: Sequence[float]):
+        """Rebuild (and validate) a parameter set from ``vector()``."""
+        v = np.asarray(v, dtype=float).ravel()
+        if v.size != len(cls.names()):
+            raise ValueError(f"{cls.__name__}.from_vector needs {len(cls.names())} values, got {v.size}")
+        return cls(**dict(zip(cls.names(), v.tolist())))
+
+    @classmethod
+    def size(cls) -> int:
+        return len(cls.names())
+
+    @classmethod
+    def symbolic(cls, name: str = "p", sym=ca.SX) -> tuple[Any, "ParamView"]:
+        """A symbolic parameter vector and a view of it with the field names."""
+        v = sym.sym(name, cls.size())
+        return v, ParamView(cls, v)
+
+    def replace(self, **changes):
+        """A copy with some fields changed (validated)."""
+        return dataclasses.replace(self, **changes)
+
+    def as_dict(self) -> dict[str, float]:
+        return {n: getattr(self, n) for n in self.names()}
+
+
+class ParamView:
+    """Attribute access to a (symbolic or numeric) parameter vector by field name."""
+
+    def __init__(self, cls: type, vector) -> None:
+        names = cls.names()
+        if vector.shape[0] != len(names):
+            raise ValueError(f"{cls.__name__} vector must have {len(names)} entries, got {vector.shape[0]}")
+        self._cls = cls
+        self._vector = vector
+        self._index = {n: i for i, n in enumerate(names)}
+
+    def __getattr__(self, name: str):
+        try:
+            return self._vector[self._index[name]]
+        except KeyError:
+            raise AttributeError(f"{self._cls.__name__} has no parameter {name!r}") from None
+
+
+@dataclass(frozen=True)
+class CarParams(_ParamSet):
+    """Double-track race car: body, tyres, aero, load transfer and actuator limits (SI units).
+
+    The demo's actuator layer (``thr``, ``hb``) uses only the friction ellipse; the lap-time
+    actuator layer (drive and brake forces) also uses the force, power and rate limits.
+    """
+
+    m: float = _p("kg", "vehicle mass", 0, lo_open=True)
+    Iz: float = _p("kg m^2", "yaw moment of inertia", 0, lo_open=True)
+    a: float = _p("m", "CoG to front axle", 0, lo_open=True)
+    b: float = _p("m", "CoG to rear axle", 0, lo_open=True)
+    h: float = _p("m", "CoG height", 0)
+    track_f: float = _p("m", "front track width", 0, lo_open=True)
+    track_r: float = _p("m", "rear track width", 0, lo_open=True)
+    g: float = _p("m/s^2", "gravitational acceleration", 0, lo_open=True)
+    # tyres (Magic Formula, per axle) and load-sensitive friction
+    B_f: float = _p("1/rad", "front Magic Formula stiffness factor B", 0, lo_open=True)
+    C_f: float = _p("-", "front Magic Formula shape factor C", 0, 2.5 + 1e-12, lo_open=True)
+    E_f: float = _p("-", "front Magic Formula curvature factor E", -10, 1)
+    B_r: float = _p("1/rad", "rear Magic Formula stiffness factor B", 0, lo_open=True)
+    C_r: float = _p("-", "rear Magic Formula shape factor C", 0, 2.5 + 1e-12, lo_open=True)
+    E_r: float = _p("-", "rear Magic Formula curvature factor E", -10, 1)
+    mu: float = _p("-", "peak friction coefficient at the nominal load Fz0", 0, lo_open=True)
+    k_load: float = _p("-", "load sensitivity: mu_eff = mu (1 - k_load (Fz/Fz0 - 1))", 0, 1)
+    Fz0: float = _p("N", "nominal wheel load of the load sensitivity", 0, lo_open=True)
+    # aero
+    rho: float = _p("kg/m^3", "air density", 0, lo_open=True)
+    Cd: float = _p("-", "drag coefficient (on area A)", 0)
+    Cl: float = _p("-", "downforce (negative lift) coefficient (on area A)", 0)
+    A: float = _p("m^2", "aerodynamic reference area", 0, lo_open=True)
+    aero_balance: float = _p("-", "front share of the downforce", 0, 1)
+    # load transfer and handbrake
+    tllt_f: float = _p("-", "front share of the lateral load transfer (roll-moment split)", 0, 1)
+    hb_lat_loss: float = _p("-", "fraction of rear lateral force lost with the handbrake fully on", 0, 1)
+    vx_min_slip: float = _p("m/s", "floor of the wheel's forward speed in the slip angle", 0, lo_open=True)
+    # lap-time actuator layer (defaults keep the reference car's behaviour)
+    P_max: float = _p("W", "maximum drive power", 0, lo_open=True, allow_inf=True)
+    F_drive_max: float = _p("N", "maximum total drive force", 0, lo_open=True, allow_inf=True)
+    F_brake_max: float = _p("N", "maximum total brake force", 0, lo_open=True, allow_inf=True)
+    brake_split_f: float = _p("-", "front share of the brake force", 0, 1)
+    drive_split_f: float = _p("-", "front share of the drive force (0 = rear-wheel drive)", 0, 1)
+    c_roll: float = _p("-", "rolling resistance coefficient (force / normal load)", 0, 0.1)
+    delta_max: float = _p("rad", "steering angle limit", 0, 1.2, lo_open=True)
+    delta_rate_max: float = _p("rad/s", "steering rate limit", 0, lo_open=True, allow_inf=True)
+    F_drive_rate_max: float = _p("N/s", "rate limit of the drive force", 0, lo_open=True, allow_inf=True)
+    F_brake_rate_max: float = _p("N/s", "rate limit of the brake force", 0, lo_open=True, allow_inf=True)
+    v_min: float = _p("m/s", "lowest speed allowed in the lap-time problem", 0, lo_open=True)
+    v_max: float = _p("m/s", "highest speed allowed in the lap-time problem", 0, lo_open=True)
+    width: float = _p("m", "vehicle width including the margin kept to each track edge", 0, lo_open=True)
+
+    def _check_consistency(self) -> None:
+        if self.v_min >= self.v_max:
+            raise ValueError(f"CarParams.v_min = {self.v_min} must be below v_max = {self.v_max}")
+
+    @property
+    def L(self) -> float:
+        """Wheelbase a + b in m."""
+        return self.a + self.b
+
+
+@dataclass(frozen=True)
+class BridgeParams(_ParamSet):
+    """Simply-supported Euler–Bernoulli span (one span of a viaduct), SI units."""
+
+    L: float = _p("m", "span length", 0, lo_open=True)
+    EI: float = _p("N m^2", "bending stiffness", 0, lo_open=True)
+    mbar: float = _p("kg/m", "mass per unit length", 0, lo_open=True)
+    zeta: float = _p("-", "modal damping ratio (all modes)", 0, 1, lo_open=False)
+
+    def omega(self, n: int) -> float:
+        """Circular frequency of mode n in rad/s: (n pi / L)^2 sqrt(EI / mbar)."""
+        return (n * np.pi / self.L) ** 2 * np.sqrt(self.EI / self.mbar)
+
+    def static_midspan_deflection(self, P: float) -> float:
+        """Exact static mid-span deflection under a mid-span point load P (N): P L^3 / (48 EI)."""
+        return P * self.L ** 3 / (48.0 * self.EI)
+
+
+def seed_car() -> CarParams:
+    """The reference car of the Multiphysics Hub (issue 2's figures).
+
+    Source: the Multiphysics Hub seed application (a 1,300 kg road-racing car, rear-wheel drive,
+    Pacejka B = 10, C = 1.9, E = 0.97, mu = 1.3 with 10 % load sensitivity, aero Cd = 0.9,
+    Cl = 1.0 on 1.8 m^2 with 45 % front balance). The lap-time layer is unlimited in force and
+    power, so its only limit is the friction ellipse, as with the demo's throttle.
+    """
+    m, g = 1300.0, 9.81
+    return CarParams(
+        m=m, Iz=1700.0, a=1.35, b=1.35, h=0.50, track_f=1.6, track_r=1.6, g=g,
+        B_f=10.0, C_f=1.9, E_f=0.97, B_r=10.0, C_r=1.9, E_r=0.97,
+        mu=1.3, k_load=0.10, Fz0=m * g / 4.0,
+        rho=1.225, Cd=0.9, Cl=1.0, A=1.8, aero_balance=0.45,
+        tllt_f=0.50, hb_lat_loss=0.85, vx_min_slip=0.5,
+        P_max=_INF, F_drive_max=_INF, F_brake_max=_INF, brake_split_f=0.6, drive_split_f=0.0,
+        c_roll=0.0, delta_max=0.6, delta_rate_max=_INF, F_drive_rate_max=_INF, F_brake_rate_max=_INF,
+        v_min=1.0, v_max=90.0, width=2.0,
+    )
+
+
+def tum_racecar() -> CarParams:
+    """The race car of TUM's open minimum-time optimiser (TUMFTM global_racetrajectory_optimization,
+    ``racecar.ini``), for a head-to-head on the same problem.
+
+    Its peak friction ``mu Fz (1 - 0.1 Fz / 3000 N)`` with mu = 1.0 is written in this model's form
+    ``mu' (1 - k (Fz/Fz0 - 1))`` with Fz0 = 3000 N, mu' = 0.9, k = 1/9 (identical up to rounding).
+    Drag 0.75 v^2 N and downforce 0.45 / 0.75 v^2 N front / rear become 1/2 rho Cd A = 0.75,
+    1/2 rho Cl A = 1.2 and an aero balance of 0.375 with rho = 1.225, A = 1 m^2.
+    """
+    rho, A = 1.225, 1.0
+    q = 0.5 * rho * A
+    return CarParams(
+        m=1200.0, Iz=1200.0, a=1.6, b=1.4, h=0.38, track_f=1.6, track_r=1.6, g=9.81,
+        B_f=10.0, C_f=2.5, E_f=1.0, B_r=10.0, C_r=2.5, E_r=1.0,
+        mu=0.9, k_load=1.0 / 9.0, Fz0=3000.0,
+        rho=rho, Cd=0.75 / q, Cl=1.2 / q, A=A, aero_balance=0.45 / 1.2,
+        tllt_f=0.5, hb_lat_loss=0.85, vx_min_slip=0.5,
+        P_max=230e3, F_drive_max=7e3, F_brake_max=20e3, brake_split_f=0.6, drive_split_f=0.0,
+        c_roll=0.013, delta_max=0.35, delta_rate_max=0.35 / 0.2,
+        F_drive_rate_max=7e3 / 0.05, F_brake_rate_max=20e3 / 0.05,
+        v_min=1.0, v_max=70.0, width=3.4,
+    )
+
+
+def seed_bridge() -> BridgeParams:
+    """The reference viaduct span (issue 2's figures): L = 40 m, EI = 8.4e10 N m^2,
+    mbar = 12,000 kg/m, zeta = 2 %; first frequency about 2.60 Hz."""
+    return BridgeParams(L=40.0, EI=8.4e10, mbar=12000.0, zeta=0.02)
+
+
+_CAR_SETS = {"seed": seed_car, "tum-racecar": tum_racecar}
+
+
+def load_car_toml(path) -> CarParams:
+    """Read a car from a TOML file: ``base = "seed"`` (or ``"tum-racecar"``) and any field overrides
+    at top level or in a ``[car]`` table. An unknown key raises ``ValueError``."""
+    try:
+        import tomllib
+    except ModuleNotFoundError:  # Python 3.10
+        import tomli as tomllib
+    with open(path, "rb") as fh:
+        data = tomllib.load(fh)
+    data = dict(data.get("car", data))
+    base = data.pop("base", "seed")
+    if base not in _CAR_SETS:
+        raise ValueError(f"{path}: unknown base car {base!r}; choose one of {sorted(_CAR_SETS)}")
+    unknown = sorted(set(data) - set(CarParams.names()))
+    if unknown:
+        raise ValueError(f"{path}: unknown car parameter(s) {unknown}; known: {list(CarParams.names())}")
+    return _CAR_SETS[base]().replace(**data)
+
+
+def car_by_name(name: str) -> CarParams:
+    """A named car (``seed``, ``tum-racecar``) or a TOML file path."""
+    if name in _CAR_SETS:
+        return _CAR_SETS[name]()
+    if name.endswith(".toml"):
+        return load_car_toml(name)
+    raise ValueError(f"unknown car {name!r}: use one of {sorted(_CAR_SETS)} or a .toml file")

@@ -1,0 +1,232 @@
+"""The registry: the named CasADi Functions that the rest of the project consumes.
+
+Every Function takes the parameters as an input vector (``seed_car().vector()``,
+``seed_bridge().vector()``), so one generated function serves any parameter set. Functions are
+built once per set of options and cached. Codegen and the OCP take Functions from here; they never
+rebuild the physics.
+"""
+from __future__ import annotations
+
+from functools import lru_cache
+
+import casadi as ca
+
+from . import bridge as _bridge
+from .aero import downforce
+from .bicycle import bicycle_rhs
+from .car import (INPUT_NAMES, OCP_INPUT_NAMES, STATE_NAMES, demo_forces, newton_euler, ocp_forces)
+from .integrate import DT, rk4
+from .params import BridgeParams, CarParams
+
+__all__ = ["car_rhs", "car_step", "car_rollout", "car_diagnostics", "car_ocp_rhs", "car_ocp_forces",
+           "bicycle_rhs_function", "bicycle_step", "bridge_rhs", "bridge_step", "bridge_response",
+           "coupled_step", "REGISTRY", "get", "N_MODES", "N_SPANS"]
+
+N_MODES = 6
+"""Modes per span by default (static mid-span deflection within 1e-3 of P L^3/48EI)."""
+N_SPANS = 3
+"""Spans of the default viaduct."""
+
+_OPTS = {"cse": True}
+
+
+def _car_symbols():
+    x = ca.SX.sym("x", 6)
+    u = ca.SX.sym("u", 3)
+    pv, p = CarParams.symbolic("p")
+    return x, u, pv, p
+
+
+@lru_cache(maxsize=None)
+def car_rhs() -> ca.Function:
+    """``car_rhs(x, u, p) -> xdot``: double-track car, demo inputs ``[delta, thr, hb]``."""
+    x, u, pv, p = _car_symbols()
+    w = demo_forces(x, u, p)
+    return ca.Function("car_rhs", [x, u, pv], [newton_euler(x, w.ax, w.ay, w.Mz, p)],
+                       ["x", "u", "p"], ["xdot"], _OPTS)
+
+
+def _step_of(rhs: ca.Function, name: str, dt: float) -> ca.Function:
+    x = ca.SX.sym("x", rhs.size1_in(0))
+    u = ca.SX.sym("u", rhs.size1_in(1))
+    pv = ca.SX.sym("p", rhs.size1_in(2))
+    xn = rk4(lambda t, z: rhs(z, u, pv), 0, x, dt)
+    return ca.Function(name, [x, u, pv], [xn], ["x", "u", "p"], ["x_next"], _OPTS)
+
+
+@lru_cache(maxsize=None)
+def car_step(dt: float = DT) -> ca.Function:
+    """``car_step(x, u, p) -> x_next``: one RK4 step of the double-track car (250 Hz by default),
+    inputs held over the step."""
+    return _step_of(car_rhs(), "car_step", dt)
+
+
+@lru_cache(maxsize=None)
+def car_rollout(n_steps: int, dt: float = DT) -> ca.Function:
+    """``car_rollout(x0, U, p) -> X``: ``n_steps`` RK4 steps, ``U`` is 3 x N, ``X`` is 6 x N (the
+    state after each step)."""
+    step = car_step(dt)
+    acc = step.mapaccum("car_rollout_acc", n_steps)
+    x0 = ca.MX.sym("x0", 6)
+    U = ca.MX.sym("U", 3, n_steps)
+    pv = ca.MX.sym("p", CarParams.size())
+    X = acc(x0, U, ca.repmat(pv, 1, n_steps))
+    return ca.Function("car_rollout", [x0, U, pv], [X], ["x0", "U", "p"], ["X"])
+
+
+DIAGNOSTIC_NAMES = ("Fz", "Fx", "Fy", "alpha", "grip", "ax", "ay", "drag", "downforce",
+                    "lt_residual")
+
+
+def _diagnostics_outputs(w):
+    grip = [ca.sqrt(w.Fx[i] ** 2 + w.Fy[i] ** 2) / ca.fmax(w.D[i], 1e-9) for i in range(4)]
+    return [ca.vertcat(*w.Fz), ca.vertcat(*w.Fx), ca.vertcat(*w.Fy), ca.vertcat(*w.alpha),
+            ca.vertcat(*grip), w.ax, w.ay, w.F_drag, w.F_down,
+            ca.vertcat(w.lt_residual_ax, w.lt_residual_ay)]
+
+
+@lru_cache(maxsize=None)
+def car_diagnostics() -> ca.Function:
+    """``car_diagnostics(x, u, p)`` -> per-wheel ``Fz, Fx, Fy, alpha, grip`` (4 each, grip = used
+    share of the friction circle), ``ax, ay`` (body frame, m/s^2), ``drag, downforce`` (N) and
+    ``lt_residual`` (residual of the exact load-transfer equation in ax, ay after the fixed point)."""
+    x, u, pv, p = _car_symbols()
+    return ca.Function("car_diagnostics", [x, u, pv], _diagnostics_outputs(demo_forces(x, u, p)),
+                       ["x", "u", "p"], list(DIAGNOSTIC_NAMES), _OPTS)
+
+
+@lru_cache(maxsize=None)
+def car_ocp_rhs() -> ca.Function:
+    """``car_ocp_rhs(x, u, p) -> xdot``: double-track car under the lap-time inputs
+    ``[delta, F_drive, F_brake]`` (N), load transfer by the explicit fixed point."""
+    x, u, pv, p = _car_symbols()
+    w = ocp_forces(x, u, p)
+    return ca.Function("car_ocp_rhs", [x, u, pv], [newton_euler(x, w.ax, w.ay, w.Mz, p)],
+                       ["x", "u", "p"], ["xdot"], _OPTS)
+
+
+@lru_cache(maxsize=None)
+def car_ocp_forces() -> ca.Function:
+    """``car_ocp_forces(x, u, a_lt, p)``: the lap-time layer with the load transfer set by given
+    accelerations ``a_lt = [ax, ay]`` (algebraic variables of an OCP). Returns ``xdot`` and the
+    diagnostics; ``lt_residual = 0`` is the exact load-transfer equation."""
+    x, u, pv, p = _car_symbols()
+    a_lt = ca.SX.sym("a_lt", 2)
+    w = ocp_forces(x, u, p, accel=(a_lt[0], a_lt[1]))
+    return ca.Function("car_ocp_forces", [x, u, a_lt, pv],
+                       [newton_euler(x, w.ax, w.ay, w.Mz, p)] + _diagnostics_outputs(w),
+                       ["x", "u", "a_lt", "p"], ["xdot"] + list(DIAGNOSTIC_NAMES), _OPTS)
+
+
+@lru_cache(maxsize=None)
+def bicycle_rhs_function() -> ca.Function:
+    """``bicycle_rhs(x, u, p) -> xdot``: the dynamic bicycle reference model."""
+    x, u, pv, p = _car_symbols()
+    return ca.Function("bicycle_rhs", [x, u, pv], [bicycle_rhs(x, u, p)], ["x", "u", "p"], ["xdot"], _OPTS)
+
+
+@lru_cache(maxsize=None)
+def bicycle_step(dt: float = DT) -> ca.Function:
+    """``bicycle_step(x, u, p) -> x_next``: one RK4 step of the bicycle."""
+    return _step_of(bicycle_rhs_function(), "bicycle_step", dt)
+
+
+def _bridge_symbols(n_modes: int, n_spans: int):
+    z = ca.SX.sym("z", 2 * n_modes * n_spans)
+    pbv, pb = BridgeParams.symbolic("pb")
+    return z, pbv, pb
+
+
+@lru_cache(maxsize=None)
+def bridge_rhs(n_modes: int = N_MODES, n_spans: int = N_SPANS) -> ca.Function:
+    """``bridge_rhs(z, s, P, pb) -> zdot``: viaduct modal state derivative, load P (N) at s (m)."""
+    z, pbv, pb = _bridge_symbols(n_modes, n_spans)
+    s, P = ca.SX.sym("s"), ca.SX.sym("P")
+    return ca.Function("bridge_rhs", [z, s, P, pbv], [_bridge.viaduct_rhs(z, s, P, pb, n_modes, n_spans)],
+                       ["z", "s", "P", "pb"], ["zdot"], _OPTS)
+
+
+@lru_cache(maxsize=None)
+def bridge_step(dt: float = DT, n_modes: int = N_MODES, n_spans: int = N_SPANS) -> ca.Function:
+    """``bridge_step(z, s, v, P, pb) -> z_next``: one RK4 step of the viaduct with the load moving
+    at speed v (m/s) from s, so the stages see it at ``s``, ``s + v dt/2`` and ``s + v dt``."""
+    z, pbv, pb = _bridge_symbols(n_modes, n_spans)
+    s, v, P = ca.SX.sym("s"), ca.SX.sym("v"), ca.SX.sym("P")
+    f = lambda t, zz: _bridge.viaduct_rhs(zz, s + v * t, P, pb, n_modes, n_spans)
+    return ca.Function("bridge_step", [z, s, v, P, pbv], [rk4(f, 0, z, dt)],
+                       ["z", "s", "v", "P", "pb"], ["z_next"], _OPTS)
+
+
+@lru_cache(maxsize=None)
+def bridge_response(n_modes: int = N_MODES, n_spans: int = N_SPANS, n_points: int = 21) -> ca.Function:
+    """``bridge_response(z, pb)`` -> ``w`` and ``M`` (n_points x n_spans: deflection in m, positive
+    down, and sagging bending moment in N m at evenly spaced points of each span) and ``w_mid``
+    (mid-span deflection of each span)."""
+    z, pbv, pb = _bridge_symbols(n_modes, n_spans)
+    per = 2 * n_modes
+    cols_w, cols_m, mids = [], [], []
+    for k in range(n_spans):
+        q = z[k * per:k * per + n_modes]
+        xs = [pb.L * i / (n_points - 1) for i in range(n_points)]
+        cols_w.append(ca.vertcat(*[_bridge.deflection(q, xp, pb) for xp in xs]))
+        cols_m.append(ca.vertcat(*[_bridge.bending_moment(q, xp, pb) for xp in xs]))
+        mids.append(_bridge.deflection(q, pb.L / 2, pb))
+    return ca.Function("bridge_response", [z, pbv], [ca.horzcat(*cols_w), ca.horzcat(*cols_m), ca.vertcat(*mids)],
+                       ["z", "pb"], ["w", "M", "w_mid"], _OPTS)
+
+
+def car_bridge_load(x, p):
+    """The moving load the car puts on the bridge: weight plus downforce, in N."""
+    return p.m * p.g + downforce(x[3], x[4], p.rho, p.Cl, p.A)
+
+
+@lru_cache(maxsize=None)
+def coupled_step(dt: float = DT, n_modes: int = N_MODES, n_spans: int = N_SPANS) -> ca.Function:
+    """``coupled_step(x, u, s, z, p, pb) -> (x_next, s_next, z_next)``: one RK4 step of the car and
+    the viaduct together. ``s`` is the car's arc-length position along the viaduct (m, negative or
+    beyond the last span when the car is off it), advanced at the car's ground speed; the load is
+    the car's weight plus its downforce at each stage."""
+    x, u, pv, p = _car_symbols()
+    z, pbv, pb = _bridge_symbols(n_modes, n_spans)
+    s = ca.SX.sym("s")
+    rhs = car_rhs()
+
+    def f(t, y):
+        xc, sc, zc = y[:6], y[6], y[7:]
+        xdot = rhs(xc, u, pv)
+        sdot = ca.sqrt(xc[3] ** 2 + xc[4] ** 2)
+        zdot = _bridge.viaduct_rhs(zc, sc, car_bridge_load(xc, p), pb, n_modes, n_spans)
+        return ca.vertcat(xdot, sdot, zdot)
+
+    y = rk4(f, 0, ca.vertcat(x, s, z), dt)
+    return ca.Function("coupled_step", [x, u, s, z, pv, pbv], [y[:6], y[6], y[7:]],
+                       ["x", "u", "s", "z", "p", "pb"], ["x_next", "s_next", "z_next"], _OPTS)
+
+
+REGISTRY = {
+    "car_rhs": car_rhs,
+    "car_step": car_step,
+    "car_rollout": car_rollout,
+    "car_diagnostics": car_diagnostics,
+    "car_ocp_rhs": car_ocp_rhs,
+    "car_ocp_forces": car_ocp_forces,
+    "bicycle_rhs": bicycle_rhs_function,
+    "bicycle_step": bicycle_step,
+    "bridge_rhs": bridge_rhs,
+    "bridge_step": bridge_step,
+    "bridge_response": bridge_response,
+    "coupled_step": coupled_step,
+}
+"""Name -> builder of every Function the project derives artefacts from."""
+
+
+def get(name: str, **options) -> ca.Function:
+    """A registry Function by name, e.g. ``get("car_step", dt=0.004)``."""
+    try:
+        builder = REGISTRY[name]
+    except KeyError:
+        raise KeyError(f"no registry Function {name!r}; known: {sorted(REGISTRY)}") from None
+    return builder(**options)
+
+
+LABELS = {"x": STATE_NAMES, "u": INPUT_NAMES, "u_ocp": OCP_INPUT_NAMES}
