@@ -206,7 +206,8 @@ def seed_car() -> CarParams:
     Source: the Multiphysics Hub seed application (a 1,300 kg road-racing car, rear-wheel drive,
     Pacejka B = 10, C = 1.9, E = 0.97, mu = 1.3 with 10 % load sensitivity, aero Cd = 0.9,
     Cl = 1.0 on 1.8 m^2 with 45 % front balance). The lap-time layer is unlimited in force and
-    power, so its only limit is the friction ellipse, as with the demo's throttle.
+    power and brakes on the rear wheels only, so its only limit is the rear friction ellipse, as
+    with the demo's throttle (whose front Fx is 0): the demo car can drive the optimal line.
     """
     m, g = 1300.0, 9.81
     return CarParams(
@@ -215,7 +216,7 @@ def seed_car() -> CarParams:
         mu=1.3, k_load=0.10, Fz0=m * g / 4.0,
         rho=1.225, Cd=0.9, Cl=1.0, A=1.8, aero_balance=0.45,
         tllt_f=0.50, hb_lat_loss=0.85, vx_min_slip=0.5,
-        P_max=_INF, F_drive_max=_INF, F_brake_max=_INF, brake_split_f=0.6, drive_split_f=0.0,
+        P_max=_INF, F_drive_max=_INF, F_brake_max=_INF, brake_split_f=0.0, drive_split_f=0.0,
         c_roll=0.0, delta_max=0.6, delta_rate_max=_INF, F_drive_rate_max=_INF, F_brake_rate_max=_INF,
         v_min=1.0, v_max=90.0, width=2.0,
     )
