@@ -1,0 +1,142 @@
+"""Layer-1 checks of the tyre, aero and car models against closed forms and references."""
+import casadi as ca
+import numpy as np
+import pytest
+from hypothesis import given, settings, strategies as st
+
+import mphub_sym as ms
+from mphub_sym import registry, verify
+from mphub_sym.car import double_track_rhs, wheel_loads
+from mphub_sym.tyre import magic_formula, mu_effective
+
+P = ms.seed_car()
+
+
+def _assert_rows(rows):
+    for row in rows:
+        assert row.passed, row
+
+
+def test_static_wheel_loads_are_mg_over_4():
+    _assert_rows(verify.check_static_wheel_loads())
+
+
+@settings(max_examples=100, deadline=None)
+@given(st.floats(-9, 9), st.floats(-9, 9), st.floats(0, 8000))
+def test_sum_of_wheel_loads_is_mg_plus_downforce_where_no_wheel_lifts(ax, ay, Fd):
+    Fz = np.array([float(f) for f in wheel_loads(ax, ay, Fd, P)])
+    if np.all(Fz > 0):
+        assert Fz.sum() == pytest.approx(P.m * P.g + Fd, rel=1e-12)
+    assert np.all(Fz >= 0)
+
+
+def test_load_transfer_equals_m_ax_h_over_L_and_2_share_m_ay_h_over_track():
+    _assert_rows(verify.check_load_transfer())
+
+
+def test_positive_lateral_acceleration_loads_the_right_wheels_and_braking_the_front():
+    FL, FR, RL, RR = (float(f) for f in wheel_loads(0.0, 5.0, 0.0, P))
+    assert FR > FL and RR > RL
+    FL, FR, RL, RR = (float(f) for f in wheel_loads(-5.0, 0.0, 0.0, P))
+    assert FL + FR > RL + RR
+
+
+def test_magic_formula_positive_slip_gives_positive_force_and_peaks_at_D():
+    alpha = np.linspace(-0.5, 0.5, 2001)
+    F = np.array([float(magic_formula(a, 1000.0, 10, 1.9, 0.97)) for a in alpha])
+    assert np.all(F[alpha > 0] > 0) and np.all(F[alpha < 0] < 0)
+    assert F.max() == pytest.approx(1000.0, rel=1e-4)
+
+
+def test_load_sensitivity_lowers_friction_with_load():
+    assert float(mu_effective(P.Fz0, P.mu, P.k_load, P.Fz0)) == pytest.approx(P.mu)
+    assert float(mu_effective(2 * P.Fz0, P.mu, P.k_load, P.Fz0)) == pytest.approx(P.mu * 0.9)
+
+
+def test_cornering_stiffness_jacobian_equals_BCD():
+    _assert_rows(verify.check_cornering_stiffness_jacobian())
+
+
+def test_car_rhs_jacobians_match_central_finite_differences():
+    _assert_rows(verify.check_rhs_jacobians())
+
+
+def test_rk4_error_is_fourth_order():
+    assert verify.rk4_observed_order() == pytest.approx(4.0, abs=0.2)
+
+
+def test_low_speed_turn_settles_at_ackermann_radius():
+    _assert_rows(verify.check_ackermann())
+
+
+def test_turn_radius_grows_monotonically_with_front_share_of_lateral_transfer():
+    R = verify.radius_vs_front_share()
+    assert R[0] < R[1] < R[2]
+
+
+def test_bicycle_steady_steer_matches_L_over_R_plus_K_ay():
+    _assert_rows(verify.check_bicycle_understeer())
+
+
+def test_double_track_approaches_bicycle_without_load_sensitivity_and_cog_height():
+    _assert_rows(verify.check_double_track_approaches_bicycle())
+
+
+def test_sx_mx_and_float_evaluation_agree():
+    _assert_rows(verify.check_backends_agree())
+
+
+def test_fixed_point_residual_is_small_and_shrinks_with_iterations():
+    _assert_rows(verify.check_fixed_point_residual())
+    from mphub_sym.car import demo_forces
+    x, u = [0, 0, 0, 30.0, -0.5, 0.5], [0.05, 0.5, 0.0]
+    res = [np.hypot(float(w.lt_residual_ax), float(w.lt_residual_ay))
+           for w in (demo_forces(x, u, P, n) for n in (1, 2, 4, 8))]
+    assert res[0] > res[1] > res[2] > res[3]
+
+
+def test_handbrake_locks_the_rear_and_cuts_rear_grip():
+    from mphub_sym.car import demo_longitudinal_forces
+    Fy, D = [800.0, 900.0, 700.0, 750.0], [3000.0, 3100.0, 2900.0, 3050.0]
+    Fx, Fy_hb = demo_longitudinal_forces(Fy, D, 15.0, 0.7, 1.0, P)
+    assert [float(f) for f in Fx] == pytest.approx([0, 0, -2900.0, -3050.0], rel=1e-15)
+    assert [float(f) for f in Fy_hb] == pytest.approx([800.0, 900.0, 0.15 * 700.0, 0.15 * 750.0], rel=1e-15)
+    Fx_rev, _ = demo_longitudinal_forces(Fy, D, -3.0, 0.0, 0.5, P)
+    assert [float(f) for f in Fx_rev[2:]] == pytest.approx([0.5 * 2900.0, 0.5 * 3050.0], rel=1e-15)
+
+
+def test_rear_drive_uses_friction_ellipse_headroom_and_front_is_free_rolling():
+    diag = registry.car_diagnostics()
+    out = diag([0, 0, 0, 20.0, 0.2, 0.2], [0.04, 1.0, 0.0], P.vector())
+    Fz, Fx, Fy = (np.array(out[i]).ravel() for i in range(3))
+    grip = np.array(out[4]).ravel()
+    assert Fx[:2] == pytest.approx([0, 0], abs=0)
+    assert grip[2:] == pytest.approx([1, 1], rel=1e-12)
+
+
+def test_wrong_length_state_or_input_raises():
+    with pytest.raises(ValueError, match="car state"):
+        double_track_rhs([0, 0, 0, 1], [0, 0, 0], P)
+    with pytest.raises(ValueError, match="car input"):
+        double_track_rhs([0, 0, 0, 1, 0, 0], [0, 0], P)
+    with pytest.raises(RuntimeError):
+        ms.car_step()(np.zeros(5), np.zeros(3), P.vector())
+
+
+def test_car_step_is_a_named_function_with_parameters_as_input():
+    f = ms.car_step(dt=0.004)
+    assert f.name_in() == ["x", "u", "p"] and f.name_out() == ["x_next"]
+    x1 = np.array(f([0, 0, 0, 20, 0, 0], [0, 0, 0], P.vector())).ravel()
+    assert x1[0] == pytest.approx(20 * 0.004, rel=1e-3)
+    grass = P.replace(mu=0.6).vector()
+    a_tar = np.array(f([0, 0, 0, 20, 0, 0], [0.1, 0, 0], P.vector())).ravel()
+    a_grass = np.array(f([0, 0, 0, 20, 0, 0], [0.1, 0, 0], grass)).ravel()
+    assert abs(a_grass[5]) < abs(a_tar[5])
+
+
+def test_registry_names_every_function():
+    for name, builder in ms.REGISTRY.items():
+        fn = ms.get(name) if name != "car_rollout" else ms.get(name, n_steps=4)
+        assert isinstance(fn, ca.Function)
+    with pytest.raises(KeyError, match="no registry Function"):
+        ms.get("car_stepp")

@@ -1,0 +1,81 @@
+"""Parameter sets: validation, vector round trip, named sets, TOML loading."""
+import numpy as np
+import pytest
+from hypothesis import given, settings, strategies as st
+
+import mphub_sym as ms
+from mphub_sym.params import CarParams, BridgeParams
+
+
+def test_seed_car_has_the_reference_figures():
+    p = ms.seed_car()
+    assert (p.m, p.Iz, p.a, p.b, p.h, p.track_f, p.g) == (1300, 1700, 1.35, 1.35, 0.5, 1.6, 9.81)
+    assert (p.B_f, p.C_f, p.E_f, p.mu, p.k_load) == (10, 1.9, 0.97, 1.3, 0.10)
+    assert p.Fz0 == pytest.approx(1300 * 9.81 / 4)
+    assert (p.rho, p.Cd, p.Cl, p.A, p.aero_balance, p.tllt_f) == (1.225, 0.9, 1.0, 1.8, 0.45, 0.5)
+
+
+def test_seed_car_downforce_at_60_mps_is_about_30_percent_of_weight():
+    p = ms.seed_car()
+    from mphub_sym.aero import downforce
+    assert downforce(60.0, 0.0, p.rho, p.Cl, p.A) / (p.m * p.g) == pytest.approx(0.31, abs=0.02)
+
+
+def test_tum_racecar_friction_equals_its_published_form():
+    p = ms.tum_racecar()
+    from mphub_sym.tyre import peak_force
+    for Fz in (1000.0, 3000.0, 5000.0):
+        assert float(peak_force(Fz, p.mu, p.k_load, p.Fz0)) == pytest.approx(1.0 * Fz * (1 - 0.1 * Fz / 3000), rel=1e-13)
+    q = 0.5 * p.rho * p.A
+    assert q * p.Cd == pytest.approx(0.75) and q * p.Cl * p.aero_balance == pytest.approx(0.45)
+    assert q * p.Cl * (1 - p.aero_balance) == pytest.approx(0.75)
+
+
+def test_vector_round_trip():
+    for p in (ms.seed_car(), ms.tum_racecar()):
+        assert CarParams.from_vector(p.vector()) == p
+    assert BridgeParams.from_vector(ms.seed_bridge().vector()) == ms.seed_bridge()
+
+
+@pytest.mark.parametrize("field, value", [("m", 0.0), ("m", -5.0), ("mu", 0.0), ("tllt_f", 1.2),
+                                          ("tllt_f", -0.1), ("aero_balance", 2.0), ("Iz", float("nan")),
+                                          ("h", float("inf")), ("a", -1.0)])
+def test_non_physical_car_parameter_raises_naming_field_and_value(field, value):
+    with pytest.raises(ValueError, match=rf"CarParams\.{field}") as err:
+        ms.seed_car().replace(**{field: value})
+    assert "nan" in str(err.value) or "inf" in str(err.value) or repr(value) in str(err.value)
+
+
+@pytest.mark.parametrize("field, value", [("L", 0.0), ("L", -40.0), ("EI", 0.0), ("mbar", -1.0), ("zeta", 1.5)])
+def test_non_physical_bridge_parameter_raises(field, value):
+    with pytest.raises(ValueError, match=rf"BridgeParams\.{field} = {value!r}"):
+        ms.seed_bridge().replace(**{field: value})
+
+
+def test_wrong_length_vector_raises():
+    with pytest.raises(ValueError, match="needs"):
+        CarParams.from_vector(np.ones(3))
+
+
+@settings(max_examples=50, deadline=None)
+@given(st.floats(allow_nan=True, allow_infinity=True), st.sampled_from(CarParams.names()))
+def test_any_car_value_is_either_accepted_in_range_or_rejected_by_name(value, field):
+    try:
+        p = ms.seed_car().replace(**{field: value})
+    except ValueError as err:
+        assert f"CarParams.{field}" in str(err) or "v_min" in str(err)
+    else:
+        assert np.isfinite(getattr(p, field)) or getattr(p, field) == float("inf")
+
+
+def test_car_from_toml_overrides_and_rejects_unknown_keys(tmp_path):
+    good = tmp_path / "car.toml"
+    good.write_text('base = "tum-racecar"\nm = 1250.0\n')
+    assert ms.load_car_toml(good) == ms.tum_racecar().replace(m=1250.0)
+    bad = tmp_path / "bad.toml"
+    bad.write_text("mass = 1250.0\n")
+    with pytest.raises(ValueError, match="unknown car parameter"):
+        ms.load_car_toml(bad)
+    assert ms.car_by_name("seed") == ms.seed_car()
+    with pytest.raises(ValueError, match="unknown car"):
+        ms.car_by_name("formula-e")
