@@ -11,6 +11,7 @@ from .car import INPUT_NAMES, INPUT_UNITS, OCP_INPUT_NAMES, STATE_NAMES, STATE_U
 from .integrate import DT, rk4
 from .params import (BridgeParams, CarParams, car_by_name, load_car_toml, seed_bridge, seed_car,
                      tum_racecar)
+from .simulate import rollout
 from .registry import (REGISTRY, bicycle_step, bridge_response, bridge_rhs, bridge_step,
                        car_diagnostics, car_ocp_forces, car_ocp_rhs, car_rhs, car_rollout, car_step,
                        coupled_step, get)
@@ -20,6 +21,6 @@ __all__ = [
     "STATE_NAMES", "STATE_UNITS", "WHEELS", "bicycle_step", "bridge_response", "bridge_rhs",
     "bridge_step", "car_by_name", "car_diagnostics", "car_ocp_forces", "car_ocp_rhs", "car_rhs",
     "car_rollout", "car_step", "coupled_step", "get", "load_car_toml", "rk4", "seed_bridge",
-    "seed_car", "tum_racecar",
+    "seed_car", "tum_racecar", "rollout",
 ]
 __version__ = "0.1.0"

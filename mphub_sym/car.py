@@ -112,9 +112,13 @@ def lateral_forces(alpha, D, p):
 def demo_longitudinal_forces(Fy, D, vx, thr, hb, p):
     """Demo actuator layer: rear-wheel drive on the friction-ellipse headroom, and the handbrake.
 
+    ``thr`` is clipped to [-1, 1] and ``hb`` to [0, 1] (a share of the headroom cannot exceed it).
+
     Rear ``Fx = (1 - hb) thr sqrt(max(0, D^2 - Fy^2)) - sign(vx) hb D``; the handbrake also scales
     the rear lateral force by ``1 - hb_lat_loss hb``. Front ``Fx = 0``. Returns ``(Fx, Fy)``.
     """
+    thr = ca.fmin(ca.fmax(thr, -1), 1)
+    hb = ca.fmin(ca.fmax(hb, 0), 1)
     lat_keep = 1 - p.hb_lat_loss * hb
     Fy = [Fy[0], Fy[1], Fy[2] * lat_keep, Fy[3] * lat_keep]
     Fx = [0, 0]

@@ -140,3 +140,22 @@ def test_registry_names_every_function():
         assert isinstance(fn, ca.Function)
     with pytest.raises(KeyError, match="no registry Function"):
         ms.get("car_stepp")
+
+
+def test_checked_rollout_refuses_nan_and_wrong_shapes():
+    from mphub_sym.simulate import rollout
+    X = rollout([0, 0, 0, 10.0, 0, 0], np.zeros((3, 5)), P)
+    assert X.shape == (6, 5) and np.all(np.isfinite(X))
+    with pytest.raises(ValueError, match="non-finite value nan at index"):
+        rollout([0, 0, 0, np.nan, 0, 0], np.zeros((3, 5)), P)
+    with pytest.raises(ValueError, match=r"U \(rows delta, thr, hb\) must have shape \(3, 'N'\)"):
+        rollout([0, 0, 0, 10.0, 0, 0], np.zeros((2, 5)), P)
+    with pytest.raises(ValueError, match="x0"):
+        rollout([0, 0, 0, 10.0], np.zeros((3, 5)), P)
+
+
+def test_throttle_and_handbrake_are_clipped_to_their_ranges():
+    f = ms.car_rhs()
+    x = [0, 0, 0, 20.0, 0, 0]
+    assert np.array(f(x, [0, 5.0, 0], P.vector())) == pytest.approx(np.array(f(x, [0, 1.0, 0], P.vector())))
+    assert np.array(f(x, [0, 0, 3.0], P.vector())) == pytest.approx(np.array(f(x, [0, 0, 1.0], P.vector())))
