@@ -12,7 +12,7 @@ import sys
 SUBCOMMANDS = {
     "verify": ("mphub_sym.verify", "run the model verification table (layer 1)"),
     "lap": ("ocp.cli", "solve the minimum-lap-time problem and write the racing line"),
-    "demo": ("codegen.web_cli", "build the browser demo (solving the lap first if needed)"),
+    "demo": ("mphub_sym.cli_demo", "build the browser demo (solving the lap first if needed)"),
     "codegen": ("codegen.c_cli", "generate C sources, header and example for the registry Functions"),
     "bench": ("codegen.bench", "benchmark the stepping paths (numpy, SX VM, compiled C)"),
 }

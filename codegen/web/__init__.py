@@ -1,0 +1,230 @@
+"""The browser demo: a static app plus generated physics, written to a folder that opens from
+``file://`` with no server and no build step.
+
+``build(out_dir, racing_line_json, track_csv)`` writes
+
+* the hand-written app (``static/``: ``index.html``, ``app.js``, ``sim.js``, ``style.css`` and
+  the aero panel's ``flow.js`` when present);
+* ``physics.js``: the registry Functions emitted by ``codegen.js`` as a classic script defining
+  ``window.mphubPhysics`` (pages from ``file://`` cannot load ES modules), and ``physics.mjs``, the
+  ES-module variant with the same generated body (for node);
+* ``racing_line.json`` and ``racing_line.js`` (``window.MPHUB_RACING_LINE``, the same data);
+* ``data.js`` (``window.MPHUB_DATA``: parameter vectors on tarmac and on grass, bridge data);
+* ``crosscheck.js`` (``window.MPHUB_CROSSCHECK``: inputs and CasADi outputs the page re-checks).
+
+The racing line arrives as data (the lap-time optimiser's JSON); this package never imports ``ocp``.
+"""
+from __future__ import annotations
+
+import json
+import shutil
+from pathlib import Path
+
+import numpy as np
+
+from mphub_sym import CarParams, DT, registry, seed_bridge, seed_car
+
+from .. import js
+from .crosscheck import crosscheck_data
+
+__all__ = ["build", "load_racing_line", "read_track_csv", "STATIC_DIR", "RACING_LINE_SCHEMA",
+           "GRASS_MU_FACTOR", "BARRIER_OFFSET_M"]
+
+STATIC_DIR = Path(__file__).resolve().parent / "static"
+RACING_LINE_SCHEMA = "mphub.racing_line/1"
+GRASS_MU_FACTOR = 0.45
+"""Grass grip as a share of the tarmac's peak friction mu."""
+BARRIER_OFFSET_M = 12.0
+"""Run-off between each track edge and its barrier, m."""
+STATIC_FILES = ("index.html", "app.js", "sim.js", "style.css")
+OPTIONAL_STATIC_FILES = ("flow.js",)
+LINE_FIELDS = ("s_m", "t_s", "x_m", "y_m", "psi_rad", "kappa_radpm", "vx_mps", "vy_mps", "r_radps",
+               "ax_mps2", "ay_mps2", "n_m", "delta_rad", "F_drive_N", "F_brake_N")
+TRACK_FIELDS = ("x_m", "y_m", "w_tr_right_m", "w_tr_left_m")
+
+
+def read_track_csv(path) -> dict:
+    """A track CSV (``x_m, y_m, w_tr_right_m, w_tr_left_m``, ``#`` comments) as the racing-line
+    JSON's ``track`` object. Raises ``ValueError`` naming the file and the problem."""
+    path = Path(path)
+    rows = []
+    for k, line in enumerate(path.read_text().splitlines(), 1):
+        line = line.strip()
+        if not line or line.startswith("#"):
+            continue
+        try:
+            vals = [float(v) for v in line.split(",")]
+        except ValueError:
+            raise ValueError(f"{path}:{k}: not four numbers: {line!r}") from None
+        if len(vals) != 4:
+            raise ValueError(f"{path}:{k}: expected x_m,y_m,w_tr_right_m,w_tr_left_m, got {len(vals)} values")
+        rows.append(vals)
+    if len(rows) < 4:
+        raise ValueError(f"{path}: a closed track needs at least 4 points, got {len(rows)}")
+    a = np.array(rows)
+    if not np.all(np.isfinite(a)) or np.any(a[:, 2:] <= 0):
+        raise ValueError(f"{path}: coordinates must be finite and widths positive")
+    return {"name": path.stem, "x_m": a[:, 0].tolist(), "y_m": a[:, 1].tolist(),
+            "w_tr_right_m": a[:, 2].tolist(), "w_tr_left_m": a[:, 3].tolist()}
+
+
+def _check_track(track: dict, where: str) -> None:
+    n = None
+    for k in TRACK_FIELDS:
+        if k not in track:
+            raise ValueError(f"{where}: track has no field {k!r}")
+        if n is None:
+            n = len(track[k])
+        elif len(track[k]) != n:
+            raise ValueError(f"{where}: track field {k!r} has {len(track[k])} values, expected {n}")
+    if n < 4:
+        raise ValueError(f"{where}: the track needs at least 4 points")
+
+
+def load_racing_line(path_or_dict) -> dict:
+    """Read and validate a racing line (schema ``mphub.racing_line/1``)."""
+    if isinstance(path_or_dict, dict):
+        data, where = path_or_dict, "racing line"
+    else:
+        where = str(path_or_dict)
+        data = json.loads(Path(path_or_dict).read_text())
+    if data.get("schema") != RACING_LINE_SCHEMA:
+        raise ValueError(f"{where}: schema is {data.get('schema')!r}, expected {RACING_LINE_SCHEMA!r}")
+    for key in ("lap_time_s", "track", "viaduct", "line"):
+        if key not in data:
+            raise ValueError(f"{where}: missing {key!r}")
+    _check_track(data["track"], where)
+    line = data["line"]
+    n = len(line.get("x_m", []))
+    for k in LINE_FIELDS:
+        if k not in line:
+            raise ValueError(f"{where}: line has no field {k!r}")
+        if len(line[k]) != n:
+            raise ValueError(f"{where}: line field {k!r} has {len(line[k])} values, expected {n}")
+        if not np.all(np.isfinite(np.asarray(line[k], dtype=float))):
+            raise ValueError(f"{where}: line field {k!r} has non-finite values")
+    if n < 4:
+        raise ValueError(f"{where}: the line needs at least 4 points")
+    if not (np.isfinite(data["lap_time_s"]) and data["lap_time_s"] > 0):
+        raise ValueError(f"{where}: lap_time_s must be positive, got {data['lap_time_s']!r}")
+    return data
+
+
+def _car_of(line: dict | None) -> CarParams:
+    cp = (line or {}).get("car_params")
+    if cp is None:
+        return seed_car()
+    # JSON has no infinity: unlimited force/power limits arrive as null
+    if isinstance(cp, dict):
+        return CarParams(**{k: float("inf") if v is None else v for k, v in cp.items()})
+    return CarParams.from_vector([float("inf") if v is None else v for v in cp])
+
+
+def _js_array(v) -> str:
+    return "[" + ", ".join(js.js_number(x) for x in np.asarray(v, float).ravel()) + "]"
+
+
+def _physics_functions() -> dict:
+    bridge_mid = registry.bridge_response(n_points=3)
+    return {"coupled_step": registry.coupled_step(), "car_step": registry.car_step(),
+            "car_diagnostics": registry.car_diagnostics(), "bridge_response": registry.bridge_response(),
+            "bridge_midspan": bridge_mid}
+
+
+def _data_js(car: CarParams, line_info: dict) -> str:
+    pb = seed_bridge()
+    grass = car.replace(mu=car.mu * GRASS_MU_FACTOR)
+    diag = registry.car_diagnostics()
+    fz_static = np.array(diag(np.zeros(6), np.zeros(3), car.vector())[0]).ravel()
+    resp = registry.bridge_response()
+    fields = {
+        "dt": js.js_number(DT),
+        "param_names": json.dumps(list(CarParams.names())),
+        "car_params": _js_array(car.vector()),
+        "grass_params": _js_array(grass.vector()),
+        "grass_mu": js.js_number(grass.mu),
+        "tarmac_mu": js.js_number(car.mu),
+        "bridge_params": _js_array(pb.vector()),
+        "n_bridge_states": str(registry.bridge_step().size1_in(0)),
+        "n_spans": str(registry.N_SPANS),
+        "n_modes": str(registry.N_MODES),
+        "n_points": str(resp.size1_out(0)),
+        "span_m": js.js_number(pb.L),
+        "f1_hz": js.js_number(pb.omega(1) / (2 * np.pi)),
+        "weight_N": js.js_number(car.m * car.g),
+        "static_midspan_per_N": js.js_number(pb.static_midspan_deflection(1.0)),
+        "static_wheel_loads_N": _js_array(fz_static),
+        "barrier_offset_m": js.js_number(BARRIER_OFFSET_M),
+        "car_length_m": js.js_number(car.a + car.b + 1.6),
+        "car_width_m": js.js_number(max(car.track_f, car.track_r) + 0.3),
+        "line_stale": "true" if line_info["stale"] else "false",
+        "line_note": json.dumps(line_info["note"]),
+    }
+    body = ",\n".join(f"  {k}: {v}" for k, v in fields.items())
+    return "// Generated by mphub codegen.web: parameters of the demo. Do not edit.\nwindow.MPHUB_DATA = {\n" + body + "\n};\n"
+
+
+def _default_viaduct(track: dict) -> dict:
+    x, y = np.asarray(track["x_m"]), np.asarray(track["y_m"])
+    length = float(np.sum(np.hypot(np.diff(x, append=x[0]), np.diff(y, append=y[0]))))
+    return {"s_start_m": 0.1 * length, "n_spans": registry.N_SPANS, "span_m": seed_bridge().L}
+
+
+def _same_track(a: dict, b: dict) -> bool:
+    try:
+        return all(np.allclose(np.asarray(a[k], float), np.asarray(b[k], float), atol=1e-3) for k in TRACK_FIELDS)
+    except ValueError:
+        return False
+
+
+def _line_for(racing_line_json, track_csv) -> tuple[dict, dict]:
+    """The racing-line data for the page and whether it is out of date for the track."""
+    line = load_racing_line(racing_line_json) if racing_line_json is not None else None
+    track = read_track_csv(track_csv) if track_csv is not None else None
+    if line is None and track is None:
+        raise ValueError("build needs a racing line (racing_line_json) or a track (track_csv)")
+    if line is not None and (track is None or _same_track(line["track"], track)):
+        return line, {"stale": False, "note": f"optimal line, lap {line['lap_time_s']:.3f} s"}
+    if line is not None:
+        data = dict(line)
+        data["track"], data["line"], data["lap_time_s"] = track, None, None
+        return data, {"stale": True, "note": "racing line out of date for this track: following the centre line"}
+    return ({"schema": RACING_LINE_SCHEMA, "lap_time_s": None, "status": "not solved", "track": track,
+             "viaduct": _default_viaduct(track), "line": None},
+            {"stale": True, "note": "no racing line for this track: following the centre line"})
+
+
+def build(out_dir, racing_line_json=None, track_csv=None) -> Path:
+    """Write the demo folder and return the path of its ``index.html``.
+
+    Parameters
+    ----------
+    out_dir : folder to write (created; existing generated files are overwritten).
+    racing_line_json : path (or dict) of the optimiser's ``racing_line.json``.
+    track_csv : optional track CSV; if it differs from the line's track (or there is no line) the
+        page follows the centre line and says the racing line is out of date.
+    """
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    line, info = _line_for(racing_line_json, track_csv)
+    car = _car_of(line)
+    for name in STATIC_FILES:
+        shutil.copyfile(STATIC_DIR / name, out / name)
+    for name in OPTIONAL_STATIC_FILES:
+        if (STATIC_DIR / name).exists():
+            shutil.copyfile(STATIC_DIR / name, out / name)
+        else:  # keep the page free of failed requests; the app shows "not available"
+            (out / name).write_text(f"// {name} is not part of this build.\n")
+    funcs = _physics_functions()
+    header = f"mphub demo physics: {', '.join(funcs)} (dt = {DT} s)"
+    (out / "physics.js").write_text(js.emit_module(funcs, "classic", "mphubPhysics", header))
+    (out / "physics.mjs").write_text(js.emit_module(funcs, "esm", header=header))
+    text = json.dumps(line)
+    (out / "racing_line.json").write_text(text)
+    (out / "racing_line.js").write_text("// Generated by mphub codegen.web from racing_line.json.\n"
+                                        "window.MPHUB_RACING_LINE = " + text + ";\n")
+    (out / "data.js").write_text(_data_js(car, info))
+    check = crosscheck_data(car.vector(), seed_bridge().vector())
+    (out / "crosscheck.js").write_text("// Generated by mphub codegen.web: CasADi reference values.\n"
+                                       "window.MPHUB_CROSSCHECK = " + json.dumps(check) + ";\n")
+    return out / "index.html"

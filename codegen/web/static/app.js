@@ -1,0 +1,589 @@
+// mphub demo: rendering, input, panels and the track editor. Classic script (file:// safe).
+// Physics: window.mphubPhysics (generated); simulation core: window.MphubSim (sim.js).
+(function () {
+  'use strict';
+  const P = window.mphubPhysics, D = window.MPHUB_DATA, RL = window.MPHUB_RACING_LINE;
+  const S = window.MphubSim;
+  const $ = (id) => document.getElementById(id);
+  const params = new URLSearchParams(location.search);
+  const speedFactor = Math.max(0.1, Math.min(64, parseFloat(params.get('speed') || '1') || 1));
+  const G = 9.81;
+  const DEG = 180 / Math.PI;
+
+  // ------------------------------------------------------------ cross-check (JS vs CasADi)
+  function scaledError(a, ref) {
+    let e = 0;
+    for (let i = 0; i < ref.length; i++) {
+      const d = Math.abs(a[i] - ref[i]) / Math.max(1, Math.abs(ref[i]));
+      if (!(d <= e)) e = d;              // NaN counts as a failure
+    }
+    return e;
+  }
+  function runCrosscheck() {
+    const C = window.MPHUB_CROSSCHECK, t0 = performance.now();
+    const pc = Float64Array.from(D.car_params), pb = Float64Array.from(D.bridge_params);
+    let x = Float64Array.from(C.car_step.x0), carErr = 0;
+    for (let k = 0; k < C.car_step.U.length; k++) {
+      x = P.car_step(x, C.car_step.U[k], pc).x_next;
+      carErr = Math.max(carErr, scaledError(x, C.car_step.X[k]));
+    }
+    const cc = C.coupled_step;
+    let xc = Float64Array.from(cc.x0), z = new Float64Array(D.n_bridge_states), cErr = 0, zErr = 0, zMax = 0;
+    for (let k = 0; k < cc.U.length; k++) {
+      const o = P.coupled_step(xc, cc.U[k], cc.s[k], z, pc, pb);
+      xc = o.x_next; z = o.z_next;
+      cErr = Math.max(cErr, scaledError(xc, cc.X[k]));
+      for (let i = 0; i < z.length; i++) { zErr = Math.max(zErr, Math.abs(z[i] - cc.Z[k][i])); zMax = Math.max(zMax, Math.abs(cc.Z[k][i])); }
+    }
+    const cd = C.car_diagnostics;
+    let dErr = 0;
+    for (let i = 0; i < cd.X.length; i++) {
+      const o = P.car_diagnostics(cd.X[i], cd.U[i], pc);
+      cd.names.forEach((n, j) => { dErr = Math.max(dErr, scaledError(o[n], cd.out[i][j])); });
+    }
+    const zRel = zMax > 0 ? zErr / zMax : zErr;
+    const maxError = Math.max(carErr, cErr, dErr, zRel);
+    return {pass: maxError <= C.tolerance && Number.isFinite(maxError), maxError, carStepError: carErr,
+            coupledStepError: cErr, bridgeStateError: zRel, diagnosticsError: dErr,
+            carSteps: C.car_step.U.length, coupledSteps: cc.U.length, tolerance: C.tolerance,
+            ms: performance.now() - t0};
+  }
+
+  // ------------------------------------------------------------ simulation
+  const sim = new S.Sim(P, D, RL, {stale: D.line_stale});
+  let serverMode = location.protocol === 'http:' || location.protocol === 'https:';
+
+  // ------------------------------------------------------------ canvases and the cached track layer
+  const view = $('view'), ctx = view.getContext('2d');
+  let W = 0, H = 0;
+  function resize() { W = view.width = window.innerWidth; H = view.height = window.innerHeight; }
+  window.addEventListener('resize', resize); resize();
+
+  let layer = null;      // {canvas, lineCanvas, x0, y1, scale}
+  function bbox(track, margin) {
+    let x0 = Infinity, x1 = -Infinity, y0 = Infinity, y1 = -Infinity;
+    const c = track.centre;
+    for (let i = 0; i < c.n; i++) {
+      x0 = Math.min(x0, c.x[i]); x1 = Math.max(x1, c.x[i]); y0 = Math.min(y0, c.y[i]); y1 = Math.max(y1, c.y[i]);
+    }
+    return {x0: x0 - margin, x1: x1 + margin, y0: y0 - margin, y1: y1 + margin};
+  }
+  function edgePath(g, track, side, extra, toPx, i0, i1) {
+    const n = track.centre.n;
+    for (let k = i0; k <= i1; k++) {
+      const i = ((k % n) + n) % n;
+      const [ex, ey] = track.edge(i, side, extra);
+      const [px, py] = toPx(ex, ey);
+      if (k === i0) g.moveTo(px, py); else g.lineTo(px, py);
+    }
+  }
+  function ribbon(g, track, extraL, extraR, toPx, i0, i1) {
+    // Quads between the left and right offsets of segments i0..i1 (one path, nonzero fill).
+    const n = track.centre.n;
+    for (let k = i0; k < i1; k++) {
+      const i = ((k % n) + n) % n, j = (i + 1) % n;
+      const a = toPx(...track.edge(i, 1, extraL)), b = toPx(...track.edge(j, 1, extraL));
+      const c = toPx(...track.edge(j, -1, extraR)), d = toPx(...track.edge(i, -1, extraR));
+      g.moveTo(a[0], a[1]); g.lineTo(b[0], b[1]); g.lineTo(c[0], c[1]); g.lineTo(d[0], d[1]); g.closePath();
+    }
+  }
+  function viaductRange(track) {
+    const v = track.viaduct; if (!v) return null;
+    const a = track.centre.locate(v.s_start_m), b = track.centre.locate(v.s_start_m + v.n_spans * v.span_m);
+    let i1 = b.i + 1; if (i1 < a.i) i1 += track.centre.n;
+    return {i0: a.i, i1};
+  }
+  function buildLayer() {
+    const track = sim.track, margin = D.barrier_offset_m + 40;
+    const bb = bbox(track, margin);
+    let scale = 6;
+    while (Math.max(bb.x1 - bb.x0, bb.y1 - bb.y0) * scale > 7000) scale *= 0.9;
+    const cw = Math.ceil((bb.x1 - bb.x0) * scale), ch = Math.ceil((bb.y1 - bb.y0) * scale);
+    const cv = document.createElement('canvas'); cv.width = cw; cv.height = ch;
+    const g = cv.getContext('2d');
+    const toPx = (x, y) => [(x - bb.x0) * scale, (bb.y1 - y) * scale];
+    const n = track.centre.n;
+    g.fillStyle = '#2c5426'; g.fillRect(0, 0, cw, ch);
+    // run-off grass up to the barriers
+    g.beginPath(); ribbon(g, track, D.barrier_offset_m, D.barrier_offset_m, toPx, 0, n); g.fillStyle = '#4f8a3c'; g.fill();
+    // a river under the viaduct
+    const vr = viaductRange(track);
+    if (vr) {
+      const mid = track.centre.locate(track.viaduct.s_start_m + 0.5 * track.viaduct.n_spans * track.viaduct.span_m);
+      const cx = track.centre.x[mid.i], cy = track.centre.y[mid.i];
+      const a = toPx(cx - 200 * track.nx[mid.i], cy - 200 * track.ny[mid.i]), b = toPx(cx + 200 * track.nx[mid.i], cy + 200 * track.ny[mid.i]);
+      g.strokeStyle = '#2d6aa3'; g.lineWidth = 0.75 * track.viaduct.n_spans * track.viaduct.span_m * scale; g.lineCap = 'butt';
+      g.beginPath(); g.moveTo(a[0], a[1]); g.lineTo(b[0], b[1]); g.stroke();
+    }
+    // barriers
+    g.lineJoin = 'round'; g.setLineDash([]);
+    for (const side of [1, -1]) {
+      g.beginPath(); edgePath(g, track, side, D.barrier_offset_m, toPx, 0, n); g.closePath();
+      g.strokeStyle = '#c8c8c8'; g.lineWidth = Math.max(2, 1.0 * scale); g.stroke();
+      g.setLineDash([2 * scale, 2 * scale]); g.strokeStyle = '#d23'; g.lineWidth = Math.max(1, 0.5 * scale); g.stroke(); g.setLineDash([]);
+    }
+    // asphalt
+    g.beginPath(); ribbon(g, track, 0, 0, toPx, 0, n); g.fillStyle = '#55575c'; g.fill();
+    // kerbs on the corners: red/white stripes on both edges
+    for (let i = 0; i < n; i++) {
+      if (Math.abs(track.kappa[i]) < 1 / 160) continue;
+      const j = (i + 1) % n;
+      g.fillStyle = (i % 2) ? '#e33' : '#f4f4f4';
+      for (const side of [1, -1]) {
+        const a = toPx(...track.edge(i, side, 0)), b = toPx(...track.edge(j, side, 0));
+        const c = toPx(...track.edge(j, side, -1.0)), d = toPx(...track.edge(i, side, -1.0));
+        g.beginPath(); g.moveTo(a[0], a[1]); g.lineTo(b[0], b[1]); g.lineTo(c[0], c[1]); g.lineTo(d[0], d[1]); g.closePath(); g.fill();
+      }
+    }
+    // edge lines
+    g.strokeStyle = '#eee'; g.lineWidth = Math.max(1, 0.25 * scale);
+    for (const side of [1, -1]) { g.beginPath(); edgePath(g, track, side, -0.3, toPx, 0, n); g.closePath(); g.stroke(); }
+    // viaduct: concrete deck, railings, piers at the supports
+    if (vr) {
+      g.beginPath(); ribbon(g, track, 1.2, 1.2, toPx, vr.i0, vr.i1); g.fillStyle = '#8d8f93'; g.fill();
+      g.strokeStyle = '#222'; g.lineWidth = Math.max(2, 0.6 * scale);
+      for (const side of [1, -1]) { g.beginPath(); edgePath(g, track, side, 1.2, toPx, vr.i0, vr.i1); g.stroke(); }
+      const v = track.viaduct;
+      for (let k = 0; k <= v.n_spans; k++) {
+        const loc = track.centre.locate(v.s_start_m + k * v.span_m), i = loc.i;
+        const cx = track.centre.x[i], cy = track.centre.y[i];
+        g.fillStyle = '#2b2b2b';
+        for (const side of [1, -1]) {
+          const w = (side > 0 ? track.wl[i] : track.wr[i]) + 2.6;
+          const [px, py] = toPx(cx + side * w * track.nx[i], cy + side * w * track.ny[i]);
+          g.beginPath(); g.arc(px, py, 1.4 * scale, 0, 2 * Math.PI); g.fill();
+        }
+        g.strokeStyle = '#333'; g.lineWidth = Math.max(1, 0.3 * scale);
+        const a = toPx(...track.edge(i, 1, 1.2)), b = toPx(...track.edge(i, -1, 1.2));
+        g.beginPath(); g.moveTo(a[0], a[1]); g.lineTo(b[0], b[1]); g.stroke();
+      }
+    }
+    // start / finish
+    {
+      const a = track.edge(0, 1, 0), b = track.edge(0, -1, 0), cells = 8;
+      for (let k = 0; k < cells; k++) for (let r = 0; r < 2; r++) {
+        const f0 = k / cells, f1 = (k + 1) / cells, o = r * 1.2;
+        const p = (f, off) => toPx(a[0] + f * (b[0] - a[0]) + off * track.centre.tx[0], a[1] + f * (b[1] - a[1]) + off * track.centre.ty[0]);
+        const q = [p(f0, o), p(f1, o), p(f1, o + 1.2), p(f0, o + 1.2)];
+        g.fillStyle = ((k + r) % 2) ? '#111' : '#fff';
+        g.beginPath(); g.moveTo(...q[0]); g.lineTo(...q[1]); g.lineTo(...q[2]); g.lineTo(...q[3]); g.closePath(); g.fill();
+      }
+    }
+    // the driven line (shown with T) on its own layer
+    const lc = document.createElement('canvas'); lc.width = cw; lc.height = ch;
+    const lg = lc.getContext('2d'), L = sim.line.loop;
+    let vmax = 1; for (let i = 0; i < L.n; i++) vmax = Math.max(vmax, Math.hypot(sim.line.vx_mps[i], sim.line.vy_mps[i]));
+    lg.lineWidth = Math.max(2, 0.6 * scale);
+    for (let i = 0; i < L.n; i++) {
+      const j = (i + 1) % L.n, v = Math.hypot(sim.line.vx_mps[i], sim.line.vy_mps[i]) / vmax;
+      lg.strokeStyle = `hsl(${Math.round(240 * v)}, 90%, 55%)`;
+      const a = toPx(L.x[i], L.y[i]), b = toPx(L.x[j], L.y[j]);
+      lg.beginPath(); lg.moveTo(a[0], a[1]); lg.lineTo(b[0], b[1]); lg.stroke();
+    }
+    layer = {canvas: cv, lineCanvas: lc, x0: bb.x0, y1: bb.y1, scale, w: cw, h: ch};
+    mountLayer();
+    buildMinimap();
+  }
+
+  // ------------------------------------------------------------ minimap
+  const mini = $('minimap'), mctx = mini.getContext('2d');
+  let miniCache = null, miniTf = null;
+  function fitTransform(track, w, h, pad) {
+    const bb = bbox(track, 0);
+    const s = Math.min((w - 2 * pad) / (bb.x1 - bb.x0), (h - 2 * pad) / (bb.y1 - bb.y0));
+    const ox = (w - s * (bb.x1 - bb.x0)) / 2, oy = (h - s * (bb.y1 - bb.y0)) / 2;
+    return {s, toPx: (x, y) => [ox + (x - bb.x0) * s, oy + (bb.y1 - y) * s],
+            toWorld: (px, py) => [bb.x0 + (px - ox) / s, bb.y1 - (py - oy) / s]};
+  }
+  function buildMinimap() {
+    const track = sim.track;
+    miniCache = document.createElement('canvas'); miniCache.width = mini.width; miniCache.height = mini.height;
+    const g = miniCache.getContext('2d');
+    miniTf = fitTransform(track, mini.width, mini.height, 10);
+    g.strokeStyle = '#bbb'; g.lineWidth = 4; g.lineJoin = 'round';
+    g.beginPath();
+    for (let i = 0; i <= track.centre.n; i++) { const k = i % track.centre.n; const [x, y] = miniTf.toPx(track.centre.x[k], track.centre.y[k]); if (i) g.lineTo(x, y); else g.moveTo(x, y); }
+    g.stroke();
+    const vr = viaductRange(track);
+    if (vr) {
+      g.strokeStyle = '#4ad'; g.lineWidth = 6; g.beginPath();
+      for (let k = vr.i0; k <= vr.i1; k++) { const i = k % track.centre.n; const [x, y] = miniTf.toPx(track.centre.x[i], track.centre.y[i]); if (k === vr.i0) g.moveTo(x, y); else g.lineTo(x, y); }
+      g.stroke();
+    }
+  }
+  function drawMinimap() {
+    mctx.clearRect(0, 0, mini.width, mini.height);
+    mctx.drawImage(miniCache, 0, 0);
+    const [x, y] = miniTf.toPx(sim.x[0], sim.x[1]);
+    mctx.fillStyle = '#f33'; mctx.beginPath(); mctx.arc(x, y, 4, 0, 2 * Math.PI); mctx.fill();
+  }
+
+  // ------------------------------------------------------------ main view
+  // The cached track layer is a DOM canvas moved with a CSS transform (the compositor scrolls it,
+  // nothing is redrawn); the car, always at the centre of the window, has its own small canvas.
+  let showVectors = false;
+  const world = $('world'), carCv = $('car'), cctx = carCv.getContext('2d');
+  function mountLayer() {
+    world.replaceChildren(layer.canvas, layer.lineCanvas);
+    layer.lineCanvas.style.display = showVectors ? '' : 'none';
+  }
+  function drawView() {
+    const L = layer, s = L.scale;
+    const cx = (sim.x[0] - L.x0) * s, cy = (L.y1 - sim.x[1]) * s;
+    const sx = Math.round(cx - W / 2), sy = Math.round(cy - H / 2);
+    world.style.transform = `translate(${-sx}px, ${-sy}px)`;
+    L.lineCanvas.style.display = showVectors ? '' : 'none';
+    const cw = carCv.width;
+    carCv.style.left = (W / 2 - cw / 2 + (cx - sx - W / 2)) + 'px';
+    carCv.style.top = (H / 2 - cw / 2 + (cy - sy - H / 2)) + 'px';
+    cctx.clearRect(0, 0, cw, cw);
+    drawCar(cctx, cw / 2, cw / 2, s);
+  }
+  function drawCar(ctx, px, py, s) {
+    const psi = sim.x[2], len = D.car_length_m * s, wid = D.car_width_m * s;
+    ctx.save(); ctx.translate(px, py); ctx.rotate(-psi);
+    const wl = 0.7 * s, ww = 0.3 * s;
+    const wheels = [[D.car_length_m * 0.3, D.car_width_m * 0.42, true], [D.car_length_m * 0.3, -D.car_width_m * 0.42, true],
+                    [-D.car_length_m * 0.3, D.car_width_m * 0.42, false], [-D.car_length_m * 0.3, -D.car_width_m * 0.42, false]];
+    ctx.fillStyle = '#111';
+    for (const [wx, wy, front] of wheels) {
+      ctx.save(); ctx.translate(wx * s, -wy * s); if (front) ctx.rotate(-sim.u[0]);
+      ctx.fillRect(-wl, -ww, 2 * wl, 2 * ww); ctx.restore();
+    }
+    ctx.fillStyle = sim.mode === 'auto' ? '#e23' : '#f80';
+    ctx.fillRect(-len / 2, -wid / 2 * 0.8, len, wid * 0.8);
+    ctx.fillStyle = '#222'; ctx.fillRect(len * 0.05, -wid * 0.3, len * 0.18, wid * 0.6);
+    ctx.fillStyle = '#fff'; ctx.fillRect(len * 0.38, -wid * 0.35, len * 0.08, wid * 0.7);
+    if (sim.u[2] > 0 || sim.u[1] < 0) { ctx.fillStyle = '#f22'; ctx.fillRect(-len / 2 - 2, -wid * 0.35, 3, wid * 0.7); }
+    if (showVectors) {
+      const d = sim.diag, k = s / 1000;        // 1 m per kN
+      ctx.lineWidth = 2;
+      wheels.forEach(([wx, wy, front], i) => {
+        let fx = d.Fx[i], fy = d.Fy[i];
+        if (front) { const c = Math.cos(sim.u[0]), sn = Math.sin(sim.u[0]); const a = fx * c - fy * sn; fy = fx * sn + fy * c; fx = a; }
+        arrow(ctx, wx * s, -wy * s, wx * s + fx * k, -wy * s - fy * k, '#ff0');
+      });
+      arrow(ctx, 0, 0, sim.x[3] * 0.3 * s, -sim.x[4] * 0.3 * s, '#0ff');
+    }
+    ctx.restore();
+  }
+  function arrow(ctx, x0, y0, x1, y1, col) {
+    ctx.strokeStyle = col; ctx.fillStyle = col;
+    ctx.beginPath(); ctx.moveTo(x0, y0); ctx.lineTo(x1, y1); ctx.stroke();
+    const a = Math.atan2(y1 - y0, x1 - x0);
+    ctx.beginPath(); ctx.moveTo(x1, y1); ctx.lineTo(x1 - 6 * Math.cos(a - 0.4), y1 - 6 * Math.sin(a - 0.4));
+    ctx.lineTo(x1 - 6 * Math.cos(a + 0.4), y1 - 6 * Math.sin(a + 0.4)); ctx.closePath(); ctx.fill();
+  }
+
+  // ------------------------------------------------------------ g-g panel
+  const gg = $('gg'), gctx = gg.getContext('2d'), trail = [];
+  function drawGG() {
+    const w = gg.width, h = gg.height, c = w / 2, rg = (w / 2 - 10) / 2.5;  // 2.5 g at the edge
+    gctx.clearRect(0, 0, w, h);
+    gctx.strokeStyle = '#556'; gctx.lineWidth = 1;
+    for (const r of [1, 2]) { gctx.beginPath(); gctx.arc(c, c, r * rg, 0, 2 * Math.PI); gctx.stroke(); }
+    gctx.beginPath(); gctx.moveTo(c, 4); gctx.lineTo(c, h - 4); gctx.moveTo(4, c); gctx.lineTo(w - 4, c); gctx.stroke();
+    gctx.fillStyle = '#889'; gctx.fillText('1 g', c + rg + 2, c - 2); gctx.fillText('2 g', c + 2 * rg + 2, c - 2);
+    const ax = sim.diag.ax[0] / G, ay = sim.diag.ay[0] / G;
+    trail.push([ay, ax]); if (trail.length > 90) trail.shift();
+    gctx.fillStyle = 'rgba(120, 200, 255, 0.35)';
+    for (const [a, b] of trail) gctx.fillRect(c - a * rg - 1, c - b * rg - 1, 2, 2);
+    gctx.fillStyle = '#ff4'; gctx.beginPath(); gctx.arc(c - ay * rg, c - ax * rg, 4, 0, 2 * Math.PI); gctx.fill();
+  }
+
+  // ------------------------------------------------------------ bridge panel
+  const br = $('bridge'), bctx = br.getContext('2d');
+  let wPeak = 0;
+  function drawBridge() {
+    const w = br.width, h = br.height, n = D.n_spans, pad = 8, spanPx = (w - 2 * pad) / n, base = 36;
+    const resp = P.bridge_response(sim.z, sim.pb), np = D.n_points;
+    const Mref = (D.weight_N) * D.span_m / 4;
+    let wmax = 0; for (let i = 0; i < resp.w.length; i++) wmax = Math.max(wmax, Math.abs(resp.w[i]));
+    wPeak = Math.max(wPeak * 0.995, wmax, D.weight_N * D.static_midspan_per_N);
+    const k = 40 / wPeak;   // px per m: the peak deflection is drawn 40 px deep
+    bctx.clearRect(0, 0, w, h);
+    bctx.fillStyle = '#2d6aa3'; bctx.fillRect(0, base + 52, w, h - base - 52);
+    for (let sp = 0; sp < n; sp++) {
+      const xa = pad + sp * spanPx;
+      bctx.fillStyle = '#444'; bctx.fillRect(xa - 3, base + 4, 6, h - base);
+      bctx.lineWidth = 5;
+      for (let i = 0; i < np - 1; i++) {
+        const m = resp.M[sp * np + i] / Mref;
+        const col = m >= 0 ? `rgb(${Math.round(120 + 135 * Math.min(1, m))},${Math.round(120 - 80 * Math.min(1, m))},90)`
+                           : `rgb(90,${Math.round(120 + 60 * Math.min(1, -m))},${Math.round(120 + 135 * Math.min(1, -m))})`;
+        bctx.strokeStyle = col;
+        bctx.beginPath();
+        bctx.moveTo(xa + spanPx * i / (np - 1), base + k * resp.w[sp * np + i]);
+        bctx.lineTo(xa + spanPx * (i + 1) / (np - 1), base + k * resp.w[sp * np + i + 1]);
+        bctx.stroke();
+      }
+    }
+    bctx.fillStyle = '#444'; bctx.fillRect(w - pad - 3, base + 4, 6, h - base);
+    if (sim.onBridge) {
+      const xl = pad + sim.sBridge / D.span_m * spanPx;
+      bctx.fillStyle = '#ff4'; bctx.beginPath(); bctx.moveTo(xl, base - 16); bctx.lineTo(xl - 5, base - 26); bctx.lineTo(xl + 5, base - 26); bctx.fill();
+    }
+    bctx.fillStyle = '#ccc';
+    bctx.fillText('deflection × ' + (k / 1).toExponential(1) + ' (drawn)', pad, 12);
+    $('bridge-text').textContent = `f1 = ${D.f1_hz.toFixed(2)} Hz · DAF live ${sim.onBridge ? sim.daf.toFixed(3) : '–'} · peak ${sim.dafPeak ? sim.dafPeak.toFixed(3) : '–'}` +
+      ` · load at ${sim.onBridge ? sim.sBridge.toFixed(0) + ' m' : 'off the viaduct'} · w_mid max ${(1000 * Math.max(...resp.w_mid.map(Math.abs))).toFixed(3)} mm`;
+  }
+
+  // ------------------------------------------------------------ aero flow panel (flow.js, issue 6)
+  let flowPanel = null;
+  if (window.MphubFlow && typeof window.MphubFlow.createPanel === 'function') {
+    try { flowPanel = window.MphubFlow.createPanel($('flow'), {}); } catch (e) { console.warn('flow panel:', e.message); flowPanel = null; }
+  }
+  if (!flowPanel) $('flow-text').textContent = 'flow panel not available';
+  function drawAero(dtFrame) {
+    const v = sim.speed(), beta = Math.atan2(sim.x[4], Math.max(Math.abs(sim.x[3]), 0.5));
+    if (flowPanel) { flowPanel.update(v, beta, dtFrame); flowPanel.draw(); }
+  }
+
+  // ------------------------------------------------------------ HUD
+  function fmtLap(t) { if (t === null || t === undefined || !isFinite(t)) return '–'; const m = Math.floor(t / 60); return (m ? m + ':' : '') + (t - 60 * m).toFixed(3).padStart(m ? 6 : 5, '0'); }
+  function setBar(id, f) { $(id).style.width = (100 * Math.max(0, Math.min(1, f))).toFixed(1) + '%'; }
+  function drawHud() {
+    const d = sim.diag, v = sim.speed();
+    $('hud-speed').textContent = (3.6 * v).toFixed(0);
+    $('hud-gear').textContent = sim.gear < 0 ? 'R' : String(sim.gear);
+    const rpm = sim.rpm();
+    $('hud-rpm').textContent = rpm.toFixed(0); setBar('bar-rpm', rpm / S.GEARBOX.rpmLimit);
+    $('bar-rpm').style.background = rpm > 7600 ? '#e44' : '#6cf';
+    setBar('bar-thr', Math.max(0, sim.u[1] * Math.sign(sim.x[3] || 1)));
+    setBar('bar-brk', Math.max(0, -sim.u[1] * Math.sign(sim.x[3] || 1), sim.u[2]));
+    $('hud-steer').textContent = (sim.u[0] * DEG).toFixed(1) + '°';
+    $('hud-yaw').textContent = (sim.x[5] * DEG).toFixed(1) + '°/s';
+    $('hud-af').textContent = (0.5 * (d.alpha[0] + d.alpha[1]) * DEG).toFixed(2) + '°';
+    $('hud-ar').textContent = (0.5 * (d.alpha[2] + d.alpha[3]) * DEG).toFixed(2) + '°';
+    $('hud-ax').textContent = (d.ax[0] / G).toFixed(2) + ' g';
+    $('hud-ay').textContent = (d.ay[0] / G).toFixed(2) + ' g';
+    $('hud-grip').textContent = (100 * Math.max(...d.grip)).toFixed(0) + ' %';
+    $('hud-surface').textContent = sim.onBridge ? 'viaduct' : (sim.onTrack ? 'on track' : 'GRASS (μ ' + D.grass_mu.toFixed(2) + ')');
+    for (let i = 0; i < 4; i++) {
+      const f = d.Fz[i] / D.static_wheel_loads_N[i], el = $('load-' + i);
+      el.style.height = Math.min(100, 50 * f).toFixed(0) + '%';
+      const red = Math.max(0, Math.min(1, (f - 1) / 0.8));
+      el.style.background = `rgb(${Math.round(80 + 175 * red)},${Math.round(200 - 140 * red)},70)`;
+      $('load-t' + i).textContent = ['FL', 'FR', 'RL', 'RR'][i] + ' ' + (100 * f).toFixed(0);
+    }
+    $('aero-drag').textContent = d.drag[0].toFixed(0);
+    $('aero-down').textContent = d.downforce[0].toFixed(0);
+    $('mode').textContent = sim.mode === 'auto' ? 'SELF-DRIVING' : 'YOU DRIVE';
+    $('speedx').textContent = speedFactor !== 1 ? '× ' + speedFactor : '';
+    const cur = sim.t - sim.lapStart;
+    $('lap-cur').textContent = fmtLap(cur);
+    $('lap-last').textContent = fmtLap(sim.lapTimes.length ? sim.lapTimes[sim.lapTimes.length - 1] : null);
+    $('lap-best').textContent = fmtLap(sim.lapTimes.length ? Math.min(...sim.lapTimes) : null);
+    $('lap-opt').textContent = fmtLap(sim.optimalLap);
+    $('lap-n').textContent = String(sim.lap);
+    const st = $('stale');
+    st.hidden = !sim.lineStale; st.textContent = sim.lineStale ? 'Racing line out of date: following the centre line' + (serverMode ? ' (edit → save & re-solve)' : ' (run mphub demo --serve to re-solve)') : '';
+    $('perf').textContent = `${perf.fps.toFixed(0)} fps · physics ${perf.physicsMs.toFixed(2)} ms/frame · JS vs CasADi ${crosscheck.pass ? 'OK' : 'FAIL'} (${crosscheck.maxError.toExponential(1)})`;
+    caption();
+  }
+  let captionText = '', captionUntil = 0;
+  function caption() {
+    if (sim.t < captionUntil) return;
+    const d = sim.diag, ax = d.ax[0], ay = d.ay[0], v = sim.speed();
+    let text = '';
+    if (sim.onBridge) text = `Viaduct: the car's weight plus ${d.downforce[0].toFixed(0)} N of downforce is a moving load; each 40 m span rings at f1 = ${D.f1_hz.toFixed(2)} Hz, the loaded one deflects up to ${(sim.crossing ? sim.crossing.peak : sim.daf).toFixed(2)} × its static deflection (DAF).`;
+    else if (!sim.onTrack) text = `Grass: peak friction drops from μ ${D.tarmac_mu} to ${D.grass_mu.toFixed(2)}, the same generated physics runs with a different parameter vector.`;
+    else if (ax < -6) text = `Braking on the rear tyres only: load transfers to the front (${(100 * (d.Fz[0] + d.Fz[1]) / (d.Fz[0] + d.Fz[1] + d.Fz[2] + d.Fz[3])).toFixed(0)} % front), the rear friction ellipse sets the limit.`;
+    else if (Math.abs(ay) > 9) text = `Cornering at ${(Math.abs(ay) / G).toFixed(2)} g: lateral load transfer loads the outer wheels; load-sensitive Magic-Formula tyres at ${(0.5 * Math.abs(d.alpha[2] + d.alpha[3]) * DEG).toFixed(1)}° rear slip.`;
+    else if (v > 45) text = `Aero: downforce ${d.downforce[0].toFixed(0)} N and drag ${d.drag[0].toFixed(0)} N grow with v²; downforce adds grip at speed.`;
+    else if (ax > 3) text = 'Accelerating: throttle uses the rear friction-ellipse headroom left by the cornering force.';
+    if (sim.mode === 'auto' && !sim.lineStale && !text) text = 'Self-driving the optimiser\'s racing line at its optimal speed (press any drive key to take over).';
+    if (text !== captionText) { captionText = text; $('caption').textContent = text; captionUntil = sim.t + 1.5; }
+  }
+
+  // ------------------------------------------------------------ input
+  const keys = new Set();
+  const DRIVE_KEYS = new Set(['ArrowLeft', 'ArrowRight', 'ArrowUp', 'ArrowDown', 'KeyA', 'KeyD', 'KeyW', 'KeyS', 'Space', 'KeyC', 'KeyV', 'KeyE']);
+  function takeOver() { if (sim.mode === 'auto') { sim.mode = 'manual'; sim.steer = sim.u[0]; } }
+  function updateDriverInput() {
+    const left = keys.has('ArrowLeft') || keys.has('KeyA'), right = keys.has('ArrowRight') || keys.has('KeyD');
+    sim.input.steer = (left ? 1 : 0) - (right ? 1 : 0);
+    sim.input.throttle = (keys.has('ArrowUp') || keys.has('KeyW')) ? 1 : 0;
+    sim.input.brake = (keys.has('ArrowDown') || keys.has('KeyS')) ? 1 : 0;
+    sim.input.hb = keys.has('Space') ? 1 : 0;
+  }
+  window.addEventListener('keydown', (ev) => {
+    if (editor.active) { if (ev.code === 'Escape') editor.cancel(); return; }
+    if (DRIVE_KEYS.has(ev.code)) { takeOver(); ev.preventDefault(); }
+    if (ev.repeat) { keys.add(ev.code); updateDriverInput(); return; }
+    keys.add(ev.code);
+    switch (ev.code) {
+      case 'KeyC': sim.shift(+1); break;
+      case 'KeyV': sim.shift(-1); break;
+      case 'KeyE': sim.reverse(); break;
+      case 'KeyT': showVectors = !showVectors; break;
+      case 'KeyR': sim.reset(sim.mode); trail.length = 0; break;
+      case 'Enter': sim.reset('auto'); break;
+      case 'KeyK': editor.open(); break;
+    }
+    updateDriverInput();
+  });
+  window.addEventListener('keyup', (ev) => { keys.delete(ev.code); updateDriverInput(); });
+  window.addEventListener('blur', () => { keys.clear(); updateDriverInput(); });
+  $('btn-auto').addEventListener('click', () => sim.reset('auto'));
+  $('btn-edit').addEventListener('click', () => editor.open());
+
+  // ------------------------------------------------------------ track editor
+  const editor = {
+    active: false, pts: [], drag: -1, tf: null, original: null,
+    open() {
+      this.active = true; this.original = this.specOf(sim.track);
+      const c = sim.track.centre, step = Math.max(1, Math.round(c.n / 36));
+      this.pts = [];
+      for (let i = 0; i < c.n; i += step) this.pts.push([c.x[i], c.y[i], sim.track.wr[i], sim.track.wl[i]]);
+      this.tf = fitTransform(sim.track, W - 380, H - 60, 40);
+      $('editor').hidden = false; $('ed-solve').hidden = !serverMode; $('ed-status').textContent = '';
+      view.hidden = false;
+      this.rebuild();
+    },
+    specOf(track) {
+      return {name: track.name, x_m: Array.from(track.centre.x), y_m: Array.from(track.centre.y),
+              w_tr_right_m: Array.from(track.wr), w_tr_left_m: Array.from(track.wl)};
+    },
+    // Periodic Catmull-Rom spline through the control points, resampled about every 3 m.
+    spline() {
+      const p = this.pts, n = p.length, out = {x_m: [], y_m: [], w_tr_right_m: [], w_tr_left_m: []};
+      for (let i = 0; i < n; i++) {
+        const a = p[(i - 1 + n) % n], b = p[i], c = p[(i + 1) % n], d = p[(i + 2) % n];
+        const m = Math.max(1, Math.round(Math.hypot(c[0] - b[0], c[1] - b[1]) / 3));
+        for (let k = 0; k < m; k++) {
+          const t = k / m, t2 = t * t, t3 = t2 * t;
+          const f = (q) => 0.5 * (2 * b[q] + (-a[q] + c[q]) * t + (2 * a[q] - 5 * b[q] + 4 * c[q] - d[q]) * t2 + (-a[q] + 3 * b[q] - 3 * c[q] + d[q]) * t3);
+          out.x_m.push(f(0)); out.y_m.push(f(1));
+          out.w_tr_right_m.push(b[2] + t * (c[2] - b[2])); out.w_tr_left_m.push(b[3] + t * (c[3] - b[3]));
+        }
+      }
+      out.name = 'edited';
+      return out;
+    },
+    rebuild() {
+      const spec = this.spline();
+      try { this.track = new S.Track(spec, sim.track.viaduct); this.error = ''; } catch (e) { this.error = e.message; }
+      this.spec = spec; this.draw();
+    },
+    draw() {
+      const tf = this.tf;
+      ctx.fillStyle = '#1d3a1a'; ctx.fillRect(0, 0, W, H);
+      const t = this.track;
+      if (t) {
+        ctx.lineJoin = 'round';
+        ctx.beginPath(); ribbon(ctx, t, 0, 0, tf.toPx, 0, t.centre.n); ctx.fillStyle = '#666'; ctx.fill();
+        const vr = viaductRange(t);
+        if (vr) { ctx.beginPath(); ribbon(ctx, t, 0, 0, tf.toPx, vr.i0, vr.i1); ctx.fillStyle = '#4ad'; ctx.fill(); }
+      }
+      ctx.strokeStyle = 'rgba(255,255,255,0.4)'; ctx.lineWidth = 1;
+      ctx.beginPath(); this.pts.forEach((q, i) => { const [x, y] = tf.toPx(q[0], q[1]); if (i) ctx.lineTo(x, y); else ctx.moveTo(x, y); }); ctx.closePath(); ctx.stroke();
+      this.pts.forEach((q, i) => {
+        const [x, y] = tf.toPx(q[0], q[1]);
+        ctx.fillStyle = i === this.drag ? '#ff4' : (i === 0 ? '#f44' : '#fff');
+        ctx.beginPath(); ctx.arc(x, y, 6, 0, 2 * Math.PI); ctx.fill();
+      });
+      $('ed-status').textContent = this.error ? 'invalid: ' + this.error : `${this.pts.length} points, ${t ? t.length.toFixed(0) : '?'} m`;
+    },
+    pick(px, py) {
+      let best = -1, bd = 144;
+      this.pts.forEach((q, i) => { const [x, y] = this.tf.toPx(q[0], q[1]); const d = (x - px) ** 2 + (y - py) ** 2; if (d < bd) { bd = d; best = i; } });
+      return best;
+    },
+    movePoint(i, x, y) { this.pts[i][0] = x; this.pts[i][1] = y; this.rebuild(); },
+    addPoint(x, y) {
+      let best = 0, bd = Infinity; const n = this.pts.length;
+      for (let i = 0; i < n; i++) {
+        const a = this.pts[i], b = this.pts[(i + 1) % n];
+        const d = Math.hypot(x - (a[0] + b[0]) / 2, y - (a[1] + b[1]) / 2);
+        if (d < bd) { bd = d; best = i; }
+      }
+      const a = this.pts[best];
+      this.pts.splice(best + 1, 0, [x, y, a[2], a[3]]); this.rebuild();
+    },
+    deletePoint(i) { if (this.pts.length > 4) { this.pts.splice(i, 1); this.rebuild(); } },
+    csv() { return this.track ? this.track.toCSV() : sim.track.toCSV(); },
+    done() {
+      if (!this.track || this.error) return;
+      sim.setTrack(this.spec, sim.track.viaduct, true); sim.reset('auto');
+      this.close();
+    },
+    cancel() { this.close(); },
+    close() { this.active = false; $('editor').hidden = true; view.hidden = true; buildLayer(); },
+    exportCSV() {
+      const blob = new Blob([this.csv()], {type: 'text/csv'});
+      const a = document.createElement('a'); a.href = URL.createObjectURL(blob); a.download = 'track.csv';
+      document.body.appendChild(a); a.click(); a.remove();
+    },
+    async solve() {
+      $('ed-status').textContent = 'solving the lap on the server…';
+      try {
+        const res = await fetch('solve', {method: 'POST', headers: {'Content-Type': 'text/csv'}, body: this.csv()});
+        if (!res.ok) throw new Error(await res.text());
+        const line = await res.json();
+        this.close(); sim.setRacingLine(line); buildLayer();
+      } catch (e) { $('ed-status').textContent = 'solve failed: ' + e.message; }
+    },
+  };
+  view.addEventListener('mousedown', (ev) => {
+    if (!editor.active) return;
+    const i = editor.pick(ev.offsetX, ev.offsetY);
+    if (ev.button === 2 || (ev.shiftKey && i >= 0)) { if (i >= 0) editor.deletePoint(i); return; }
+    editor.drag = i; editor.draw();
+  });
+  view.addEventListener('mousemove', (ev) => {
+    if (!editor.active || editor.drag < 0) return;
+    const [x, y] = editor.tf.toWorld(ev.offsetX, ev.offsetY); editor.movePoint(editor.drag, x, y);
+  });
+  window.addEventListener('mouseup', () => { if (editor.active && editor.drag >= 0) { editor.drag = -1; editor.draw(); } });
+  view.addEventListener('dblclick', (ev) => { if (editor.active) { const [x, y] = editor.tf.toWorld(ev.offsetX, ev.offsetY); editor.addPoint(x, y); } });
+  view.addEventListener('contextmenu', (ev) => { if (editor.active) ev.preventDefault(); });
+  $('ed-done').addEventListener('click', () => editor.done());
+  $('ed-cancel').addEventListener('click', () => editor.cancel());
+  $('ed-export').addEventListener('click', () => editor.exportCSV());
+  $('ed-solve').addEventListener('click', () => editor.solve());
+
+  // ------------------------------------------------------------ frame loop
+  const perf = {fps: 0, physicsMs: 0, frames: 0, since: performance.now(), frameTimes: []};
+  let last = null, hudAt = 0;
+  const prof = {view: 0, small: 0, aero: 0, hud: 0, n: 0};
+  function frame(ts) {
+    if (last === null) last = ts;
+    const dtFrame = Math.min(0.1, (ts - last) / 1000); last = ts;
+    if (!editor.active) {
+      const t0 = performance.now();
+      sim.advance(dtFrame * speedFactor, Math.ceil(0.1 * speedFactor / sim.dt));
+      sim.refreshDiag();
+      const ms = performance.now() - t0;
+      perf.physicsMs = perf.physicsMs ? 0.95 * perf.physicsMs + 0.05 * ms : ms;
+      const t1 = performance.now(); drawView(); const t2 = performance.now(); drawMinimap(); drawGG(); const t3 = performance.now();
+      drawAero(dtFrame); const t4 = performance.now();
+      if (ts - hudAt > 66) { drawHud(); drawBridge(); hudAt = ts; }
+      const t5 = performance.now();
+      prof.view += t2 - t1; prof.small += t3 - t2; prof.aero += t4 - t3; prof.hud += t5 - t4; prof.n++;
+    }
+    perf.frames++;
+    perf.frameTimes.push(ts); while (perf.frameTimes.length && ts - perf.frameTimes[0] > 1000) perf.frameTimes.shift();
+    perf.fps = perf.frameTimes.length > 1 ? 1000 * (perf.frameTimes.length - 1) / (ts - perf.frameTimes[0]) : 0;
+    requestAnimationFrame(frame);
+  }
+
+  const crosscheck = runCrosscheck();
+  buildLayer();
+  drawHud(); drawBridge();
+  requestAnimationFrame(frame);
+
+  window.mphub = {
+    sim, crosscheck, editor, speedFactor, prof,
+    flowStats: () => (flowPanel ? flowPanel.stats() : null),
+    state() {
+      return {t: sim.t, x: sim.x[0], y: sim.x[1], psi: sim.x[2], vx: sim.x[3], vy: sim.x[4], r: sim.x[5],
+              u: Array.from(sim.u), lap: sim.lap, lapTimes: sim.lapTimes.slice(), lapsOnTrack: sim.lapsOnTrack.slice(),
+              optimalLap: sim.optimalLap, auto: sim.mode === 'auto', onTrack: sim.onTrack, onBridge: sim.onBridge,
+              daf: sim.daf, dafPeak: sim.dafPeak, dafPeaks: sim.dafPeaks.slice(), gear: sim.gear, rpm: sim.rpm(),
+              fps: perf.fps, physicsMsPerFrame: perf.physicsMs, lineStale: sim.lineStale, steps: sim.steps,
+              trackLength: sim.track.length, showVectors, editing: editor.active, events: sim.events.length};
+    },
+  };
+})();

@@ -1,0 +1,386 @@
+// mphub demo: the simulation core (no DOM). Classic script: defines globalThis.MphubSim, so the
+// page can load it from file:// and node can load it with require().
+//
+// The physics is NOT here: every physical relation is a generated function of physics.js
+// (coupled_step, car_diagnostics, bridge_midspan). This file only holds the game layer: track
+// geometry lookups, the driver-input layer (gearbox, pedals), the tracking controller that drives
+// the racing line, lap timing and the bridge's dynamic amplification factor bookkeeping.
+(function () {
+  'use strict';
+
+  const TWO_PI = 2 * Math.PI;
+  function wrapAngle(a) { return a - TWO_PI * Math.round(a / TWO_PI); }
+  function clamp(v, lo, hi) { return v < lo ? lo : (v > hi ? hi : v); }
+
+  // ---------------------------------------------------------------- closed polylines
+  class Loop {
+    // A closed polyline with cumulative arc length and a local nearest-point search.
+    constructor(xs, ys) {
+      const n = xs.length;
+      if (n < 4) throw new Error('a closed loop needs at least 4 points, got ' + n);
+      this.n = n;
+      this.x = Float64Array.from(xs);
+      this.y = Float64Array.from(ys);
+      this.s = new Float64Array(n + 1);
+      this.tx = new Float64Array(n);
+      this.ty = new Float64Array(n);
+      this.seg = new Float64Array(n);
+      for (let i = 0; i < n; i++) {
+        const j = (i + 1) % n;
+        const dx = this.x[j] - this.x[i], dy = this.y[j] - this.y[i];
+        const l = Math.hypot(dx, dy) || 1e-9;
+        this.seg[i] = l; this.tx[i] = dx / l; this.ty[i] = dy / l;
+        this.s[i + 1] = this.s[i] + l;
+      }
+      this.length = this.s[n];
+    }
+    // Nearest point: {i, f (0..1 along segment i), s, n (signed, left positive), d2}.
+    project(px, py, hint, window) {
+      const n = this.n;
+      let best = null;
+      const test = (i) => {
+        const dx = px - this.x[i], dy = py - this.y[i];
+        let t = dx * this.tx[i] + dy * this.ty[i];
+        t = clamp(t, 0, this.seg[i]);
+        const qx = this.x[i] + t * this.tx[i], qy = this.y[i] + t * this.ty[i];
+        const d2 = (px - qx) * (px - qx) + (py - qy) * (py - qy);
+        if (best === null || d2 < best.d2) {
+          best = {i: i, f: t / this.seg[i], s: this.s[i] + t, d2: d2,
+                  n: this.tx[i] * dy - this.ty[i] * dx};
+        }
+      };
+      if (hint === undefined || hint === null || hint < 0) {
+        for (let i = 0; i < n; i++) test(i);
+      } else {
+        const w = Math.min(window || 25, n);
+        for (let k = -w; k <= w; k++) test(((hint + k) % n + n) % n);
+        if (best.d2 > 400) { best = null; for (let i = 0; i < n; i++) test(i); }
+      }
+      return best;
+    }
+    // Linear interpolation of a per-point array at (i, f).
+    lerp(arr, i, f) { const j = (i + 1) % this.n; return arr[i] + f * (arr[j] - arr[i]); }
+    lerpAngle(arr, i, f) { const j = (i + 1) % this.n; return arr[i] + f * wrapAngle(arr[j] - arr[i]); }
+    // Index and fraction at arc length s.
+    locate(s) {
+      s = ((s % this.length) + this.length) % this.length;
+      let lo = 0, hi = this.n;
+      while (hi - lo > 1) { const m = (lo + hi) >> 1; if (this.s[m] <= s) lo = m; else hi = m; }
+      return {i: lo, f: (s - this.s[lo]) / this.seg[lo]};
+    }
+  }
+
+  // ---------------------------------------------------------------- the track
+  class Track {
+    // Centre line, widths, edges, curvature and the viaduct's place on the centre line.
+    constructor(spec, viaduct) {
+      this.name = spec.name || 'track';
+      this.centre = new Loop(spec.x_m, spec.y_m);
+      const n = this.centre.n;
+      this.wr = Float64Array.from(spec.w_tr_right_m);
+      this.wl = Float64Array.from(spec.w_tr_left_m);
+      if (this.wr.length !== n || this.wl.length !== n) throw new Error('track widths must match the centre line');
+      this.nx = new Float64Array(n); this.ny = new Float64Array(n);
+      this.kappa = new Float64Array(n); this.heading = new Float64Array(n);
+      const c = this.centre;
+      for (let i = 0; i < n; i++) {
+        const h = (i - 1 + n) % n;
+        let tx = c.tx[h] + c.tx[i], ty = c.ty[h] + c.ty[i];
+        const l = Math.hypot(tx, ty) || 1; tx /= l; ty /= l;
+        this.nx[i] = -ty; this.ny[i] = tx;
+        this.heading[i] = Math.atan2(ty, tx);
+        const dpsi = wrapAngle(Math.atan2(c.ty[i], c.tx[i]) - Math.atan2(c.ty[h], c.tx[h]));
+        this.kappa[i] = dpsi / (0.5 * (c.seg[h] + c.seg[i]));
+      }
+      this.viaduct = viaduct || null;
+      this.length = c.length;
+    }
+    edge(i, side, extra) {  // side +1 left, -1 right
+      const w = (side > 0 ? this.wl[i] : this.wr[i]) + (extra || 0);
+      return [this.centre.x[i] + side * w * this.nx[i], this.centre.y[i] + side * w * this.ny[i]];
+    }
+    // Arc length from the viaduct's start, wrapped to [-L/2, L/2).
+    viaductPosition(s) {
+      if (!this.viaduct) return -1e4;
+      let d = s - this.viaduct.s_start_m;
+      d = ((d + 0.5 * this.length) % this.length + this.length) % this.length - 0.5 * this.length;
+      return d;
+    }
+    toCSV() {
+      const c = this.centre;
+      let out = '# x_m,y_m,w_tr_right_m,w_tr_left_m\n';
+      for (let i = 0; i < c.n; i++) {
+        out += c.x[i].toFixed(3) + ',' + c.y[i].toFixed(3) + ',' + this.wr[i].toFixed(3) + ',' + this.wl[i].toFixed(3) + '\n';
+      }
+      return out;
+    }
+  }
+
+  // ---------------------------------------------------------------- the racing line
+  class RacingLine {
+    // The optimiser's line (positions, heading, speeds, controls) as a closed loop.
+    constructor(line) {
+      this.loop = new Loop(line.x_m, line.y_m);
+      const need = ['psi_rad', 'vx_mps', 'vy_mps', 'r_radps', 'delta_rad', 'F_drive_N', 'F_brake_N', 't_s', 'kappa_radpm'];
+      for (const k of need) {
+        if (!line[k] || line[k].length !== this.loop.n) throw new Error('racing line field ' + k + ' is missing or has the wrong length');
+        this[k] = Float64Array.from(line[k]);
+      }
+      this.Fx = new Float64Array(this.loop.n);
+      for (let i = 0; i < this.loop.n; i++) this.Fx[i] = this.F_drive_N[i] - this.F_brake_N[i];
+    }
+    sample(i, f) {
+      const L = this.loop;
+      return {psi: L.lerpAngle(this.psi_rad, i, f), vx: L.lerp(this.vx_mps, i, f), vy: L.lerp(this.vy_mps, i, f),
+              r: L.lerp(this.r_radps, i, f), delta: L.lerp(this.delta_rad, i, f), Fx: L.lerp(this.Fx, i, f),
+              kappa: L.lerp(this.kappa_radpm, i, f)};
+    }
+  }
+
+  // A drivable stand-in when the racing line is out of date: the centre line with a cautious
+  // speed profile (a driver's rule of thumb, not the car's physics).
+  function centreLineFallback(track, wheelbase, aLat, aLong, vMax) {
+    const c = track.centre, n = c.n;
+    const v = new Float64Array(n);
+    for (let i = 0; i < n; i++) v[i] = Math.min(vMax, Math.sqrt(aLat / Math.max(Math.abs(track.kappa[i]), 1e-6)));
+    for (let pass = 0; pass < 2; pass++) {
+      for (let k = 0; k < 2 * n; k++) { const i = k % n, j = (i + 1) % n; v[j] = Math.min(v[j], Math.sqrt(v[i] * v[i] + 2 * aLong * c.seg[i])); }
+      for (let k = 2 * n; k > 0; k--) { const i = k % n, h = (i - 1 + n) % n; v[h] = Math.min(v[h], Math.sqrt(v[i] * v[i] + 2 * aLong * c.seg[h])); }
+    }
+    const t = new Float64Array(n), z = new Float64Array(n), r = new Float64Array(n), d = new Float64Array(n);
+    for (let i = 1; i < n; i++) t[i] = t[i - 1] + 2 * c.seg[i - 1] / (v[i - 1] + v[i]);
+    for (let i = 0; i < n; i++) { r[i] = v[i] * track.kappa[i]; d[i] = wheelbase * track.kappa[i]; }
+    return new RacingLine({x_m: c.x, y_m: c.y, psi_rad: track.heading, vx_mps: v, vy_mps: z, r_radps: r,
+                           delta_rad: d, F_drive_N: z, F_brake_N: z, t_s: t, kappa_radpm: track.kappa});
+  }
+
+  // ---------------------------------------------------------------- gearbox (driver-input layer)
+  // Six forward gears and reverse; a gear scales the throttle by the engine's torque share at its
+  // rpm (full above 3,500 rpm, the clutch slips in first and reverse) and the rev limiter cuts it
+  // at 8,000 rpm. Top speeds per gear at the limiter, m/s; sixth exceeds the optimiser's v_max so
+  // auto mode never caps the optimal profile.
+  const GEARBOX = {vTop: [25, 38, 52, 66, 80, 95], vTopReverse: 18, rpmIdle: 1000, rpmFullTorque: 3500,
+                   rpmLimit: 8000, rpmAutoUp: 7600, minShare: 0.35};
+  function gearTop(gear) { return gear < 0 ? GEARBOX.vTopReverse : GEARBOX.vTop[gear - 1]; }
+  function engineRpm(gear, speed) {
+    const rpm = GEARBOX.rpmLimit * Math.abs(speed) / gearTop(gear);
+    if (gear === 1 || gear === -1) return Math.max(GEARBOX.rpmFullTorque, rpm);
+    return Math.max(GEARBOX.rpmIdle, rpm);
+  }
+  function throttleScale(gear, speed) {
+    const rpm = engineRpm(gear, speed);
+    if (rpm >= GEARBOX.rpmLimit) return 0;
+    const g = GEARBOX;
+    return clamp(g.minShare + (1 - g.minShare) * (rpm - g.rpmIdle) / (g.rpmFullTorque - g.rpmIdle), g.minShare, 1);
+  }
+  function autoGear(speed) {
+    for (let g = 1; g <= 6; g++) if (Math.abs(speed) < GEARBOX.vTop[g - 1] * GEARBOX.rpmAutoUp / GEARBOX.rpmLimit) return g;
+    return 6;
+  }
+
+  // ---------------------------------------------------------------- the simulation
+  class Sim {
+    constructor(physics, data, lineJson, options) {
+      options = options || {};
+      this.P = physics;
+      this.data = data;
+      this.dt = data.dt;
+      this.pCar = Float64Array.from(data.car_params);
+      this.pGrass = Float64Array.from(data.grass_params);
+      this.pb = Float64Array.from(data.bridge_params);
+      this.nz = data.n_bridge_states;
+      this.mass = data.car_params[data.param_names.indexOf('m')];
+      this.wheelbase = data.car_params[data.param_names.indexOf('a')] + data.car_params[data.param_names.indexOf('b')];
+      this.deltaMax = data.car_params[data.param_names.indexOf('delta_max')];
+      this.lineJson = lineJson;
+      this.setTrack(lineJson.track, lineJson.viaduct, options.stale === true);
+      this.speedMargin = options.speedMargin || 1.0;
+      this.reset('auto');
+    }
+
+    setTrack(trackSpec, viaduct, stale) {
+      this.track = new Track(trackSpec, viaduct || this.lineJson.viaduct);
+      this.lineStale = !!stale;
+      this.line = this.lineStale
+        ? centreLineFallback(this.track, this.wheelbase, 7.0, 5.0, 60.0)
+        : new RacingLine(this.lineJson.line);
+      this.optimalLap = this.lineStale ? null : this.lineJson.lap_time_s;
+    }
+
+    setRacingLine(lineJson) {  // a freshly solved line for the current (edited) track
+      this.lineJson = lineJson;
+      this.setTrack(lineJson.track, lineJson.viaduct, false);
+      this.reset(this.mode);
+    }
+
+    reset(mode) {
+      this.mode = mode || this.mode || 'auto';
+      const L = this.line, i0 = 0;
+      this.x = new Float64Array(6);
+      this.x[0] = L.loop.x[i0]; this.x[1] = L.loop.y[i0]; this.x[2] = L.psi_rad[i0];
+      if (this.mode === 'auto') {
+        this.x[3] = L.vx_mps[i0]; this.x[4] = L.vy_mps[i0]; this.x[5] = L.r_radps[i0];
+      }
+      this.u = new Float64Array(3);
+      this.z = new Float64Array(this.nz);
+      this.t = 0; this.steps = 0; this.acc = 0;
+      this.input = {steer: 0, throttle: 0, brake: 0, hb: 0};
+      this.gear = this.mode === 'auto' ? autoGear(this.x[3]) : 1;
+      this.lineHint = 0; this.trackHint = -1;
+      this.proj = this.track.centre.project(this.x[0], this.x[1], -1);
+      this.trackHint = this.proj.i;
+      this.prevS = this.proj.s;
+      this.lapStart = 0; this.lapTimes = []; this.lapsOnTrack = []; this.lapOffSteps = 0; this.lap = 0;
+      this.onTrack = true; this.onBridge = false; this.sBridge = -1e4;
+      this.daf = 0; this.dafPeak = 0; this.dafPeaks = []; this.crossing = null;
+      this.wMid = new Float64Array(this.data.n_spans);
+      this.diag = this.P.car_diagnostics(this.x, this.u, this.pCar);
+      this.steer = 0;
+      this.events = [];
+    }
+
+    speed() { return Math.hypot(this.x[3], this.x[4]); }
+
+    // Driver-input layer: pedals and gearbox -> u = [delta, thr, hb].
+    manualInput() {
+      const inp = this.input, vx = this.x[3], v = this.speed();
+      const steerLimit = this.deltaMax * (1 / (1 + v / 25));
+      const target = inp.steer * steerLimit;
+      const rate = 1.2 * this.dt;
+      this.steer += clamp(target - this.steer, -rate, rate);
+      let thr = 0;
+      if (inp.brake > 0) {
+        thr = Math.abs(vx) > 0.5 ? -inp.brake * Math.sign(vx) : clamp(-2 * vx, -1, 1) * inp.brake;
+      } else if (inp.throttle > 0) {
+        thr = (this.gear < 0 ? -1 : 1) * inp.throttle * throttleScale(this.gear, vx);
+      }
+      this.u[0] = this.steer; this.u[1] = clamp(thr, -1, 1); this.u[2] = inp.hb;
+    }
+
+    // Tracking controller: feed-forward from the line's steer and drive/brake force, feedback on
+    // heading, yaw rate, lateral offset and speed.
+    autoInput() {
+      const x = this.x, L = this.line;
+      const pr = L.loop.project(x[0], x[1], this.lineHint, 25);
+      this.lineHint = pr.i;
+      const look = L.loop.locate(pr.s + Math.max(this.speed(), 5) * 0.02);
+      const ref = L.sample(look.i, look.f);
+      const e = pr.n;                                 // car left of the line: positive
+      const epsi = wrapAngle(x[2] - ref.psi);
+      const v = this.speed();
+      let delta = ref.delta - 1.0 * epsi - 0.12 * (x[5] - ref.r) - Math.atan(0.9 * e / Math.max(v, 8)) - 0.02 * e;
+      delta = clamp(delta, -this.deltaMax, this.deltaMax);
+      const vRef = Math.hypot(ref.vx, ref.vy) * this.speedMargin;
+      const Fx = ref.Fx * this.speedMargin * this.speedMargin + this.mass * 3.0 * (vRef - v);
+      this.u[0] = delta; this.u[2] = 0;
+      this.u[1] = Fx >= 0 ? 1 : -1;
+      const d = this.P.car_diagnostics(x, this.u, this.pGrassIf());
+      const H = Math.abs(d.Fx[2] + d.Fx[3]);
+      let thr = H > 1 ? Fx / H : Math.sign(Fx);
+      thr = clamp(thr, -1, 1);
+      this.gear = autoGear(x[3]);
+      if (thr > 0) thr *= throttleScale(this.gear, x[3]);
+      this.u[1] = thr;
+    }
+
+    // Diagnostics (loads, forces, slip, accelerations, aero) at the current state and input.
+    refreshDiag() { this.diag = this.P.car_diagnostics(this.x, this.u, this.pGrassIf()); return this.diag; }
+
+    pGrassIf() { return this.onTrack ? this.pCar : this.pGrass; }
+
+    step() {
+      if (this.mode === 'auto') this.autoInput(); else this.manualInput();
+      const p = this.pGrassIf();
+      const o = this.P.coupled_step(this.x, this.u, this.sBridge, this.z, p, this.pb);
+      this.x = o.x_next; this.z = o.z_next;
+      this.t += this.dt; this.steps++;
+      this.afterStep();
+    }
+
+    afterStep() {
+      const tr = this.track;
+      this.proj = tr.centre.project(this.x[0], this.x[1], this.trackHint, 25);
+      const pr = this.proj;
+      this.trackHint = pr.i;
+      const wl = tr.centre.lerp(tr.wl, pr.i, pr.f), wr = tr.centre.lerp(tr.wr, pr.i, pr.f);
+      this.onTrack = pr.n <= wl + 0.5 && -pr.n <= wr + 0.5;        // kerbs (0.5 m) count as track
+      if (!this.onTrack) this.lapOffSteps++;
+      const barrier = this.data.barrier_offset_m;
+      if (pr.n > wl + barrier || -pr.n > wr + barrier) this.hitBarrier(pr, wl, wr, barrier);
+      this.sBridge = tr.viaductPosition(pr.s);
+      const span = this.data.span_m, nSpans = this.data.n_spans;
+      this.onBridge = this.sBridge >= 0 && this.sBridge <= span * nSpans;
+      if (this.onBridge || this.crossing) { this.refreshDiag(); this.trackDaf(span, nSpans); }
+      this.lapTiming(pr.s);
+    }
+
+    hitBarrier(pr, wl, wr, barrier) {
+      // The car stops against the barrier (a game rule): put it back inside, kill the speed.
+      const tr = this.track, i = pr.i;
+      const side = pr.n > 0 ? 1 : -1, w = (side > 0 ? wl : wr) + barrier - 0.5;
+      const cx = tr.centre.x[i] + pr.f * tr.centre.seg[i] * tr.centre.tx[i];
+      const cy = tr.centre.y[i] + pr.f * tr.centre.seg[i] * tr.centre.ty[i];
+      this.x[0] = cx + side * w * tr.nx[i]; this.x[1] = cy + side * w * tr.ny[i];
+      this.x[3] *= 0.2; this.x[4] = 0; this.x[5] = 0;
+      this.events.push({t: this.t, type: 'barrier'});
+    }
+
+    trackDaf(span, nSpans) {
+      const wmid = this.P.bridge_midspan(this.z, this.pb).w_mid;
+      this.wMid = wmid;
+      const load = this.data.weight_N + this.diag.downforce[0];
+      const k = Math.floor(this.sBridge / span);
+      if (this.onBridge && k >= 0 && k < nSpans) {
+        this.daf = wmid[k] / (load * this.data.static_midspan_per_N);
+        if (!this.crossing) this.crossing = {peak: 0, left: null};
+        this.crossing.peak = Math.max(this.crossing.peak, this.daf);
+        this.crossing.left = null;
+      } else if (this.crossing) {
+        if (this.crossing.left === null) this.crossing.left = this.t;
+        this.daf = 0;
+        if (this.t - this.crossing.left > 0.5) {
+          this.dafPeak = this.crossing.peak; this.dafPeaks.push(this.crossing.peak); this.crossing = null;
+        }
+      }
+    }
+
+    lapTiming(s) {
+      const Ltot = this.track.length;
+      if (this.prevS > 0.8 * Ltot && s < 0.2 * Ltot) {
+        if (this.lap > 0 || this.t - this.lapStart > 1) {
+          this.lapTimes.push(this.t - this.lapStart);
+          this.lapsOnTrack.push(this.lapOffSteps === 0);
+        }
+        this.lap++; this.lapStart = this.t; this.lapOffSteps = 0;
+      } else if (this.prevS < 0.2 * Ltot && s > 0.8 * Ltot && this.lap > 0) {
+        this.lap--;                                   // crossed the line backwards
+      }
+      this.prevS = s;
+    }
+
+    // Run the fixed 250 Hz steps that fit in simSeconds (accumulator); returns the step count.
+    advance(simSeconds, maxSteps) {
+      this.acc += simSeconds;
+      let n = 0;
+      const cap = maxSteps || 1e9;
+      while (this.acc >= this.dt && n < cap) { this.step(); this.acc -= this.dt; n++; }
+      if (n >= cap) this.acc = 0;
+      return n;
+    }
+
+    rpm() { return engineRpm(this.gear, this.x[3]); }
+
+    shift(d) {
+      if (this.gear < 0) { if (d > 0 && Math.abs(this.x[3]) < 1) this.gear = 1; return; }
+      this.gear = clamp(this.gear + d, 1, 6);
+    }
+
+    reverse() {
+      if (Math.abs(this.x[3]) < 1.0) this.gear = this.gear < 0 ? 1 : -1;
+    }
+  }
+
+  const api = {Sim, Track, RacingLine, Loop, GEARBOX, engineRpm, throttleScale, autoGear, wrapAngle, centreLineFallback};
+  globalThis.MphubSim = api;
+  if (typeof module !== 'undefined' && module.exports) module.exports = api;
+})();

@@ -1,0 +1,213 @@
+"""The browser demo (codegen.web) in headless Chromium, opened from file:// with no server.
+
+Debian's Chromium is launched by Playwright for Python (Playwright's own browser download does not
+work here). The racing line is ``tests/data/racing_line_default.json``, written by
+``mphub demo`` (the lap-time optimiser on the default circuit with the seed car; regenerate it with
+``mphub demo --out DIR`` and copy ``DIR/lap/racing_line.json``).
+"""
+from __future__ import annotations
+
+import json
+import statistics
+import time
+from pathlib import Path
+
+import pytest
+from playwright import sync_api as playwright_sync
+
+import ocp
+from codegen import web
+
+pytestmark = pytest.mark.browser
+
+CHROMIUM = "/usr/bin/chromium"
+ARGS = ["--no-sandbox", "--disable-gpu", "--disable-background-networking", "--disable-component-update",
+        "--disable-sync", "--no-first-run"]
+LINE = Path(__file__).parent / "data" / "racing_line_default.json"
+VIEWPORT = {"width": 1400, "height": 900}
+
+
+@pytest.fixture(scope="module")
+def site(tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("demo")
+    index = web.build(out, LINE)
+    assert index == out / "index.html"
+    return out
+
+
+@pytest.fixture(scope="module")
+def browser(tmp_path_factory):
+    with playwright_sync.sync_playwright() as pw:
+        ctx = pw.chromium.launch_persistent_context(
+            str(tmp_path_factory.mktemp("chromium-profile")), executable_path=CHROMIUM, headless=True,
+            args=ARGS, viewport=VIEWPORT, accept_downloads=True)
+        yield ctx
+        ctx.close()
+
+
+class Page:
+    """A page of the demo with its console errors and failed requests recorded."""
+
+    def __init__(self, ctx, site: Path, query: str = ""):
+        self.problems = []
+        self.page = ctx.new_page()
+        self.page.on("console", lambda m: m.type in ("error", "warning") and self.problems.append(f"{m.type}: {m.text}"))
+        self.page.on("pageerror", lambda e: self.problems.append(f"pageerror: {e}"))
+        self.page.on("requestfailed", lambda r: self.problems.append(f"requestfailed: {r.url}"))
+        self.page.goto((site / "index.html").as_uri() + query)
+        self.page.wait_for_function("window.mphub !== undefined && window.mphub.state().steps > 0", timeout=30000)
+
+    def state(self) -> dict:
+        return self.page.evaluate("window.mphub.state()")
+
+    def wait(self, js: str, timeout_s: float):
+        self.page.wait_for_function(js, timeout=timeout_s * 1000, polling=200)
+
+    def close(self):
+        self.page.close()
+
+
+def test_page_loads_from_file_url_with_no_errors_and_crosscheck_matches_casadi(browser, site):
+    html = (site / "index.html").read_text()
+    assert 'type="module"' not in html, "file:// pages cannot load ES modules"
+    for name in ("physics.js", "data.js", "racing_line.js", "crosscheck.js", "sim.js", "flow.js", "app.js",
+                 "racing_line.json", "physics.mjs"):
+        assert (site / name).is_file(), name
+    p = Page(browser, site)
+    try:
+        time.sleep(1.0)
+        check = p.page.evaluate("window.mphub.crosscheck")
+        assert check["pass"], check
+        assert check["maxError"] <= 1e-12
+        assert check["carSteps"] == 5000 and check["coupledSteps"] >= 1000
+        st = p.state()
+        assert st["auto"] and not st["lineStale"]
+        assert st["optimalLap"] == pytest.approx(json.loads(LINE.read_text())["lap_time_s"])
+        for key in ("t", "x", "y", "psi", "vx", "vy", "r", "lap", "lapTimes", "optimalLap", "auto", "onBridge",
+                    "daf", "fps", "physicsMsPerFrame"):
+            assert key in st, key
+        assert p.problems == []
+    finally:
+        p.close()
+
+
+def test_self_driving_two_laps_on_track_within_2_percent_of_optimiser_with_viaduct_daf_above_1(browser, site):
+    p = Page(browser, site, "?speed=16")
+    try:
+        opt = p.state()["optimalLap"]
+        p.wait("window.mphub.state().lapTimes.length >= 2", timeout_s=2 * opt / 16 * 3 + 20)
+        st = p.state()
+        assert st["auto"]
+        assert st["lapsOnTrack"][:2] == [True, True], st["lapsOnTrack"]
+        for lap in st["lapTimes"][:2]:
+            assert abs(lap - opt) / opt <= 0.02, (lap, opt)
+        assert len(st["dafPeaks"]) >= 2
+        assert min(st["dafPeaks"][:2]) > 1.0, st["dafPeaks"]
+        assert st["events"] == 0, "the car touched a barrier"
+        assert p.problems == []
+    finally:
+        p.close()
+
+
+def test_drive_key_hands_over_and_gears_handbrake_reverse_reset_work(browser, site):
+    p = Page(browser, site, "?speed=2")
+    kb = p.page.keyboard
+    try:
+        assert p.state()["auto"]
+        kb.down("ArrowUp")
+        p.wait("!window.mphub.state().auto", 2)
+        time.sleep(0.3)
+        kb.up("ArrowUp")
+        g0 = p.state()["gear"]
+        kb.press("c")
+        assert p.state()["gear"] == min(g0 + 1, 6)
+        kb.press("v")
+        kb.press("v")
+        assert p.state()["gear"] == max(min(g0 + 1, 6) - 2, 1)
+        kb.down("Space")
+        p.wait("window.mphub.state().u[2] === 1", 2)
+        kb.up("Space")
+        p.wait("window.mphub.state().u[2] === 0", 2)
+        kb.press("r")
+        st = p.state()
+        assert st["t"] < 0.5 and abs(st["vx"]) < 1e-9 and not st["auto"] and st["lapTimes"] == []
+        kb.press("e")
+        assert p.state()["gear"] == -1
+        kb.down("ArrowUp")
+        p.wait("window.mphub.state().vx < -1.0", 5)
+        kb.up("ArrowUp")
+        kb.press("Enter")
+        p.wait("window.mphub.state().auto && window.mphub.state().vx > 5", 3)
+        assert p.problems == []
+    finally:
+        p.close()
+
+
+def test_track_editor_changes_the_track_and_its_export_reads_back(browser, site, tmp_path):
+    p = Page(browser, site)
+    try:
+        length0 = p.state()["trackLength"]
+        p.page.keyboard.press("k")
+        assert p.state()["editing"]
+        i = 8
+        x0, y0 = p.page.evaluate(f"window.mphub.editor.tf.toPx(...window.mphub.editor.pts[{i}])")
+        before = p.page.evaluate(f"window.mphub.editor.pts[{i}].slice(0, 2)")
+        p.page.mouse.move(x0, y0)
+        p.page.mouse.down()
+        p.page.mouse.move(x0 + 15, y0 - 25, steps=5)
+        p.page.mouse.up()
+        after = p.page.evaluate(f"window.mphub.editor.pts[{i}].slice(0, 2)")
+        assert after != before
+        n_pts = p.page.evaluate("window.mphub.editor.pts.length")
+        p.page.mouse.dblclick(*p.page.evaluate("window.mphub.editor.tf.toPx(...window.mphub.editor.pts[2])"))
+        assert p.page.evaluate("window.mphub.editor.pts.length") == n_pts + 1
+        with p.page.expect_download() as dl:
+            p.page.click("#ed-export")
+        csv = tmp_path / "edited.csv"
+        dl.value.save_as(csv)
+        edited_length = p.page.evaluate("window.mphub.editor.track.length")
+        p.page.click("#ed-done")
+        st = p.state()
+        assert not st["editing"] and st["lineStale"] and st["auto"]
+        assert st["trackLength"] == pytest.approx(edited_length)
+        assert st["trackLength"] != pytest.approx(length0, rel=1e-6)
+        track = ocp.load_track(csv)                         # what `mphub lap --track` reads
+        assert track.length == pytest.approx(edited_length, rel=0.02)
+        out = web.build(tmp_path / "edited-site", LINE, track_csv=csv)
+        assert "line_stale: true" in (out.parent / "data.js").read_text()
+        assert p.problems == []
+    finally:
+        p.close()
+
+
+def test_frame_rate_and_physics_time_at_1400x900_and_screenshot(browser, site, tmp_path):
+    p = Page(browser, site)
+    try:
+        time.sleep(3.0)
+        fps, phys = [], []
+        for _ in range(5):
+            time.sleep(1.0)
+            st = p.state()
+            fps.append(st["fps"])
+            phys.append(st["physicsMsPerFrame"])
+        assert statistics.median(fps) >= 55, fps
+        assert statistics.median(phys) < 2.0, phys
+        shot = tmp_path / "demo.png"
+        p.page.screenshot(path=str(shot))
+        assert shot.stat().st_size > 50_000
+        assert p.problems == []
+    finally:
+        p.close()
+
+
+def test_racing_line_with_a_missing_field_is_rejected(tmp_path):
+    data = json.loads(LINE.read_text())
+    del data["line"]["delta_rad"]
+    with pytest.raises(ValueError, match="delta_rad"):
+        web.build(tmp_path, data)
+    data = json.loads(LINE.read_text())
+    data["schema"] = "other/1"
+    with pytest.raises(ValueError, match="schema"):
+        web.load_racing_line(data)
+    with pytest.raises(ValueError, match="racing line .* or a track"):
+        web.build(tmp_path)
