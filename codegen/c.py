@@ -1,0 +1,280 @@
+"""Generated C for the registry Functions, compiled at run time, cached, and called from numpy.
+
+``generate(fn)`` writes C for any registry Function: the single call is CasADi's own generated code
+(``casadi.CodeGenerator``); for an SX Function the source also has a structure-of-arrays batch
+kernel, and for a step ``(x, u, p) -> x_next`` an N-step rollout with the loop in C (both printed
+from the same Function's instruction list by ``codegen.c_emit``). ``compile_function(fn)`` builds
+the shared library with the system C compiler (``cc``, or ``$CC``) at ``-Wall -Wextra -Werror``,
+caches it (``codegen.c_build``), and loads it with ctypes.
+
+By default the arithmetic is bit-faithful IEEE (``-ffp-contract=off``, no fast math): the compiled
+step, rollout and batch return the SX virtual machine's numbers. ``math="vector"`` lets the batch
+call glibc's vector math (a few ulp per transcendental call); ``fast_math=True`` adds
+``-ffast-math``. Both change results and are reported by ``mphub bench``.
+
+Example::
+
+    from codegen.c import Stepper
+    st = Stepper()                                   # seed car, RK4 at 250 Hz
+    x1 = st.step([0, 0, 0, 20, 0, 0], [0.05, 0.3, 0])
+    X = st.rollout(x1, U)                            # U: (N, 3) -> X: (N, 6)
+    Xb = st.batch(X0, U0)                            # SoA: X0 (6, n_cars), U0 (3, n_cars)
+"""
+from __future__ import annotations
+
+import ctypes
+
+import casadi as ca
+import numpy as np
+
+from .c_build import (BuildOptions, CacheError, CodegenError, CompileError, CompilerNotFoundError,
+                      cache_dir, compile_cached, load_library)
+from .c_emit import MATH_MODES
+from .c_source import CSource, generate_source
+
+__all__ = ["generate", "compile_function", "CompiledFunction", "Stepper", "CSource", "BuildOptions",
+           "CodegenError", "CompilerNotFoundError", "CompileError", "CacheError", "cache_dir", "MATH_MODES"]
+
+_VOIDP = ctypes.c_void_p
+
+
+def _registry_function(fn) -> ca.Function:
+    if isinstance(fn, ca.Function):
+        return fn
+    if isinstance(fn, str):
+        from mphub_sym import registry
+        return registry.get(fn)
+    raise TypeError(f"expected a casadi.Function or a registry name, got {type(fn).__name__}")
+
+
+def generate(fn, math: str = "exact", prefix: str | None = None) -> CSource:
+    """C source, header and example of a registry Function (a ``casadi.Function`` or its registry
+    name, e.g. ``"car_step"``); see ``codegen.c_source.generate_source``."""
+    return generate_source(_registry_function(fn), math=math, prefix=prefix)
+
+
+def _real_array(value, what: str) -> np.ndarray:
+    """``value`` as a numpy array of reals, or ``TypeError`` naming ``what`` and the dtype."""
+    arr = np.asarray(value)
+    if arr.dtype.kind not in "fiu" or arr.dtype.itemsize > 8:
+        raise TypeError(f"{what} must hold real numbers (float64, or a type that converts to it exactly), "
+                        f"got dtype {arr.dtype}")
+    return arr
+
+
+def _checked(value, shape: tuple, what: str) -> np.ndarray:
+    """``value`` as a C-contiguous float64 array of exactly ``shape`` (copied only if needed)."""
+    arr = _real_array(value, what)
+    if arr.shape != shape:
+        raise ValueError(f"{what} must have shape {shape}, got {arr.shape}")
+    return np.ascontiguousarray(arr, dtype=np.float64)
+
+
+def _output(out, shape: tuple, what: str) -> np.ndarray:
+    if out is None:
+        return np.empty(shape)
+    if not isinstance(out, np.ndarray) or out.dtype != np.float64 or out.shape != shape \
+            or not out.flags.c_contiguous or not out.flags.writeable:
+        raise ValueError(f"out for {what} must be a writeable C-contiguous float64 array of shape {shape}")
+    return out
+
+
+class CompiledFunction:
+    """A registry Function compiled to a shared library and loaded with ctypes.
+
+    Parameters
+    ----------
+    fn : ``casadi.Function`` or registry name.
+    math : batch math mode, ``"exact"`` (default) or ``"vector"`` (glibc libmvec).
+    fast_math : compile with ``-ffast-math`` (changes results; off by default).
+    threads : OpenMP threads of the batch kernel (``None``: OpenMP's default, all cores).
+    cache : cache folder (default ``codegen.c_build.cache_dir()``).
+    options : override the ``BuildOptions`` entirely.
+
+    Attributes
+    ----------
+    source : the ``CSource``. library_path : the cached ``.so``. built : whether this object
+    compiled it (False when the cache had an intact copy). key : the build key.
+    """
+
+    def __init__(self, fn, math: str = "exact", fast_math: bool = False, threads: int | None = None,
+                 cache=None, options: BuildOptions | None = None) -> None:
+        self.function = _registry_function(fn)
+        self.source = generate_source(self.function, math=math)
+        self.options = options or self.source.build_options(fast_math=fast_math)
+        self.library_path, self.key, self.built = compile_cached(self.source.source, self.source.prefix,
+                                                                self.options, cache)
+        try:
+            self._lib = load_library(self.library_path, self.source.prefix, self.key)
+        except CodegenError:
+            # a cached entry that passed the digest check but does not load: rebuild it once
+            self.library_path, self.key, self.built = compile_cached(
+                self.source.source, self.source.prefix, self.options, cache, force=True)
+            self._lib = load_library(self.library_path, self.source.prefix, self.key)
+        fn = self.function
+        self._sizes_in = [fn.nnz_in(i) for i in range(fn.n_in())]
+        self._sizes_out = [fn.nnz_out(i) for i in range(fn.n_out())]
+        self._call = self._symbol("call", fn.n_in() + fn.n_out())
+        self._in = [np.zeros(n) for n in self._sizes_in]
+        self._out = [np.zeros(n) for n in self._sizes_out]
+        self._call_args = [_VOIDP(a.ctypes.data) for a in self._in + self._out]
+        if self.source.has_batch:
+            self._batch = self._symbol("batch", 1 + fn.n_in() + fn.n_out(), first=ctypes.c_int)
+            self._set_threads = self._symbol("set_threads", 1, first=ctypes.c_int, rest=None)
+        self.threads = int(threads or 0)
+        if self.source.has_rollout:
+            self._rollout = self._symbol("rollout", 1 + fn.n_in() + 1, first=ctypes.c_int)
+
+    def _symbol(self, what: str, n_args: int, first=_VOIDP, rest=_VOIDP):
+        f = getattr(self._lib, f"{self.source.prefix}_{what}")
+        f.restype = ctypes.c_int
+        f.argtypes = [first] + ([rest] * (n_args - 1) if rest is not None else [])
+        return f
+
+    def _input_name(self, i: int) -> str:
+        return f"{self.function.name()} input {self.function.name_in(i)!r}"
+
+    def __call__(self, *args):
+        """Evaluate once (the CasADi-generated single call). Each input is a vector of its number of
+        entries (a matrix input flattened column-major); returns one flat array per output (a tuple
+        when there are several)."""
+        fn = self.function
+        if len(args) != fn.n_in():
+            raise TypeError(f"{fn.name()} takes {fn.n_in()} inputs {fn.name_in()}, got {len(args)}")
+        for i, a in enumerate(args):
+            arr = _real_array(a, self._input_name(i))
+            if arr.size != self._sizes_in[i] or arr.ndim > 2:
+                raise ValueError(f"{self._input_name(i)} must have {self._sizes_in[i]} entries, got shape {arr.shape}")
+            np.copyto(self._in[i], arr.reshape(-1, order="F"))
+        if self._call(*self._call_args) != 0:
+            raise CodegenError(f"{fn.name()} returned an error code")
+        outs = tuple(o.copy() for o in self._out)
+        return outs[0] if len(outs) == 1 else outs
+
+    def batch(self, *args, out=None):
+        """Evaluate ``n`` times at once, structure of arrays: input i of shape ``(size_i, n)``, or
+        ``(size_i,)`` to use the same value for every evaluation. Returns one ``(size, n)`` array per
+        output (a tuple when there are several); ``out`` (single-output Functions) receives it."""
+        fn = self.function
+        if not self.source.has_batch:
+            raise ValueError(f"{fn.name()} has no batch kernel (it needs an SX Function with dense I/O)")
+        if len(args) != fn.n_in():
+            raise TypeError(f"{fn.name()}.batch takes {fn.n_in()} inputs {fn.name_in()}, got {len(args)}")
+        arrays = [_real_array(a, self._input_name(i)) for i, a in enumerate(args)]
+        widths = {a.shape[1] for a in arrays if a.ndim == 2}
+        if len(widths) != 1:
+            raise ValueError(f"{fn.name()}.batch needs at least one (size, n) input and the same n for all; "
+                             f"got shapes {[a.shape for a in arrays]}")
+        n = widths.pop()
+        ins = []
+        for i, a in enumerate(arrays):
+            size = self._sizes_in[i]
+            if a.ndim == 1 and a.shape == (size,):
+                a = np.broadcast_to(a[:, None], (size, n))
+            ins.append(_checked(a, (size, n), f"{self._input_name(i)} (batch)"))
+        if out is not None and fn.n_out() != 1:
+            raise ValueError("out is only for single-output Functions")
+        outs = [_output(out, (self._sizes_out[0], n), f"{fn.name()}.batch")] if out is not None else \
+            [np.empty((m, n)) for m in self._sizes_out]
+        self._set_threads(self.threads)  # the setting is per library, shared by its loaders
+        if self._batch(n, *[_VOIDP(a.ctypes.data) for a in ins + outs]) != 0:
+            raise CodegenError(f"{fn.name()} batch returned an error code")
+        return outs[0] if len(outs) == 1 else tuple(outs)
+
+
+class Stepper:
+    """Compiled stepping of a step Function ``(x, u, p) -> x_next`` (default: the registry's
+    ``car_step()``, RK4 at 250 Hz) with its parameters bound.
+
+    Parameters
+    ----------
+    fn : step Function or registry name (``car_step`` by default, ``bicycle_step`` works too).
+    params : parameter vector (default ``seed_car().vector()``), changeable via ``params``.
+    math, fast_math, threads, cache, options : see ``CompiledFunction``.
+
+    Every method checks shapes and dtypes and raises ``ValueError``/``TypeError`` naming the
+    argument. ``step`` reuses preallocated buffers (no numpy allocation besides the returned copy;
+    pass ``out`` to avoid that too); ``rollout`` runs the whole loop in C; ``batch`` steps many cars,
+    structure of arrays.
+    """
+
+    def __init__(self, fn=None, params=None, math: str = "exact", fast_math: bool = False,
+                 threads: int | None = None, cache=None, options: BuildOptions | None = None) -> None:
+        from mphub_sym import registry
+        from mphub_sym.params import seed_car
+        fn = registry.car_step() if fn is None else _registry_function(fn)
+        self.compiled = CompiledFunction(fn, math=math, fast_math=fast_math, threads=threads, cache=cache,
+                                         options=options)
+        if not self.compiled.source.has_rollout or fn.n_in() != 3:
+            raise ValueError(f"Stepper needs a step Function (x, u, p) -> x_next; {fn.name()} is "
+                             f"{fn.name_in()} -> {fn.name_out()}")
+        self.nx, self.nu, self.np = fn.nnz_in(0), fn.nnz_in(1), fn.nnz_in(2)
+        self._x, self._u, self._p = self.compiled._in
+        self._xn = self.compiled._out[0]
+        self._args = self.compiled._call_args
+        self.params = seed_car().vector() if params is None else params
+
+    @property
+    def params(self) -> np.ndarray:
+        """The bound parameter vector (a copy)."""
+        return self._p.copy()
+
+    @params.setter
+    def params(self, value) -> None:
+        np.copyto(self._p, _checked(value, (self.np,), "params"))
+
+    @property
+    def function(self) -> ca.Function:
+        return self.compiled.function
+
+    def step(self, x, u, out=None) -> np.ndarray:
+        """One step: ``x`` (nx,), ``u`` (nu,) -> ``x_next`` (nx,)."""
+        x = _real_array(x, "x")
+        u = _real_array(u, "u")
+        if x.shape != (self.nx,):
+            raise ValueError(f"x must have shape ({self.nx},), got {x.shape}")
+        if u.shape != (self.nu,):
+            raise ValueError(f"u must have shape ({self.nu},), got {u.shape}")
+        np.copyto(self._x, x)
+        np.copyto(self._u, u)
+        if self.compiled._call(*self._args) != 0:
+            raise CodegenError(f"{self.function.name()} returned an error code")
+        if out is None:
+            return self._xn.copy()
+        np.copyto(_output(out, (self.nx,), "step"), self._xn)
+        return out
+
+    def rollout(self, x0, U, out=None) -> np.ndarray:
+        """``N`` steps in C from ``x0`` (nx,) with inputs ``U`` (N, nu), row s held over step s;
+        returns ``X`` (N, nx), row s the state after step s + 1."""
+        x0 = _checked(x0, (self.nx,), "x0")
+        U = _real_array(U, "U")
+        if U.ndim != 2 or U.shape[1] != self.nu:
+            raise ValueError(f"U must have shape (N, {self.nu}), got {U.shape}")
+        U = np.ascontiguousarray(U, dtype=np.float64)
+        n = U.shape[0]
+        X = _output(out, (n, self.nx), "rollout")
+        if self.compiled._rollout(n, _VOIDP(x0.ctypes.data), _VOIDP(U.ctypes.data), self._args[2],
+                                  _VOIDP(X.ctypes.data)) != 0:
+            raise CodegenError(f"{self.function.name()} rollout returned an error code")
+        return X
+
+    def batch(self, X, U, P=None, out=None) -> np.ndarray:
+        """One step of ``n`` cars, structure of arrays: ``X`` (nx, n), ``U`` (nu, n), ``P`` (np, n),
+        (np,) for one parameter set, or ``None`` for the bound ``params``. Returns (nx, n)."""
+        X = _real_array(X, "X")
+        if X.ndim != 2 or X.shape[0] != self.nx:
+            raise ValueError(f"X must have shape ({self.nx}, n) (structure of arrays), got {X.shape}")
+        n = X.shape[1]
+        X = _checked(X, (self.nx, n), "X")
+        U = _checked(U, (self.nu, n), "U")
+        P = self._p if P is None else _real_array(P, "P")
+        if P.shape == (self.np,):
+            P = np.broadcast_to(P[:, None], (self.np, n))
+        P = _checked(P, (self.np, n), "P")
+        return self.compiled.batch(X, U, P, out=out)
+
+
+def compile_function(fn, **options) -> CompiledFunction:
+    """Compile (or fetch from the cache) and load a registry Function; see ``CompiledFunction``."""
+    return CompiledFunction(fn, **options)

@@ -1,0 +1,243 @@
+"""C source, header, example program and build line for one registry Function.
+
+The single call is CasADi's own generated C (``casadi.CodeGenerator``) behind a plain signature;
+the rollout and batch loops come from ``codegen.c_emit`` (the same Function's instruction list).
+Nothing here is physics: every number comes from the Function.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import casadi as ca
+
+from mphub_sym.params import BridgeParams, CarParams
+
+from .c_build import BuildOptions
+from .c_emit import _SCALAR_HELPERS, MATH_MODES, check_step_function, kernels
+
+__all__ = ["CSource", "generate_source", "c_identifier"]
+
+
+def c_identifier(name: str) -> str:
+    """``name`` made into a C identifier (``-`` and other characters become ``_``)."""
+    out = "".join(ch if ch.isalnum() or ch == "_" else "_" for ch in name)
+    return out if out and not out[0].isdigit() else "_" + out
+
+
+def _is_step(fn: ca.Function) -> bool:
+    try:
+        check_step_function(fn)
+    except ValueError:
+        return False
+    return True
+
+
+@dataclass(frozen=True)
+class CSource:
+    """Generated C for one Function.
+
+    Attributes
+    ----------
+    function : the CasADi Function's name. prefix : C symbol prefix (``mphub_<function>``).
+    math : batch math mode. source, header, example : file contents.
+    has_rollout, has_batch : which loop kernels the source has.
+    """
+
+    function: str
+    prefix: str
+    math: str
+    source: str
+    header: str
+    example: str
+    has_rollout: bool
+    has_batch: bool
+
+    def libs(self) -> tuple[str, ...]:
+        """Libraries to link: libm, and glibc's libmvec in the vector math mode."""
+        return ("-lmvec", "-lm") if self.math == "vector" else ("-lm",)
+
+    def build_options(self, **changes) -> BuildOptions:
+        """``BuildOptions`` for this source's shared library (``changes`` override fields)."""
+        return BuildOptions(libs=self.libs(), **changes)
+
+    def build_line(self, compiler: str = "cc") -> str:
+        """One shell line that builds the example program from the written files."""
+        flags = [f for f in BuildOptions().flags() if f not in ("-fPIC", "-shared")]
+        return " ".join([compiler, *flags, f"{self.prefix}.c", f"{self.prefix}_example.c",
+                         "-o", f"{self.prefix}_example", *self.libs()])
+
+    def write(self, out_dir) -> dict[str, Path]:
+        """Write ``<prefix>.c``, ``<prefix>.h``, ``<prefix>_example.c`` and ``<prefix>_build.sh`` (the
+        build line) into ``out_dir`` (created); returns the paths by kind."""
+        out = Path(out_dir)
+        out.mkdir(parents=True, exist_ok=True)
+        files = {"source": (f"{self.prefix}.c", self.source), "header": (f"{self.prefix}.h", self.header),
+                 "example": (f"{self.prefix}_example.c", self.example),
+                 "build": (f"{self.prefix}_build.sh", self.build_line() + "\n")}
+        paths = {}
+        for kind, (name, text) in files.items():
+            path = out / name
+            path.write_text(text)
+            paths[kind] = path
+        return paths
+
+
+def _call_signature(fn: ca.Function, prefix: str) -> str:
+    ins = [f"const double *{fn.name_in(i)}" for i in range(fn.n_in())]
+    outs = [f"double *{fn.name_out(i)}" for i in range(fn.n_out())]
+    return f"int {prefix}_call({', '.join(ins + outs)})"
+
+
+def _casadi_part(fn: ca.Function, prefix: str) -> str:
+    cg = ca.CodeGenerator(f"{prefix}_casadi", {"with_header": False})
+    cg.add(fn)
+    text = cg.dump()
+    return ("/* ---- CasADi's generated C for the single call. Its calling convention passes work\n"
+            "   arrays (iw, w, mem) that an SX Function does not use, hence the one warning\n"
+            "   silenced for this part only. Its fmax/fmin go to the helpers below, which have the SX\n"
+            "   VM's semantics on ties (fmax(-0., +0.) is -0.): compilers expand the builtins inline\n"
+            "   with other tie rules. ---- */\n"
+            f"{_SCALAR_HELPERS}"
+            "#define fmax(x, y) mphub_fmax(x, y)\n#define fmin(x, y) mphub_fmin(x, y)\n"
+            "#pragma GCC diagnostic push\n#pragma GCC diagnostic ignored \"-Wunused-parameter\"\n"
+            f"{text}\n#pragma GCC diagnostic pop\n#undef fmax\n#undef fmin\n")
+
+
+def _call_wrapper(fn: ca.Function, prefix: str) -> str:
+    sizes = {k: max(1, getattr(fn, f"sz_{k}")()) for k in ("arg", "res", "iw", "w")}
+    lines = [f"/* {fn.name()} once: inputs then outputs, dense column-major; returns 0 on success */",
+             _call_signature(fn, prefix) + " {",
+             f"  const casadi_real *arg_[{sizes['arg']}];", f"  casadi_real *res_[{sizes['res']}];",
+             f"  casadi_int iw_[{sizes['iw']}];", f"  casadi_real w_[{sizes['w']}];"]
+    lines += [f"  arg_[{i}] = {fn.name_in(i)};" for i in range(fn.n_in())]
+    lines += [f"  res_[{i}] = {fn.name_out(i)};" for i in range(fn.n_out())]
+    lines += [f"  return {fn.name()}(arg_, res_, iw_, w_, 0);", "}", ""]
+    return "\n".join(lines)
+
+
+def _describe(fn: ca.Function) -> str:
+    ins = ", ".join(f"{fn.name_in(i)}[{fn.nnz_in(i)}]" for i in range(fn.n_in()))
+    outs = ", ".join(f"{fn.name_out(i)}[{fn.nnz_out(i)}]" for i in range(fn.n_out()))
+    return f"{fn.name()}({ins}) -> ({outs})"
+
+
+def _header(fn: ca.Function, prefix: str, math: str, has_rollout: bool, has_batch: bool) -> str:
+    from .c_emit import batch_signature, rollout_signature
+    guard = prefix.upper() + "_H"
+    lines = [f"/* {prefix}.h: generated by mphub-sym (codegen.c) from the registry Function",
+             f"   {_describe(fn)}.",
+             "   Every array is double; a matrix argument is dense column-major. */",
+             f"#ifndef {guard}", f"#define {guard}", ""]
+    for i in range(fn.n_in()):
+        lines.append(f"#define {prefix.upper()}_SIZE_{fn.name_in(i)} {fn.nnz_in(i)}")
+    for i in range(fn.n_out()):
+        lines.append(f"#define {prefix.upper()}_SIZE_{fn.name_out(i)} {fn.nnz_out(i)}")
+    lines += ["", "#ifdef __cplusplus", 'extern "C" {', "#endif", "",
+              "/* one evaluation (CasADi's generated code); returns 0 on success */",
+              _call_signature(fn, prefix) + ";"]
+    if has_rollout:
+        n0, n1 = fn.name_in(0), fn.name_in(1)
+        lines += ["", f"/* n_steps steps from {n0}0: {n1}_steps is n_steps rows of {fn.nnz_in(1)} (row s = "
+                  f"input of step s), {n0}_traj gets n_steps rows of {fn.nnz_in(0)}",
+                  f"   (row s = state after step s + 1); the other inputs are held. */",
+                  rollout_signature(fn, prefix).replace("restrict ", "") + ";"]
+    if has_batch:
+        lines += ["", f"/* n independent evaluations, structure of arrays: entry j of evaluation k at a[j * n + k];",
+                  f"   math mode {math!r}; OpenMP threads for n >= 256 when compiled with -fopenmp */",
+                  batch_signature(fn, prefix).replace("restrict ", "") + ";",
+                  "/* threads for the batch (0: OpenMP's default); returns the previous setting */",
+                  f"int {prefix}_set_threads(int n_threads);"]
+    lines += ["", "#ifdef __cplusplus", "}", "#endif", f"#endif /* {guard} */", ""]
+    return "\n".join(lines)
+
+
+def _default_vector(fn: ca.Function, i: int) -> list[float]:
+    """Example values of input i: the seed car or bridge for parameter inputs, else a gentle state."""
+    name, n = fn.name_in(i), fn.nnz_in(i)
+    if name == "p" and n == CarParams.size():
+        from mphub_sym.params import seed_car
+        return list(seed_car().vector())
+    if name == "pb" and n == BridgeParams.size():
+        from mphub_sym.params import seed_bridge
+        return list(seed_bridge().vector())
+    if name in ("x", "x0") and n == 6:
+        return [0.0, 0.0, 0.0, 20.0, 0.0, 0.0]
+    if name == "u" and n == 3:
+        return [0.05, 0.3, 0.0]
+    return [0.0] * n
+
+
+def _c_number(v: float) -> str:
+    if v == float("inf"):
+        return "INFINITY"
+    if v == float("-inf"):
+        return "-INFINITY"
+    return repr(float(v))
+
+
+def _example(fn: ca.Function, prefix: str, has_rollout: bool, has_batch: bool) -> str:
+    lines = [f"/* {prefix}_example.c: use the generated {fn.name()} from plain C. Build with the line in",
+             f"   {prefix}_build.sh. */", "#include <math.h>", "#include <stdio.h>",
+             f'#include "{prefix}.h"', "", "int main(void) {"]
+    for i in range(fn.n_in()):
+        vals = ", ".join(_c_number(v) for v in _default_vector(fn, i))
+        lines.append(f"  static const double {fn.name_in(i)}[{fn.nnz_in(i)}] = {{{vals}}};")
+    for i in range(fn.n_out()):
+        lines.append(f"  static double {fn.name_out(i)}[{fn.nnz_out(i)}];")
+    args = ", ".join([fn.name_in(i) for i in range(fn.n_in())] + [fn.name_out(i) for i in range(fn.n_out())])
+    out0 = fn.name_out(0)
+    lines += [f"  if ({prefix}_call({args})) return 1;",
+              f'  printf("{fn.name()}: {out0}[0] = %.17g\\n", {out0}[0]);']
+    if has_rollout:
+        n0, n1 = fn.name_in(0), fn.name_in(1)
+        nx, nu = fn.nnz_in(0), fn.nnz_in(1)
+        held = "".join(f", {fn.name_in(i)}" for i in range(2, fn.n_in()))
+        lines += ["  enum { N = 1000 };", f"  static double {n1}_steps[N * {nu}], {n0}_traj[N * {nx}];",
+                  f"  for (int s_ = 0; s_ < N; ++s_) for (int j_ = 0; j_ < {nu}; ++j_) {n1}_steps[s_ * {nu} + j_] = {n1}[j_];",
+                  f"  if ({prefix}_rollout(N, {n0}, {n1}_steps{held}, {n0}_traj)) return 1;",
+                  f'  printf("rollout of %d steps: last {n0}[0] = %.17g\\n", N, {n0}_traj[(N - 1) * {nx}]);']
+    if has_batch:
+        lines += ["  enum { CARS = 8 };"]
+        for i in range(fn.n_in()):
+            nm, n = fn.name_in(i), fn.nnz_in(i)
+            lines += [f"  static double b_{nm}[{n} * CARS];",
+                      f"  for (int j_ = 0; j_ < {n}; ++j_) for (int k_ = 0; k_ < CARS; ++k_) b_{nm}[j_ * CARS + k_] = {nm}[j_];"]
+        for i in range(fn.n_out()):
+            lines.append(f"  static double b_{fn.name_out(i)}[{fn.nnz_out(i)} * CARS];")
+        bargs = ", ".join([f"b_{fn.name_in(i)}" for i in range(fn.n_in())] + [f"b_{fn.name_out(i)}" for i in range(fn.n_out())])
+        lines += [f"  if ({prefix}_batch(CARS, {bargs})) return 1;",
+                  f'  printf("batch of %d: {out0}[0] of the last = %.17g\\n", CARS, b_{out0}[CARS - 1]);']
+    lines += ["  return 0;", "}", ""]
+    return "\n".join(lines)
+
+
+def generate_source(fn: ca.Function, math: str = "exact", prefix: str | None = None) -> CSource:
+    """Generate the C for ``fn``: the single call (always), and for an SX Function with dense I/O the
+    batch kernel, plus the rollout kernel when ``fn`` is a step ``(x, u, p...) -> x_next``.
+
+    Parameters
+    ----------
+    fn : a registry Function (``casadi.Function``).
+    math : batch math mode, ``"exact"`` (default, bit-identical to the single call) or ``"vector"``.
+    prefix : C symbol prefix; ``mphub_<fn.name()>`` by default.
+    """
+    if not isinstance(fn, ca.Function):
+        raise TypeError(f"generate_source needs a casadi.Function, got {type(fn).__name__}")
+    if math not in MATH_MODES:
+        raise ValueError(f"math must be one of {MATH_MODES}, got {math!r}")
+    prefix = c_identifier(prefix or f"mphub_{fn.name()}")
+    dense = all(fn.sparsity_in(i).is_dense() for i in range(fn.n_in())) and \
+        all(fn.sparsity_out(i).is_dense() for i in range(fn.n_out()))
+    has_batch = fn.is_a("SXFunction") and dense and not fn.has_free()
+    has_rollout = has_batch and _is_step(fn)
+    parts = [f"/* {prefix}.c: generated by mphub-sym (codegen.c) from the registry Function",
+             f"   {_describe(fn)}; do not edit. Batch math mode: {math!r}. */",
+             "#include <math.h>", "#include <string.h>", "#ifdef _OPENMP", "#include <omp.h>", "#endif", "",
+             _casadi_part(fn, prefix), _call_wrapper(fn, prefix)]
+    if has_batch:
+        parts.append(kernels(fn, prefix, math, rollout=has_rollout))
+    return CSource(function=fn.name(), prefix=prefix, math=math, source="\n".join(parts),
+                   header=_header(fn, prefix, math, has_rollout, has_batch),
+                   example=_example(fn, prefix, has_rollout, has_batch),
+                   has_rollout=has_rollout, has_batch=has_batch)

@@ -1,0 +1,97 @@
+"""A straightforward numpy implementation of the double-track car, the benchmark's baseline.
+
+This is the one deliberate copy of the equations outside ``mphub_sym`` (issue 3 asks for it): the
+benchmark needs a plain numpy implementation, stepped in a Python loop, to say what generated C
+buys. It follows ``mphub_sym.car`` relation by relation (slip angles, wheel loads with load
+transfer, load-sensitive peak force, Magic Formula, the demo's friction-ellipse throttle and
+handbrake, body accelerations, yaw moment, Newton–Euler, ``N_LOAD_ITER`` fixed-point iterations)
+and RK4 as in ``mphub_sym.integrate``, with the four wheels ``[FL, FR, RL, RR]`` as numpy arrays.
+``tests/test_bench.py`` checks it against the registry's SX Function to 1e-10, so it is provably
+the same model; it is never used for anything but that comparison and the benchmark.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from mphub_sym.car import N_LOAD_ITER
+from mphub_sym.integrate import DT
+from mphub_sym.params import CarParams
+
+__all__ = ["car_rhs", "car_step", "car_rollout"]
+
+_SIDE = np.array([-1.0, 1.0, -1.0, 1.0])  # left wheels -, right wheels +
+_FRONT = np.array([True, True, False, False])
+
+
+def car_rhs(x: np.ndarray, u: np.ndarray, p: CarParams) -> np.ndarray:
+    """State derivative of the double-track car under the demo inputs ``u = [delta, thr, hb]``.
+
+    Parameters
+    ----------
+    x : state ``[X, Y, psi, vx, vy, r]`` (m, m, rad, m/s, m/s, rad/s).
+    u : ``[delta (rad), thr (-), hb (-)]``. p : car parameters.
+    """
+    psi, vx, vy, r = x[2], x[3], x[4], x[5]
+    delta, thr, hb = u[0], u[1], u[2]
+    # slip angles (rad)
+    half_track = 0.5 * np.where(_FRONT, p.track_f, p.track_r)
+    v_forward = np.maximum(vx + _SIDE * half_track * r, p.vx_min_slip)
+    v_lateral = np.where(_FRONT, vy + p.a * r, vy - p.b * r)
+    alpha = np.where(_FRONT, delta, 0.0) - np.arctan2(v_lateral, v_forward)
+    # aero (N)
+    q_area = 0.5 * p.rho * p.A
+    F_drag = q_area * p.Cd * vx * abs(vx)
+    F_down = q_area * p.Cl * (vx * vx + vy * vy)
+    # tyre coefficients per wheel
+    B = np.where(_FRONT, p.B_f, p.B_r)
+    C = np.where(_FRONT, p.C_f, p.C_r)
+    E = np.where(_FRONT, p.E_f, p.E_r)
+    L = p.a + p.b
+    c, s = np.cos(delta), np.sin(delta)
+
+    def forces_at(ax_lt, ay_lt):
+        front = p.m * p.g * p.b / L + p.aero_balance * F_down - p.m * ax_lt * p.h / L
+        rear = p.m * p.g * p.a / L + (1 - p.aero_balance) * F_down + p.m * ax_lt * p.h / L
+        dlat_f = p.tllt_f * p.m * ay_lt * p.h / p.track_f
+        dlat_r = (1 - p.tllt_f) * p.m * ay_lt * p.h / p.track_r
+        Fz = np.maximum(0.0, np.array([0.5 * front - dlat_f, 0.5 * front + dlat_f,
+                                       0.5 * rear - dlat_r, 0.5 * rear + dlat_r]))
+        D = np.maximum(0.0, p.mu * (1 - p.k_load * (Fz / p.Fz0 - 1))) * Fz
+        Ba = B * alpha
+        Fy = D * np.sin(C * np.arctan(Ba - E * (Ba - np.arctan(Ba))))
+        Fy = np.where(_FRONT, Fy, Fy * (1 - p.hb_lat_loss * hb))
+        headroom = np.sqrt(np.maximum(0.0, D * D - Fy * Fy))
+        Fx = np.where(_FRONT, 0.0, (1 - hb) * thr * headroom - np.sign(vx) * hb * D)
+        fxf, fxr, fyf, fyr = Fx[0] + Fx[1], Fx[2] + Fx[3], Fy[0] + Fy[1], Fy[2] + Fy[3]
+        ax = (fxf * c + fxr - fyf * s - F_drag) / p.m
+        ay = (fxf * s + fyf * c + fyr) / p.m
+        return Fx, Fy, ax, ay
+
+    ax_lt = ay_lt = 0.0
+    for i in range(N_LOAD_ITER):
+        Fx, Fy, ax, ay = forces_at(ax_lt, ay_lt)
+        ax_lt, ay_lt = ax, ay
+    fxf, fyf, fyr = Fx[0] + Fx[1], Fy[0] + Fy[1], Fy[2] + Fy[3]
+    Mz = (p.a * (fyf * c + fxf * s) - p.b * fyr
+          + 0.5 * p.track_f * (Fx[1] - Fx[0]) * c + 0.5 * p.track_r * (Fx[3] - Fx[2]))
+    cp, sp = np.cos(psi), np.sin(psi)
+    return np.array([vx * cp - vy * sp, vx * sp + vy * cp, r, ax + vy * r, ay - vx * r, Mz / p.Iz])
+
+
+def car_step(x: np.ndarray, u: np.ndarray, p: CarParams, dt: float = DT) -> np.ndarray:
+    """One classical RK4 step of ``car_rhs`` over ``dt`` (s), inputs held."""
+    k1 = car_rhs(x, u, p)
+    k2 = car_rhs(x + dt / 2 * k1, u, p)
+    k3 = car_rhs(x + dt / 2 * k2, u, p)
+    k4 = car_rhs(x + dt * k3, u, p)
+    return x + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+
+
+def car_rollout(x0: np.ndarray, U: np.ndarray, p: CarParams, dt: float = DT) -> np.ndarray:
+    """``len(U)`` steps in a Python loop from ``x0``; returns the states after each step, (N, 6)."""
+    X = np.empty((len(U), 6))
+    x = np.asarray(x0, dtype=float)
+    for k, u in enumerate(np.asarray(U, dtype=float)):
+        x = car_step(x, u, p, dt)
+        X[k] = x
+    return X

@@ -1,0 +1,78 @@
+"""The benchmark's numpy baseline against the registry's SX model, and the benchmark's rows.
+
+Reference: ``mphub_sym.registry.car_step`` in CasADi's SX VM. The numpy copy must be the same
+equations (1e-10), or its timing says nothing about the generated C.
+"""
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+import mphub_sym as ms
+from codegen import bench, numpy_reference
+
+
+@pytest.fixture(scope="session")
+def c_cache(tmp_path_factory):
+    """The session's C cache folder (the same one test_codegen_c.py uses)."""
+    folder = tmp_path_factory.getbasetemp() / "mphub-c-cache"
+    folder.mkdir(exist_ok=True)
+    return folder
+
+
+@pytest.mark.parametrize("car", [ms.seed_car(), ms.tum_racecar()], ids=["seed", "tum-racecar"])
+def test_numpy_reference_step_matches_sx_car_step_to_1e10(car):
+    rng = np.random.default_rng(7)
+    f, p = ms.car_step(), car.vector()
+    for _ in range(100):
+        x = np.array([*rng.normal(0, 50, 2), rng.uniform(-3, 3), rng.uniform(-10, 50), *rng.normal(0, 2, 2)])
+        u = np.array([rng.uniform(-0.5, 0.5), rng.uniform(-1, 1), rng.uniform(0, 1) * (rng.random() < 0.3)])
+        assert np.abs(numpy_reference.car_step(x, u, car) - np.array(f(x, u, p)).ravel()).max() <= 1e-10
+
+
+def test_numpy_reference_rhs_matches_sx_car_rhs_to_1e10():
+    rng = np.random.default_rng(8)
+    f, car = ms.car_rhs(), ms.seed_car()
+    for _ in range(100):
+        x = np.array([0.0, 0.0, rng.uniform(-3, 3), rng.uniform(-5, 60), *rng.normal(0, 3, 2)])
+        u = np.array([rng.uniform(-0.5, 0.5), rng.uniform(-1, 1), rng.uniform(0, 1)])
+        ref = np.array(f(x, u, car.vector())).ravel()
+        assert np.abs(numpy_reference.car_rhs(x, u, car) - ref).max() <= 1e-10 * max(1.0, np.abs(ref).max())
+
+
+def test_numpy_reference_rollout_follows_the_sx_model_through_the_demanding_programme():
+    x0, U = bench.test_inputs(3000)
+    U = U[::6]  # 500 steps spread over braking, handbrake, standstill and reverse
+    X_np = numpy_reference.car_rollout(x0, U, ms.seed_car())
+    X_vm = np.array(ms.car_step().mapaccum(len(U))(x0, U.T, ms.seed_car().vector())).T
+    assert np.abs(X_np - X_vm).max() <= 1e-10
+
+
+def test_bench_rows_have_the_fields_and_the_exact_paths_agree_with_the_vm(c_cache):
+    rows = bench.measure(repeats=1, n_steps=400, numpy_steps=4, n_cars=64, cache=c_cache)
+    paths = [r["path"] for r in rows]
+    assert paths[:4] == ["numpy", "sx_vm", "c_step", "c_rollout"]
+    assert "c_batch" in paths and "c_batch_vector" in paths
+    for r in rows:
+        for key in ("path", "ns_per_step", "steps_per_s", "ratio_to_numpy", "ratio_to_sx_vm", "max_abs_vs_sx_vm"):
+            assert key in r
+        assert r["ns_per_step"] > 0 and np.isclose(r["steps_per_s"] * r["ns_per_step"], 1e9)
+    by = {(r["path"], r["threads"]): r for r in rows}
+    assert by[("numpy", 1)]["ratio_to_numpy"] == 1.0 and by[("sx_vm", 1)]["ratio_to_sx_vm"] == 1.0
+    assert by[("numpy", 1)]["max_abs_vs_sx_vm"] <= 1e-10
+    for r in rows:
+        if r["path"] in ("c_step", "c_rollout", "c_batch"):
+            assert r["max_abs_vs_sx_vm"] == 0.0      # exact IEEE: bit-identical to the VM
+        if r["path"] == "c_batch_vector":
+            assert 0.0 <= r["max_abs_vs_sx_vm"] <= 1e-10
+
+
+def test_mphub_bench_json_prints_the_rows(c_cache, capsys, monkeypatch):
+    from mphub_sym.cli import main
+    monkeypatch.setenv("MPHUB_CACHE_DIR", str(c_cache))
+    assert main(["bench", "--json", "--repeats", "1", "--steps", "200", "--numpy-steps", "3", "--cars", "16",
+                 "--no-vector"]) == 0
+    rows = json.loads(capsys.readouterr().out)
+    assert isinstance(rows, list) and {r["path"] for r in rows} == {"numpy", "sx_vm", "c_step", "c_rollout", "c_batch"}

@@ -1,0 +1,335 @@
+"""Generated C (codegen.c) against the CasADi SX virtual machine, and its build cache.
+
+References: the registry's SX Functions evaluated by CasADi's VM (bit for bit where the arithmetic
+is exact IEEE, 1e-13 absolute over 10,000 steps as the issue states), the compiler's own messages
+for faults, and the cache folder's contents for the cache behaviour.
+"""
+from __future__ import annotations
+
+import json
+import os
+import re
+import subprocess
+import sys
+import textwrap
+
+import casadi as ca
+import numpy as np
+import pytest
+
+import mphub_sym as ms
+from codegen import c as cc
+from codegen.bench import test_inputs as demanding_inputs
+from codegen.c_build import BuildOptions, compile_cached
+
+N_STEPS = 10_000
+
+
+@pytest.fixture(scope="session")
+def c_cache(tmp_path_factory):
+    """One cache folder for the session (shared with test_bench.py): compile each library once."""
+    folder = tmp_path_factory.getbasetemp() / "mphub-c-cache"
+    folder.mkdir(exist_ok=True)
+    return folder
+
+
+@pytest.fixture(scope="session")
+def stepper(c_cache):
+    return cc.Stepper(cache=c_cache)
+
+
+@pytest.fixture(scope="session")
+def vector_stepper(c_cache):
+    return cc.Stepper(math="vector", cache=c_cache)
+
+
+@pytest.fixture(scope="session")
+def vm_trajectory():
+    """10,000 SX-VM steps under the demanding input programme."""
+    x0, U = demanding_inputs(N_STEPS)
+    X = np.array(ms.car_step().mapaccum(N_STEPS)(x0, U.T, ms.seed_car().vector())).T
+    return x0, U, X
+
+
+def _tiny_function(name="tiny"):
+    x = ca.SX.sym("x", 2)
+    y = ca.SX.sym("y")
+    return ca.Function(name, [x, y], [ca.vertcat(ca.fmax(x[0], y) * ca.sin(x[1]), x[0] + y)], ["x", "y"], ["z"])
+
+
+# ---------------------------------------------------------------- agreement with the SX VM
+
+def test_vm_trajectory_covers_braking_handbrake_standstill_and_reverse(vm_trajectory):
+    """The agreement tests below mean something only if the inputs reach these regimes."""
+    _, U, X = vm_trajectory
+    vx = X[:, 3]
+    assert (U[:, 1] == -1.0).any() and (U[:, 2] == 1.0).any()
+    assert vx.max() > 15 and vx.min() < -1.0          # forward and reverse
+    assert np.abs(vx).min() < 0.05                   # through standstill
+    assert np.abs(X[:, 5]).max() > 0.5               # yawing hard in the handbrake turn
+
+
+def test_generated_c_single_step_matches_sx_vm_bit_for_bit(stepper):
+    rng = np.random.default_rng(3)
+    f, p = ms.car_step(), ms.seed_car().vector()
+    for _ in range(200):
+        x = np.array([*rng.normal(0, 50, 2), rng.uniform(-3, 3), rng.uniform(-10, 50), *rng.normal(0, 2, 2)])
+        u = np.array([rng.uniform(-0.6, 0.6), rng.uniform(-1, 1), rng.uniform(0, 1) * (rng.random() < 0.3)])
+        assert np.array_equal(stepper.step(x, u), np.array(f(x, u, p)).ravel())
+
+
+def test_compiled_rollout_matches_sx_vm_within_1e13_over_10000_steps(stepper, vm_trajectory):
+    x0, U, X_vm = vm_trajectory
+    X_c = stepper.rollout(x0, U)
+    assert X_c.shape == (N_STEPS, 6)
+    assert np.abs(X_c - X_vm).max() <= 1e-13
+    # the compiled step from Python, step after step, agrees too
+    x = x0
+    for k in range(500):
+        x = stepper.step(x, U[k])
+    assert np.abs(x - X_vm[499]).max() <= 1e-13
+
+
+def test_batch_of_identical_cars_is_bit_identical_to_single_step(stepper, vm_trajectory):
+    _, U, X = vm_trajectory
+    x, u = X[3000], U[3001]
+    n = 1003  # 250 groups of four lanes plus a tail of three
+    out = stepper.batch(np.tile(x[:, None], (1, n)), np.tile(u[:, None], (1, n)))
+    single = stepper.step(x, u)
+    assert out.shape == (6, n)
+    for k in range(n):
+        assert np.array_equal(out[:, k], single)
+
+
+def test_batch_of_different_cars_and_parameter_sets_matches_sx_vm_map(stepper, vm_trajectory):
+    _, U, X = vm_trajectory
+    n = 515
+    pick = np.linspace(0, N_STEPS - 1, n).astype(int)
+    XB, UB = X[pick].T.copy(), U[pick].T.copy()
+    cars = [ms.seed_car().replace(mu=mu, m=m) for mu, m in zip(np.linspace(0.6, 1.6, n), np.linspace(900, 1800, n))]
+    PB = np.column_stack([c.vector() for c in cars])
+    ref = np.array(ms.car_step().map(n)(XB, UB, PB))
+    assert np.array_equal(stepper.batch(XB, UB, PB), ref)
+    # one parameter vector broadcast to every car, and the bound parameters (None)
+    ref_seed = np.array(ms.car_step().map(n)(XB, UB, ms.seed_car().vector()))
+    assert np.array_equal(stepper.batch(XB, UB, ms.seed_car().vector()), ref_seed)
+    assert np.array_equal(stepper.batch(XB, UB), ref_seed)
+
+
+def test_batch_threads_give_the_same_bits(c_cache, vm_trajectory):
+    _, U, X = vm_trajectory
+    n = 1000
+    pick = np.linspace(0, N_STEPS - 1, n).astype(int)
+    XB, UB = X[pick].T.copy(), U[pick].T.copy()
+    one = cc.Stepper(threads=1, cache=c_cache).batch(XB, UB)
+    two = cc.Stepper(threads=2, cache=c_cache).batch(XB, UB)
+    assert np.array_equal(one, two)
+
+
+def test_vector_math_batch_differs_from_sx_vm_only_by_rounding(vector_stepper, vm_trajectory):
+    """libmvec is a few ulp per call: one step stays within 1e-12 of the VM, but is not bitwise."""
+    _, U, X = vm_trajectory
+    n = 1000
+    pick = np.linspace(0, N_STEPS - 1, n).astype(int)
+    XB, UB = X[pick].T.copy(), U[pick].T.copy()
+    ref = np.array(ms.car_step().map(n)(XB, UB, ms.seed_car().vector()))
+    out = vector_stepper.batch(XB, UB)
+    assert np.abs(out - ref).max() <= 1e-12 * max(1.0, np.abs(ref).max())
+    assert vector_stepper.compiled.source.math == "vector"
+    assert "_ZGVdN4v_atan" in vector_stepper.compiled.source.source
+
+
+def test_emitted_operations_match_sx_vm_on_signed_zeros_nan_and_inf(c_cache):
+    """fmax/fmin/sign/fabs/if_else/comparisons on the edge cases, call and batch vs the VM, bitwise."""
+    a, b = ca.SX.sym("a"), ca.SX.sym("b")
+    exprs = [ca.fmax(a, b), ca.fmin(a, b), ca.sign(a), ca.fabs(a), ca.if_else(a > b, a, b), a < b,
+             a <= b, a == b, a != b, ca.logic_and(a, b), ca.logic_or(a, b), ca.logic_not(a), -a, a * a,
+             2 * a, 1 / a, ca.sqrt(a), ca.atan2(a, b), ca.floor(a), ca.ceil(a), ca.exp(a), ca.log(a),
+             ca.tanh(a), ca.power(a, b), ca.tan(a), ca.cos(a)]
+    fn = ca.Function("edge", [a, b], [ca.vertcat(*exprs)], ["a", "b"], ["y"])
+    specials = [0.0, -0.0, 1.5, -2.25, np.inf, -np.inf, np.nan, 1e-310, 3.0]
+    A, B = np.meshgrid(specials, specials)
+    A, B = A.ravel(), B.ravel()
+    compiled = cc.compile_function(fn, cache=c_cache)
+    ref = np.array(fn.map(A.size)(A[None, :], B[None, :]))
+    with np.errstate(all="ignore"):
+        out = compiled.batch(A[None, :], B[None, :])
+    calls = np.column_stack([compiled(A[k], B[k]) for k in range(A.size)])
+    for got in (out, calls):
+        nan = np.isnan(ref)
+        assert np.array_equal(np.isnan(got), nan)
+        assert np.array_equal(got[~nan].view(np.int64), ref[~nan].view(np.int64))  # same bits, signed zeros too
+
+
+def test_emitter_refuses_an_unknown_opcode():
+    x = ca.SX.sym("x")
+    fn = ca.Function("uses_erfinv", [x], [ca.erfinv(x)], ["x"], ["y"])
+    with pytest.raises(NotImplementedError, match="OP_ERFINV"):
+        cc.generate(fn)
+
+
+def test_any_registry_function_compiles_and_matches_the_vm(c_cache):
+    f = ms.car_diagnostics()
+    compiled = cc.compile_function("car_diagnostics", cache=c_cache)
+    x, u, p = np.array([1.0, 2.0, 0.3, 25.0, 1.0, 0.2]), np.array([0.1, 0.4, 0.0]), ms.seed_car().vector()
+    for got, ref in zip(compiled(x, u, p), f(x, u, p)):
+        assert np.array_equal(got, np.array(ref).ravel(order="F"))
+    X = np.column_stack([x, x * 0.5])
+    for got, ref in zip(compiled.batch(X, u, p), f.map(2)(X, u, p)):
+        assert np.array_equal(got, np.array(ref))
+    # an MX Function (the registry's mapaccum rollout) gets the single call only
+    src = cc.generate(ms.car_rollout(3))
+    assert not src.has_batch and not src.has_rollout and "mphub_car_rollout_call" in src.header
+
+
+def test_stepper_refuses_a_function_that_is_not_a_step(c_cache):
+    with pytest.raises(ValueError, match="not a step|Stepper needs a step"):
+        cc.Stepper("car_diagnostics", cache=c_cache)
+
+
+# ---------------------------------------------------------------- shapes and dtypes
+
+def test_wrong_shapes_and_dtypes_are_refused_with_the_argument_named(stepper):
+    x, u = np.zeros(6), np.zeros(3)
+    with pytest.raises(ValueError, match=r"x must have shape \(6,\)"):
+        stepper.step(np.zeros(5), u)
+    with pytest.raises(ValueError, match=r"u must have shape \(3,\)"):
+        stepper.step(x, np.zeros((3, 1)))
+    with pytest.raises(TypeError, match="x must hold real numbers.*complex"):
+        stepper.step(x.astype(complex), u)
+    with pytest.raises(TypeError, match="u must hold real numbers"):
+        stepper.step(x, np.array(["a", "b", "c"]))
+    with pytest.raises(ValueError, match=r"U must have shape \(N, 3\)"):
+        stepper.rollout(x, np.zeros((10, 2)))
+    with pytest.raises(ValueError, match=r"X must have shape \(6, n\)"):
+        stepper.batch(np.zeros((10, 6)), np.zeros((3, 10)))
+    with pytest.raises(ValueError, match=r"U .*shape \(3, 10\)"):
+        stepper.batch(np.zeros((6, 10)), np.zeros((3, 9)))
+    with pytest.raises(ValueError, match=r"P .*shape \(38, 10\)"):
+        stepper.batch(np.zeros((6, 10)), np.zeros((3, 10)), np.zeros(37))
+    with pytest.raises(ValueError, match="params"):
+        stepper.params = np.zeros(5)
+    with pytest.raises(ValueError, match="out for step"):
+        stepper.step(x, u, out=np.zeros(6, dtype=np.float32))
+    # integer input converts exactly and is accepted
+    assert np.array_equal(stepper.step(np.array([0, 0, 0, 20, 0, 0]), u),
+                          stepper.step(np.array([0.0, 0, 0, 20, 0, 0]), u))
+
+
+# ---------------------------------------------------------------- cache and faults
+
+def test_cache_reuses_an_intact_library_and_keys_on_flags(tmp_path):
+    src = cc.generate(_tiny_function())
+    first = cc.CompiledFunction(_tiny_function(), cache=tmp_path)
+    again = cc.CompiledFunction(_tiny_function(), cache=tmp_path)
+    assert first.built and not again.built and first.library_path == again.library_path
+    assert first.library_path.with_suffix(".sha256").is_file()
+    fast = cc.CompiledFunction(_tiny_function(), cache=tmp_path, fast_math=True)
+    assert fast.built and fast.library_path != first.library_path
+    assert "-ffast-math" in fast.options.flags() and "-ffast-math" not in first.options.flags()
+    assert "-ffp-contract=off" in first.options.flags() and "-Werror" in first.options.flags()
+    assert src.prefix == "mphub_tiny"
+
+
+def test_corrupt_cached_library_is_rebuilt(tmp_path):
+    built = cc.CompiledFunction(_tiny_function("tiny_corrupt"), cache=tmp_path)
+    path = built.library_path
+    expected = built(np.array([1.0, 0.5]), 2.0)
+    # replace the cached file by garbage (a new inode: this process keeps its loaded copy)
+    garbage = tmp_path / "garbage"
+    garbage.write_bytes(b"\x7fELF this is not a shared library" * 10)
+    os.replace(garbage, path)
+    again = cc.CompiledFunction(_tiny_function("tiny_corrupt"), cache=tmp_path)
+    assert again.built and again.library_path == path
+    assert np.array_equal(again(np.array([1.0, 0.5]), 2.0), expected)
+    # a truncated copy is caught too
+    data = path.read_bytes()
+    truncated = tmp_path / "truncated"
+    truncated.write_bytes(data[: len(data) // 2])
+    os.replace(truncated, path)
+    third = cc.CompiledFunction(_tiny_function("tiny_corrupt"), cache=tmp_path)
+    assert third.built and len(path.read_bytes()) == len(data)
+    assert np.array_equal(third(np.array([1.0, 0.5]), 2.0), expected)
+
+
+def test_unwritable_cache_names_the_folder(tmp_path):
+    blocker = tmp_path / "a-file"
+    blocker.write_text("not a folder")
+    with pytest.raises(cc.CacheError, match="not writable.*MPHUB_CACHE_DIR"):
+        cc.CompiledFunction(_tiny_function("tiny_nocache"), cache=blocker / "cache")
+
+
+def test_missing_compiler_is_named(tmp_path, monkeypatch):
+    monkeypatch.setenv("CC", "/nonexistent/cc")
+    with pytest.raises(cc.CompilerNotFoundError, match="/nonexistent/cc.*not found"):
+        cc.CompiledFunction(_tiny_function("tiny_nocc"), cache=tmp_path)
+
+
+def test_compile_error_carries_the_compiler_message(tmp_path):
+    with pytest.raises(cc.CompileError, match=r"(?s)compiling broken failed.*error.*undeclared_thing"):
+        compile_cached("int broken(void) { return undeclared_thing; }\n", "broken", BuildOptions(), tmp_path)
+    assert not list(tmp_path.glob("*.so")) and not list(tmp_path.glob("*.tmp"))
+
+
+def test_cache_folder_follows_mphub_cache_dir_then_xdg(monkeypatch, tmp_path):
+    from codegen.c_build import cache_dir
+    monkeypatch.setenv("MPHUB_CACHE_DIR", str(tmp_path / "explicit"))
+    assert cache_dir() == tmp_path / "explicit"
+    monkeypatch.delenv("MPHUB_CACHE_DIR")
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "xdg"))
+    assert cache_dir() == tmp_path / "xdg" / "mphub-sym"
+    monkeypatch.delenv("XDG_CACHE_HOME")
+    monkeypatch.setenv("HOME", str(tmp_path / "home"))
+    assert cache_dir() == tmp_path / "home" / ".cache" / "mphub-sym"
+
+
+_TWO_PROCESS_SCRIPT = textwrap.dedent("""
+    import json, sys, casadi as ca, numpy as np
+    from codegen import c as cc
+    x = ca.SX.sym("x", 2); y = ca.SX.sym("y")
+    fn = ca.Function("tiny_race", [x, y], [ca.vertcat(ca.atan(x[0]) * y, x[1] - y)], ["x", "y"], ["z"])
+    f = cc.CompiledFunction(fn, cache=sys.argv[1])
+    print(json.dumps({"built": f.built, "path": str(f.library_path), "z": f(np.array([0.3, 2.0]), 1.5).tolist()}))
+""")
+
+
+def test_two_processes_compiling_at_once_leave_one_intact_library(tmp_path):
+    procs = [subprocess.Popen([sys.executable, "-c", _TWO_PROCESS_SCRIPT, str(tmp_path)],
+                              stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True) for _ in range(2)]
+    results = []
+    for p in procs:
+        out, err = p.communicate(timeout=120)
+        assert p.returncode == 0, err
+        results.append(json.loads(out.strip().splitlines()[-1]))
+    assert results[0]["path"] == results[1]["path"] and results[0]["z"] == results[1]["z"]
+    assert results[0]["z"] == [np.arctan(0.3) * 1.5, 0.5]
+    assert len(list(tmp_path.glob("*.so"))) == 1 and not list(tmp_path.glob("*.tmp"))
+    # the survivor is intact: a third process finds it and does not rebuild
+    third = subprocess.run([sys.executable, "-c", _TWO_PROCESS_SCRIPT, str(tmp_path)], capture_output=True,
+                           text=True, timeout=120, check=True)
+    assert json.loads(third.stdout.strip().splitlines()[-1])["built"] is False
+
+
+# ---------------------------------------------------------------- the generated files from plain C
+
+def test_mphub_codegen_writes_files_that_build_and_run_from_plain_c(tmp_path):
+    from mphub_sym.cli import main
+    assert main(["codegen", "--out", str(tmp_path), "--function", "car_step"]) == 0
+    for name in ("mphub_car_step.c", "mphub_car_step.h", "mphub_car_step_example.c", "mphub_car_step_build.sh"):
+        assert (tmp_path / name).is_file()
+    header = (tmp_path / "mphub_car_step.h").read_text()
+    for entry in ("mphub_car_step_call(", "mphub_car_step_rollout(", "mphub_car_step_batch(",
+                  "mphub_car_step_set_threads("):
+        assert entry in header
+    line = (tmp_path / "mphub_car_step_build.sh").read_text().strip()
+    assert "\n" not in line and "-Werror" in line
+    subprocess.run(line, shell=True, cwd=tmp_path, check=True, capture_output=True)
+    out = subprocess.run(["./mphub_car_step_example"], cwd=tmp_path, check=True, capture_output=True, text=True).stdout
+    first = float(re.search(r"x_next\[0\] = (\S+)", out).group(1))
+    batch = float(re.search(r"batch of 8: x_next\[0\] of the last = (\S+)", out).group(1))
+    ref = np.array(ms.car_step()([0, 0, 0, 20, 0, 0], [0.05, 0.3, 0], ms.seed_car().vector())).ravel()
+    assert first == ref[0] and batch == ref[0]
+    last = float(re.search(r"rollout of 1000 steps: last x\[0\] = (\S+)", out).group(1))
+    X = np.array(ms.car_step().mapaccum(1000)([0, 0, 0, 20, 0, 0], np.tile([[0.05], [0.3], [0]], (1, 1000)),
+                                               ms.seed_car().vector()))
+    assert last == X[0, -1]
