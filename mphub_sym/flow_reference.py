@@ -297,7 +297,11 @@ def _restrict(r):
 
 
 def _prolong_add(e_fine, e):
-    """``e_fine += bilinear(e)``, with the boundary ghosts of the homogeneous problem."""
+    """``e_fine += bilinear(e)``, with the boundary ghosts of the homogeneous problem.
+
+    Each fine cell gets ``(((9 c + 3 x) + 3 y) + diagonal) / 16`` of its coarse parent ``c``, the
+    nearer x and y neighbours and the diagonal one; ghosts copy (Neumann) or negate (outflow).
+    """
     mx, my = e.shape
     G = np.empty((mx + 2, my + 2))
     G[1:-1, 1:-1] = e
@@ -305,13 +309,15 @@ def _prolong_add(e_fine, e):
     G[-1, 1:-1] = -e[-1]
     G[:, 0] = G[:, 1]
     G[:, -1] = G[:, -2]
-    c = G[1:-1, 1:-1]
+    T = 3.0 * G
+    c9 = 9.0 * e
     for a in (0, 1):
-        xn = G[2 * a:2 * a + mx, 1:-1]
+        cx = c9 + T[2 * a:2 * a + mx, 1:-1]
         for b in (0, 1):
-            yn = G[1:-1, 2 * b:2 * b + my]
-            dn = G[2 * a:2 * a + mx, 2 * b:2 * b + my]
-            e_fine[a::2, b::2] += 0.0625 * (((9.0 * c + 3.0 * xn) + 3.0 * yn) + dn)
+            t = cx + T[1:-1, 2 * b:2 * b + my]
+            t += G[2 * a:2 * a + mx, 2 * b:2 * b + my]
+            t *= 0.0625
+            e_fine[a::2, b::2] += t
 
 
 _COARSEST_CELLS = 128

@@ -1,0 +1,121 @@
+"""The browser's flow solver (codegen/web/static/flow.js) against the numpy reference, in node and
+in headless Chromium.
+
+Reference: mphub_sym.flow_reference on identical inputs (grid, body, inflow, steps); agreement to
+1e-10 after 200 steps in double precision. In Chromium: the panel's step cost at 128 x 64 cells
+(target <= 4 ms) and its flowStats hook.
+"""
+from __future__ import annotations
+
+import json
+import subprocess
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from mphub_sym import flow_reference as fr
+
+STATIC = Path(__file__).resolve().parents[1] / "codegen" / "web" / "static"
+FLOW_JS = STATIC / "flow.js"
+BENCH_PAGE = STATIC / "flow_bench.html"
+NODE = "/usr/bin/node"
+CHROMIUM = "/usr/bin/chromium"
+CHROMIUM_ARGS = ["--no-sandbox", "--disable-gpu", "--disable-background-networking",
+                 "--disable-component-update", "--disable-sync", "--no-first-run"]
+STEPS = 200
+
+RUNNER = r"""
+const F = require(process.argv[1]);
+const c = JSON.parse(process.argv[2]);
+const body = c.body === null ? null : (c.body.kind === 'car' ? F.carBody(c.body.beta, c.nx, c.ny)
+  : F.cylinderBody(c.body.d, c.body.cx, c.body.cy));
+const s = F.createSolver({ nx: c.nx, ny: c.ny, uIn: c.u_in, body: body });
+const cycles = [];
+for (let n = 0; n < c.steps; n++) { s.step(); cycles.push(s.cycles); }
+process.stdout.write(JSON.stringify({ u: Array.from(s.u), v: Array.from(s.v), dye: Array.from(s.dye),
+  phi: Array.from(s.phi), cycles: cycles, force: s.bodyForce, maxDivergence: s.maxDivergence }));
+"""
+
+CASES = {
+    "car_beta0_top_speed": dict(nx=128, ny=64, u_in=fr.U_LAT_MAX, body=dict(kind="car", beta=0.0)),
+    "car_beta017_half_speed": dict(nx=128, ny=64, u_in=fr.lattice_inflow(45.0), body=dict(kind="car", beta=0.17)),
+    "cylinder_96x48": dict(nx=96, ny=48, u_in=0.6, body=dict(kind="cylinder", d=8.0, cx=24.0, cy=24.25)),
+}
+
+
+def run_node(case, steps):
+    config = dict(case, steps=steps)
+    out = subprocess.run([NODE, "-e", RUNNER, str(FLOW_JS), json.dumps(config)], capture_output=True,
+                         text=True, check=True, timeout=120)
+    return json.loads(out.stdout)
+
+
+def run_numpy(case, steps):
+    b = case["body"]
+    if b["kind"] == "car":
+        body = fr.car_body(b["beta"], case["nx"], case["ny"])
+    else:
+        body = fr.cylinder_body(b["d"], b["cx"], b["cy"])
+    s = fr.FlowSolver(case["nx"], case["ny"], u_in=case["u_in"], body=body)
+    cycles = []
+    for _ in range(steps):
+        s.step()
+        cycles.append(s.cycles)
+    return s, cycles
+
+
+@pytest.mark.parametrize("name", sorted(CASES))
+def test_js_solver_matches_numpy_reference_after_200_steps(name):
+    case = CASES[name]
+    js = run_node(case, STEPS)
+    ref, cycles = run_numpy(case, STEPS)
+    nx, ny = case["nx"], case["ny"]
+    assert js["cycles"] == cycles  # same multigrid path, step by step
+    for field, shape in (("u", (nx + 1, ny)), ("v", (nx, ny + 1)), ("dye", (nx, ny)), ("phi", (nx, ny))):
+        got = np.array(js[field]).reshape(shape)
+        want = getattr(ref, field)
+        assert np.max(np.abs(got - want)) <= 1e-10, field
+    assert np.max(np.abs(ref.u)) > 0.5 * case["u_in"]  # a real flow was compared, not zeros
+    assert js["force"] == pytest.approx(ref.body_force, rel=1e-10)
+    assert js["maxDivergence"] < 1e-8 * case["u_in"]
+
+
+def test_js_rejects_bad_grid_with_a_clear_error():
+    script = ("const F = require(process.argv[1]); try { F.createSolver({nx: 130, ny: 64}); } "
+              "catch (e) { process.stdout.write(e.name + ': ' + e.message); }")
+    out = subprocess.run([NODE, "-e", script, str(FLOW_JS)], capture_output=True, text=True, check=True,
+                         timeout=60).stdout
+    assert out.startswith("RangeError") and "divisible by 4" in out
+
+
+@pytest.mark.browser
+def test_chromium_panel_steps_128x64_within_4ms_and_reports_flow_stats():
+    from playwright.sync_api import sync_playwright
+
+    with sync_playwright() as p:
+        browser = p.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS)
+        try:
+            page = browser.new_page()
+            errors = []
+            page.on("pageerror", lambda e: errors.append(str(e)))
+            page.goto(f"{BENCH_PAGE.as_uri()}?nx=128&ny=64&warmup=60&steps=200&speed=90&beta=0.1&frames=60")
+            page.wait_for_function("window.benchFrames !== undefined", timeout=60_000)
+            bench = page.evaluate("window.benchResult")
+            frames = page.evaluate("window.benchFrames")
+            label = page.evaluate("window.flowPanel.label()")
+            api = page.evaluate("[typeof window.MphubFlow.createSolver, typeof window.MphubFlow.createPanel]")
+        finally:
+            browser.close()
+    assert not errors
+    assert api == ["function", "function"]
+    assert bench["nx"] >= 128 and bench["ny"] >= 64
+    assert bench["msPerStepMedian"] <= 4.0, bench
+    assert bench["worstRelativeDivergence"] < 1e-8
+    stats = frames["stats"]
+    assert {"nx", "ny", "msPerStep", "maxDivergence", "velocityScale"} <= set(stats)
+    assert stats["nx"] == 128 and stats["ny"] == 64
+    assert 0 < stats["msPerStep"] <= 4.0
+    assert stats["velocityScale"] == pytest.approx(fr.U_LAT_MAX)
+    assert stats["maxDivergence"] < 1e-8 * stats["velocityScale"]
+    assert label.startswith("2D, model Reynolds number Re = ") and label.endswith(", qualitative")
