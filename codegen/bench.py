@@ -9,10 +9,12 @@ throttle programme with hard braking, handbrake turns, standstill and reverse):
 * ``c_step``: the compiled single call, from Python, one call per step;
 * ``c_rollout``: the compiled N-step rollout (the loop in C), from Python;
 * ``c_batch``: one step of many cars at once (structure of arrays), exact math, 1 thread and all
-  threads; ``c_batch_vector``: the same with glibc's vector math (libmvec), all threads.
+  threads; ``c_batch_vector``: the same with glibc's vector math (libmvec);
+* with ``--fast-math``, ``c_rollout_fast_math``: the rollout built with ``-ffast-math``.
 
 Each row has ``path``, ``ns_per_step`` (per car-step for batches), ``steps_per_s``,
-``ratio_to_numpy`` and ``ratio_to_sx_vm`` (how many times faster), ``threads``, ``repeats``, and
+``ratio_to_numpy`` and ``ratio_to_sx_vm`` (how many times faster, from the medians),
+``best_ns_per_step`` (the fastest repeat: the machine is shared), ``threads``, ``repeats``, and
 ``max_abs_vs_sx_vm``, the largest absolute difference from the SX VM on any state over the
 measured steps (0 means bit-identical).
 """
@@ -32,6 +34,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--numpy-steps", type=int, default=200, help="steps of the numpy and per-call paths")
     parser.add_argument("--cars", type=int, default=1000, help="cars in the batch, default 1000")
     parser.add_argument("--no-vector", action="store_true", help="skip the libmvec batch")
+    parser.add_argument("--fast-math", action="store_true",
+                        help="also time a rollout built with -ffast-math (and report its deviation)")
 
 
 def test_inputs(n_steps: int):
@@ -50,14 +54,15 @@ def test_inputs(n_steps: int):
     return x0, U
 
 
-def _median_time(fn, repeats: int) -> float:
+def _median_time(fn, repeats: int) -> tuple[float, float, int]:
+    """Median and best wall time of ``fn()`` over ``repeats`` runs, in s, and ``repeats``."""
     import numpy as np
     times = []
     for _ in range(repeats):
         t0 = time.perf_counter()
         fn()
         times.append(time.perf_counter() - t0)
-    return float(np.median(times))
+    return float(np.median(times)), float(np.min(times)), repeats
 
 
 def _sx_vm_rollout(f, x0, U, p):
@@ -78,7 +83,7 @@ def _sx_vm_rollout(f, x0, U, p):
 
 
 def measure(repeats: int = 7, n_steps: int = 10000, numpy_steps: int = 200, n_cars: int = 1000,
-            vector: bool = True, cache=None) -> list[dict]:
+            vector: bool = True, fast_math: bool = False, cache=None) -> list[dict]:
     """Run the benchmark; returns the rows (see the module docstring)."""
     import numpy as np
 
@@ -95,9 +100,11 @@ def measure(repeats: int = 7, n_steps: int = 10000, numpy_steps: int = 200, n_ca
     Us = U[:numpy_steps]
     rows = []
 
-    def row(path, seconds, steps, diff, threads=1):
-        rows.append({"path": path, "ns_per_step": seconds / steps * 1e9, "steps_per_s": steps / seconds,
-                     "threads": threads, "repeats": repeats, "max_abs_vs_sx_vm": diff})
+    def row(path, times, steps, diff, threads=1):
+        median, best, count = times
+        rows.append({"path": path, "ns_per_step": median / steps * 1e9, "steps_per_s": steps / median,
+                     "best_ns_per_step": best / steps * 1e9, "threads": threads, "repeats": count,
+                     "max_abs_vs_sx_vm": diff})
 
     X_vm_short = _sx_vm_rollout(f, x0, Us, p)
     X_np = numpy_reference.car_rollout(x0, Us, car)
@@ -120,6 +127,12 @@ def measure(repeats: int = 7, n_steps: int = 10000, numpy_steps: int = 200, n_ca
     X_c = st.rollout(x0, U)
     row("c_rollout", _median_time(lambda: st.rollout(x0, U, out=X_c), repeats), n_steps,
         float(np.abs(X_c - X_vm).max()))
+
+    if fast_math:
+        fm = Stepper(f, p, fast_math=True, cache=cache)
+        X_fm = fm.rollout(x0, U)
+        row("c_rollout_fast_math", _median_time(lambda: fm.rollout(x0, U, out=X_fm), repeats), n_steps,
+            float(np.abs(X_fm - X_vm).max()))
 
     # batch: n_cars cars spread over the rollout's states and inputs
     pick = np.linspace(0, n_steps - 1, n_cars).astype(int)
@@ -146,17 +159,19 @@ def measure(repeats: int = 7, n_steps: int = 10000, numpy_steps: int = 200, n_ca
 
 def format_table(rows: list[dict]) -> str:
     """The rows as a fixed-width text table."""
-    head = f"{'path':<16}{'threads':>8}{'ns/step':>12}{'steps/s':>14}{'x numpy':>10}{'x SX VM':>10}{'max |d| vs VM':>15}"
+    head = (f"{'path':<20}{'threads':>8}{'ns/step':>10}{'best':>9}{'steps/s':>11}{'x numpy':>9}{'x SX VM':>9}"
+            f"{'max |d| vs VM':>15}")
     lines = [head, "-" * len(head)]
     for r in rows:
-        lines.append(f"{r['path']:<16}{r['threads']:>8}{r['ns_per_step']:>12.0f}{r['steps_per_s']:>14.3g}"
-                     f"{r['ratio_to_numpy']:>10.1f}{r['ratio_to_sx_vm']:>10.2f}{r['max_abs_vs_sx_vm']:>15.2g}")
+        lines.append(f"{r['path']:<20}{r['threads']:>8}{r['ns_per_step']:>10.0f}{r['best_ns_per_step']:>9.0f}"
+                     f"{r['steps_per_s']:>11.3g}{r['ratio_to_numpy']:>9.1f}{r['ratio_to_sx_vm']:>9.2f}"
+                     f"{r['max_abs_vs_sx_vm']:>15.2g}")
     return "\n".join(lines)
 
 
 def run(args) -> int:
     rows = measure(repeats=args.repeats, n_steps=args.steps, numpy_steps=args.numpy_steps,
-                   n_cars=args.cars, vector=not args.no_vector)
+                   n_cars=args.cars, vector=not args.no_vector, fast_math=args.fast_math)
     if args.json:
         print(json.dumps(rows, indent=1))
     else:

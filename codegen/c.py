@@ -23,6 +23,7 @@ Example::
 from __future__ import annotations
 
 import ctypes
+import os
 
 import casadi as ca
 import numpy as np
@@ -36,6 +37,18 @@ __all__ = ["generate", "compile_function", "CompiledFunction", "Stepper", "CSour
            "CodegenError", "CompilerNotFoundError", "CompileError", "CacheError", "cache_dir", "MATH_MODES"]
 
 _VOIDP = ctypes.c_void_p
+_F64 = np.dtype(np.float64)
+
+
+def _prefer_sleeping_omp_threads() -> None:
+    """Ask libgomp (before it starts) to let idle batch threads sleep instead of spinning.
+
+    On a machine whose cores are shared, a spinning worker gets descheduled and the next batch
+    waits a scheduler quantum for it at the barrier: measured here under load, the median of a
+    1,000-car batch on 2 threads was 11 ms with spinning and 1.4 ms with sleeping threads (best
+    cases equal). An ``OMP_WAIT_POLICY`` set by the user is left alone.
+    """
+    os.environ.setdefault("OMP_WAIT_POLICY", "passive")
 
 
 def _registry_function(fn) -> ca.Function:
@@ -79,6 +92,18 @@ def _output(out, shape: tuple, what: str) -> np.ndarray:
     return out
 
 
+def _fill(buffer: np.ndarray, value, what: str) -> None:
+    """Copy ``value`` into the preallocated vector ``buffer`` after checking shape and dtype (a fast
+    path for numpy arrays, since this runs on every step)."""
+    if type(value) is np.ndarray and value.dtype is _F64 and value.shape == buffer.shape:
+        buffer[...] = value
+        return
+    arr = _real_array(value, what)
+    if arr.shape != buffer.shape:
+        raise ValueError(f"{what} must have shape {buffer.shape}, got {arr.shape}")
+    buffer[...] = arr
+
+
 class CompiledFunction:
     """A registry Function compiled to a shared library and loaded with ctypes.
 
@@ -104,6 +129,7 @@ class CompiledFunction:
         self.options = options or self.source.build_options(fast_math=fast_math)
         self.library_path, self.key, self.built = compile_cached(self.source.source, self.source.prefix,
                                                                 self.options, cache)
+        _prefer_sleeping_omp_threads()
         try:
             self._lib = load_library(self.library_path, self.source.prefix, self.key)
         except CodegenError:
@@ -229,19 +255,15 @@ class Stepper:
 
     def step(self, x, u, out=None) -> np.ndarray:
         """One step: ``x`` (nx,), ``u`` (nu,) -> ``x_next`` (nx,)."""
-        x = _real_array(x, "x")
-        u = _real_array(u, "u")
-        if x.shape != (self.nx,):
-            raise ValueError(f"x must have shape ({self.nx},), got {x.shape}")
-        if u.shape != (self.nu,):
-            raise ValueError(f"u must have shape ({self.nu},), got {u.shape}")
-        np.copyto(self._x, x)
-        np.copyto(self._u, u)
+        _fill(self._x, x, "x")
+        _fill(self._u, u, "u")
         if self.compiled._call(*self._args) != 0:
             raise CodegenError(f"{self.function.name()} returned an error code")
         if out is None:
             return self._xn.copy()
-        np.copyto(_output(out, (self.nx,), "step"), self._xn)
+        if not (type(out) is np.ndarray and out.dtype is _F64 and out.shape == self._xn.shape):
+            _output(out, (self.nx,), "step")
+        out[...] = self._xn
         return out
 
     def rollout(self, x0, U, out=None) -> np.ndarray:

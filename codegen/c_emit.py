@@ -270,9 +270,16 @@ def _batch(fn: ca.Function, prefix: str, math: str, parallel_min: int) -> tuple[
     body = _body(fn, lambda k, op, a: _vector_expression(fn, k, op, a, math, calls),
                  lambda i, j: f"mphub_v_load({ins[i]} + {j} * ld_{ins[i]})",
                  lambda i, j, w: f"mphub_v_store({outs[i]} + {j} * ld_{outs[i]}, {w})", "  ")
-    lanes = [f"/* {fn.name()} on {LANES} cars at once, math mode {math!r} */",
+    lanes = [f"/* {fn.name()} on {LANES} cars at once, math mode {math!r}. The body is throughput-bound;",
+             "   register-pressure-aware scheduling (GCC) spills less (~10 % here). Scheduling reorders",
+             "   independent instructions only: the results are unchanged. */",
+             "#if defined(__GNUC__) && !defined(__clang__)",
+             "#pragma GCC push_options",
+             '#pragma GCC optimize ("schedule-insns", "sched-pressure")',
+             "#endif",
              f"static void {prefix}_lanes({lane_params}) {{"]
-    lanes += _declarations("mphub_v4d", fn.sz_w(), "  ") + body + ["}", ""]
+    lanes += _declarations("mphub_v4d", fn.sz_w(), "  ") + body + ["}"]
+    lanes += ["#if defined(__GNUC__) && !defined(__clang__)", "#pragma GCC pop_options", "#endif", ""]
 
     call_main = ", ".join([f"{n} + k_, n" for n in ins] + [f"{n} + k_, n" for n in outs])
     call_tail = ", ".join([f"t_{n}, {LANES}" for n in ins] + [f"t_{n}, {LANES}" for n in outs])
