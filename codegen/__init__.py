@@ -1,0 +1,1 @@
+"""Artefacts generated from the registry: codegen.c (C), codegen.js, codegen.web (browser demo)."""

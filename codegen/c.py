@@ -140,6 +140,9 @@ class CompiledFunction:
         fn = self.function
         self._sizes_in = [fn.nnz_in(i) for i in range(fn.n_in())]
         self._sizes_out = [fn.nnz_out(i) for i in range(fn.n_out())]
+        # plain Python copies of the Function's metadata (each casadi call costs microseconds)
+        self.name, self.names_in, self.names_out = fn.name(), fn.name_in(), fn.name_out()
+        self._what_in = [f"{self.name} input {n!r}" for n in self.names_in]
         self._call = self._symbol("call", fn.n_in() + fn.n_out())
         self._in = [np.zeros(n) for n in self._sizes_in]
         self._out = [np.zeros(n) for n in self._sizes_out]
@@ -157,23 +160,21 @@ class CompiledFunction:
         f.argtypes = [first] + ([rest] * (n_args - 1) if rest is not None else [])
         return f
 
-    def _input_name(self, i: int) -> str:
-        return f"{self.function.name()} input {self.function.name_in(i)!r}"
 
     def __call__(self, *args):
         """Evaluate once (the CasADi-generated single call). Each input is a vector of its number of
         entries (a matrix input flattened column-major); returns one flat array per output (a tuple
         when there are several)."""
-        fn = self.function
-        if len(args) != fn.n_in():
-            raise TypeError(f"{fn.name()} takes {fn.n_in()} inputs {fn.name_in()}, got {len(args)}")
+        n_in = len(self.names_in)
+        if len(args) != n_in:
+            raise TypeError(f"{self.name} takes {n_in} inputs {self.names_in}, got {len(args)}")
         for i, a in enumerate(args):
-            arr = _real_array(a, self._input_name(i))
+            arr = _real_array(a, self._what_in[i])
             if arr.size != self._sizes_in[i] or arr.ndim > 2:
-                raise ValueError(f"{self._input_name(i)} must have {self._sizes_in[i]} entries, got shape {arr.shape}")
+                raise ValueError(f"{self._what_in[i]} must have {self._sizes_in[i]} entries, got shape {arr.shape}")
             np.copyto(self._in[i], arr.reshape(-1, order="F"))
         if self._call(*self._call_args) != 0:
-            raise CodegenError(f"{fn.name()} returned an error code")
+            raise CodegenError(f"{self.name} returned an error code")
         outs = tuple(o.copy() for o in self._out)
         return outs[0] if len(outs) == 1 else outs
 
@@ -181,15 +182,15 @@ class CompiledFunction:
         """Evaluate ``n`` times at once, structure of arrays: input i of shape ``(size_i, n)``, or
         ``(size_i,)`` to use the same value for every evaluation. Returns one ``(size, n)`` array per
         output (a tuple when there are several); ``out`` (single-output Functions) receives it."""
-        fn = self.function
         if not self.source.has_batch:
-            raise ValueError(f"{fn.name()} has no batch kernel (it needs an SX Function with dense I/O)")
-        if len(args) != fn.n_in():
-            raise TypeError(f"{fn.name()}.batch takes {fn.n_in()} inputs {fn.name_in()}, got {len(args)}")
-        arrays = [_real_array(a, self._input_name(i)) for i, a in enumerate(args)]
+            raise ValueError(f"{self.name} has no batch kernel (it needs an SX Function with dense I/O)")
+        n_in = len(self.names_in)
+        if len(args) != n_in:
+            raise TypeError(f"{self.name}.batch takes {n_in} inputs {self.names_in}, got {len(args)}")
+        arrays = [_real_array(a, self._what_in[i]) for i, a in enumerate(args)]
         widths = {a.shape[1] for a in arrays if a.ndim == 2}
         if len(widths) != 1:
-            raise ValueError(f"{fn.name()}.batch needs at least one (size, n) input and the same n for all; "
+            raise ValueError(f"{self.name}.batch needs at least one (size, n) input and the same n for all; "
                              f"got shapes {[a.shape for a in arrays]}")
         n = widths.pop()
         ins = []
@@ -197,14 +198,20 @@ class CompiledFunction:
             size = self._sizes_in[i]
             if a.ndim == 1 and a.shape == (size,):
                 a = np.broadcast_to(a[:, None], (size, n))
-            ins.append(_checked(a, (size, n), f"{self._input_name(i)} (batch)"))
-        if out is not None and fn.n_out() != 1:
+            if not (a.dtype is _F64 and a.shape == (size, n) and a.flags.c_contiguous):
+                a = _checked(a, (size, n), self._what_in[i] + " (batch)")
+            ins.append(a)
+        if out is not None and len(self.names_out) != 1:
             raise ValueError("out is only for single-output Functions")
-        outs = [_output(out, (self._sizes_out[0], n), f"{fn.name()}.batch")] if out is not None else \
-            [np.empty((m, n)) for m in self._sizes_out]
+        if out is None:
+            outs = [np.empty((m, n)) for m in self._sizes_out]
+        else:
+            outs = [out if (type(out) is np.ndarray and out.dtype is _F64 and out.shape == (self._sizes_out[0], n)
+                            and out.flags.c_contiguous and out.flags.writeable)
+                    else _output(out, (self._sizes_out[0], n), f"{self.name}.batch")]
         self._set_threads(self.threads)  # the setting is per library, shared by its loaders
-        if self._batch(n, *[_VOIDP(a.ctypes.data) for a in ins + outs]) != 0:
-            raise CodegenError(f"{fn.name()} batch returned an error code")
+        if self._batch(n, *[a.ctypes.data for a in ins + outs]) != 0:
+            raise CodegenError(f"{self.name} batch returned an error code")
         return outs[0] if len(outs) == 1 else tuple(outs)
 
 
@@ -248,6 +255,7 @@ class Stepper:
     @params.setter
     def params(self, value) -> None:
         np.copyto(self._p, _checked(value, (self.np,), "params"))
+        self._tiled = None
 
     @property
     def function(self) -> ca.Function:
@@ -258,7 +266,7 @@ class Stepper:
         _fill(self._x, x, "x")
         _fill(self._u, u, "u")
         if self.compiled._call(*self._args) != 0:
-            raise CodegenError(f"{self.function.name()} returned an error code")
+            raise CodegenError(f"{self.compiled.name} returned an error code")
         if out is None:
             return self._xn.copy()
         if not (type(out) is np.ndarray and out.dtype is _F64 and out.shape == self._xn.shape):
@@ -278,7 +286,7 @@ class Stepper:
         X = _output(out, (n, self.nx), "rollout")
         if self.compiled._rollout(n, _VOIDP(x0.ctypes.data), _VOIDP(U.ctypes.data), self._args[2],
                                   _VOIDP(X.ctypes.data)) != 0:
-            raise CodegenError(f"{self.function.name()} rollout returned an error code")
+            raise CodegenError(f"{self.compiled.name} rollout returned an error code")
         return X
 
     def batch(self, X, U, P=None, out=None) -> np.ndarray:
@@ -290,11 +298,21 @@ class Stepper:
         n = X.shape[1]
         X = _checked(X, (self.nx, n), "X")
         U = _checked(U, (self.nu, n), "U")
-        P = self._p if P is None else _real_array(P, "P")
-        if P.shape == (self.np,):
-            P = np.broadcast_to(P[:, None], (self.np, n))
-        P = _checked(P, (self.np, n), "P")
+        if P is None:
+            P = self._bound_params_for(n)
+        else:
+            P = _real_array(P, "P")
+            if P.shape == (self.np,):
+                P = np.broadcast_to(P[:, None], (self.np, n))
+            P = _checked(P, (self.np, n), "P")
         return self.compiled.batch(X, U, P, out=out)
+
+    def _bound_params_for(self, n: int) -> np.ndarray:
+        """The bound parameters repeated for n cars (kept until n or the parameters change)."""
+        cached = self._tiled
+        if cached is None or cached.shape[1] != n:
+            cached = self._tiled = np.ascontiguousarray(np.broadcast_to(self._p[:, None], (self.np, n)))
+        return cached
 
 
 def compile_function(fn, **options) -> CompiledFunction:
