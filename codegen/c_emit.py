@@ -196,24 +196,52 @@ def _call_helpers(calls: set) -> str:
     return "\n".join(lines) + "\n"
 
 
-def _declarations(ctype: str, n_work: int, indent: str) -> list[str]:
-    return [indent + f"{ctype} {', '.join(f'w{i}' for i in range(j, min(j + 10, n_work)))};"
-            for j in range(0, n_work, 10)]
 
+def _body(fn, expression, read, write, indent: str, ctype: str, order: str = "level") -> list[str]:
+    """The instruction list as C statements, one single-assignment variable per instruction.
 
-def _body(fn, expression, read, write, indent: str) -> list[str]:
-    out = []
-    for k in range(fn.n_instructions()):
+    ``order="casadi"`` keeps CasADi's sequence; ``"level"`` (default) emits the same statements in
+    order of dependency depth (stable), so that independent chains, e.g. the four wheels' slip
+    angles and tyre curves, stand side by side and the processor overlaps them. Only the order of
+    independent statements changes: every operation and operand is the same, so are the results.
+    Measured on the car step: rollout 2.25 -> 1.66 us/step, vector batch 626 -> 518 ns/car-step
+    (best of 15, one core); ordering by height (critical path first) or putting the libm calls
+    first or last within a level was slower.
+    """
+    n = fn.n_instructions()
+    slot_def: dict[int, int] = {}
+    deps: list[list[int]] = []
+    ops = []
+    for k in range(n):
         op = fn.instruction_id(k)
+        ops.append(op)
+        if op in (ca.OP_INPUT, ca.OP_CONST):
+            deps.append([])
+        else:
+            deps.append([slot_def[w] for w in fn.instruction_input(k)])
+        if op != ca.OP_OUTPUT:
+            slot_def[fn.instruction_output(k)[0]] = k
+    if order == "casadi":
+        sequence = list(range(n))
+    elif order == "level":
+        depth = [0] * n
+        for k in range(n):
+            if deps[k]:
+                depth[k] = 1 + max(depth[d] for d in deps[k])
+        sequence = sorted(range(n), key=lambda k: (depth[k], k))
+    else:
+        raise ValueError(f"order must be 'level' or 'casadi', got {order!r}")
+    out = []
+    for k in sequence:
+        op = ops[k]
         if op == ca.OP_INPUT:
             i, j = fn.instruction_input(k)
-            out.append(f"{indent}w{fn.instruction_output(k)[0]} = {read(i, j)};")
+            out.append(f"{indent}const {ctype} t{k} = {read(i, j)};")
         elif op == ca.OP_OUTPUT:
             i, j = fn.instruction_output(k)
-            out.append(f"{indent}{write(i, j, 'w%d' % fn.instruction_input(k)[0])};")
+            out.append(f"{indent}{write(i, j, 't%d' % deps[k][0])};")
         else:
-            args = [f"w{w}" for w in fn.instruction_input(k)]
-            out.append(f"{indent}w{fn.instruction_output(k)[0]} = {expression(k, op, args)};")
+            out.append(f"{indent}const {ctype} t{k} = {expression(k, op, [f't{d}' for d in deps[k]])};")
     return out
 
 
@@ -234,7 +262,7 @@ def batch_signature(fn: ca.Function, prefix: str) -> str:
     return f"int {prefix}_batch(int n, {', '.join(ins + outs)})"
 
 
-def _rollout(fn: ca.Function, prefix: str) -> str:
+def _rollout(fn: ca.Function, prefix: str, order: str) -> str:
     nx, nu = fn.nnz_in(0), fn.nnz_in(1)
     names = [fn.name_in(i) for i in range(fn.n_in())]
     X, U = f"{names[0]}_traj", f"{names[1]}_steps"
@@ -254,13 +282,12 @@ def _rollout(fn: ca.Function, prefix: str) -> str:
              f"  double xs_[{nx}];",
              f"  memcpy(xs_, {names[0]}0, sizeof xs_);",
              "  for (long s_ = 0; s_ < n_steps; ++s_) {"]
-    lines += _declarations("double", fn.sz_w(), "    ")
-    lines += _body(fn, lambda k, op, a: _scalar_expression(fn, k, op, a), read, write, "    ")
+    lines += _body(fn, lambda k, op, a: _scalar_expression(fn, k, op, a), read, write, "    ", "double", order)
     lines += [f"    memcpy(xs_, {X} + s_ * {nx}, sizeof xs_);", "  }", "  return 0;", "}", ""]
     return "\n".join(lines)
 
 
-def _batch(fn: ca.Function, prefix: str, math: str, parallel_min: int) -> tuple[str, set]:
+def _batch(fn: ca.Function, prefix: str, math: str, parallel_min: int, order: str) -> tuple[str, set]:
     calls: set = set()
     n_in, n_out = fn.n_in(), fn.n_out()
     ins = [fn.name_in(i) for i in range(n_in)]
@@ -269,7 +296,7 @@ def _batch(fn: ca.Function, prefix: str, math: str, parallel_min: int) -> tuple[
                             + [f"double *restrict {n}, long ld_{n}" for n in outs])
     body = _body(fn, lambda k, op, a: _vector_expression(fn, k, op, a, math, calls),
                  lambda i, j: f"mphub_v_load({ins[i]} + {j} * ld_{ins[i]})",
-                 lambda i, j, w: f"mphub_v_store({outs[i]} + {j} * ld_{outs[i]}, {w})", "  ")
+                 lambda i, j, w: f"mphub_v_store({outs[i]} + {j} * ld_{outs[i]}, {w})", "  ", "mphub_v4d", order)
     lanes = [f"/* {fn.name()} on {LANES} cars at once, math mode {math!r}. The body is throughput-bound;",
              "   register-pressure-aware scheduling (GCC) spills less (~10 % here). Scheduling reorders",
              "   independent instructions only: the results are unchanged. */",
@@ -278,7 +305,7 @@ def _batch(fn: ca.Function, prefix: str, math: str, parallel_min: int) -> tuple[
              '#pragma GCC optimize ("schedule-insns", "sched-pressure")',
              "#endif",
              f"static void {prefix}_lanes({lane_params}) {{"]
-    lanes += _declarations("mphub_v4d", fn.sz_w(), "  ") + body + ["}"]
+    lanes += body + ["}"]
     lanes += ["#if defined(__GNUC__) && !defined(__clang__)", "#pragma GCC pop_options", "#endif", ""]
 
     call_main = ", ".join([f"{n} + k_, n" for n in ins] + [f"{n} + k_, n" for n in outs])
@@ -305,7 +332,7 @@ def _batch(fn: ca.Function, prefix: str, math: str, parallel_min: int) -> tuple[
 
 
 def kernels(fn: ca.Function, prefix: str, math: str = "exact", rollout: bool = True,
-            parallel_min: int = 256) -> str:
+            parallel_min: int = 256, order: str = "level") -> str:
     """C text of the loop kernels of the SX Function ``fn``: helpers, ``<prefix>_rollout`` (if
     ``rollout`` and ``fn`` is a step), ``<prefix>_batch`` and ``<prefix>_set_threads``.
 
@@ -316,6 +343,7 @@ def kernels(fn: ca.Function, prefix: str, math: str = "exact", rollout: bool = T
     math : ``"exact"`` (libm lane by lane) or ``"vector"`` (libmvec, x86-64 AVX2, glibc >= 2.35).
     rollout : also emit the rollout kernel (needs a step Function, see ``check_step_function``).
     parallel_min : batches of at least this many cars use all OpenMP threads.
+    order : statement order, ``"level"`` (dependency depth, default) or ``"casadi"`` (see ``_body``).
 
     Returns
     -------
@@ -331,8 +359,8 @@ def kernels(fn: ca.Function, prefix: str, math: str = "exact", rollout: bool = T
                      'libmvec AVX2 variants: it needs x86-64 with AVX2 (e.g. -march=native on an AVX2 CPU)"\n#endif\n')
     if rollout:
         check_step_function(fn)
-        parts.append(_rollout(fn, prefix))
-    batch, calls = _batch(fn, prefix, math, parallel_min)
+        parts.append(_rollout(fn, prefix, order))
+    batch, calls = _batch(fn, prefix, math, parallel_min, order)
     threads = [f"static int {prefix}_threads = 0;",
                f"/* threads of the batch kernel (0: OpenMP's default); returns the previous setting */",
                f"int {prefix}_set_threads(int n_threads) {{ int old = {prefix}_threads; "
