@@ -23,7 +23,7 @@ from typing import Iterable, Sequence
 
 import casadi as ca
 
-__all__ = ["emit_function", "emit_module", "js_number", "UnknownOpcodeError"]
+__all__ = ["emit_function", "emit_module", "js_number", "registry_functions", "UnknownOpcodeError"]
 
 
 class UnknownOpcodeError(ValueError):
@@ -238,5 +238,3 @@ def registry_functions(names: Iterable[str] = ("car_step", "car_diagnostics", "b
     from mphub_sym import registry
     return {n: registry.get(n) for n in names}
 
-
-__all__.append("registry_functions")

@@ -30,6 +30,9 @@ def add_arguments(parser) -> None:
     parser.add_argument("--serve", action="store_true",
                         help="serve the demo on localhost and re-solve when the page saves an edited track")
     parser.add_argument("--port", type=int, default=8765, help="port for --serve (default 8765)")
+    parser.add_argument("--screenshot", metavar="PNG",
+                        help="also save a 1400x900 screenshot of the page (headless Chromium via Playwright)")
+    parser.add_argument("--chromium", default="/usr/bin/chromium", help="Chromium for --screenshot")
 
 
 def _say(msg: str) -> None:
@@ -122,6 +125,33 @@ def make_server(out: Path, port: int, step_m: float):
     return http.server.ThreadingHTTPServer(("127.0.0.1", port), Handler)
 
 
+CHROMIUM_ARGS = ["--no-sandbox", "--disable-gpu", "--disable-background-networking",
+                 "--disable-component-update", "--disable-sync", "--no-first-run"]
+
+
+def screenshot(index: Path, png: Path, chromium: str = "/usr/bin/chromium", wait_s: float = 6.0,
+               query: str = "?speed=1") -> dict:
+    """Open the built page from ``file://`` in headless Chromium, let the self-driving car run for
+    ``wait_s`` seconds, save a 1400x900 screenshot; returns ``window.mphub.state()`` at that time."""
+    import tempfile
+    try:
+        from playwright.sync_api import sync_playwright
+    except ModuleNotFoundError:
+        raise RuntimeError("--screenshot needs Playwright for Python (pip install playwright)") from None
+    with tempfile.TemporaryDirectory() as profile, sync_playwright() as pw:
+        ctx = pw.chromium.launch_persistent_context(profile, executable_path=chromium, headless=True,
+                                                    args=CHROMIUM_ARGS, viewport={"width": 1400, "height": 900})
+        try:
+            page = ctx.new_page()
+            page.goto(index.as_uri() + query)
+            page.wait_for_function("window.mphub !== undefined", timeout=30000)
+            page.wait_for_timeout(wait_s * 1000)
+            page.screenshot(path=str(png))
+            return page.evaluate("window.mphub.state()")
+        finally:
+            ctx.close()
+
+
 def run(args) -> int:
     import ocp
     from codegen import web
@@ -135,7 +165,11 @@ def run(args) -> int:
         return 2
     line = ensure_racing_line(track, out, args.step_m, args.resolve)
     index = web.build(out, line)
-    _say(f"demo written to {out}\nopen file://{index}")
+    _say(f"demo written to {out}\nopen {index.as_uri()}")
+    if args.screenshot:
+        st = screenshot(index, Path(args.screenshot).resolve(), args.chromium)
+        _say(f"screenshot {args.screenshot}: t = {st['t']:.1f} s, {st['fps']:.0f} fps, "
+             f"physics {st['physicsMsPerFrame']:.2f} ms/frame")
     if not args.serve:
         return 0
     server = make_server(out, args.port, args.step_m)

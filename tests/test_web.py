@@ -211,3 +211,47 @@ def test_racing_line_with_a_missing_field_is_rejected(tmp_path):
         web.load_racing_line(data)
     with pytest.raises(ValueError, match="racing line .* or a track"):
         web.build(tmp_path)
+
+
+def test_mphub_demo_reuses_a_solved_line_for_the_same_track_and_prints_the_page(tmp_path, capsys):
+    from mphub_sym import cli, cli_demo
+    lap = tmp_path / "lap"
+    lap.mkdir()
+    (lap / "racing_line.json").write_text(LINE.read_text())
+    (lap / "track.sha256").write_text(cli_demo._fingerprint(ocp.default_track(), 3.0))
+    assert cli.main(["demo", "--out", str(tmp_path)]) == 0
+    out = capsys.readouterr().out
+    assert "found in" in out and (tmp_path / "index.html").as_uri() in out
+    assert json.loads((tmp_path / "racing_line.json").read_text())["lap_time_s"] == \
+        json.loads(LINE.read_text())["lap_time_s"]
+    assert cli.main(["demo", "--out", str(tmp_path), "--track", str(tmp_path / "missing.csv")]) == 2
+
+
+def test_serve_mode_serves_the_page_and_rejects_a_bad_track(browser, site):
+    import threading
+    import urllib.error
+    import urllib.request
+    from mphub_sym import cli_demo
+    server = cli_demo.make_server(site, 0, 3.0)
+    thread = threading.Thread(target=server.serve_forever, daemon=True)
+    thread.start()
+    base = f"http://127.0.0.1:{server.server_address[1]}"
+    try:
+        with urllib.request.urlopen(base + "/index.html") as r:
+            assert r.status == 200
+        req = urllib.request.Request(base + "/solve", data=b"1,2\n", method="POST")
+        with pytest.raises(urllib.error.HTTPError) as err:
+            urllib.request.urlopen(req)
+        assert err.value.code == 400 and "could not solve" in err.value.read().decode()
+        page = browser.new_page()
+        try:
+            page.goto(base + "/index.html")
+            page.wait_for_function("window.mphub !== undefined", timeout=30000)
+            page.keyboard.press("k")
+            assert page.is_visible("#ed-solve")
+        finally:
+            page.close()
+    finally:
+        server.shutdown()
+        server.server_close()
+        thread.join(5)

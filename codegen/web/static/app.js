@@ -94,10 +94,10 @@
     return {i0: a.i, i1};
   }
   function buildLayer() {
-    const track = sim.track, margin = D.barrier_offset_m + 40;
+    const track = sim.track, margin = 130;   // the view (about 280 x 180 m) never sees past the layer
     const bb = bbox(track, margin);
-    let scale = 6;
-    while (Math.max(bb.x1 - bb.x0, bb.y1 - bb.y0) * scale > 7000) scale *= 0.9;
+    let scale = 5;
+    while ((bb.x1 - bb.x0) * (bb.y1 - bb.y0) * scale * scale > 2.4e7) scale *= 0.9;
     const cw = Math.ceil((bb.x1 - bb.x0) * scale), ch = Math.ceil((bb.y1 - bb.y0) * scale);
     const cv = document.createElement('canvas'); cv.width = cw; cv.height = ch;
     const g = cv.getContext('2d');
@@ -169,7 +169,13 @@
         g.beginPath(); g.moveTo(...q[0]); g.lineTo(...q[1]); g.lineTo(...q[2]); g.lineTo(...q[3]); g.closePath(); g.fill();
       }
     }
-    // the driven line (shown with T) on its own layer
+    layer = {canvas: cv, lineCanvas: null, x0: bb.x0, y1: bb.y1, scale, w: cw, h: ch, toPx};
+    mountLayer();
+    buildMinimap();
+  }
+  // The driven line (shown with T) on its own layer, drawn the first time it is needed.
+  function buildLineLayer() {
+    const {w: cw, h: ch, scale, toPx} = layer;
     const lc = document.createElement('canvas'); lc.width = cw; lc.height = ch;
     const lg = lc.getContext('2d'), L = sim.line.loop;
     let vmax = 1; for (let i = 0; i < L.n; i++) vmax = Math.max(vmax, Math.hypot(sim.line.vx_mps[i], sim.line.vy_mps[i]));
@@ -180,9 +186,8 @@
       const a = toPx(L.x[i], L.y[i]), b = toPx(L.x[j], L.y[j]);
       lg.beginPath(); lg.moveTo(a[0], a[1]); lg.lineTo(b[0], b[1]); lg.stroke();
     }
-    layer = {canvas: cv, lineCanvas: lc, x0: bb.x0, y1: bb.y1, scale, w: cw, h: ch};
+    layer.lineCanvas = lc;
     mountLayer();
-    buildMinimap();
   }
 
   // ------------------------------------------------------------ minimap
@@ -224,15 +229,15 @@
   let showVectors = false;
   const world = $('world'), carCv = $('car'), cctx = carCv.getContext('2d');
   function mountLayer() {
-    world.replaceChildren(layer.canvas, layer.lineCanvas);
-    layer.lineCanvas.style.display = showVectors ? '' : 'none';
+    if (layer.lineCanvas) world.replaceChildren(layer.canvas, layer.lineCanvas); else world.replaceChildren(layer.canvas);
   }
   function drawView() {
     const L = layer, s = L.scale;
     const cx = (sim.x[0] - L.x0) * s, cy = (L.y1 - sim.x[1]) * s;
     const sx = Math.round(cx - W / 2), sy = Math.round(cy - H / 2);
     world.style.transform = `translate(${-sx}px, ${-sy}px)`;
-    L.lineCanvas.style.display = showVectors ? '' : 'none';
+    if (showVectors && !L.lineCanvas) buildLineLayer();
+    if (L.lineCanvas) L.lineCanvas.style.display = showVectors ? '' : 'none';
     const cw = carCv.width;
     carCv.style.left = (W / 2 - cw / 2 + (cx - sx - W / 2)) + 'px';
     carCv.style.top = (H / 2 - cw / 2 + (cy - sy - H / 2)) + 'px';
@@ -326,13 +331,16 @@
     bctx.fillStyle = '#ccc';
     bctx.fillText('deflection × ' + (k / 1).toExponential(1) + ' (drawn)', pad, 12);
     $('bridge-text').textContent = `f1 = ${D.f1_hz.toFixed(2)} Hz · DAF live ${sim.onBridge ? sim.daf.toFixed(3) : '–'} · peak ${sim.dafPeak ? sim.dafPeak.toFixed(3) : '–'}` +
-      ` · load at ${sim.onBridge ? sim.sBridge.toFixed(0) + ' m' : 'off the viaduct'} · w_mid max ${(1000 * Math.max(...resp.w_mid.map(Math.abs))).toFixed(3)} mm`;
+      ` · ${sim.onBridge ? 'load at ' + sim.sBridge.toFixed(0) + ' m' : 'load off the viaduct'} · w_mid max ${(1000 * Math.max(...resp.w_mid.map(Math.abs))).toFixed(3)} mm`;
   }
 
   // ------------------------------------------------------------ aero flow panel (flow.js, issue 6)
+  // 30 solver steps a second (the panel's default is 60) keeps its share of the frame near 1.5 ms
+  // so the page holds 60 fps on a 2-core machine; update/draw still run every frame.
+  const FLOW_OPTIONS = {stepsPerSecond: 30, budgetMs: 4.0};
   let flowPanel = null;
   if (window.MphubFlow && typeof window.MphubFlow.createPanel === 'function') {
-    try { flowPanel = window.MphubFlow.createPanel($('flow'), {}); } catch (e) { console.warn('flow panel:', e.message); flowPanel = null; }
+    try { flowPanel = window.MphubFlow.createPanel($('flow'), FLOW_OPTIONS); } catch (e) { console.warn('flow panel:', e.message); flowPanel = null; }
   }
   if (!flowPanel) $('flow-text').textContent = 'flow panel not available';
   function drawAero(dtFrame) {
@@ -559,7 +567,7 @@
       perf.physicsMs = perf.physicsMs ? 0.95 * perf.physicsMs + 0.05 * ms : ms;
       const t1 = performance.now(); drawView(); const t2 = performance.now(); drawMinimap(); drawGG(); const t3 = performance.now();
       drawAero(dtFrame); const t4 = performance.now();
-      if (ts - hudAt > 66) { drawHud(); drawBridge(); hudAt = ts; }
+      if (ts - hudAt > 95) { drawHud(); drawBridge(); hudAt = ts; }
       const t5 = performance.now();
       prof.view += t2 - t1; prof.small += t3 - t2; prof.aero += t4 - t3; prof.hud += t5 - t4; prof.n++;
     }
