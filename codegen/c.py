@@ -245,6 +245,9 @@ class Stepper:
         self._x, self._u, self._p = self.compiled._in
         self._xn = self.compiled._out[0]
         self._args = self.compiled._call_args
+        # one step = the emitted rollout kernel with n_steps = 1 (same bits as CasADi's call, faster)
+        self._step_args = (1, *self._args)
+        self._step = self.compiled._rollout
         self.params = seed_car().vector() if params is None else params
 
     @property
@@ -265,7 +268,7 @@ class Stepper:
         """One step: ``x`` (nx,), ``u`` (nu,) -> ``x_next`` (nx,)."""
         _fill(self._x, x, "x")
         _fill(self._u, u, "u")
-        if self.compiled._call(*self._args) != 0:
+        if self._step(*self._step_args) != 0:
             raise CodegenError(f"{self.compiled.name} returned an error code")
         if out is None:
             return self._xn.copy()

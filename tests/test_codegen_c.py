@@ -75,7 +75,9 @@ def test_generated_c_single_step_matches_sx_vm_bit_for_bit(stepper):
     for _ in range(200):
         x = np.array([*rng.normal(0, 50, 2), rng.uniform(-3, 3), rng.uniform(-10, 50), *rng.normal(0, 2, 2)])
         u = np.array([rng.uniform(-0.6, 0.6), rng.uniform(-1, 1), rng.uniform(0, 1) * (rng.random() < 0.3)])
-        assert np.array_equal(stepper.step(x, u), np.array(f(x, u, p)).ravel())
+        ref = np.array(f(x, u, p)).ravel()
+        assert np.array_equal(stepper.step(x, u), ref)            # the emitted kernel
+        assert np.array_equal(stepper.compiled(x, u, p), ref)     # CasADi's generated call
 
 
 def test_compiled_rollout_matches_sx_vm_within_1e13_over_10000_steps(stepper, vm_trajectory):
