@@ -45,6 +45,8 @@ V_MAX_MPS = 90.0
 U_LAT_MAX = 0.8
 #: Panel cell size in metres (the car body is 4.6 m x 2.0 m = 23 x 10 cells).
 CELL_M = 0.2
+#: Multigrid stops halving at this many cells and inverts the coarsest operator exactly.
+_COARSEST_CELLS = 128
 
 
 def lattice_inflow(speed_mps, v_max_mps=V_MAX_MPS, u_lat_max=U_LAT_MAX):
@@ -318,9 +320,6 @@ def _prolong_add(e_fine, e):
             t += G[2 * a:2 * a + mx, 2 * b:2 * b + my]
             t *= 0.0625
             e_fine[a::2, b::2] += t
-
-
-_COARSEST_CELLS = 128
 
 
 class FlowSolver:

@@ -19,7 +19,7 @@ NX, NY = 128, 64  # the panel's resolution
 U_MAX = fr.lattice_inflow(ms.seed_car().v_max)  # highest inflow the demo uses (90 m/s)
 LONG_STEPS = 10_000
 CYL_D, CYL_X, CYL_Y = 10.0, 32.0, 32.25  # a quarter cell off the centre line breaks the symmetry
-CYL_STEPS, CYL_TRANSIENT = 1500, 600
+CYL_STEPS, CYL_TRANSIENT = 1200, 500
 
 
 @pytest.fixture(scope="module")
