@@ -23,6 +23,7 @@ Example::
 from __future__ import annotations
 
 import ctypes
+import dataclasses
 import os
 
 import casadi as ca
@@ -127,8 +128,16 @@ class CompiledFunction:
         self.function = _registry_function(fn)
         self.source = generate_source(self.function, math=math)
         self.options = options or self.source.build_options(fast_math=fast_math)
-        self.library_path, self.key, self.built = compile_cached(self.source.source, self.source.prefix,
-                                                                self.options, cache)
+        try:
+            self.library_path, self.key, self.built = compile_cached(self.source.source, self.source.prefix,
+                                                                    self.options, cache)
+        except CompileError as exc:
+            if not (self.options.openmp and "omp" in str(exc).lower()):
+                raise
+            # a compiler without OpenMP (e.g. clang without libomp): the batch runs on one thread
+            self.options = dataclasses.replace(self.options, openmp=False)
+            self.library_path, self.key, self.built = compile_cached(self.source.source, self.source.prefix,
+                                                                    self.options, cache)
         _prefer_sleeping_omp_threads()
         try:
             self._lib = load_library(self.library_path, self.source.prefix, self.key)

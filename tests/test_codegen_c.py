@@ -184,6 +184,14 @@ def test_any_registry_function_compiles_and_matches_the_vm(c_cache):
     assert not src.has_batch and not src.has_rollout and "mphub_car_rollout_call" in src.header
 
 
+def test_vector_math_source_links_libmvec_and_needs_avx2():
+    src = cc.generate("car_step", math="vector")
+    assert "-lmvec" in src.build_line() and "-lmvec" not in cc.generate("car_step").build_line()
+    assert "#error" in src.source and "__AVX2__" in src.source
+    with pytest.raises(ValueError, match="math must be one of"):
+        cc.generate("car_step", math="fast")
+
+
 def test_stepper_refuses_a_function_that_is_not_a_step(c_cache):
     with pytest.raises(ValueError, match="not a step|Stepper needs a step"):
         cc.Stepper("car_diagnostics", cache=c_cache)
@@ -265,6 +273,18 @@ def test_missing_compiler_is_named(tmp_path, monkeypatch):
     monkeypatch.setenv("CC", "/nonexistent/cc")
     with pytest.raises(cc.CompilerNotFoundError, match="/nonexistent/cc.*not found"):
         cc.CompiledFunction(_tiny_function("tiny_nocc"), cache=tmp_path)
+
+
+def test_compiler_without_openmp_falls_back_to_one_thread(tmp_path, monkeypatch):
+    wrapper = tmp_path / "cc-no-openmp"
+    wrapper.write_text('#!/bin/sh\nfor a in "$@"; do [ "$a" = -fopenmp ] && '
+                       '{ echo "error: unsupported option -fopenmp" >&2; exit 1; }; done\nexec cc "$@"\n')
+    wrapper.chmod(0o755)
+    monkeypatch.setenv("CC", str(wrapper))
+    f = cc.CompiledFunction(_tiny_function("tiny_noomp"), cache=tmp_path)
+    assert not f.options.openmp and "-fopenmp" not in f.options.flags()
+    X, Y = np.array([[1.0, 2.0], [0.5, 0.25]]), np.array([[3.0, 1.0]])
+    assert np.array_equal(f.batch(X, Y), np.array(_tiny_function().map(2)(X, Y)))
 
 
 def test_compile_error_carries_the_compiler_message(tmp_path):
