@@ -86,6 +86,7 @@ def test_page_loads_from_file_url_with_no_errors_and_crosscheck_matches_casadi(b
         for key in ("t", "x", "y", "psi", "vx", "vy", "r", "lap", "lapTimes", "optimalLap", "auto", "onBridge",
                     "daf", "fps", "physicsMsPerFrame"):
             assert key in st, key
+        p.wait("document.querySelector('#world img') !== null", 20)   # the cached track layer
         assert p.problems == []
     finally:
         p.close()

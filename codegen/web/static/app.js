@@ -169,8 +169,10 @@
         g.beginPath(); g.moveTo(...q[0]); g.lineTo(...q[1]); g.lineTo(...q[2]); g.lineTo(...q[3]); g.closePath(); g.fill();
       }
     }
-    layer = {canvas: cv, lineCanvas: null, x0: bb.x0, y1: bb.y1, scale, w: cw, h: ch, toPx};
+    if (layer && layer.image) URL.revokeObjectURL(layer.image.src);
+    layer = {canvas: cv, image: null, lineCanvas: null, x0: bb.x0, y1: bb.y1, scale, w: cw, h: ch, toPx};
     mountLayer();
+    imageOfLayer(layer);
     buildMinimap();
   }
   // The driven line (shown with T) on its own layer, drawn the first time it is needed.
@@ -229,7 +231,17 @@
   let showVectors = false;
   const world = $('world'), carCv = $('car'), cctx = carCv.getContext('2d');
   function mountLayer() {
-    if (layer.lineCanvas) world.replaceChildren(layer.canvas, layer.lineCanvas); else world.replaceChildren(layer.canvas);
+    const base = layer.image || layer.canvas;
+    if (layer.lineCanvas) world.replaceChildren(base, layer.lineCanvas); else world.replaceChildren(base);
+  }
+  // A static <img> of the layer costs the compositor less per frame than a huge canvas element.
+  function imageOfLayer(L) {
+    L.canvas.toBlob((blob) => {
+      if (!blob || layer !== L) return;
+      const img = new Image();
+      img.onload = () => { if (layer === L) { L.image = img; mountLayer(); } };
+      img.src = URL.createObjectURL(blob);
+    });
   }
   function drawView() {
     const L = layer, s = L.scale;
@@ -239,8 +251,7 @@
     if (showVectors && !L.lineCanvas) buildLineLayer();
     if (L.lineCanvas) L.lineCanvas.style.display = showVectors ? '' : 'none';
     const cw = carCv.width;
-    carCv.style.left = (W / 2 - cw / 2 + (cx - sx - W / 2)) + 'px';
-    carCv.style.top = (H / 2 - cw / 2 + (cy - sy - H / 2)) + 'px';
+    carCv.style.transform = `translate(${W / 2 - cw / 2 + (cx - sx - W / 2)}px, ${H / 2 - cw / 2 + (cy - sy - H / 2)}px)`;
     cctx.clearRect(0, 0, cw, cw);
     drawCar(cctx, cw / 2, cw / 2, s);
   }
