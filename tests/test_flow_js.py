@@ -126,3 +126,33 @@ def test_chromium_panel_steps_128x64_within_4ms_and_reports_flow_stats():
     assert stats["velocityScale"] == pytest.approx(fr.U_LAT_MAX)
     assert stats["maxDivergence"] < 1e-8 * stats["velocityScale"]
     assert label.startswith("2D, model Reynolds number Re = ") and label.endswith(", qualitative")
+
+
+def test_panel_update_steps_in_real_time_within_its_frame_cap():
+    """Without a canvas (node), the panel still steps: 60 steps per second of demo time, at most
+    two a frame (given time), inflow mapped from the speed, bad input refused."""
+    script = r"""
+const F = require(process.argv[1]);
+const p = F.createPanel(null, { budgetMs: 1000 });  // no time limit: the step cap decides
+const out = {};
+out.first = p.update(90, 0.1, 1 / 60);
+out.statsAfterOne = p.stats();
+out.capped = p.update(90, 0.1, 5.0);
+out.idle = p.update(45, 0.1, 0);
+out.label = p.label();
+try { p.update(NaN, 0, 0.016); out.nan = 'accepted'; } catch (e) { out.nan = e.name + ': ' + e.message; }
+p.draw();
+process.stdout.write(JSON.stringify(out));
+"""
+    res = json.loads(subprocess.run([NODE, "-e", script, str(FLOW_JS)], capture_output=True, text=True,
+                                    check=True, timeout=60).stdout)
+    assert res["first"] == 1
+    stats = res["statsAfterOne"]
+    assert stats["steps"] == 1 and stats["nx"] == 128 and stats["ny"] == 64
+    assert stats["velocityScale"] == pytest.approx(fr.lattice_inflow(90.0))
+    assert stats["maxDivergence"] < 1e-8 * stats["velocityScale"]
+    assert res["capped"] == 2
+    assert res["idle"] == 0
+    re45 = fr.effective_reynolds_number(fr.lattice_inflow(45.0), 4.6 / fr.CELL_M)
+    assert res["label"] == f"2D, model Reynolds number Re = {round(re45)}, qualitative"
+    assert res["nan"].startswith("RangeError") and "speed_mps" in res["nan"]

@@ -456,14 +456,21 @@
     return (typeof performance !== 'undefined' && performance.now) ? performance.now() : Date.now();
   }
 
-  function colourMap(t) {
-    /* dark blue -> cyan -> yellow -> red for t in [0, 1] */
-    t = t < 0 ? 0 : (t > 1 ? 1 : t);
-    var r, g, b;
-    if (t < 0.33) { var s = t / 0.33; r = 10; g = 20 + 150 * s; b = 80 + 150 * s; }
-    else if (t < 0.66) { var s2 = (t - 0.33) / 0.33; r = 10 + 235 * s2; g = 170 + 60 * s2; b = 230 - 190 * s2; }
-    else { var s3 = (t - 0.66) / 0.34; r = 245; g = 230 - 190 * s3; b = 40 - 20 * s3; }
-    return [r, g, b];
+  /* 256-entry colour table: dark blue -> cyan -> yellow -> red (no allocation per pixel). */
+  var COLOURS = (function () {
+    var table = new Uint8ClampedArray(256 * 3), n, t, r, g, b, s;
+    for (n = 0; n < 256; n++) {
+      t = n / 255;
+      if (t < 0.33) { s = t / 0.33; r = 10; g = 20 + 150 * s; b = 80 + 150 * s; }
+      else if (t < 0.66) { s = (t - 0.33) / 0.33; r = 10 + 235 * s; g = 170 + 60 * s; b = 230 - 190 * s; }
+      else { s = (t - 0.66) / 0.34; r = 245; g = 230 - 190 * s; b = 40 - 20 * s; }
+      table[3 * n] = r; table[3 * n + 1] = g; table[3 * n + 2] = b;
+    }
+    return table;
+  })();
+
+  function colourIndex(t) {
+    return t !== t ? 0 : 3 * Math.round(255 * (t < 0 ? 0 : (t > 1 ? 1 : t)));
   }
 
   function createPanel(canvas, options) {
@@ -549,11 +556,11 @@
               var w = (v[ii * nyv + jj] - v[(ii - 1) * nyv + jj]) - (u[ii * ny + jj] - u[ii * ny + jj - 1]);
               val = 0.5 + w / (0.8 * scale);
             }
-            var rgb = colourMap(val), dy = Math.min(1.0, dye[k]) * 0.85, sol = chi[k];
+            var ci = colourIndex(val), dy = Math.min(1.0, Math.max(0.0, dye[k])) * 0.85, sol = chi[k];
             var p = 4 * ((ny - 1 - j) * nx + i);
-            data[p] = (rgb[0] * (1 - dy) + 255 * dy) * (1 - sol) + 60 * sol;
-            data[p + 1] = (rgb[1] * (1 - dy) + 255 * dy) * (1 - sol) + 60 * sol;
-            data[p + 2] = (rgb[2] * (1 - dy) + 255 * dy) * (1 - sol) + 66 * sol;
+            data[p] = (COLOURS[ci] * (1 - dy) + 255 * dy) * (1 - sol) + 60 * sol;
+            data[p + 1] = (COLOURS[ci + 1] * (1 - dy) + 255 * dy) * (1 - sol) + 60 * sol;
+            data[p + 2] = (COLOURS[ci + 2] * (1 - dy) + 255 * dy) * (1 - sol) + 66 * sol;
             data[p + 3] = 255;
           }
         }
