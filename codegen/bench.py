@@ -14,7 +14,9 @@ throttle programme with hard braking, handbrake turns, standstill and reverse):
 
 Each row has ``path``, ``ns_per_step`` (per car-step for batches), ``steps_per_s``,
 ``ratio_to_numpy`` and ``ratio_to_sx_vm`` (how many times faster, from the medians),
-``best_ns_per_step`` (the fastest repeat: the machine is shared), ``threads``, ``repeats``, and
+``best_ns_per_step`` (the fastest repeat: the machine is shared), ``threads``, ``repeats``,
+``omp_wait_policy`` (``passive`` unless set: see ``codegen.c``; ``OMP_WAIT_POLICY=active`` lets
+the batch threads spin between the back-to-back batches, faster on idle cores), and
 ``max_abs_vs_sx_vm``, the largest absolute difference from the SX VM on any state over the
 measured steps (0 means bit-identical).
 """
@@ -22,6 +24,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import time
 
 __all__ = ["add_arguments", "run", "measure", "test_inputs"]
@@ -139,7 +142,6 @@ def measure(repeats: int = 7, n_steps: int = 10000, numpy_steps: int = 200, n_ca
     XB, UB = np.ascontiguousarray(X_vm[pick].T), np.ascontiguousarray(U[pick].T)
     ref = np.array(f.map(n_cars)(XB, UB, p))
     out = np.empty_like(XB)
-    import os
     all_threads = os.cpu_count() or 1
     variants = [("c_batch", "exact", 1), ("c_batch", "exact", all_threads)]
     if vector:
@@ -149,6 +151,8 @@ def measure(repeats: int = 7, n_steps: int = 10000, numpy_steps: int = 200, n_ca
         sb.batch(XB, UB, out=out)
         diff = float(np.abs(out - ref).max())
         row(path, _median_time(lambda: sb.batch(XB, UB, out=out), repeats * 5), n_cars, diff, threads)
+    for r in rows:
+        r["omp_wait_policy"] = os.environ.get("OMP_WAIT_POLICY", "")
     numpy_ns = rows[0]["ns_per_step"]
     vm_ns = rows[1]["ns_per_step"]
     for r in rows:
