@@ -2,8 +2,10 @@
 
 Stam's stable fluids ("Stable Fluids", SIGGRAPH 1999) on a staggered MAC grid, written so that the
 hand-written JavaScript in ``codegen/web/static/flow.js`` performs the same IEEE-754 operations in
-the same order (elementwise arithmetic only, no library reductions in the stepped path), so the
-two agree to round-off on identical inputs.
+the same order (elementwise arithmetic; the only reductions whose order differs are the coarsest
+grid's matrix-vector product, BLAS here and a loop there, and diagnostic sums), so the two agree to
+round-off on identical inputs (about 1e-14 after 200 steps, with the same multigrid cycle count in
+every step).
 
 One step of length ``dt`` (lattice units: cell size 1, time in steps):
 
@@ -17,8 +19,8 @@ One step of length ``dt`` (lattice units: cell size 1, time in steps):
 4. **pressure projection**: solve ``L phi = div u`` (5-point Laplacian, Neumann on inflow and walls,
    ``phi = 0`` on the outflow face) by geometric multigrid V-cycles (red-black Gauss-Seidel,
    4-cell average restriction, bilinear prolongation, sawtooth cycles with two post-smoothing
-   sweeps, dense inverse on the coarsest grid of at most 128 cells) until ``max |div u - L phi|`` is below
-   ``tol * velocity_scale``; then ``u <- u - grad phi``, so the discrete divergence of the new
+   sweeps, dense inverse on the coarsest grid of at most 128 cells) until
+   ``max |div u - L phi|`` is below ``tol * velocity_scale``; then ``u <- u - grad phi``, so the discrete divergence of the new
    field is that residual.
 
 Model units and the map from the car: see :func:`lattice_inflow` and :func:`car_body`.
