@@ -15,6 +15,7 @@ import pytest
 
 import mphub_sym as ms
 from codegen import js
+from codegen.web.crosscheck import varied_inputs
 
 NODE = shutil.which("node")
 N_STEPS = 5000
@@ -33,26 +34,6 @@ def _run_node(tmp_path, module_src: str, driver: str, data: dict):
     res = subprocess.run([NODE, str(tmp_path / "driver.mjs")], capture_output=True, text=True, timeout=120)
     assert res.returncode == 0, res.stderr
     return json.loads(res.stdout)
-
-
-def varied_inputs(n: int = N_STEPS, seed: int = 0) -> np.ndarray:
-    """Demo inputs [delta, thr, hb] for n steps: standstill, launch, steering sweeps, braking,
-    handbrake turns, braking to standstill and reversing, plus random segments."""
-    rng = np.random.default_rng(seed)
-    t = np.arange(n) * ms.DT
-    U = np.zeros((3, n))
-    U[0] = 0.25 * np.sin(0.7 * t) * np.sin(0.13 * t)
-    U[1] = np.clip(0.9 * np.sin(0.21 * t + 0.3), -1, 1)
-    U[:, :150] = 0.0                                  # standstill, no input
-    hb = (t > 9.0) & (t < 11.5)                       # handbrake turn
-    U[2, hb] = 1.0
-    U[0, hb] = 0.4
-    seg = (t > 14.0) & (t < 16.0)                     # random steering and pedal
-    U[0, seg] = rng.uniform(-0.5, 0.5, seg.sum())
-    U[1, seg] = rng.uniform(-1, 1, seg.sum())
-    U[2, seg] = rng.uniform(0, 1, seg.sum())
-    U[1, (t > 17.0) & (t < 20.0)] = -1.0              # brake to a stop and reverse
-    return U
 
 
 def _car_reference(U, x0, pv):

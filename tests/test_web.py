@@ -256,3 +256,29 @@ def test_serve_mode_serves_the_page_and_rejects_a_bad_track(browser, site):
         server.shutdown()
         server.server_close()
         thread.join(5)
+
+
+def test_auto_gearbox_never_scales_the_throttle_below_one_up_to_v_max(tmp_path):
+    """The self-driving car's gear choice keeps the driver-input layer transparent (scale 1) over
+    the optimiser's whole speed range, so it cannot slow the car below the optimal profile; a
+    manual gear held too long hits the rev limiter (scale 0), a too-high gear lugs (scale < 1)."""
+    import shutil
+    import subprocess
+    from mphub_sym import seed_car
+    node = shutil.which("node")
+    assert node, "node is needed for this test"
+    script = tmp_path / "gearbox.js"
+    script.write_text(
+        f"const S = require({json.dumps(str(web.STATIC_DIR / 'sim.js'))});\n"
+        f"const vmax = {seed_car().v_max};\n"
+        "let worst = 1;\n"
+        "for (let v = 0; v <= vmax; v += 0.05) worst = Math.min(worst, S.throttleScale(S.autoGear(v), v));\n"
+        "console.log(JSON.stringify({worst, limiter: S.throttleScale(1, 30), lug: S.throttleScale(6, 10),"
+        " rpm: S.engineRpm(2, 19)}));\n")
+    res = subprocess.run([node, str(script)], capture_output=True, text=True, timeout=30)
+    assert res.returncode == 0, res.stderr
+    out = json.loads(res.stdout)
+    assert out["worst"] == 1.0
+    assert out["limiter"] == 0.0
+    assert 0 < out["lug"] < 1
+    assert out["rpm"] == pytest.approx(8000 * 19 / 38)

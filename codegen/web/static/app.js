@@ -403,7 +403,7 @@
   }
   let captionText = '', captionUntil = 0;
   function caption() {
-    if (sim.t < captionUntil) return;
+    if (sim.t < captionUntil && sim.t > captionUntil - 2) return;   // hold a caption 1.5 s (a reset restarts)
     const d = sim.diag, ax = d.ax[0], ay = d.ay[0], v = sim.speed();
     let text = '';
     if (sim.onBridge) text = `Viaduct: the car's weight plus ${d.downforce[0].toFixed(0)} N of downforce is a moving load; each 40 m span rings at f1 = ${D.f1_hz.toFixed(2)} Hz, the loaded one deflects up to ${(sim.crossing ? sim.crossing.peak : sim.daf).toFixed(2)} × its static deflection (DAF).`;
@@ -458,7 +458,7 @@
       for (let i = 0; i < c.n; i += step) this.pts.push([c.x[i], c.y[i], sim.track.wr[i], sim.track.wl[i]]);
       this.tf = fitTransform(sim.track, W - 380, H - 60, 40);
       $('editor').hidden = false; $('ed-solve').hidden = !serverMode; $('ed-status').textContent = '';
-      view.hidden = false;
+      view.hidden = false; document.body.classList.add('editing');
       this.rebuild();
     },
     specOf(track) {
@@ -529,7 +529,7 @@
       this.close();
     },
     cancel() { this.close(); },
-    close() { this.active = false; $('editor').hidden = true; view.hidden = true; buildLayer(); },
+    close() { this.active = false; $('editor').hidden = true; view.hidden = true; document.body.classList.remove('editing'); buildLayer(); },
     exportCSV() {
       const blob = new Blob([this.csv()], {type: 'text/csv'});
       const a = document.createElement('a'); a.href = URL.createObjectURL(blob); a.download = 'track.csv';
