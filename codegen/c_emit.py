@@ -127,8 +127,17 @@ def _opname(op: int) -> str:
     return names.get(op, str(op))
 
 
-def _scalar_expression(fn: ca.Function, k: int, op: int, a: list[str]) -> str:
-    """Instruction k as scalar C, as CasADi's code generator prints it."""
+def _scalar_expression(fn: ca.Function, k: int, op: int, a: list[str], const_first: bool = False) -> str:
+    """Instruction k as scalar C, as CasADi's code generator prints it.
+
+    ``const_first``: the first operand is a constant that is not NaN. Then ``fmax(c, e)`` is
+    exactly ``e > c ? e : c`` (a NaN ``e`` or a tie gives ``c``, as glibc's fmax does), which
+    compilers emit as one ``maxsd``; likewise ``fmin``.
+    """
+    if const_first and op == ca.OP_FMAX:
+        return f"({a[1]}>{a[0]}?{a[1]}:{a[0]})"
+    if const_first and op == ca.OP_FMIN:
+        return f"({a[1]}<{a[0]}?{a[1]}:{a[0]})"
     if op == ca.OP_CONST:
         return _constant(fn.instruction_constant(k))
     if op == ca.OP_ASSIGN:
@@ -153,8 +162,14 @@ def _scalar_expression(fn: ca.Function, k: int, op: int, a: list[str]) -> str:
                               "kernel emitter does not handle")
 
 
-def _vector_expression(fn: ca.Function, k: int, op: int, a: list[str], math: str, calls: set) -> str:
-    """Instruction k on four lanes; ``calls`` collects the lane-wise libm helpers needed."""
+def _vector_expression(fn: ca.Function, k: int, op: int, a: list[str], math: str, calls: set,
+                       const_first: bool = False) -> str:
+    """Instruction k on four lanes; ``calls`` collects the lane-wise libm helpers needed
+    (``const_first`` as in ``_scalar_expression``)."""
+    if const_first and op == ca.OP_FMAX:
+        return f"mphub_v_select({a[1]}>{a[0]},{a[1]},{a[0]})"
+    if const_first and op == ca.OP_FMIN:
+        return f"mphub_v_select({a[1]}<{a[0]},{a[1]},{a[0]})"
     if op == ca.OP_CONST:
         return f"mphub_v_splat({_constant(fn.instruction_constant(k))})"
     if op == ca.OP_ASSIGN:
@@ -241,7 +256,10 @@ def _body(fn, expression, read, write, indent: str, ctype: str, order: str = "le
             i, j = fn.instruction_output(k)
             out.append(f"{indent}{write(i, j, 't%d' % deps[k][0])};")
         else:
-            out.append(f"{indent}const {ctype} t{k} = {expression(k, op, [f't{d}' for d in deps[k]])};")
+            first = deps[k][0] if deps[k] else None
+            const_first = first is not None and ops[first] == ca.OP_CONST \
+                and fn.instruction_constant(first) == fn.instruction_constant(first)
+            out.append(f"{indent}const {ctype} t{k} = {expression(k, op, [f't{d}' for d in deps[k]], const_first)};")
     return out
 
 
@@ -282,7 +300,7 @@ def _rollout(fn: ca.Function, prefix: str, order: str) -> str:
              f"  double xs_[{nx}];",
              f"  memcpy(xs_, {names[0]}0, sizeof xs_);",
              "  for (long s_ = 0; s_ < n_steps; ++s_) {"]
-    lines += _body(fn, lambda k, op, a: _scalar_expression(fn, k, op, a), read, write, "    ", "double", order)
+    lines += _body(fn, lambda k, op, a, c: _scalar_expression(fn, k, op, a, c), read, write, "    ", "double", order)
     lines += [f"    memcpy(xs_, {X} + s_ * {nx}, sizeof xs_);", "  }", "  return 0;", "}", ""]
     return "\n".join(lines)
 
@@ -294,7 +312,7 @@ def _batch(fn: ca.Function, prefix: str, math: str, parallel_min: int, order: st
     outs = [fn.name_out(i) for i in range(n_out)]
     lane_params = ", ".join([f"const double *restrict {n}, long ld_{n}" for n in ins]
                             + [f"double *restrict {n}, long ld_{n}" for n in outs])
-    body = _body(fn, lambda k, op, a: _vector_expression(fn, k, op, a, math, calls),
+    body = _body(fn, lambda k, op, a, c: _vector_expression(fn, k, op, a, math, calls, c),
                  lambda i, j: f"mphub_v_load({ins[i]} + {j} * ld_{ins[i]})",
                  lambda i, j, w: f"mphub_v_store({outs[i]} + {j} * ld_{outs[i]}, {w})", "  ", "mphub_v4d", order)
     lanes = [f"/* {fn.name()} on {LANES} cars at once, math mode {math!r}. The body is throughput-bound;",

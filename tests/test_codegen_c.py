@@ -147,7 +147,8 @@ def test_emitted_operations_match_sx_vm_on_signed_zeros_nan_and_inf(c_cache):
     exprs = [ca.fmax(a, b), ca.fmin(a, b), ca.sign(a), ca.fabs(a), ca.if_else(a > b, a, b), a < b,
              a <= b, a == b, a != b, ca.logic_and(a, b), ca.logic_or(a, b), ca.logic_not(a), -a, a * a,
              2 * a, 1 / a, ca.sqrt(a), ca.atan2(a, b), ca.floor(a), ca.ceil(a), ca.exp(a), ca.log(a),
-             ca.tanh(a), ca.power(a, b), ca.tan(a), ca.cos(a)]
+             ca.tanh(a), ca.power(a, b), ca.tan(a), ca.cos(a),
+             ca.fmax(0, a), ca.fmin(0, a), ca.fmax(1.5, b), ca.fmin(-2.25, b), ca.fmax(a, 0), ca.fmin(b, 1.5)]
     fn = ca.Function("edge", [a, b], [ca.vertcat(*exprs)], ["a", "b"], ["y"])
     specials = [0.0, -0.0, 1.5, -2.25, np.inf, -np.inf, np.nan, 1e-310, 3.0]
     A, B = np.meshgrid(specials, specials)
