@@ -27,7 +27,7 @@ import json
 import os
 import time
 
-__all__ = ["add_arguments", "run", "measure", "test_inputs"]
+__all__ = ["add_arguments", "run", "measure", "demanding_inputs"]
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -41,7 +41,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="also time a rollout built with -ffast-math (and report its deviation)")
 
 
-def test_inputs(n_steps: int):
+def demanding_inputs(n_steps: int):
     """A demanding input programme ``U`` (n_steps, 3) from ``x0`` at 20 m/s: sinusoidal steer with
     throttle, hard braking to a standstill, a handbrake turn, reversing, and back."""
     import numpy as np
@@ -99,7 +99,7 @@ def measure(repeats: int = 7, n_steps: int = 10000, numpy_steps: int = 200, n_ca
     car = seed_car()
     p = car.vector()
     f = registry.car_step()
-    x0, U = test_inputs(n_steps)
+    x0, U = demanding_inputs(n_steps)
     Us = U[:numpy_steps]
     rows = []
 

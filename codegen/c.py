@@ -71,7 +71,7 @@ def _real_array(value, what: str) -> np.ndarray:
     """``value`` as a numpy array of reals, or ``TypeError`` naming ``what`` and the dtype."""
     arr = np.asarray(value)
     if arr.dtype.kind not in "fiu" or arr.dtype.itemsize > 8:
-        raise TypeError(f"{what} must hold real numbers (float64, or a type that converts to it exactly), "
+        raise TypeError(f"{what} must hold real numbers (float64, or an integer or float type that converts to it), "
                         f"got dtype {arr.dtype}")
     return arr
 

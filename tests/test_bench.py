@@ -43,7 +43,7 @@ def test_numpy_reference_rhs_matches_sx_car_rhs_to_1e10():
 
 
 def test_numpy_reference_rollout_follows_the_sx_model_through_the_demanding_programme():
-    x0, U = bench.test_inputs(3000)
+    x0, U = bench.demanding_inputs(3000)
     U = U[::6]  # 500 steps spread over braking, handbrake, standstill and reverse
     X_np = numpy_reference.car_rollout(x0, U, ms.seed_car())
     X_vm = np.array(ms.car_step().mapaccum(len(U))(x0, U.T, ms.seed_car().vector())).T

@@ -19,7 +19,7 @@ import pytest
 
 import mphub_sym as ms
 from codegen import c as cc
-from codegen.bench import test_inputs as demanding_inputs
+from codegen.bench import demanding_inputs
 from codegen.c_build import BuildOptions, compile_cached
 
 N_STEPS = 10_000
