@@ -238,6 +238,9 @@ class Stepper:
     argument. ``step`` reuses preallocated buffers (no numpy allocation besides the returned copy;
     pass ``out`` to avoid that too); ``rollout`` runs the whole loop in C; ``batch`` steps many cars,
     structure of arrays.
+
+    A Stepper reuses its buffers and ctypes releases the GIL during the C call, so one Stepper
+    must not be used from several Python threads at once: give each thread its own.
     """
 
     def __init__(self, fn=None, params=None, math: str = "exact", fast_math: bool = False,
