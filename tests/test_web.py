@@ -228,12 +228,14 @@ def test_mphub_demo_reuses_a_solved_line_for_the_same_track_and_prints_the_page(
     assert cli.main(["demo", "--out", str(tmp_path), "--track", str(tmp_path / "missing.csv")]) == 2
 
 
-def test_serve_mode_serves_the_page_and_rejects_a_bad_track(browser, site):
+def test_serve_mode_serves_the_page_rejects_a_bad_track_and_re_solves_an_edited_one(browser, site, tmp_path):
     import threading
     import urllib.error
     import urllib.request
     from mphub_sym import cli_demo
-    server = cli_demo.make_server(site, 0, 3.0)
+    served = tmp_path / "served"
+    web.build(served, LINE)
+    server = cli_demo.make_server(served, 0, 10.0)       # a coarse grid keeps the re-solve short
     thread = threading.Thread(target=server.serve_forever, daemon=True)
     thread.start()
     base = f"http://127.0.0.1:{server.server_address[1]}"
@@ -248,8 +250,25 @@ def test_serve_mode_serves_the_page_and_rejects_a_bad_track(browser, site):
         try:
             page.goto(base + "/index.html")
             page.wait_for_function("window.mphub !== undefined", timeout=30000)
+            problems = []
+            page.on("console", lambda m: m.type == "error" and problems.append(m.text))
             page.keyboard.press("k")
             assert page.is_visible("#ed-solve")
+            x, y = page.evaluate("window.mphub.editor.tf.toPx(...window.mphub.editor.pts[8])")
+            page.mouse.move(x, y)
+            page.mouse.down()
+            page.mouse.move(x + 10, y - 15, steps=4)
+            page.mouse.up()
+            edited_length = page.evaluate("window.mphub.editor.track.length")
+            page.click("#ed-solve")
+            page.wait_for_function("!window.mphub.state().editing && !window.mphub.state().lineStale",
+                                   timeout=180_000, polling=500)
+            st = page.evaluate("window.mphub.state()")
+            solved = json.loads((served / "racing_line.json").read_text())
+            assert st["auto"] and st["optimalLap"] == pytest.approx(solved["lap_time_s"])
+            assert st["trackLength"] == pytest.approx(edited_length, rel=0.01)
+            assert (served / "edited_track.csv").is_file()
+            assert problems == []
         finally:
             page.close()
     finally:
