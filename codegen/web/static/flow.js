@@ -145,19 +145,20 @@
     }
   }
 
-  /* r = f - (S - d e) (1 / H^2); returns max |r| (Infinity if any is NaN). */
+  /* r = f - (S - d e) (1 / H^2); returns max |r| (NaN if any is NaN, as numpy's max). */
   function residual(L) {
-    var mx = L.mx, my = L.my, w = L.w, e = L.e, f = L.f, d = L.d, r = L.r, invH2 = L.invH2, i, k, worst = 0.0;
+    var mx = L.mx, my = L.my, w = L.w, e = L.e, f = L.f, d = L.d, r = L.r, invH2 = L.invH2, i, k, worst = 0.0, nan = false;
     for (i = 1; i <= mx; i++) {
       var end = i * w + my;
       for (k = i * w + 1; k <= end; k++) {
         var rk = f[k] - ((((e[k - w] + e[k + w]) + e[k - 1]) + e[k + 1]) - d[k] * e[k]) * invH2;
         r[k] = rk;
         var a = Math.abs(rk);
-        if (!(a <= worst)) worst = a !== a ? Infinity : a;
+        if (a > worst) worst = a;
+        else if (a !== a) nan = true;
       }
     }
-    return worst;
+    return nan ? NaN : worst;
   }
 
   function restrictTo(Lf, Lc) {
