@@ -94,7 +94,7 @@
     return {i0: a.i, i1};
   }
   function buildLayer() {
-    const track = sim.track, margin = 130;   // the view (about 280 x 180 m) never sees past the layer
+    const track = sim.track, margin = 60;   // beyond it the page background is the same grass
     const bb = bbox(track, margin);
     let scale = 5;
     while ((bb.x1 - bb.x0) * (bb.y1 - bb.y0) * scale * scale > 2.4e7) scale *= 0.9;
@@ -106,14 +106,14 @@
     g.fillStyle = '#2c5426'; g.fillRect(0, 0, cw, ch);
     // run-off grass up to the barriers
     g.beginPath(); ribbon(g, track, D.barrier_offset_m, D.barrier_offset_m, toPx, 0, n); g.fillStyle = '#4f8a3c'; g.fill();
-    // a river under the viaduct
+    // a lake under the viaduct (inside the layer, which ends 60 m beyond the centre line)
     const vr = viaductRange(track);
     if (vr) {
       const mid = track.centre.locate(track.viaduct.s_start_m + 0.5 * track.viaduct.n_spans * track.viaduct.span_m);
-      const cx = track.centre.x[mid.i], cy = track.centre.y[mid.i];
-      const a = toPx(cx - 200 * track.nx[mid.i], cy - 200 * track.ny[mid.i]), b = toPx(cx + 200 * track.nx[mid.i], cy + 200 * track.ny[mid.i]);
-      g.strokeStyle = '#2d6aa3'; g.lineWidth = 0.75 * track.viaduct.n_spans * track.viaduct.span_m * scale; g.lineCap = 'butt';
-      g.beginPath(); g.moveTo(a[0], a[1]); g.lineTo(b[0], b[1]); g.stroke();
+      const [px, py] = toPx(track.centre.x[mid.i], track.centre.y[mid.i]);
+      const along = 0.42 * track.viaduct.n_spans * track.viaduct.span_m * scale, across = 48 * scale;
+      g.fillStyle = '#2d6aa3';
+      g.beginPath(); g.ellipse(px, py, along, across, -track.heading[mid.i], 0, 2 * Math.PI); g.fill();
     }
     // barriers
     g.lineJoin = 'round'; g.setLineDash([]);
