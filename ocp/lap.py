@@ -1,0 +1,124 @@
+"""Solve a lap: statement + transcription + IPOPT, and the result with its racing line."""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import casadi as ca
+import numpy as np
+
+from mphub_sym.params import CarParams
+
+from .problem import LapProblem, lap_model
+from .racing_line import RacingLine, line_curvature
+from .track import Track
+from .transcription import NLPSolution, RadauCollocation
+
+__all__ = ["LapResult", "solve_lap", "racing_line_of"]
+
+
+@dataclass(eq=False)
+class LapResult:
+    """The outcome of :func:`solve_lap`.
+
+    ``status`` is IPOPT's return status, ``success`` whether it converged to its tolerance;
+    ``lap_time_s`` the lap time of the returned (on failure: best) iterate; ``violations`` the
+    worst constraint violations, each ``{"kind", "s_m", "value"}`` (empty when feasible);
+    ``max_violation`` the largest. ``solve_s`` is the time inside IPOPT, ``build_s`` building and
+    compiling the NLP, ``wall_s`` the whole call.
+    """
+
+    status: str
+    success: bool
+    lap_time_s: float
+    iterations: int
+    racing_line: RacingLine
+    violations: list
+    max_violation: float
+    track: Track
+    car: CarParams
+    car_name: str
+    step_m: float
+    n_intervals: int
+    solve_s: float
+    build_s: float
+    wall_s: float
+    load_transfer: str
+    nlp: NLPSolution = field(repr=False)
+
+    def summary(self) -> dict:
+        """The figures of ``summary.json``."""
+        return {"lap_time_s": self.lap_time_s, "status": self.status, "success": self.success,
+                "iterations": self.iterations, "solve_s": self.solve_s, "build_s": self.build_s,
+                "wall_s": self.wall_s, "n_intervals": self.n_intervals, "step_m": self.step_m,
+                "track": self.track.name, "track_length_m": self.track.length, "car": self.car_name,
+                "load_transfer": self.load_transfer, "max_violation": self.max_violation,
+                "violations": self.violations}
+
+
+def racing_line_of(problem: LapProblem, sol: NLPSolution) -> RacingLine:
+    """Per-node racing line from the NLP solution (accelerations from the model at each node with
+    the control of the interval that starts there, load transfer by the fixed point)."""
+    tr = problem.track
+    d = tr.at(sol.s)
+    vx, vy, r, n, xi = sol.z
+    nx, ny = -np.sin(d["heading"]), np.cos(d["heading"])
+    x = d["x"] + n * nx
+    y = d["y"] + n * ny
+    model = lap_model("fixed_point").map(sol.s.size)
+    out = model(z=sol.z, u=sol.u, a_lt=np.zeros((2, sol.s.size)), kappa=d["curvature"][None, :],
+                p=np.tile(problem.car.vector()[:, None], (1, sol.s.size)))
+    acc = np.array(out["a"])
+    t = np.concatenate([[0.0], np.cumsum(sol.dt)[:-1]])
+    return RacingLine(s_m=sol.s.copy(), t_s=t, x_m=x, y_m=y, psi_rad=d["heading"] + xi,
+                      kappa_radpm=line_curvature(x, y), vx_mps=vx.copy(), vy_mps=vy.copy(),
+                      r_radps=r.copy(), ax_mps2=acc[0], ay_mps2=acc[1], n_m=n.copy(), xi_rad=xi.copy(),
+                      delta_rad=sol.u[0].copy(), F_drive_N=sol.u[1].copy(), F_brake_N=sol.u[2].copy(),
+                      lap_time_s=float(sol.dt.sum()))
+
+
+def _car_name(car: CarParams) -> str:
+    from mphub_sym.params import seed_car, tum_racecar
+    for name, make in (("seed", seed_car), ("tum-racecar", tum_racecar)):
+        if np.array_equal(car.vector(), make().vector()):
+            return name
+    return "custom"
+
+
+def solve_lap(track: Track, car: CarParams, step_m: float = 3.0, warm_start=None, progress=None, *,
+              car_name: str | None = None, load_transfer: str = "exact", degree: int = 2,
+              compile: bool = True, max_iter: int = 3000, tol: float = 1e-6,
+              ipopt_options: dict | None = None) -> LapResult:
+    """Minimum-lap-time racing line of ``car`` on ``track``.
+
+    Parameters
+    ----------
+    track : closed :class:`~ocp.track.Track`. car : ``CarParams``.
+    step_m : collocation interval length in m.
+    warm_start : an earlier ``LapResult`` or ``RacingLine`` (any grid) as the initial guess;
+        None starts cold from a quasi-steady speed profile on the centre line.
+    progress : callable receiving a dict per IPOPT iteration (``iteration``, ``objective``,
+        ``inf``, ``elapsed_s``) and ``{"stage": text}`` messages; None is silent.
+    car_name : name written to the outputs (default: recognised named set or ``"custom"``).
+    load_transfer : ``"exact"`` or ``"fixed_point"`` (see :class:`~ocp.problem.LapProblem`).
+    degree : Radau collocation degree. compile : compile the NLP to C (cached).
+    max_iter, tol : IPOPT's iteration limit and tolerance. ipopt_options : extra IPOPT options.
+
+    Returns
+    -------
+    LapResult
+        On failure (iteration limit, infeasible, NaN) the best iterate with IPOPT's status and the
+        worst violations; ``success`` is False. Never raises for a solver failure.
+    """
+    t0 = time.perf_counter()
+    problem = LapProblem(track, car, load_transfer=load_transfer)
+    method = RadauCollocation(step_m=step_m, degree=degree, compile=compile, max_iter=max_iter, tol=tol)
+    sol = method.solve(problem, warm_start=warm_start, progress=progress, ipopt_options=ipopt_options)
+    line = racing_line_of(problem, sol)
+    lap = line.lap_time_s if np.isfinite(line.lap_time_s) else float("nan")
+    return LapResult(status=sol.status, success=sol.success, lap_time_s=lap, iterations=sol.iterations,
+                     racing_line=line, violations=sol.violations if not sol.success or sol.max_violation > 1e-4 else [],
+                     max_violation=sol.max_violation, track=track, car=car,
+                     car_name=car_name or _car_name(car), step_m=float(sol.h), n_intervals=int(sol.s.size),
+                     solve_s=sol.solve_s, build_s=sol.build_s, wall_s=time.perf_counter() - t0,
+                     load_transfer=load_transfer, nlp=sol)

@@ -1,0 +1,162 @@
+"""Statement of the minimum-lap-time problem, apart from its transcription.
+
+Independent variable: arc length ``s`` along the track's (smoothed) centre line. States
+``z = [vx, vy, r, n, xi]``: body-frame velocities (m/s), yaw rate (rad/s), lateral offset from the
+centre line (m, positive left) and heading relative to the centre line (rad). Controls
+``u = [delta, F_drive, F_brake]`` (rad, N, N) are the registry's lap-time actuator layer. With the
+exact load transfer, the accelerations that set the wheel loads ``a_lt = [ax, ay]`` are algebraic
+variables constrained by the registry's ``lt_residual = 0``.
+
+Objective: the lap time ``T = integral of dt/ds ds`` over a closed lap (periodic states and
+controls). Constraints: the body model (registry ``car_ocp_forces``) in the s-domain, the friction
+ellipse of every wheel ``Fx^2 + Fy^2 <= D(Fz)^2`` with ``D = mphub_sym.tyre.peak_force``, the power
+limit ``F_drive vx <= P_max``, force, steering and speed limits, actuator rate limits, and the track
+limits keeping the car's half ``width`` from each edge. Infinite limits are left out.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+from mphub_sym import car_ocp_forces
+from mphub_sym.car import N_LOAD_ITER
+from mphub_sym.params import CarParams
+from mphub_sym.tyre import magic_formula, peak_force
+from scipy.optimize import minimize_scalar
+
+from .track import Track, validate_track
+
+__all__ = ["STATE_NAMES", "CONTROL_NAMES", "LOAD_TRANSFER_MODES", "LapProblem",
+           "time_per_distance", "body_state", "lap_model"]
+
+STATE_NAMES = ("vx", "vy", "r", "n", "xi")
+CONTROL_NAMES = ("delta", "F_drive", "F_brake")
+LOAD_TRANSFER_MODES = ("exact", "fixed_point")
+HEADROOM_EPS = 1e-4
+"""Smoothing of the normalised friction-ellipse headroom ``sqrt(1 + eps - (Fy/D)^2)``: keeps its
+derivative finite at the Magic Formula's peak, allowing ``|Fx|/D`` up to 1 % of the peak there."""
+
+
+def time_per_distance(n, xi, vx, vy, kappa):
+    """Time-to-distance factor ``dt/ds = (1 - n kappa) / (v cos(xi + beta))`` in s/m, with speed
+    ``v = sqrt(vx^2 + vy^2)`` and side-slip ``beta = atan2(vy, vx)`` (the one place the s-domain
+    change of variables is written)."""
+    v = ca.sqrt(vx * vx + vy * vy)
+    beta = ca.atan2(vy, vx)
+    return (1 - n * kappa) / (v * ca.cos(xi + beta))
+
+
+def body_state(z):
+    """The registry's car state ``[X, Y, psi, vx, vy, r]`` for the OCP state ``z``; position and
+    heading do not enter the body forces, so they are set to 0."""
+    return ca.vertcat(0, 0, 0, z[0], z[1], z[2])
+
+
+def lap_model(load_transfer: str = "exact") -> ca.Function:
+    """``lap_model(z, u, a_lt, kappa, p)``: the car in the s-domain.
+
+    Outputs ``dz_ds`` (5), ``dt_ds`` (s/m), ``grip2`` (4, ``(Fx^2 + Fy^2) / D^2`` per wheel,
+    <= 1 on the friction ellipse), ``fx`` (4, ``Fx / D``) and ``headroom`` (4,
+    ``sqrt(1 + eps - (Fy/D)^2)``: the ellipse as ``|fx| <= headroom``, whose gradient in ``Fx`` never
+    vanishes, unlike that of ``grip2`` at ``Fx = 0`` on the Magic Formula's peak), ``alpha`` (4, slip
+    angles in rad), ``lt_residual`` (2, m/s^2, zero for the exact load transfer),
+    ``a`` (2, the body accelerations ax, ay in m/s^2).
+
+    ``load_transfer = "exact"`` sets the wheel loads from the given ``a_lt``;
+    ``"fixed_point"`` ignores ``a_lt`` and closes the loop as the explicit model does
+    (``N_LOAD_ITER`` evaluations of the registry function, each fed the previous accelerations).
+    """
+    if load_transfer not in LOAD_TRANSFER_MODES:
+        raise ValueError(f"load_transfer must be one of {LOAD_TRANSFER_MODES}, got {load_transfer!r}")
+    forces = car_ocp_forces()
+    z = ca.SX.sym("z", 5)
+    u = ca.SX.sym("u", 3)
+    a_lt = ca.SX.sym("a_lt", 2)
+    kappa = ca.SX.sym("kappa")
+    pv, p = CarParams.symbolic("p")
+    x6 = body_state(z)
+    if load_transfer == "exact":
+        out = forces(x=x6, u=u, a_lt=a_lt, p=pv)
+    else:
+        acc = ca.DM.zeros(2)
+        for _ in range(N_LOAD_ITER):
+            out = forces(x=x6, u=u, a_lt=acc, p=pv)
+            acc = ca.vertcat(out["ax"], out["ay"])
+    xdot, Fz, Fx, Fy = out["xdot"], out["Fz"], out["Fx"], out["Fy"]
+    vx, vy, r, n, xi = z[0], z[1], z[2], z[3], z[4]
+    sf = time_per_distance(n, xi, vx, vy, kappa)
+    dz = ca.vertcat(sf * xdot[3], sf * xdot[4], sf * xdot[5],
+                    sf * (vx * ca.sin(xi) + vy * ca.cos(xi)),
+                    sf * r - kappa)
+    D = ca.vertcat(*[peak_force(Fz[i], p.mu, p.k_load, p.Fz0) for i in range(4)])
+    grip2 = (Fx * Fx + Fy * Fy) / (D * D + 1e-6)
+    fx = Fx / D
+    fy = Fy / D
+    headroom = ca.sqrt(1 + HEADROOM_EPS - fy * fy)
+    return ca.Function("lap_model", [z, u, a_lt, kappa, pv],
+                       [dz, sf, grip2, fx, headroom, out["alpha"], out["lt_residual"],
+                        ca.vertcat(out["ax"], out["ay"])],
+                       ["z", "u", "a_lt", "kappa", "p"],
+                       ["dz_ds", "dt_ds", "grip2", "fx", "headroom", "alpha", "lt_residual", "a"], {"cse": True})
+
+
+@dataclass(frozen=True, eq=False)
+class LapProblem:
+    """The minimum-lap-time problem on ``track`` for ``car`` (no transcription choices here).
+
+    Parameters
+    ----------
+    track : the closed track. car : the car's parameters.
+    load_transfer : ``"exact"`` (algebraic accelerations, the exact load-transfer equation as a
+        constraint) or ``"fixed_point"`` (the explicit model's fixed point).
+    """
+
+    track: Track
+    car: CarParams
+    load_transfer: str = "exact"
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.car, CarParams):
+            raise TypeError(f"car must be a CarParams, got {type(self.car).__name__}")
+        if self.load_transfer not in LOAD_TRANSFER_MODES:
+            raise ValueError(f"load_transfer must be one of {LOAD_TRANSFER_MODES}, got {self.load_transfer!r}")
+        validate_track(self.track, min_width_m=self.car.width)
+
+    def n_bounds(self, s) -> tuple[np.ndarray, np.ndarray]:
+        """Track limits on the lateral offset at arc lengths ``s``: the car's centre stays half its
+        ``width`` inside each edge. Returns ``(n_min, n_max)`` in m."""
+        d = self.track.at(s)
+        half = 0.5 * self.car.width
+        return -(d["w_right"] - half), d["w_left"] - half
+
+    def state_bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """Bounds on ``[vx, vy, r, n, xi]`` except the track limits (``n`` is unbounded here)."""
+        c = self.car
+        return (np.array([c.v_min, -np.inf, -np.inf, -np.inf, -np.pi / 2]),
+                np.array([c.v_max, np.inf, np.inf, np.inf, np.pi / 2]))
+
+    def control_bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """Bounds on ``[delta, F_drive, F_brake]`` (infinite force limits stay infinite)."""
+        c = self.car
+        return np.array([-c.delta_max, 0.0, 0.0]), np.array([c.delta_max, c.F_drive_max, c.F_brake_max])
+
+    def peak_slip_angles(self) -> np.ndarray:
+        """Slip angle (rad) of the Magic Formula's peak, front and rear axle: the tyres are kept
+        at or below it (``|alpha| <= alpha_peak``), so the lateral force rises with slip over the
+        whole admissible range; beyond the peak the friction-ellipse model would hand out
+        longitudinal headroom while the lateral force barely drops (a drifting lap that the
+        model, not the tyre, allows)."""
+        c = self.car
+        out = []
+        for B, C, E in ((c.B_f, c.C_f, c.E_f), (c.B_r, c.C_r, c.E_r)):
+            res = minimize_scalar(lambda a: -float(magic_formula(a, 1.0, B, C, E)), bounds=(1e-4, 1.5),
+                                  method="bounded", options={"xatol": 1e-10})
+            out.append(float(res.x))
+        return np.array(out)
+
+    def rate_limits(self) -> np.ndarray:
+        """``[delta_rate_max, F_drive_rate_max, F_brake_rate_max]`` (rad/s, N/s, N/s; inf = none)."""
+        c = self.car
+        return np.array([c.delta_rate_max, c.F_drive_rate_max, c.F_brake_rate_max])

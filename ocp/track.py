@@ -1,0 +1,363 @@
+"""Closed race tracks: centre line, widths, arc length, heading and curvature.
+
+A :class:`Track` is a closed loop sampled uniformly in arc length from a periodic cubic spline of
+its centre line, so heading and curvature are the spline's analytic derivatives, not finite
+differences of noisy points. Tracks come from control points (:func:`track_from_points`, an
+interpolating or smoothing periodic spline) or from the widely used CSV format
+``# x_m,y_m,w_tr_right_m,w_tr_left_m`` (:func:`load_track`).
+
+Conventions: the lateral offset ``n`` is positive to the left of the direction of travel,
+curvature ``kappa`` is positive in a left turn, heading is measured from the x axis (rad).
+"""
+from __future__ import annotations
+
+import csv
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+from scipy.interpolate import splev, splprep
+
+__all__ = ["Track", "TrackError", "track_from_points", "load_track", "read_track_csv", "DEFAULT_SMOOTHING"]
+
+DEFAULT_SMOOTHING = 10.0
+"""Default smoothing of surveyed centre lines: ``splprep``'s ``s`` (m^2, sum of squared deviations)
+on the points resampled at 1 m. 0 interpolates the points exactly."""
+
+_RESAMPLE_M = 1.0
+_SAMPLE_M = 0.5
+
+
+class TrackError(ValueError):
+    """A track that cannot be raced: the message names the problem and where it is."""
+
+
+@dataclass(frozen=True, eq=False)
+class Track:
+    """A closed track sampled uniformly in arc length (the first sample is not repeated at the end).
+
+    Attributes
+    ----------
+    name : track name.
+    s : arc length of each sample in m, from 0 to ``length - ds``.
+    x, y : centre line in m.
+    heading : direction of the centre line in rad (unwrapped).
+    curvature : signed curvature in 1/m (positive turning left).
+    w_right, w_left : distance from the centre line to the right and left edge in m.
+    length : lap length in m.
+    """
+
+    name: str
+    s: np.ndarray
+    x: np.ndarray
+    y: np.ndarray
+    heading: np.ndarray
+    curvature: np.ndarray
+    w_right: np.ndarray
+    w_left: np.ndarray
+    length: float
+    _check: bool = field(default=True, repr=False)
+
+    def __post_init__(self) -> None:
+        if self._check:
+            validate_track(self)
+
+    # --- sampling ---------------------------------------------------------------------------
+    def at(self, s_query) -> dict[str, np.ndarray]:
+        """Periodic linear interpolation of every field at arc lengths ``s_query`` (m).
+
+        Returns a dict with ``x, y, heading, curvature, w_right, w_left``; the heading is
+        interpolated continuously across the start line.
+        """
+        sq = np.mod(np.asarray(s_query, dtype=float), self.length)
+        s_ext = np.append(self.s, self.length)
+        out = {}
+        for key in ("x", "y", "curvature", "w_right", "w_left"):
+            v = getattr(self, key)
+            out[key] = np.interp(sq, s_ext, np.append(v, v[0]))
+        closing = self.heading[-1] + _wrap(self.heading[0] - self.heading[-1])
+        out["heading"] = np.interp(sq, s_ext, np.append(self.heading, closing))
+        return out
+
+    def nodes(self, step_m: float) -> tuple[np.ndarray, float]:
+        """Arc lengths of ``N = round(length / step_m)`` evenly spaced nodes and their spacing ``h``."""
+        if not (np.isfinite(step_m) and step_m > 0):
+            raise ValueError(f"step_m must be a positive length in m, got {step_m!r}")
+        n = max(int(round(self.length / step_m)), 8)
+        h = self.length / n
+        return np.arange(n) * h, h
+
+    def edges(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Left and right edge polylines ``(xl, yl, xr, yr)`` in m."""
+        nx, ny = -np.sin(self.heading), np.cos(self.heading)
+        return (self.x + self.w_left * nx, self.y + self.w_left * ny,
+                self.x - self.w_right * nx, self.y - self.w_right * ny)
+
+    def viaduct_start_s(self, length_m: float = 120.0) -> float:
+        """Arc length (m) where a straight viaduct of ``length_m`` starts: the window of that
+        length with the smallest largest |curvature| (centred in the straightest section).
+
+        Raises ``ValueError`` if the lap is not longer than the viaduct.
+        """
+        if not (length_m > 0 and length_m < self.length):
+            raise ValueError(f"viaduct length {length_m} m must be positive and below the lap length {self.length:.1f} m")
+        ds = self.length / self.s.size
+        k = max(int(np.ceil(length_m / ds)), 1)
+        ak = np.abs(self.curvature)
+        ext = np.concatenate([ak, ak[:k]])
+        # sliding max via a stride view (windows of k+1 samples starting at each sample)
+        win = np.lib.stride_tricks.sliding_window_view(ext, k + 1)[: ak.size]
+        worst = win.max(axis=1)
+        best = worst.min()
+        starts = np.flatnonzero(worst <= best * (1 + 1e-9) + 1e-12)
+        # several equally straight windows: take the middle of the longest run of them
+        runs = np.split(starts, np.flatnonzero(np.diff(starts) > 1) + 1)
+        if len(runs) > 1 and runs[0][0] == 0 and runs[-1][-1] == ak.size - 1:
+            runs[0] = np.concatenate([runs[-1] - ak.size, runs[0]])
+            runs.pop()
+        run = max(runs, key=len)
+        return float(np.mod(run[len(run) // 2] * ds, self.length))
+
+    # --- output -----------------------------------------------------------------------------
+    def to_csv(self, path, step_m: float | None = None) -> Path:
+        """Write ``# x_m,y_m,w_tr_right_m,w_tr_left_m`` (closed loop, no repeated end point).
+
+        ``step_m`` resamples (default: the stored samples)."""
+        path = Path(path)
+        if step_m is None:
+            x, y, wr, wl = self.x, self.y, self.w_right, self.w_left
+        else:
+            s, _ = self.nodes(step_m)
+            d = self.at(s)
+            x, y, wr, wl = d["x"], d["y"], d["w_right"], d["w_left"]
+        with open(path, "w", newline="") as fh:
+            fh.write("# x_m,y_m,w_tr_right_m,w_tr_left_m\n")
+            for row in zip(x, y, wr, wl):
+                fh.write(",".join(f"{v:.6f}" for v in row) + "\n")
+        return path
+
+
+def _wrap(a):
+    """Angle wrapped to (-pi, pi]."""
+    return np.mod(np.asarray(a) + np.pi, 2 * np.pi) - np.pi
+
+
+# --- validation -------------------------------------------------------------------------------
+def validate_raw_points(x, y, w_right, w_left) -> None:
+    """Checks on the given points before any fitting: finite, enough distinct points, no repeated
+    consecutive points, positive widths. Raises :class:`TrackError`."""
+    arrays = {"x": x, "y": y, "w_right": w_right, "w_left": w_left}
+    for key, v in arrays.items():
+        if v.ndim != 1:
+            raise TrackError(f"track {key} must be a 1-D array, got shape {v.shape}")
+        if v.size != x.size:
+            raise TrackError(f"track {key} has {v.size} values but x has {x.size}")
+        bad = np.flatnonzero(~np.isfinite(v))
+        if bad.size:
+            raise TrackError(f"track {key} has non-finite values at point(s) {bad[:5].tolist()}")
+    distinct = np.unique(np.round(np.column_stack([x, y]), 9), axis=0).shape[0]
+    if distinct < 4:
+        raise TrackError(f"a closed track needs at least 4 distinct centre-line points, got {distinct}")
+    step = np.hypot(np.diff(x), np.diff(y))
+    rep = np.flatnonzero(step <= 1e-9 * max(1.0, np.ptp(x) + np.ptp(y)))
+    if rep.size:
+        raise TrackError(f"repeated consecutive centre-line points at index {rep[:5].tolist()} "
+                         f"(x={x[rep[0]]:.3f}, y={y[rep[0]]:.3f})")
+    for key in ("w_right", "w_left"):
+        bad = np.flatnonzero(arrays[key] <= 0)
+        if bad.size:
+            raise TrackError(f"track width {key} must be positive; point {bad[0]} has {arrays[key][bad[0]]!r} m")
+
+
+def _segments_intersect(x, y) -> tuple[int, int] | None:
+    """First pair of non-adjacent polyline segments (closed loop) that cross, or None."""
+    p = np.column_stack([x, y])
+    q = np.roll(p, -1, axis=0)
+    n = p.shape[0]
+    lo, hi = np.minimum(p, q), np.maximum(p, q)
+    chunk = 256
+    for i0 in range(0, n, chunk):
+        i = np.arange(i0, min(i0 + chunk, n))[:, None]
+        j = np.arange(n)[None, :]
+        near = (j > i + 1) & ~((i == 0) & (j == n - 1))
+        box = ((lo[i, 0] <= hi[j, 0]) & (lo[j, 0] <= hi[i, 0]) & (lo[i, 1] <= hi[j, 1]) & (lo[j, 1] <= hi[i, 1]))
+        cand = near & box
+        if not cand.any():
+            continue
+        ii, jj = np.nonzero(cand)
+        ii = ii + i0
+        a, b, c, d = p[ii], q[ii], p[jj], q[jj]
+
+        def orient(u, v, w):
+            return np.sign((v[:, 0] - u[:, 0]) * (w[:, 1] - u[:, 1]) - (v[:, 1] - u[:, 1]) * (w[:, 0] - u[:, 0]))
+
+        hit = (orient(a, b, c) * orient(a, b, d) < 0) & (orient(c, d, a) * orient(c, d, b) < 0)
+        if hit.any():
+            k = np.flatnonzero(hit)[0]
+            return int(ii[k]), int(jj[k])
+    return None
+
+
+def validate_track(track: Track, min_width_m: float = 0.0) -> None:
+    """Checks on a fitted track: finite samples, positive widths wider than ``min_width_m``, no
+    self-intersection of the centre line, corner radius larger than the inner half-width.
+
+    Raises :class:`TrackError` naming the problem and its arc length on the track.
+    """
+    for key in ("x", "y", "heading", "curvature", "w_right", "w_left"):
+        v = getattr(track, key)
+        if not np.all(np.isfinite(v)):
+            raise TrackError(f"track {track.name!r}: non-finite {key}")
+    width = track.w_right + track.w_left
+    if np.any(track.w_right <= 0) or np.any(track.w_left <= 0):
+        k = int(np.argmin(np.minimum(track.w_right, track.w_left)))
+        raise TrackError(f"track {track.name!r}: non-positive width at s = {track.s[k]:.1f} m")
+    if np.any(width <= min_width_m):
+        k = int(np.argmin(width))
+        raise TrackError(f"track {track.name!r} is {width[k]:.2f} m wide at s = {track.s[k]:.1f} m, "
+                         f"not wider than the car plus margin ({min_width_m:.2f} m)")
+    hit = _segments_intersect(track.x, track.y)
+    if hit is not None:
+        i, j = hit
+        raise TrackError(f"track {track.name!r}: the centre line intersects itself "
+                         f"(near s = {track.s[i]:.1f} m and s = {track.s[j]:.1f} m)")
+    inner = np.where(track.curvature > 0, track.w_left, track.w_right)
+    ratio = np.abs(track.curvature) * inner
+    if np.any(ratio >= 1):
+        k = int(np.argmax(ratio))
+        raise TrackError(f"track {track.name!r}: corner radius {1 / abs(track.curvature[k]):.2f} m at "
+                         f"s = {track.s[k]:.1f} m is smaller than the inner half-width {inner[k]:.2f} m "
+                         f"(the edge normals cross); smooth the centre line more or check the widths")
+
+
+# --- construction -----------------------------------------------------------------------------
+def _open_loop(x, y, wr, wl):
+    """Drop a repeated end point of a closed loop."""
+    if x.size > 1 and np.hypot(x[-1] - x[0], y[-1] - y[0]) <= 1e-6 * max(1.0, np.ptp(x) + np.ptp(y)):
+        return x[:-1], y[:-1], wr[:-1], wl[:-1]
+    return x, y, wr, wl
+
+
+def _polyline_s(x, y):
+    """Cumulative chord length of the closed polyline, with the closing segment: n + 1 values."""
+    seg = np.hypot(np.diff(np.append(x, x[0])), np.diff(np.append(y, y[0])))
+    return np.concatenate([[0.0], np.cumsum(seg)])
+
+
+def track_from_points(x, y, w_right, w_left=None, *, name: str = "track",
+                      smoothing: float = DEFAULT_SMOOTHING, sample_m: float = _SAMPLE_M) -> Track:
+    """A closed :class:`Track` through (``smoothing = 0``) or near the points of its centre line.
+
+    Parameters
+    ----------
+    x, y : centre-line points in m, a closed loop with or without a repeated end point.
+    w_right, w_left : width from the centre line to the right / left edge in m (scalars or per
+        point). With ``w_left = None``, ``w_right`` is the total width, split evenly.
+    name : track name.
+    smoothing : ``scipy.interpolate.splprep``'s smoothing ``s`` (m^2) of a periodic cubic spline
+        fitted to the points resampled every 1 m; 0 interpolates the given points (control points
+        of a designed circuit). Surveyed centre lines need about 10.
+    sample_m : spacing of the stored samples in m.
+
+    Raises
+    ------
+    TrackError
+        For fewer than 4 distinct points, repeated consecutive points, non-finite values,
+        non-positive widths, a self-intersecting centre line or a corner tighter than its inner
+        half-width.
+    """
+    x = np.asarray(x, dtype=float)
+    y = np.asarray(y, dtype=float)
+    if w_left is None:
+        total = np.broadcast_to(np.asarray(w_right, dtype=float), x.shape)
+        w_right, w_left = total / 2, total / 2
+    w_right = np.array(np.broadcast_to(np.asarray(w_right, dtype=float), x.shape))
+    w_left = np.array(np.broadcast_to(np.asarray(w_left, dtype=float), x.shape))
+    if not (np.isfinite(smoothing) and smoothing >= 0):
+        raise ValueError(f"smoothing must be a finite non-negative number, got {smoothing!r}")
+    validate_raw_points(x, y, w_right, w_left)
+    x, y, w_right, w_left = _open_loop(x, y, w_right, w_left)
+    validate_raw_points(x, y, w_right, w_left)
+
+    s_poly = _polyline_s(x, y)
+    if smoothing > 0:
+        # resample the closed polyline at ~1 m so the smoothing acts per metre of track
+        m = max(int(np.ceil(s_poly[-1] / _RESAMPLE_M)), 8)
+        sr = np.linspace(0, s_poly[-1], m, endpoint=False)
+        xf, yf = np.interp(sr, s_poly, np.append(x, x[0])), np.interp(sr, s_poly, np.append(y, y[0]))
+    else:
+        xf, yf = x, y
+    tck, _ = splprep([np.append(xf, xf[0]), np.append(yf, yf[0])], s=smoothing, per=1, k=3)
+
+    # arc length of the spline by dense evaluation, then uniform samples in arc length
+    uu = np.linspace(0, 1, max(20 * xf.size, 4000) + 1)
+    dx, dy = splev(uu, tck, der=1)
+    speed = np.hypot(dx, dy)
+    s_of_u = np.concatenate([[0.0], np.cumsum(0.5 * (speed[1:] + speed[:-1]) * np.diff(uu))])
+    length = float(s_of_u[-1])
+    n = max(int(round(length / sample_m)), 16)
+    s = np.arange(n) * (length / n)
+    u = np.interp(s, s_of_u, uu)
+    px, py = splev(u, tck)
+    d1x, d1y = splev(u, tck, der=1)
+    d2x, d2y = splev(u, tck, der=2)
+    heading = np.unwrap(np.arctan2(d1y, d1x))
+    curvature = (d1x * d2y - d1y * d2x) / np.hypot(d1x, d1y) ** 3
+
+    # widths: periodic interpolation of the given points along the polyline arc length, mapped
+    # onto the spline's arc length by the nearest of the original points' parameter
+    frac = s_poly[:-1] / s_poly[-1]
+    wr = np.interp(s / length, np.append(frac, 1.0), np.append(w_right, w_right[0]))
+    wl = np.interp(s / length, np.append(frac, 1.0), np.append(w_left, w_left[0]))
+    return Track(name=name, s=s, x=np.asarray(px), y=np.asarray(py), heading=heading,
+                 curvature=np.asarray(curvature), w_right=wr, w_left=wl, length=length)
+
+
+def read_track_csv(path) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Read ``x_m, y_m, w_tr_right_m, w_tr_left_m`` (or 3 columns: x, y, total width split evenly),
+    separated by ``,`` or ``;``, lines starting with ``#`` ignored.
+
+    Raises ``FileNotFoundError`` for a missing file and :class:`TrackError` for a malformed one.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"track file {path} not found")
+    rows = []
+    with open(path, newline="") as fh:
+        text = fh.read()
+    delim = ";" if text.count(";") > text.count(",") else ","
+    for lineno, row in enumerate(csv.reader(text.splitlines(), delimiter=delim), start=1):
+        if not row or not "".join(row).strip() or row[0].lstrip().startswith("#"):
+            continue
+        if len(row) not in (3, 4):
+            raise TrackError(f"{path}:{lineno}: expected 3 or 4 columns (x_m, y_m, w_tr_right_m, w_tr_left_m), got {len(row)}")
+        try:
+            rows.append([float(v) for v in row])
+        except ValueError:
+            raise TrackError(f"{path}:{lineno}: not a number in {row!r}") from None
+    if not rows:
+        raise TrackError(f"{path}: no track points")
+    ncol = {len(r) for r in rows}
+    if len(ncol) != 1:
+        raise TrackError(f"{path}: rows have different numbers of columns {sorted(ncol)}")
+    a = np.array(rows)
+    if a.shape[1] == 3:
+        return a[:, 0], a[:, 1], a[:, 2] / 2, a[:, 2] / 2
+    return a[:, 0], a[:, 1], a[:, 2], a[:, 3]
+
+
+def load_track(path_or_default="default", smoothing: float | None = None) -> Track:
+    """The embedded default circuit (``"default"``) or a track CSV file.
+
+    Parameters
+    ----------
+    path_or_default : ``"default"`` or a path to a ``# x_m,y_m,w_tr_right_m,w_tr_left_m`` file.
+    smoothing : periodic smoothing spline's ``s`` (m^2, on 1 m resampled points); default
+        :data:`DEFAULT_SMOOTHING` for files, 0 (interpolation) for the designed default circuit.
+    """
+    if str(path_or_default) == "default":
+        from .default_track import default_track
+        return default_track() if smoothing is None else default_track(smoothing=smoothing)
+    x, y, wr, wl = read_track_csv(path_or_default)
+    return track_from_points(x, y, wr, wl, name=Path(path_or_default).stem,
+                             smoothing=DEFAULT_SMOOTHING if smoothing is None else smoothing)

@@ -1,0 +1,449 @@
+"""Direct collocation (Radau IIA) of a :class:`~ocp.problem.LapProblem` and its IPOPT solve.
+
+The NLP is built from one interval's equations as an SX Function and ``map``-ped over all
+intervals, so the NLP graph (and the compiled code) has the size of one interval whatever the
+grid; the track curvature, the step and the car parameters are NLP parameters. Variables are
+scaled to order one. Controls are piecewise constant per interval; with the exact load transfer
+the accelerations that set the wheel loads are algebraic variables at each collocation point.
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import casadi as ca
+import numpy as np
+
+from .problem import CONTROL_NAMES, STATE_NAMES, LapProblem, lap_model
+from . import compiled
+
+__all__ = ["RadauCollocation", "NLPSolution", "collocation_matrices"]
+
+_WHEELS = ("FL", "FR", "RL", "RR")
+
+
+def collocation_matrices(degree: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Radau IIA points ``tau`` (with 0 first), derivative matrix ``C`` and quadrature ``B``.
+
+    ``C[r, j]`` is the derivative at ``tau_j`` of the Lagrange polynomial of point ``r``, so
+    ``sum_r C[r, j] z_r = h dz/ds(tau_j)``; ``B[j]`` integrates over the unit interval.
+    """
+    tau = np.array([0.0] + ca.collocation_points(degree, "radau"))
+    d = degree
+    C = np.zeros((d + 1, d + 1))
+    B = np.zeros(d + 1)
+    for r in range(d + 1):
+        coeff = np.array([1.0])
+        for m in range(d + 1):
+            if m != r:
+                coeff = np.convolve(coeff, [1.0, -tau[m]]) / (tau[r] - tau[m])
+        poly = np.poly1d(coeff)
+        dpoly = np.polyder(poly)
+        for j in range(d + 1):
+            C[r, j] = dpoly(tau[j])
+        ipoly = np.polyint(poly)
+        B[r] = ipoly(1.0) - ipoly(0.0)
+    return tau, C, B
+
+
+@dataclass
+class NLPSolution:
+    """Raw result of the NLP on the collocation grid (SI units).
+
+    ``z`` (5 x N) node states, ``zc`` (5 x N x (d-1)) interior collocation states, ``u`` (3 x N)
+    interval controls, ``a_lt`` (2 x N x d) or None, ``dt`` (N) interval times in s, ``s`` node arc
+    lengths (m), ``h`` the step (m), ``stats`` IPOPT's statistics, ``violations`` the worst
+    constraint violations as dicts (kind, s_m, value).
+    """
+
+    z: np.ndarray
+    zc: np.ndarray
+    u: np.ndarray
+    a_lt: np.ndarray | None
+    dt: np.ndarray
+    s: np.ndarray
+    h: float
+    tau: np.ndarray
+    status: str
+    success: bool
+    iterations: int
+    solve_s: float
+    build_s: float
+    objective: float
+    max_violation: float
+    violations: list = field(default_factory=list)
+    w: np.ndarray | None = None
+
+
+class _Progress(ca.Callback):
+    """IPOPT iteration callback: reports objective and constraint violation, keeps the least
+    infeasible iterate (the best iterate returned when the solve fails)."""
+
+    def __init__(self, nx, ng, lbx, ubx, lbg, ubg, report):
+        ca.Callback.__init__(self)
+        self.nx, self.ng = nx, ng
+        self.lbx, self.ubx, self.lbg, self.ubg = lbx, ubx, lbg, ubg
+        self.report = report
+        self.iteration = 0
+        self.best = None
+        self.best_inf = np.inf
+        self.t0 = time.perf_counter()
+        self.construct("lap_progress", {})
+
+    def get_n_in(self):
+        return ca.nlpsol_n_out()
+
+    def get_n_out(self):
+        return 1
+
+    def get_name_in(self, i):
+        return ca.nlpsol_out(i)
+
+    def get_name_out(self, i):
+        return "ret"
+
+    def get_sparsity_in(self, i):
+        name = ca.nlpsol_out(i)
+        if name == "f":
+            return ca.Sparsity.scalar()
+        if name in ("x", "lam_x"):
+            return ca.Sparsity.dense(self.nx)
+        if name in ("g", "lam_g"):
+            return ca.Sparsity.dense(self.ng)
+        return ca.Sparsity(0, 0)
+
+    def eval(self, arg):
+        x = np.array(arg[0]).ravel()
+        f = float(arg[1])
+        g = np.array(arg[2]).ravel()
+        inf = max(_violation(g, self.lbg, self.ubg).max(initial=0.0), _violation(x, self.lbx, self.ubx).max(initial=0.0))
+        if inf <= self.best_inf:
+            self.best_inf, self.best = inf, x.copy()
+        if self.report is not None:
+            self.report({"iteration": self.iteration, "objective": f, "inf": inf,
+                         "elapsed_s": time.perf_counter() - self.t0})
+        self.iteration += 1
+        return [0]
+
+
+def _violation(v, lo, hi):
+    return np.maximum(np.maximum(lo - v, v - hi), 0.0)
+
+
+@dataclass(frozen=True)
+class RadauCollocation:
+    """Radau IIA collocation of degree ``degree`` on intervals of about ``step_m`` metres.
+
+    Parameters
+    ----------
+    step_m : interval length in m (the lap is split into ``round(length / step_m)`` equal ones).
+    degree : collocation points per interval (2: third order, the measured best trade-off).
+    tol : IPOPT's convergence tolerance.
+    max_iter : IPOPT's iteration limit.
+    regularisation : weights (s m) of the squared scaled control changes per metre,
+        ``sum_i r_i (du_i / S_i)^2 / h``, added to the lap time: they stop the piecewise-constant
+        controls from chattering between intervals (the seed car has no rate limits). The force
+        weight also multiplies ``F_drive F_brake / S^2``, which removes driving and braking at once.
+    compile : compile the NLP's functions to C (cached by their source's hash) instead of
+        evaluating them in CasADi's virtual machine.
+    """
+
+    step_m: float = 3.0
+    degree: int = 2
+    tol: float = 1e-6
+    max_iter: int = 3000
+    regularisation: tuple = (0.03, 1e-3, 1e-3)
+    compile: bool = True
+
+    # --- scaling ----------------------------------------------------------------------------
+    @staticmethod
+    def scales(problem: LapProblem) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Scale factors of states, controls and load-transfer accelerations (SI per unit)."""
+        c = problem.car
+        v_ref = min(c.v_max, 50.0)
+        F_ref = c.m * c.g
+        return (np.array([v_ref, 2.0, 1.0, 5.0, 0.2]), np.array([0.2, F_ref, F_ref]),
+                np.array([c.g, c.g]))
+
+    # --- construction -----------------------------------------------------------------------
+    def _interval(self, problem: LapProblem):
+        """One interval's objective and constraints as an SX Function of scaled variables."""
+        d = self.degree
+        tau, C, B = collocation_matrices(d)
+        Sz, Su, Sa = self.scales(problem)
+        exact = problem.load_transfer == "exact"
+        model = lap_model(problem.load_transfer)
+        car = problem.car
+        rates = problem.rate_limits()
+        npar = car.size()
+        front_fx = car.drive_split_f > 0 or car.brake_split_f > 0 or car.c_roll > 0
+
+        zk = ca.SX.sym("zk", 5)
+        zc = ca.SX.sym("zc", 5 * (d - 1))
+        zn = ca.SX.sym("zn", 5)
+        uk = ca.SX.sym("uk", 3)
+        un = ca.SX.sym("un", 3)
+        ak = ca.SX.sym("ak", 2 * d) if exact else ca.SX.sym("ak", 0)
+        kap = ca.SX.sym("kappa", d)
+        h = ca.SX.sym("h")
+        p = ca.SX.sym("p", npar)
+        alpha_peak = ca.SX.sym("alpha_peak", 2)
+
+        pts = [zk] + [zc[5 * i:5 * i + 5] for i in range(d - 1)] + [zn]
+        u = uk * Su
+        g, lbg, ubg, names = [], [], [], []
+
+        def add(expr, lo, hi, name):
+            g.append(expr)
+            lbg.append(lo)
+            ubg.append(hi)
+            names.append(name)
+
+        dt = 0
+        for j in range(1, d + 1):
+            zj = pts[j] * Sz
+            aj = ak[2 * (j - 1):2 * j] * Sa if exact else ca.DM.zeros(2)
+            out = model(z=zj, u=u, a_lt=aj, kappa=kap[j - 1], p=p)
+            slope = sum(C[r, j] * pts[r] for r in range(d + 1))
+            coll = slope - h * out["dz_ds"] / Sz
+            for i, nm in enumerate(STATE_NAMES):
+                add(coll[i], 0.0, 0.0, f"collocation {nm} (point {j})")
+            if exact:
+                for i, nm in enumerate(("ax", "ay")):
+                    add(out["lt_residual"][i] / Sa[i], 0.0, 0.0, f"load transfer {nm} (point {j})")
+            for i, wname in enumerate(_WHEELS):
+                add(out["alpha"][i] / alpha_peak[0 if i < 2 else 1], -1.0, 1.0, f"peak slip {wname} (point {j})")
+            for i, wname in enumerate(_WHEELS):
+                if i < 2 and not front_fx:
+                    continue  # no front Fx: the Magic Formula alone keeps |Fy| <= D
+                add(out["fx"][i] - out["headroom"][i], -np.inf, 0.0, f"friction ellipse {wname} drive (point {j})")
+                add(out["fx"][i] + out["headroom"][i], 0.0, np.inf, f"friction ellipse {wname} brake (point {j})")
+            if np.isfinite(car.P_max):
+                add(u[1] * zj[0] / car.P_max, -np.inf, 1.0, f"power (point {j})")
+            dt = dt + h * B[j] * out["dt_ds"]
+        du = un - uk
+        for i, nm in enumerate(CONTROL_NAMES):
+            if np.isfinite(rates[i]):
+                lim = rates[i] / Su[i] * dt
+                add(du[i] - lim, -np.inf, 0.0, f"rate {nm} (up)")
+                add(du[i] + lim, 0.0, np.inf, f"rate {nm} (down)")
+        # drive and brake at once only waste: a small penalty on their product removes that
+        # degenerate direction (both act on the same wheels for a rear-braked car)
+        reg = np.asarray(self.regularisation, dtype=float) * np.ones(3)
+        obj = dt + (sum(reg[i] * du[i] ** 2 for i in range(3)) + reg[1] * uk[1] * uk[2]) / h
+        f = ca.Function("lap_interval", [zk, zc, zn, uk, un, ak, kap, h, ca.vertcat(p, alpha_peak)],
+                        [obj, ca.vertcat(*g), dt],
+                        ["zk", "zc", "zn", "uk", "un", "ak", "kappa", "h", "p"], ["obj", "g", "dt"],
+                        {"cse": True})
+        return f, np.array(lbg, dtype=float), np.array(ubg, dtype=float), names
+
+    def grid(self, problem: LapProblem):
+        """Node arc lengths ``s`` (N), step ``h`` (m) and the collocation points' arc lengths
+        (d x N)."""
+        s, h = problem.track.nodes(self.step_m)
+        tau, _, _ = collocation_matrices(self.degree)
+        return s, h, s[None, :] + tau[1:, None] * h
+
+    def build(self, problem: LapProblem) -> dict:
+        """The NLP: symbolic variables, parameters, bounds and the helper Functions."""
+        t0 = time.perf_counter()
+        d = self.degree
+        exact = problem.load_transfer == "exact"
+        s, h, s_pts = self.grid(problem)
+        N = s.size
+        f_int, lbg1, ubg1, names = self._interval(problem)
+        na = 2 * d if exact else 0
+        nw = 5 + 5 * (d - 1) + 3 + na
+        W = ca.MX.sym("W", nw, N)
+        K = ca.MX.sym("K", d, N)
+        H = ca.MX.sym("H")
+        P = ca.MX.sym("P", problem.car.size() + 2)
+        Z = W[0:5, :]
+        ZC = W[5:5 + 5 * (d - 1), :]
+        U = W[5 * d:5 * d + 3, :]
+        A = W[5 * d + 3:, :]
+        Zn = ca.horzcat(Z[:, 1:], Z[:, 0])
+        Un = ca.horzcat(U[:, 1:], U[:, 0])
+        fmap = f_int.map(N)
+        obj, G, DT = fmap(Z, ZC, Zn, U, Un, A, K, ca.repmat(H, 1, N), ca.repmat(P, 1, N))
+        w = ca.vec(W)
+        par = ca.vertcat(ca.vec(K), H, P)
+        nlp = {"x": w, "p": par, "f": ca.sum2(obj), "g": ca.vec(G)}
+        dt_fun = ca.Function("lap_dt", [w, par], [ca.vec(DT)])
+        g_fun = ca.Function("lap_g", [w, par], [ca.vec(G)])
+
+        # bounds on the scaled variables
+        Sz, Su, Sa = self.scales(problem)
+        zlo, zhi = problem.state_bounds()
+        ulo, uhi = problem.control_bounds()
+        lbw = np.zeros((nw, N))
+        ubw = np.zeros((nw, N))
+        for j in range(d):
+            s_j = s if j == 0 else s_pts[j - 1]
+            nlo, nhi = problem.n_bounds(s_j)
+            lo = np.tile(zlo[:, None], (1, N))
+            hi = np.tile(zhi[:, None], (1, N))
+            lo[3], hi[3] = nlo, nhi
+            lbw[5 * j:5 * j + 5] = lo / Sz[:, None]
+            ubw[5 * j:5 * j + 5] = hi / Sz[:, None]
+        lbw[5 * d:5 * d + 3] = (ulo / Su)[:, None]
+        ubw[5 * d:5 * d + 3] = (uhi / Su)[:, None]
+        if exact:
+            lbw[5 * d + 3:] = -10.0
+            ubw[5 * d + 3:] = 10.0
+        kap = problem.track.at(s_pts.ravel())["curvature"].reshape(s_pts.shape)
+        par_val = np.concatenate([kap.ravel(order="F"), [h], problem.car.vector(), problem.peak_slip_angles()])
+        lbg = np.tile(lbg1, N)
+        ubg = np.tile(ubg1, N)
+        return {"nlp": nlp, "dt_fun": dt_fun, "g_fun": g_fun, "lbx": lbw.ravel(order="F"),
+                "ubx": ubw.ravel(order="F"), "lbg": lbg, "ubg": ubg, "p": par_val, "names": names,
+                "s": s, "h": h, "s_pts": s_pts, "N": N, "nw": nw, "build_s": time.perf_counter() - t0,
+                "fingerprint": f_int.serialize().encode() + f"|N={N}|{type(self).__name__}".encode()}
+
+    # --- initial guess ----------------------------------------------------------------------
+    def initial_guess(self, problem: LapProblem, nlp: dict, warm_start=None) -> np.ndarray:
+        """Scaled initial guess: a quasi-steady speed profile on the centre line, or the states and
+        controls of ``warm_start`` (a :class:`~ocp.racing_line.RacingLine` or ``LapResult``)
+        interpolated onto this grid."""
+        d = self.degree
+        N, nw = nlp["N"], nlp["nw"]
+        Sz, Su, Sa = self.scales(problem)
+        s_all = np.vstack([nlp["s"][None, :], nlp["s_pts"][:-1]])  # node and interior points
+        line = getattr(warm_start, "racing_line", warm_start)
+        Wg = np.zeros((nw, N))
+        if line is not None:
+            L = problem.track.length
+            per = lambda v, sq: np.interp(np.mod(sq, L), np.append(line.s_m, L), np.append(v, v[0]))
+            for j in range(d):
+                sj = s_all[j]
+                zj = np.vstack([per(line.vx_mps, sj), per(line.vy_mps, sj), per(line.r_radps, sj),
+                                per(line.n_m, sj), per(line.xi_rad, sj)])
+                Wg[5 * j:5 * j + 5] = zj / Sz[:, None]
+            smid = nlp["s"] + 0.5 * nlp["h"]
+            Wg[5 * d:5 * d + 3] = np.vstack([per(line.delta_rad, smid), per(line.F_drive_N, smid),
+                                             per(line.F_brake_N, smid)]) / Su[:, None]
+            if problem.load_transfer == "exact":
+                for j in range(d):
+                    sj = nlp["s_pts"][j]
+                    Wg[5 * d + 3 + 2 * j:5 * d + 5 + 2 * j] = np.vstack(
+                        [per(line.ax_mps2, sj), per(line.ay_mps2, sj)]) / Sa[:, None]
+        else:
+            for j in range(d):
+                sj = s_all[j]
+                kap = problem.track.at(sj)["curvature"]
+                v = speed_profile_guess(problem, sj)
+                Wg[5 * j:5 * j + 5] = np.vstack([v, 0 * v, v * kap, 0 * v, 0 * v]) / Sz[:, None]
+            kap = problem.track.at(nlp["s"] + 0.5 * nlp["h"])["curvature"]
+            v = speed_profile_guess(problem, nlp["s"] + 0.5 * nlp["h"])
+            c = problem.car
+            drag = 0.5 * c.rho * c.Cd * c.A * v ** 2 + c.c_roll * c.m * c.g
+            delta = np.clip(c.L * kap, -0.9 * c.delta_max, 0.9 * c.delta_max)
+            Wg[5 * d:5 * d + 3] = np.vstack([delta, np.minimum(drag, 0.9 * c.F_drive_max), 0 * v]) / Su[:, None]
+            if problem.load_transfer == "exact":
+                for j in range(d):
+                    sj = nlp["s_pts"][j]
+                    vj = speed_profile_guess(problem, sj)
+                    kj = problem.track.at(sj)["curvature"]
+                    Wg[5 * d + 3 + 2 * j:5 * d + 5 + 2 * j] = np.vstack([0 * vj, vj ** 2 * kj]) / Sa[:, None]
+        w0 = Wg.ravel(order="F")
+        return np.clip(w0, nlp["lbx"], nlp["ubx"])
+
+    # --- solve ------------------------------------------------------------------------------
+    def solve(self, problem: LapProblem, warm_start=None, progress=None, ipopt_options=None) -> NLPSolution:
+        """Build, (compile,) and solve the NLP with IPOPT.
+
+        ``progress`` is called after every IPOPT iteration with a dict (``iteration``,
+        ``objective`` in s, ``inf`` the largest constraint violation, ``elapsed_s``), and with
+        ``{"stage": ...}`` messages before the solve.
+        """
+        nlp = self.build(problem)
+        if progress is not None:
+            progress({"stage": f"built NLP: {nlp['N']} intervals, {nlp['lbx'].size} variables, "
+                               f"{nlp['lbg'].size} constraints ({nlp['build_s']:.2f} s)"})
+        w0 = self.initial_guess(problem, nlp, warm_start)
+        cb = _Progress(nlp["lbx"].size, nlp["lbg"].size, nlp["lbx"], nlp["ubx"], nlp["lbg"], nlp["ubg"], progress)
+        opts = {"ipopt.tol": self.tol, "ipopt.max_iter": self.max_iter, "ipopt.print_level": 0,
+                "ipopt.linear_solver": "mumps", "ipopt.mu_strategy": "monotone",
+                "print_time": False, "ipopt.sb": "yes", "iteration_callback": cb}
+        if warm_start is not None:
+            opts["ipopt.mu_init"] = 1e-3
+            opts["ipopt.warm_start_init_point"] = "yes"
+            opts["ipopt.warm_start_bound_push"] = 1e-6
+            opts["ipopt.warm_start_mult_bound_push"] = 1e-6
+        opts.update(ipopt_options or {})
+        t0 = time.perf_counter()
+        solver = compiled.nlp_solver(nlp["nlp"], opts, compile=self.compile, fingerprint=nlp["fingerprint"],
+                                     progress=progress)
+        build_s = nlp["build_s"] + time.perf_counter() - t0
+        compiled.keep_freed_memory()
+        t1 = time.perf_counter()
+        sol = solver(x0=w0, p=nlp["p"], lbx=nlp["lbx"], ubx=nlp["ubx"], lbg=nlp["lbg"], ubg=nlp["ubg"])
+        solve_s = time.perf_counter() - t1
+        stats = solver.stats()
+        status = str(stats.get("return_status", "unknown"))
+        success = bool(stats.get("success", False))
+        w = np.array(sol["x"]).ravel()
+        if not success and cb.best is not None and not np.all(np.isfinite(w)):
+            w = cb.best
+        return self._unpack(problem, nlp, w, status, success, int(stats.get("iter_count", cb.iteration)),
+                            solve_s, build_s)
+
+    def _unpack(self, problem, nlp, w, status, success, iterations, solve_s, build_s) -> NLPSolution:
+        d = self.degree
+        N, nw = nlp["N"], nlp["nw"]
+        Sz, Su, Sa = self.scales(problem)
+        Wm = w.reshape((nw, N), order="F")
+        z = Wm[0:5] * Sz[:, None]
+        zc = np.stack([Wm[5 * j:5 * j + 5] * Sz[:, None] for j in range(1, d)], axis=2) if d > 1 else np.zeros((5, N, 0))
+        u = Wm[5 * d:5 * d + 3] * Su[:, None]
+        a_lt = None
+        if problem.load_transfer == "exact":
+            a_lt = np.stack([Wm[5 * d + 3 + 2 * j:5 * d + 5 + 2 * j] * Sa[:, None] for j in range(d)], axis=2)
+        dt = np.array(nlp["dt_fun"](w, nlp["p"])).ravel()
+        g = np.array(nlp["g_fun"](w, nlp["p"])).ravel()
+        viol_g = _violation(g, nlp["lbg"], nlp["ubg"])
+        viol_x = _violation(w, nlp["lbx"], nlp["ubx"])
+        ng1 = len(nlp["names"])
+        var_names = ([f"bound {nm}" for nm in STATE_NAMES]
+                     + [f"bound {nm} (point {j})" for j in range(1, d) for nm in STATE_NAMES]
+                     + [f"bound {nm}" for nm in CONTROL_NAMES]
+                     + [f"bound a_lt {nm} (point {j})" for j in range(1, d + 1) for nm in ("ax", "ay")][: nw - 5 * d - 3])
+        worst = []
+        for viol, per, labels in ((viol_g, ng1, nlp["names"]), (viol_x, nw, var_names)):
+            for idx in np.argsort(viol)[::-1][:8]:
+                if viol[idx] <= 0 or not np.isfinite(viol[idx]):
+                    if np.isnan(viol[idx]):
+                        worst.append({"kind": labels[idx % per], "s_m": float(nlp["s"][idx // per]), "value": float("nan")})
+                    continue
+                worst.append({"kind": labels[idx % per], "s_m": float(nlp["s"][idx // per]), "value": float(viol[idx])})
+        worst.sort(key=lambda v: -v["value"] if np.isfinite(v["value"]) else -np.inf)
+        max_v = float(max(viol_g.max(initial=0.0), viol_x.max(initial=0.0)))
+        if np.isnan(g).any() or np.isnan(w).any():
+            max_v = float("nan")
+        return NLPSolution(z=z, zc=zc, u=u, a_lt=a_lt, dt=dt, s=nlp["s"], h=nlp["h"],
+                           tau=collocation_matrices(d)[0], status=status, success=success,
+                           iterations=iterations, solve_s=solve_s, build_s=build_s,
+                           objective=float(dt.sum()), max_violation=max_v, violations=worst[:8], w=w)
+
+
+def speed_profile_guess(problem: LapProblem, s) -> np.ndarray:
+    """Quasi-steady speed (m/s) on the centre line at arc lengths ``s``: the cornering speed
+    ``sqrt(mu g / |kappa|)`` capped by ``v_max``, limited by constant acceleration and braking
+    (``0.5 mu g`` and ``0.8 mu g``) in forward and backward passes around the closed lap."""
+    c = problem.car
+    tr = problem.track
+    ds = tr.length / tr.s.size
+    kap = np.abs(tr.curvature)
+    v = np.minimum(c.v_max * 0.95, np.sqrt(c.mu * c.g / np.maximum(kap, 1e-6)))
+    v = np.maximum(v, c.v_min * 1.5)
+    acc = min(0.5 * c.mu * c.g, c.F_drive_max / c.m)
+    brk = min(0.8 * c.mu * c.g, c.F_brake_max / c.m)
+    n = v.size
+    for _ in range(2):
+        for i in range(2 * n):
+            k, km = i % n, (i - 1) % n
+            v[k] = min(v[k], np.sqrt(v[km] ** 2 + 2 * acc * ds))
+        for i in range(2 * n, 0, -1):
+            k, kp = i % n, (i + 1) % n
+            v[k] = min(v[k], np.sqrt(v[kp] ** 2 + 2 * brk * ds))
+    return np.interp(np.mod(s, tr.length), np.append(tr.s, tr.length), np.append(v, v[0]))

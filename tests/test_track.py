@@ -1,0 +1,146 @@
+"""Track construction and validation (issue 4: tracks)."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hypothesis import assume, given, settings, strategies as st
+
+import ocp
+from ocp.track import TrackError, read_track_csv, track_from_points
+
+SHARED_TRACKS = Path(__file__).resolve().parents[1] / ".." / "shared" / "tracks"
+
+
+def shared_track(rel: str) -> Path:
+    path = SHARED_TRACKS / rel
+    if not path.is_file():
+        pytest.fail(f"shared track data missing: {path} (the tests read ../shared/tracks next to the repository)")
+    return path
+
+
+def ellipse(n=40, a=120.0, b=70.0):
+    t = np.linspace(0, 2 * np.pi, n, endpoint=False)
+    return a * np.cos(t), b * np.sin(t)
+
+
+def test_circle_length_heading_and_curvature_match_the_circle():
+    R = 100.0
+    t = np.linspace(0, 2 * np.pi, 60, endpoint=False)
+    tr = track_from_points(R * np.cos(t), R * np.sin(t), 5.0, 5.0, smoothing=0)
+    assert tr.length == pytest.approx(2 * np.pi * R, rel=1e-5)
+    assert np.allclose(tr.curvature, 1 / R, rtol=1e-3)
+    assert np.allclose(np.diff(tr.heading), 2 * np.pi / tr.s.size * (tr.length / (2 * np.pi * R)), rtol=1e-3)
+
+
+def test_default_circuit_has_a_straight_for_the_viaduct():
+    tr = ocp.default_track()
+    assert 1500 < tr.length < 4000
+    s0 = tr.viaduct_start_s(120.0)
+    d = tr.at(np.linspace(s0, s0 + 120.0, 121))
+    assert np.abs(d["curvature"]).max() < 1e-3          # radius > 1 km over the three 40 m spans
+    radii = 1 / np.abs(tr.curvature[np.abs(tr.curvature) > 1e-3])
+    assert radii.min() < 40 and np.percentile(radii, 90) > 80   # corners of several radii
+
+
+def test_csv_round_trip_with_and_without_repeated_end_point(tmp_path):
+    tr = ocp.default_track()
+    p = tr.to_csv(tmp_path / "t.csv", step_m=5.0)
+    again = ocp.load_track(p, smoothing=0)
+    assert again.length == pytest.approx(tr.length, rel=1e-3)
+    x, y, wr, wl = read_track_csv(p)
+    closed = tmp_path / "closed.csv"
+    rows = np.column_stack([np.append(x, x[0]), np.append(y, y[0]), np.append(wr, wr[0]), np.append(wl, wl[0])])
+    closed.write_text("# x_m;y_m;w_tr_right_m;w_tr_left_m\n" + "\n".join(";".join(map(str, r)) for r in rows))
+    assert ocp.load_track(closed, smoothing=0).length == pytest.approx(again.length, rel=1e-6)
+
+
+def test_three_column_csv_splits_the_total_width_evenly(tmp_path):
+    x, y = ellipse()
+    p = tmp_path / "three.csv"
+    p.write_text("\n".join(f"{a},{b},8.0" for a, b in zip(x, y)))
+    tr = ocp.load_track(p, smoothing=0)
+    assert np.allclose(tr.w_left, 4.0) and np.allclose(tr.w_right, 4.0)
+
+
+def test_berlin_smoothing_gives_the_reference_grid():
+    tr = ocp.load_track(shared_track("gtro/berlin_2018.csv"))
+    assert tr.nodes(3.0)[0].size == 776                  # TUM's 776 intervals at 3 m
+    rough = ocp.load_track(shared_track("gtro/berlin_2018.csv"), smoothing=0.0)
+    variation = lambda k: np.abs(np.diff(k)).sum()      # 1/m: the survey noise shows in curvature
+    assert variation(rough.curvature) > 5 * variation(tr.curvature)
+
+
+@pytest.mark.parametrize("make, message", [
+    (lambda: track_from_points([0, 1, 0], [0, 0, 1], 5.0, smoothing=0), "at least 4 distinct"),
+    (lambda: track_from_points([0, 10, 10, 10, 0], [0, 0, 10, 10, 10], 5.0, smoothing=0), "repeated consecutive"),
+    (lambda: track_from_points([0, 10, np.nan, 0], [0, 0, 10, 10], 5.0, smoothing=0), "non-finite"),
+    (lambda: track_from_points(*ellipse(), 5.0, -1.0, smoothing=0), "must be positive"),
+    (lambda: track_from_points(*ellipse(), 0.0, 3.0, smoothing=0), "must be positive"),
+    (lambda: track_from_points(*ellipse(a=30.0, b=6.0), 8.0, 8.0, smoothing=0), "corner radius"),
+])
+def test_invalid_tracks_raise_a_clear_error(make, message):
+    with pytest.raises(TrackError, match=message):
+        make()
+
+
+def test_figure_eight_is_rejected_as_self_intersecting():
+    t = np.linspace(0, 2 * np.pi, 80, endpoint=False)
+    with pytest.raises(TrackError, match="intersects itself"):
+        track_from_points(200 * np.sin(t), 100 * np.sin(2 * t), 3.0, 3.0, smoothing=0)
+
+
+def test_track_narrower_than_the_car_is_rejected():
+    tr = track_from_points(*ellipse(), 1.0, 1.0, smoothing=0)
+    with pytest.raises(TrackError, match="not wider than the car"):
+        ocp.LapProblem(tr, ocp.problem.CarParams.from_vector(__import__("mphub_sym").seed_car().vector()))
+
+
+def test_missing_file_and_bad_rows_raise(tmp_path):
+    with pytest.raises(FileNotFoundError):
+        ocp.load_track(tmp_path / "nope.csv")
+    p = tmp_path / "bad.csv"
+    p.write_text("0,0,5,5\n1,2\n")
+    with pytest.raises(TrackError, match="3 or 4 columns"):
+        ocp.load_track(p)
+
+
+@settings(max_examples=25, deadline=None)
+@given(a=st.floats(60, 400), b=st.floats(60, 400), w=st.floats(2.0, 15.0), n=st.integers(60, 120),
+       rot=st.floats(0, 2 * np.pi))
+def test_property_any_wide_enough_ellipse_is_valid_and_closed(a, b, w, n, rot):
+    t = np.linspace(0, 2 * np.pi, n, endpoint=False)
+    x, y = a * np.cos(t), b * np.sin(t)
+    x, y = x * np.cos(rot) - y * np.sin(rot), x * np.sin(rot) + y * np.cos(rot)
+    kmax = max(a, b) / min(a, b) ** 2                   # the ellipse's sharpest curvature, 1/m
+    assume(abs(w * kmax - 1) > 0.05)                     # the spline's curvature is within 5 %
+    if w * kmax > 1:
+        with pytest.raises(TrackError, match="corner radius"):
+            track_from_points(x, y, w, w, smoothing=0)
+        return
+    tr = track_from_points(x, y, w, w, smoothing=0)
+    # a closed convex loop turns once: total heading change 2 pi, integral of curvature 2 pi
+    ds = tr.length / tr.s.size
+    assert np.sum(tr.curvature) * ds == pytest.approx(2 * np.pi, rel=2e-3)
+    assert tr.length > 2 * np.pi * min(a, b) * 0.999 and tr.length < 2 * np.pi * max(a, b) * 1.001
+
+
+@settings(max_examples=25, deadline=None)
+@given(i=st.integers(0, 39), bad=st.sampled_from([np.nan, np.inf, -np.inf]), col=st.integers(0, 3))
+def test_property_any_non_finite_value_is_named(i, bad, col):
+    x, y = ellipse()
+    cols = [x.copy(), y.copy(), np.full(40, 5.0), np.full(40, 5.0)]
+    cols[col][i] = bad
+    with pytest.raises(TrackError, match="non-finite"):
+        track_from_points(*cols, smoothing=0)
+
+
+@settings(max_examples=20, deadline=None)
+@given(i=st.integers(0, 38))
+def test_property_any_repeated_point_is_named(i):
+    x, y = ellipse()
+    x = np.insert(x, i + 1, x[i])
+    y = np.insert(y, i + 1, y[i])
+    with pytest.raises(TrackError, match=f"repeated consecutive centre-line points at index \\[{i}"):
+        track_from_points(x, y, 5.0, 5.0, smoothing=0)
