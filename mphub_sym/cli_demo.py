@@ -129,10 +129,11 @@ CHROMIUM_ARGS = ["--no-sandbox", "--disable-gpu", "--disable-background-networki
                  "--disable-component-update", "--disable-sync", "--no-first-run"]
 
 
-def screenshot(index: Path, png: Path, chromium: str = "/usr/bin/chromium", wait_s: float = 6.0,
+def screenshot(index: Path, png: Path, chromium: str = "/usr/bin/chromium", at_s: float = 5.0,
                query: str = "?speed=1") -> dict:
-    """Open the built page from ``file://`` in headless Chromium, let the self-driving car run for
-    ``wait_s`` seconds, save a 1400x900 screenshot; returns ``window.mphub.state()`` at that time."""
+    """Open the built page from ``file://`` in headless Chromium, let the self-driving car run until
+    simulated time ``at_s`` (s; 5 s puts it on the default circuit's viaduct), save a 1400x900
+    screenshot; returns ``window.mphub.state()`` at that time."""
     import tempfile
     try:
         from playwright.sync_api import sync_playwright
@@ -145,7 +146,7 @@ def screenshot(index: Path, png: Path, chromium: str = "/usr/bin/chromium", wait
             page = ctx.new_page()
             page.goto(index.as_uri() + query)
             page.wait_for_function("window.mphub !== undefined", timeout=30000)
-            page.wait_for_timeout(wait_s * 1000)
+            page.wait_for_function(f"window.mphub.state().t >= {float(at_s)}", timeout=120000, polling=20)
             page.screenshot(path=str(png))
             return page.evaluate("window.mphub.state()")
         finally:
