@@ -67,7 +67,6 @@ def test_generated_js_car_step_matches_casadi_over_5000_closed_loop_steps(tmp_pa
     data = {"p": [None if not np.isfinite(v) else v for v in pv], "x0": x0.tolist(), "U": U.T.tolist()}
     X = np.array(_run_node(tmp_path, src, ROLLOUT_DRIVER, data)).T
     err = _scaled_error(X, ref)
-    print(f"JS vs CasADi car_step over {N_STEPS} steps: max scaled error {err:.3g}")
     assert err <= TOL, f"JS vs CasADi car_step: {err:.3g}"
 
 

@@ -5,7 +5,9 @@
 
 * the hand-written app (``static/``: ``index.html``, ``app.js``, ``sim.js``, ``style.css`` and
   the aero panel's ``flow.js`` when present);
-* ``physics.js``: the registry Functions emitted by ``codegen.js`` as a classic script defining
+* ``physics.js``: the registry Functions (``coupled_step``, ``car_step``, ``car_diagnostics``,
+  ``bridge_step``, ``bridge_response`` and its 3-point variant ``bridge_midspan``) emitted by
+  ``codegen.js`` as a classic script defining
   ``window.mphubPhysics`` (pages from ``file://`` cannot load ES modules), and ``physics.mjs``, the
   ES-module variant with the same generated body (for node);
 * ``racing_line.json`` and ``racing_line.js`` (``window.MPHUB_RACING_LINE``, the same data);
@@ -127,8 +129,8 @@ def _js_array(v) -> str:
 def _physics_functions() -> dict:
     bridge_mid = registry.bridge_response(n_points=3)
     return {"coupled_step": registry.coupled_step(), "car_step": registry.car_step(),
-            "car_diagnostics": registry.car_diagnostics(), "bridge_response": registry.bridge_response(),
-            "bridge_midspan": bridge_mid}
+            "car_diagnostics": registry.car_diagnostics(), "bridge_step": registry.bridge_step(),
+            "bridge_response": registry.bridge_response(), "bridge_midspan": bridge_mid}
 
 
 def _data_js(car: CarParams, line_info: dict) -> str:
