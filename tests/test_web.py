@@ -87,6 +87,10 @@ def test_page_loads_from_file_url_with_no_errors_and_crosscheck_matches_casadi(b
                     "daf", "fps", "physicsMsPerFrame"):
             assert key in st, key
         p.wait("document.querySelector('#world img') !== null", 20)   # the cached track layer
+        flow = p.page.evaluate("window.mphub.flowStats()")               # the aero panel (flow.js)
+        assert {"nx", "ny", "msPerStep", "maxDivergence", "velocityScale"} <= set(flow)
+        drag, down = (float(p.page.inner_text(s)) for s in ("#aero-drag", "#aero-down"))
+        assert drag > 0 and down > 0                                       # car_diagnostics readouts
         assert p.problems == []
     finally:
         p.close()
@@ -301,3 +305,30 @@ def test_auto_gearbox_never_scales_the_throttle_below_one_up_to_v_max(tmp_path):
     assert out["limiter"] == 0.0
     assert 0 < out["lug"] < 1
     assert out["rpm"] == pytest.approx(8000 * 19 / 38)
+
+
+def test_built_physics_module_runs_in_node_and_matches_the_build_time_casadi_values(site, tmp_path):
+    """The ES-module variant (physics.mjs, same generated body as physics.js) against the CasADi
+    values written into crosscheck.js, 5,000 closed-loop car steps."""
+    import shutil
+    import subprocess
+    node = shutil.which("node")
+    assert node, "node is needed for this test"
+    driver = tmp_path / "check.mjs"
+    driver.write_text(
+        f"import * as P from {json.dumps((site / 'physics.mjs').as_uri())};\n"
+        "import { readFileSync } from 'node:fs';\n"
+        "globalThis.window = globalThis;\n"
+        f"for (const f of ['data.js', 'crosscheck.js']) (0, eval)(readFileSync({json.dumps(str(site))} + '/' + f, 'utf8'));\n"
+        "const C = MPHUB_CROSSCHECK.car_step, p = Float64Array.from(MPHUB_DATA.car_params);\n"
+        "let x = C.x0, err = 0;\n"
+        "for (let k = 0; k < C.U.length; k++) {\n"
+        "  x = P.car_step(x, C.U[k], p).x_next;\n"
+        "  for (let i = 0; i < 6; i++) err = Math.max(err, Math.abs(x[i] - C.X[k][i]) / Math.max(1, Math.abs(C.X[k][i])));\n"
+        "}\n"
+        "console.log(JSON.stringify({err, n: C.U.length, names: Object.keys(P.signatures)}));\n")
+    res = subprocess.run([node, str(driver)], capture_output=True, text=True, timeout=60)
+    assert res.returncode == 0, res.stderr
+    out = json.loads(res.stdout)
+    assert out["n"] == 5000 and out["err"] <= 1e-12, out
+    assert {"coupled_step", "car_step", "car_diagnostics", "bridge_step", "bridge_response"} <= set(out["names"])
