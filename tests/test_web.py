@@ -164,7 +164,9 @@ def test_track_editor_changes_the_track_and_its_export_reads_back(browser, site,
         after = p.page.evaluate(f"window.mphub.editor.pts[{i}].slice(0, 2)")
         assert after != before
         n_pts = p.page.evaluate("window.mphub.editor.pts.length")
-        p.page.mouse.dblclick(*p.page.evaluate("window.mphub.editor.tf.toPx(...window.mphub.editor.pts[2])"))
+        p.page.mouse.dblclick(*p.page.evaluate(
+            "(() => { const e = window.mphub.editor, a = e.pts[2], b = e.pts[3];"
+            " return e.tf.toPx((a[0] + b[0]) / 2, (a[1] + b[1]) / 2); })()"))
         assert p.page.evaluate("window.mphub.editor.pts.length") == n_pts + 1
         with p.page.expect_download() as dl:
             p.page.click("#ed-export")
@@ -180,6 +182,14 @@ def test_track_editor_changes_the_track_and_its_export_reads_back(browser, site,
         assert track.length == pytest.approx(edited_length, rel=0.02)
         out = web.build(tmp_path / "edited-site", LINE, track_csv=csv)
         assert "line_stale: true" in (out.parent / "data.js").read_text()
+        # the export through `mphub lap --track` (coarse grid, bounded iterations) and back
+        from mphub_sym import cli
+        rc = cli.main(["lap", "--track", str(csv), "--step", "10", "--out", str(tmp_path / "lap"),
+                       "--no-plots", "--quiet", "--max-iter", "400"])
+        assert rc in (0, 1)                                  # 1: not converged, best iterate written
+        solved = tmp_path / "lap" / "racing_line.json"
+        out = web.build(tmp_path / "solved-site", solved, track_csv=csv)
+        assert "line_stale: false" in (out.parent / "data.js").read_text()
         assert p.problems == []
     finally:
         p.close()

@@ -172,11 +172,23 @@ def _default_viaduct(track: dict) -> dict:
     return {"s_start_m": 0.1 * length, "n_spans": registry.N_SPANS, "span_m": seed_bridge().L}
 
 
-def _same_track(a: dict, b: dict) -> bool:
-    try:
-        return all(np.allclose(np.asarray(a[k], float), np.asarray(b[k], float), atol=1e-3) for k in TRACK_FIELDS)
-    except ValueError:
-        return False
+def _distance_to_loop(px, py, x, y):
+    """Distance (m) of each point (px, py) to the closed polyline (x, y)."""
+    ax, ay = np.asarray(x, float), np.asarray(y, float)
+    bx, by = np.roll(ax, -1), np.roll(ay, -1)
+    dx, dy = bx - ax, by - ay
+    l2 = np.maximum(dx * dx + dy * dy, 1e-12)
+    qx, qy = np.asarray(px, float)[:, None], np.asarray(py, float)[:, None]
+    t = np.clip(((qx - ax) * dx + (qy - ay) * dy) / l2, 0.0, 1.0)
+    return np.min(np.hypot(qx - (ax + t * dx), qy - (ay + t * dy)), axis=1)
+
+
+def _same_track(a: dict, b: dict, tol_m: float = 1.5) -> bool:
+    """Whether two tracks have the same centre line (each point of either within ``tol_m`` of the
+    other's polyline: a CSV and the optimiser's smoothed, resampled copy are the same track;
+    moving a control point by a few metres is a different track)."""
+    return bool(np.max(_distance_to_loop(a["x_m"], a["y_m"], b["x_m"], b["y_m"])) <= tol_m and
+                np.max(_distance_to_loop(b["x_m"], b["y_m"], a["x_m"], a["y_m"])) <= tol_m)
 
 
 def _line_for(racing_line_json, track_csv) -> tuple[dict, dict]:
