@@ -20,6 +20,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--warm-start", default=None, help="racing_line.json of an earlier solve as initial guess")
     parser.add_argument("--max-iter", type=int, default=3000, help="IPOPT iteration limit")
     parser.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
+    parser.add_argument("--no-compile", action="store_true",
+                        help="evaluate the NLP in CasADi's virtual machine instead of compiled C")
     parser.add_argument("--quiet", action="store_true", help="no per-iteration progress")
 
 
@@ -48,7 +50,7 @@ def run(args) -> int:
     name = args.car if not args.car.endswith(".toml") else "custom"
     print(f"mphub lap: track {track.name} ({track.length:.0f} m), car {name}, step {args.step} m", flush=True)
     result = ocp.solve_lap(track, car, step_m=args.step, warm_start=warm, progress=_printer(args.quiet),
-                           car_name=name, max_iter=args.max_iter)
+                           car_name=name, max_iter=args.max_iter, compile=not args.no_compile)
     paths = ocp.write_outputs(result, args.out, plots=not args.no_plots)
     wall = time.perf_counter() - t0
     print(f"lap time {result.lap_time_s:.3f} s  status {result.status}  iterations {result.iterations}  "

@@ -87,6 +87,17 @@ class Track:
         h = self.length / n
         return np.arange(n) * h, h
 
+    def interval_curvature(self, s0, h: float) -> np.ndarray:
+        """Mean curvature (1/m) over ``[s0, s0 + h]``: the heading change divided by ``h``.
+
+        The transcription uses it on each interval instead of point samples of the spline's
+        curvature: the heading it integrates then matches the centre line's exactly at every
+        node, and survey noise shorter than the interval is filtered out."""
+        a = self.at(s0)["heading"]
+        b = self.at(np.asarray(s0) + h * 0.5)["heading"]
+        c = self.at(np.asarray(s0) + h)["heading"]
+        return (_wrap(b - a) + _wrap(c - b)) / h
+
     def edges(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Left and right edge polylines ``(xl, yl, xr, yr)`` in m."""
         nx, ny = -np.sin(self.heading), np.cos(self.heading)

@@ -73,6 +73,8 @@ class NLPSolution:
     max_violation: float
     violations: list = field(default_factory=list)
     w: np.ndarray | None = None
+    lam_x: np.ndarray | None = None
+    lam_g: np.ndarray | None = None
 
 
 class _Progress(ca.Callback):
@@ -291,7 +293,7 @@ class RadauCollocation:
         if exact:
             lbw[5 * d + 3:] = -10.0
             ubw[5 * d + 3:] = 10.0
-        kap = problem.track.at(s_pts.ravel())["curvature"].reshape(s_pts.shape)
+        kap = np.tile(problem.track.interval_curvature(s, h)[None, :], (d, 1))
         par_val = np.concatenate([kap.ravel(order="F"), [h], problem.car.vector(), problem.peak_slip_angles()])
         lbg = np.tile(lbg1, N)
         ubg = np.tile(ubg1, N)
@@ -361,12 +363,19 @@ class RadauCollocation:
             progress({"stage": f"built NLP: {nlp['N']} intervals, {nlp['lbx'].size} variables, "
                                f"{nlp['lbg'].size} constraints ({nlp['build_s']:.2f} s)"})
         w0 = self.initial_guess(problem, nlp, warm_start)
+        prev = getattr(warm_start, "nlp", None)
+        same_grid = (prev is not None and prev.w is not None and prev.w.size == w0.size
+                     and prev.lam_g is not None and prev.lam_g.size == nlp["lbg"].size)
+        duals = {}
+        if same_grid:  # same grid: the primal-dual point itself
+            w0 = np.clip(prev.w, nlp["lbx"], nlp["ubx"])
+            duals = {"lam_x0": prev.lam_x, "lam_g0": prev.lam_g}
         cb = _Progress(nlp["lbx"].size, nlp["lbg"].size, nlp["lbx"], nlp["ubx"], nlp["lbg"], nlp["ubg"], progress)
         opts = {"ipopt.tol": self.tol, "ipopt.max_iter": self.max_iter, "ipopt.print_level": 0,
                 "ipopt.linear_solver": "mumps", "ipopt.mu_strategy": "monotone",
                 "print_time": False, "ipopt.sb": "yes", "iteration_callback": cb}
         if warm_start is not None:
-            opts["ipopt.mu_init"] = 1e-3
+            opts["ipopt.mu_init"] = 1e-6 if same_grid else 1e-3
             opts["ipopt.warm_start_init_point"] = "yes"
             opts["ipopt.warm_start_bound_push"] = 1e-6
             opts["ipopt.warm_start_mult_bound_push"] = 1e-6
@@ -377,16 +386,19 @@ class RadauCollocation:
         build_s = nlp["build_s"] + time.perf_counter() - t0
         compiled.keep_freed_memory()
         t1 = time.perf_counter()
-        sol = solver(x0=w0, p=nlp["p"], lbx=nlp["lbx"], ubx=nlp["ubx"], lbg=nlp["lbg"], ubg=nlp["ubg"])
+        sol = solver(x0=w0, p=nlp["p"], lbx=nlp["lbx"], ubx=nlp["ubx"], lbg=nlp["lbg"], ubg=nlp["ubg"], **duals)
         solve_s = time.perf_counter() - t1
         stats = solver.stats()
         status = str(stats.get("return_status", "unknown"))
         success = bool(stats.get("success", False))
         w = np.array(sol["x"]).ravel()
+        lam = (np.array(sol["lam_x"]).ravel(), np.array(sol["lam_g"]).ravel())
         if not success and cb.best is not None and not np.all(np.isfinite(w)):
             w = cb.best
-        return self._unpack(problem, nlp, w, status, success, int(stats.get("iter_count", cb.iteration)),
-                            solve_s, build_s)
+        out = self._unpack(problem, nlp, w, status, success, int(stats.get("iter_count", cb.iteration)),
+                           solve_s, build_s)
+        out.lam_x, out.lam_g = lam
+        return out
 
     def _unpack(self, problem, nlp, w, status, success, iterations, solve_s, build_s) -> NLPSolution:
         d = self.degree
