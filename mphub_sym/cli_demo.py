@@ -22,6 +22,7 @@ __all__ = ["add_arguments", "run", "ensure_racing_line", "make_server"]
 
 
 def add_arguments(parser) -> None:
+    """Options of ``mphub demo`` on an ``argparse`` sub-parser."""
     parser.add_argument("--track", default="default",
                         help="track CSV (x_m,y_m,w_tr_right_m,w_tr_left_m) or 'default' (the embedded circuit)")
     parser.add_argument("--out", default="mphub-demo", help="output folder (default: ./mphub-demo)")
@@ -154,6 +155,8 @@ def screenshot(index: Path, png: Path, chromium: str = "/usr/bin/chromium", at_s
 
 
 def run(args) -> int:
+    """Solve the lap if needed, build the demo folder, print the page's address; with ``--serve``
+    serve it until interrupted. Returns the exit status (2: the track cannot be read)."""
     import ocp
     from codegen import web
 

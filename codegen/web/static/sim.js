@@ -92,8 +92,12 @@
         const dpsi = wrapAngle(Math.atan2(c.ty[i], c.tx[i]) - Math.atan2(c.ty[h], c.tx[h]));
         this.kappa[i] = dpsi / (0.5 * (c.seg[h] + c.seg[i]));
       }
-      this.viaduct = viaduct || null;
       this.length = c.length;
+      this.viaduct = viaduct || null;
+      if (this.viaduct && this.viaduct.s_start_m + this.viaduct.n_spans * this.viaduct.span_m > this.length) {
+        // an edited track got shorter than the viaduct's place on it: keep the viaduct on the lap
+        this.viaduct = Object.assign({}, this.viaduct, {s_start_m: Math.max(0, this.length - this.viaduct.n_spans * this.viaduct.span_m) * 0.5});
+      }
     }
     edge(i, side, extra) {  // side +1 left, -1 right
       const w = (side > 0 ? this.wl[i] : this.wr[i]) + (extra || 0);
