@@ -21,10 +21,10 @@ NODE = shutil.which("node")
 N_STEPS = 5000
 TOL = 1e-12
 
-pytestmark = pytest.mark.skipif(NODE is None, reason="node is not installed")
 
 
 def _run_node(tmp_path, module_src: str, driver: str, data: dict):
+    assert NODE is not None, "these tests need node (v18 or later) on PATH"
     (tmp_path / "physics.mjs").write_text(module_src)
     (tmp_path / "data.json").write_text(json.dumps(data))
     (tmp_path / "driver.mjs").write_text(
