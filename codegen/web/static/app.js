@@ -341,7 +341,7 @@
     }
     bctx.fillStyle = '#ccc';
     bctx.fillText('deflection × ' + (k / 1).toExponential(1) + ' (drawn)', pad, 12);
-    $('bridge-text').textContent = `f1 = ${D.f1_hz.toFixed(2)} Hz · DAF live ${sim.onBridge ? sim.daf.toFixed(3) : '–'} · peak ${sim.dafPeak ? sim.dafPeak.toFixed(3) : '–'}` +
+    $('bridge-text').textContent = `f1 = ${D.f1_hz.toFixed(2)} Hz · DAF live ${sim.onBridge ? sim.daf.toFixed(3) : '–'} · peak ${(sim.crossing || sim.dafPeak) ? (sim.crossing ? sim.crossing.peak : sim.dafPeak).toFixed(3) : '–'}` +
       ` · ${sim.onBridge ? 'load at ' + sim.sBridge.toFixed(0) + ' m' : 'load off the viaduct'} · w_mid max ${(1000 * Math.max(...resp.w_mid.map(Math.abs))).toFixed(3)} mm`;
   }
 
