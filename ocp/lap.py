@@ -86,7 +86,8 @@ def _car_name(car: CarParams) -> str:
 
 
 def solve_lap(track: Track, car: CarParams, step_m: float = 3.0, warm_start=None, progress=None, *,
-              car_name: str | None = None, load_transfer: str = "exact", degree: int = 2,
+              car_name: str | None = None, load_transfer: str = "exact", slip_limit: bool = True, ellipse: str = "peak",
+              degree: int = 2,
               compile: bool = True, max_iter: int = 3000, tol: float = 1e-6,
               ipopt_options: dict | None = None) -> LapResult:
     """Minimum-lap-time racing line of ``car`` on ``track``.
@@ -101,6 +102,8 @@ def solve_lap(track: Track, car: CarParams, step_m: float = 3.0, warm_start=None
         ``inf``, ``elapsed_s``) and ``{"stage": text}`` messages; None is silent.
     car_name : name written to the outputs (default: recognised named set or ``"custom"``).
     load_transfer : ``"exact"`` or ``"fixed_point"`` (see :class:`~ocp.problem.LapProblem`).
+    slip_limit : keep the tyres at or below their peak slip angle (see ``LapProblem``).
+    ellipse : friction-ellipse radius, ``"peak"`` (the model's) or ``"unloaded"`` (TUM's).
     degree : Radau collocation degree. compile : compile the NLP to C (cached).
     max_iter, tol : IPOPT's iteration limit and tolerance. ipopt_options : extra IPOPT options.
 
@@ -111,7 +114,7 @@ def solve_lap(track: Track, car: CarParams, step_m: float = 3.0, warm_start=None
         worst violations; ``success`` is False. Never raises for a solver failure.
     """
     t0 = time.perf_counter()
-    problem = LapProblem(track, car, load_transfer=load_transfer)
+    problem = LapProblem(track, car, load_transfer=load_transfer, slip_limit=slip_limit, ellipse=ellipse)
     method = RadauCollocation(step_m=step_m, degree=degree, compile=compile, max_iter=max_iter, tol=tol)
     sol = method.solve(problem, warm_start=warm_start, progress=progress, ipopt_options=ipopt_options)
     line = racing_line_of(problem, sol)

@@ -23,7 +23,7 @@ import numpy as np
 from mphub_sym import car_ocp_forces
 from mphub_sym.car import N_LOAD_ITER
 from mphub_sym.params import CarParams
-from mphub_sym.tyre import magic_formula, peak_force
+from mphub_sym.tyre import magic_formula, mu_effective, peak_force
 from scipy.optimize import minimize_scalar
 
 from .track import Track, validate_track
@@ -54,7 +54,10 @@ def body_state(z):
     return ca.vertcat(0, 0, 0, z[0], z[1], z[2])
 
 
-def lap_model(load_transfer: str = "exact") -> ca.Function:
+ELLIPSE_RADII = ("peak", "unloaded")
+
+
+def lap_model(load_transfer: str = "exact", ellipse: str = "peak") -> ca.Function:
     """``lap_model(z, u, a_lt, kappa, p)``: the car in the s-domain.
 
     Outputs ``dz_ds`` (5), ``dt_ds`` (s/m), ``grip2`` (4, ``(Fx^2 + Fy^2) / D^2`` per wheel,
@@ -67,6 +70,11 @@ def lap_model(load_transfer: str = "exact") -> ca.Function:
     ``load_transfer = "exact"`` sets the wheel loads from the given ``a_lt``;
     ``"fixed_point"`` ignores ``a_lt`` and closes the loop as the explicit model does
     (``N_LOAD_ITER`` evaluations of the registry function, each fed the previous accelerations).
+
+    ``ellipse = "peak"`` (the model's own) makes the friction ellipse's radius the tyre's peak
+    force ``D = mu_eff(Fz) Fz`` (``mphub_sym.tyre.peak_force``); ``"unloaded"`` uses
+    ``mu_eff(0) Fz``, the load-insensitive radius of TUM's optimiser (its ellipse is ``mu Fz`` while
+    its Magic Formula peaks at ``mu Fz (1 - 0.1 Fz / 3000)``), for the head-to-head only.
     """
     if load_transfer not in LOAD_TRANSFER_MODES:
         raise ValueError(f"load_transfer must be one of {LOAD_TRANSFER_MODES}, got {load_transfer!r}")
@@ -90,7 +98,11 @@ def lap_model(load_transfer: str = "exact") -> ca.Function:
     dz = ca.vertcat(sf * xdot[3], sf * xdot[4], sf * xdot[5],
                     sf * (vx * ca.sin(xi) + vy * ca.cos(xi)),
                     sf * r - kappa)
+    if ellipse not in ELLIPSE_RADII:
+        raise ValueError(f"ellipse must be one of {ELLIPSE_RADII}, got {ellipse!r}")
     D = ca.vertcat(*[peak_force(Fz[i], p.mu, p.k_load, p.Fz0) for i in range(4)])
+    if ellipse == "unloaded":
+        D = Fz * mu_effective(0, p.mu, p.k_load, p.Fz0)
     grip2 = (Fx * Fx + Fy * Fy) / (D * D + 1e-6)
     fx = Fx / D
     fy = Fy / D
@@ -111,11 +123,15 @@ class LapProblem:
     track : the closed track. car : the car's parameters.
     load_transfer : ``"exact"`` (algebraic accelerations, the exact load-transfer equation as a
         constraint) or ``"fixed_point"`` (the explicit model's fixed point).
+    slip_limit : keep every tyre at or below its peak slip angle (see :meth:`peak_slip_angles`).
+    ellipse : radius of the friction ellipse, ``"peak"`` or ``"unloaded"`` (see :func:`lap_model`).
     """
 
     track: Track
     car: CarParams
     load_transfer: str = "exact"
+    slip_limit: bool = True
+    ellipse: str = "peak"
 
     def __post_init__(self) -> None:
         if not isinstance(self.car, CarParams):

@@ -174,7 +174,7 @@ class RadauCollocation:
         tau, C, B = collocation_matrices(d)
         Sz, Su, Sa = self.scales(problem)
         exact = problem.load_transfer == "exact"
-        model = lap_model(problem.load_transfer)
+        model = lap_model(problem.load_transfer, problem.ellipse)
         car = problem.car
         rates = problem.rate_limits()
         npar = car.size()
@@ -213,7 +213,7 @@ class RadauCollocation:
             if exact:
                 for i, nm in enumerate(("ax", "ay")):
                     add(out["lt_residual"][i] / Sa[i], 0.0, 0.0, f"load transfer {nm} (point {j})")
-            for i, wname in enumerate(_WHEELS):
+            for i, wname in enumerate(_WHEELS if problem.slip_limit else ()):
                 add(out["alpha"][i] / alpha_peak[0 if i < 2 else 1], -1.0, 1.0, f"peak slip {wname} (point {j})")
             for i, wname in enumerate(_WHEELS):
                 if i < 2 and not front_fx:

@@ -13,9 +13,9 @@ from ocp.checks import interval_defects, resimulate
 from ocp.racing_line import JSON_LINE_FIELDS
 
 STEP_M = 8.0
-REFERENCE_LAP_S = 60.180
+REFERENCE_LAP_S = 60.138
 """Seed car on the default circuit, Radau-2 collocation at 8 m, exact load transfer (recorded
-2026-12-13 with CasADi 3.8.2 / IPOPT 3.14 / MUMPS); the 3 m lap is 60.068 s."""
+2026-12-13 with CasADi 3.8.2 / IPOPT 3.14 / MUMPS); recorded after the change to interval-mean curvature."""
 REGRESSION_TOL = 2e-3
 
 

@@ -1,0 +1,100 @@
+"""Lap-time benchmark: lap time, IPOPT iterations, solve / build / wall time and peak memory.
+
+    python3 benchmarks/bench_lap.py                       # berlin_2018, tum-racecar, 3 m
+    python3 benchmarks/bench_lap.py --refine              # berlin at 5, 3 and 2 m
+    python3 benchmarks/bench_lap.py --all                 # every circuit in ../shared/tracks, cold
+    python3 benchmarks/bench_lap.py --track default --car seed
+
+Each solve runs in its own process, so the wall time (and the process's CPU time, which a loaded
+machine does not inflate) includes Python start-up, imports, building
+(and, on a cache miss, compiling) the NLP, and the peak RSS is that solve's alone. The compiled NLP
+is cached per grid size (see ``ocp.compiled``); ``--fresh-cache`` uses an empty cache folder to
+time a first run. Reference (TUM's own optimiser on berlin_2018, 3 m, same machine type): 85.86 s
+lap, 537 iterations, 180 s in IPOPT, 249 s wall, 1.73 GB.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+TRACKS = Path(__file__).resolve().parents[1] / ".." / "shared" / "tracks"
+BERLIN = TRACKS / "gtro" / "berlin_2018.csv"
+
+
+def _single(track: str, car: str, step: float) -> None:
+    import resource
+    import time
+    t0 = time.perf_counter()
+    import ocp
+    from mphub_sym.params import car_by_name
+    res = ocp.solve_lap(ocp.load_track(track), car_by_name(car), step_m=step, car_name=car)
+    wall = time.perf_counter() - t0
+    usage = resource.getrusage(resource.RUSAGE_SELF)
+    rss = usage.ru_maxrss / 1024 ** 2  # kB -> GB
+    cpu = usage.ru_utime + usage.ru_stime
+    print(json.dumps({"track": res.track.name, "car": car, "step_m": step, "n_intervals": res.n_intervals,
+                      "lap_time_s": res.lap_time_s, "status": res.status, "iterations": res.iterations,
+                      "solve_s": res.solve_s, "build_s": res.build_s, "wall_s": wall, "cpu_s": cpu, "peak_rss_gb": rss,
+                      "s_per_iteration": res.solve_s / max(res.iterations, 1)}))
+
+
+def run(track: str, car: str, step: float, env: dict) -> dict:
+    out = subprocess.run([sys.executable, __file__, "--single", track, car, str(step)], capture_output=True,
+                         text=True, env=env, check=False)
+    lines = [ln for ln in out.stdout.splitlines() if ln.startswith("{")]
+    if out.returncode != 0 or not lines:
+        return {"track": Path(track).stem, "car": car, "step_m": step, "status": "crashed",
+                "error": out.stderr[-500:]}
+    return json.loads(lines[-1])
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--single", nargs=3, metavar=("TRACK", "CAR", "STEP"), help=argparse.SUPPRESS)
+    ap.add_argument("--track", default=str(BERLIN), help="track CSV or 'default'")
+    ap.add_argument("--car", default="tum-racecar")
+    ap.add_argument("--step", type=float, nargs="+", default=[3.0])
+    ap.add_argument("--refine", action="store_true", help="steps 5, 3 and 2 m")
+    ap.add_argument("--all", action="store_true", help="every circuit in ../shared/tracks")
+    ap.add_argument("--fresh-cache", action="store_true", help="time first runs (empty compile cache)")
+    ap.add_argument("--json", default=None, help="also write the rows to this JSON file")
+    args = ap.parse_args()
+    if args.single:
+        _single(args.single[0], args.single[1], float(args.single[2]))
+        return 0
+    if not TRACKS.is_dir():
+        print(f"reference tracks not found at {TRACKS}", file=sys.stderr)
+        return 2
+    env = dict(os.environ)
+    if args.fresh_cache:
+        env["MPHUB_CACHE"] = tempfile.mkdtemp(prefix="mphub-bench-cache-")
+    tracks = sorted(str(p) for p in TRACKS.glob("*/*.csv")) if args.all else [args.track]
+    steps = [5.0, 3.0, 2.0] if args.refine else args.step
+    rows = []
+    print(f"{'track':22s} {'step':>5s} {'N':>5s} {'lap s':>9s} {'iter':>5s} {'IPOPT s':>8s} {'build s':>8s} "
+          f"{'wall s':>7s} {'CPU s':>7s} {'RSS GB':>7s}  status", flush=True)
+    for tr in tracks:
+        for st in steps:
+            r = run(tr, args.car, st, env)
+            rows.append(r)
+            if r["status"] == "crashed":
+                print(f"{r['track']:22s} {st:5.1f}  crashed: {r['error'][-200:]}", flush=True)
+                continue
+            print(f"{r['track']:22s} {st:5.1f} {r['n_intervals']:5d} {r['lap_time_s']:9.3f} {r['iterations']:5d} "
+                  f"{r['solve_s']:8.1f} {r['build_s']:8.1f} {r['wall_s']:7.1f} {r['cpu_s']:7.1f} {r['peak_rss_gb']:7.2f}  "
+                  f"{r['status']}",
+                  flush=True)
+    ok = sum(r["status"] == "Solve_Succeeded" for r in rows)
+    print(f"{ok}/{len(rows)} solved to IPOPT's optimal status")
+    if args.json:
+        Path(args.json).write_text(json.dumps(rows, indent=2))
+    return 0 if ok == len(rows) else 1
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
