@@ -18,6 +18,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--smoothing", type=float, default=None,
                         help="periodic smoothing spline s (m^2) of the centre line (default 10 for files, 0 for 'default')")
     parser.add_argument("--warm-start", default=None, help="racing_line.json of an earlier solve as initial guess")
+    parser.add_argument("--ellipse", choices=("peak", "unloaded"), default="peak",
+                        help="friction-ellipse radius: the tyre's peak force (default) or TUM's unloaded mu Fz")
     parser.add_argument("--max-iter", type=int, default=3000, help="IPOPT iteration limit")
     parser.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
     parser.add_argument("--no-compile", action="store_true",
@@ -50,7 +52,8 @@ def run(args) -> int:
     name = args.car if not args.car.endswith(".toml") else "custom"
     print(f"mphub lap: track {track.name} ({track.length:.0f} m), car {name}, step {args.step} m", flush=True)
     result = ocp.solve_lap(track, car, step_m=args.step, warm_start=warm, progress=_printer(args.quiet),
-                           car_name=name, max_iter=args.max_iter, compile=not args.no_compile)
+                           car_name=name, max_iter=args.max_iter, compile=not args.no_compile,
+                           ellipse=args.ellipse)
     paths = ocp.write_outputs(result, args.out, plots=not args.no_plots)
     wall = time.perf_counter() - t0
     print(f"lap time {result.lap_time_s:.3f} s  status {result.status}  iterations {result.iterations}  "
