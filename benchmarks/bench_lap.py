@@ -26,13 +26,14 @@ TRACKS = Path(__file__).resolve().parents[1] / ".." / "shared" / "tracks"
 BERLIN = TRACKS / "gtro" / "berlin_2018.csv"
 
 
-def _single(track: str, car: str, step: float, ellipse: str) -> None:
+def _single(track: str, car: str, step: float, ellipse: str, repair: bool) -> None:
     import resource
     import time
     t0 = time.perf_counter()
     import ocp
     from mphub_sym.params import car_by_name
-    res = ocp.solve_lap(ocp.load_track(track), car_by_name(car), step_m=step, car_name=car, ellipse=ellipse)
+    tr = ocp.load_track(track, allow_crossings=repair, clip_inner_width=repair)
+    res = ocp.solve_lap(tr, car_by_name(car), step_m=step, car_name=car, ellipse=ellipse)
     wall = time.perf_counter() - t0
     usage = resource.getrusage(resource.RUSAGE_SELF)
     rss = usage.ru_maxrss / 1024 ** 2  # kB -> GB
@@ -44,8 +45,9 @@ def _single(track: str, car: str, step: float, ellipse: str) -> None:
                       "s_per_iteration": res.solve_s / max(res.iterations, 1)}))
 
 
-def run(track: str, car: str, step: float, ellipse: str, env: dict) -> dict:
-    out = subprocess.run([sys.executable, __file__, "--single", track, car, str(step), ellipse], capture_output=True,
+def run(track: str, car: str, step: float, ellipse: str, repair: bool, env: dict) -> dict:
+    out = subprocess.run([sys.executable, __file__, "--single", track, car, str(step), ellipse, str(int(repair))],
+                         capture_output=True,
                          text=True, env=env, check=False)
     lines = [ln for ln in out.stdout.splitlines() if ln.startswith("{")]
     if out.returncode != 0 or not lines:
@@ -56,7 +58,7 @@ def run(track: str, car: str, step: float, ellipse: str, env: dict) -> dict:
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--single", nargs=4, metavar=("TRACK", "CAR", "STEP", "ELLIPSE"), help=argparse.SUPPRESS)
+    ap.add_argument("--single", nargs=5, metavar=("TRACK", "CAR", "STEP", "ELLIPSE", "REPAIR"), help=argparse.SUPPRESS)
     ap.add_argument("--track", default=str(BERLIN), help="track CSV or 'default'")
     ap.add_argument("--car", default="tum-racecar")
     ap.add_argument("--step", type=float, nargs="+", default=[3.0])
@@ -65,11 +67,15 @@ def main() -> int:
                          "'peak' = the model's load-sensitive peak force")
     ap.add_argument("--refine", action="store_true", help="steps 5, 3 and 2 m")
     ap.add_argument("--all", action="store_true", help="every circuit in ../shared/tracks")
+    ap.add_argument("--repair", action="store_true",
+                    help="load tracks with allow_crossings (Suzuka's overpass) and clip_inner_width "
+                         "(surveyed hairpins tighter than their inner half-width); --all implies it")
+    ap.add_argument("--only", nargs="+", default=None, help="with --all: only these track names")
     ap.add_argument("--fresh-cache", action="store_true", help="time first runs (empty compile cache)")
     ap.add_argument("--json", default=None, help="also write the rows to this JSON file")
     args = ap.parse_args()
     if args.single:
-        _single(args.single[0], args.single[1], float(args.single[2]), args.single[3])
+        _single(args.single[0], args.single[1], float(args.single[2]), args.single[3], args.single[4] == "1")
         return 0
     if not TRACKS.is_dir():
         print(f"reference tracks not found at {TRACKS}", file=sys.stderr)
@@ -78,14 +84,17 @@ def main() -> int:
     if args.fresh_cache:
         env["MPHUB_CACHE"] = tempfile.mkdtemp(prefix="mphub-bench-cache-")
     tracks = sorted(str(p) for p in TRACKS.glob("*/*.csv")) if args.all else [args.track]
+    if args.only:
+        tracks = [t for t in tracks if Path(t).stem in args.only]
+    repair = args.repair or args.all
     steps = [5.0, 3.0, 2.0] if args.refine else args.step
     rows = []
-    print(f"car {args.car}, friction ellipse radius: {args.ellipse}")
+    print(f"car {args.car}, friction ellipse radius: {args.ellipse}, track repair: {repair}")
     print(f"{'track':22s} {'step':>5s} {'N':>5s} {'lap s':>9s} {'iter':>5s} {'IPOPT s':>8s} {'build s':>8s} "
           f"{'wall s':>7s} {'CPU s':>7s} {'RSS GB':>7s}  status", flush=True)
     for tr in tracks:
         for st in steps:
-            r = run(tr, args.car, st, args.ellipse, env)
+            r = run(tr, args.car, st, args.ellipse, repair, env)
             rows.append(r)
             if r["status"] == "crashed":
                 print(f"{r['track']:22s} {st:5.1f}  crashed: {r['error'][-200:]}", flush=True)

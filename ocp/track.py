@@ -45,6 +45,8 @@ class Track:
     curvature : signed curvature in 1/m (positive turning left).
     w_right, w_left : distance from the centre line to the right and left edge in m.
     length : lap length in m.
+    allow_crossings : accept a centre line that crosses itself (a figure-eight circuit with an
+        overpass, e.g. Suzuka); by default a crossing is an error.
     """
 
     name: str
@@ -56,6 +58,7 @@ class Track:
     w_right: np.ndarray
     w_left: np.ndarray
     length: float
+    allow_crossings: bool = False
     _check: bool = field(default=True, repr=False)
 
     def __post_init__(self) -> None:
@@ -227,7 +230,7 @@ def validate_track(track: Track, min_width_m: float = 0.0) -> None:
         k = int(np.argmin(width))
         raise TrackError(f"track {track.name!r} is {width[k]:.2f} m wide at s = {track.s[k]:.1f} m, "
                          f"not wider than the car plus margin ({min_width_m:.2f} m)")
-    hit = _segments_intersect(track.x, track.y)
+    hit = None if track.allow_crossings else _segments_intersect(track.x, track.y)
     if hit is not None:
         i, j = hit
         raise TrackError(f"track {track.name!r}: the centre line intersects itself "
@@ -256,7 +259,8 @@ def _polyline_s(x, y):
 
 
 def track_from_points(x, y, w_right, w_left=None, *, name: str = "track",
-                      smoothing: float = DEFAULT_SMOOTHING, sample_m: float = _SAMPLE_M) -> Track:
+                      smoothing: float = DEFAULT_SMOOTHING, sample_m: float = _SAMPLE_M,
+                      allow_crossings: bool = False, clip_inner_width: bool = False) -> Track:
     """A closed :class:`Track` through (``smoothing = 0``) or near the points of its centre line.
 
     Parameters
@@ -269,6 +273,10 @@ def track_from_points(x, y, w_right, w_left=None, *, name: str = "track",
         fitted to the points resampled every 1 m; 0 interpolates the given points (control points
         of a designed circuit). Surveyed centre lines need about 10.
     sample_m : spacing of the stored samples in m.
+    allow_crossings : accept a self-crossing centre line (figure-eight circuits with an overpass).
+    clip_inner_width : where a corner's radius is below the inner half-width (surveyed hairpins
+        whose inner edge, offset from the centre line, would fold over), clip that width to 0.9
+        times the radius instead of raising.
 
     Raises
     ------
@@ -320,8 +328,14 @@ def track_from_points(x, y, w_right, w_left=None, *, name: str = "track",
     frac = s_poly[:-1] / s_poly[-1]
     wr = np.interp(s / length, np.append(frac, 1.0), np.append(w_right, w_right[0]))
     wl = np.interp(s / length, np.append(frac, 1.0), np.append(w_left, w_left[0]))
+    if clip_inner_width:
+        radius = 1 / np.maximum(np.abs(curvature), 1e-12)
+        left = curvature > 0
+        wl = np.where(left, np.minimum(wl, 0.9 * radius), wl)
+        wr = np.where(~left, np.minimum(wr, 0.9 * radius), wr)
     return Track(name=name, s=s, x=np.asarray(px), y=np.asarray(py), heading=heading,
-                 curvature=np.asarray(curvature), w_right=wr, w_left=wl, length=length)
+                 curvature=np.asarray(curvature), w_right=wr, w_left=wl, length=length,
+                 allow_crossings=allow_crossings)
 
 
 def read_track_csv(path) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -357,7 +371,8 @@ def read_track_csv(path) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray
     return a[:, 0], a[:, 1], a[:, 2], a[:, 3]
 
 
-def load_track(path_or_default="default", smoothing: float | None = None) -> Track:
+def load_track(path_or_default="default", smoothing: float | None = None, *, allow_crossings: bool = False,
+               clip_inner_width: bool = False) -> Track:
     """The embedded default circuit (``"default"``) or a track CSV file.
 
     Parameters
@@ -365,10 +380,12 @@ def load_track(path_or_default="default", smoothing: float | None = None) -> Tra
     path_or_default : ``"default"`` or a path to a ``# x_m,y_m,w_tr_right_m,w_tr_left_m`` file.
     smoothing : periodic smoothing spline's ``s`` (m^2, on 1 m resampled points); default
         :data:`DEFAULT_SMOOTHING` for files, 0 (interpolation) for the designed default circuit.
+    allow_crossings, clip_inner_width : see :func:`track_from_points`.
     """
     if str(path_or_default) == "default":
         from .default_track import default_track
         return default_track() if smoothing is None else default_track(smoothing=smoothing)
     x, y, wr, wl = read_track_csv(path_or_default)
-    return track_from_points(x, y, wr, wl, name=Path(path_or_default).stem,
+    return track_from_points(x, y, wr, wl, name=Path(path_or_default).stem, allow_crossings=allow_crossings,
+                             clip_inner_width=clip_inner_width,
                              smoothing=DEFAULT_SMOOTHING if smoothing is None else smoothing)

@@ -144,3 +144,17 @@ def test_property_any_repeated_point_is_named(i):
     y = np.insert(y, i + 1, y[i])
     with pytest.raises(TrackError, match=f"repeated consecutive centre-line points at index \\[{i}"):
         track_from_points(x, y, 5.0, 5.0, smoothing=0)
+
+
+def test_figure_eight_is_accepted_when_crossings_are_allowed():
+    t = np.linspace(0, 2 * np.pi, 80, endpoint=False)
+    tr = track_from_points(200 * np.sin(t), 100 * np.sin(2 * t), 3.0, 3.0, smoothing=0, allow_crossings=True)
+    assert tr.length > 800
+
+
+def test_clipping_the_inner_width_of_a_tight_corner_keeps_the_normals_apart():
+    x, y = ellipse(a=30.0, b=6.0)
+    tr = track_from_points(x, y, 8.0, 8.0, smoothing=0, clip_inner_width=True)
+    inner = np.where(tr.curvature > 0, tr.w_left, tr.w_right)
+    assert np.all(inner * np.abs(tr.curvature) <= 0.9 + 1e-12)
+    assert tr.w_right.max() == pytest.approx(8.0)            # the outer edge is untouched
