@@ -54,10 +54,15 @@ def run(args) -> int:
     result = ocp.solve_lap(track, car, step_m=args.step, warm_start=warm, progress=_printer(args.quiet),
                            car_name=name, max_iter=args.max_iter, compile=not args.no_compile,
                            ellipse=args.ellipse)
-    paths = ocp.write_outputs(result, args.out, plots=not args.no_plots)
+    from ocp.checks import interval_defects
+    defects = interval_defects(result)
+    paths = ocp.write_outputs(result, args.out, plots=not args.no_plots,
+                              extra_summary={"interval_defects": defects})
     wall = time.perf_counter() - t0
     print(f"lap time {result.lap_time_s:.3f} s  status {result.status}  iterations {result.iterations}  "
           f"IPOPT {result.solve_s:.1f} s  build {result.build_s:.1f} s  wall {wall:.1f} s")
+    print("largest interval defect (RK4 of the explicit model from each node): "
+          + ", ".join(f"{k} {v:.2g}" for k, v in defects["max"].items()) + " (SI units)")
     print(f"wrote {', '.join(sorted(paths))} to {args.out}")
     if not result.success:
         print(f"mphub lap: IPOPT did not converge ({result.status}); best iterate written. "

@@ -43,9 +43,9 @@ def _finite(obj):
     return obj
 
 
-def write_outputs(result, out_dir, plots: bool = True) -> dict[str, Path]:
-    """Write ``racing_line.csv``, ``racing_line.json``, ``summary.json`` and (``plots``) the PNG
-    plots into ``out_dir`` (created). Returns the paths by name."""
+def write_outputs(result, out_dir, plots: bool = True, extra_summary: dict | None = None) -> dict[str, Path]:
+    """Write ``racing_line.csv``, ``racing_line.json``, ``summary.json`` (with ``extra_summary``
+    merged in) and (``plots``) the PNG plots into ``out_dir`` (created). Returns the paths by name."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     paths = {"racing_line.csv": result.racing_line.to_csv(out / "racing_line.csv")}
@@ -53,7 +53,7 @@ def write_outputs(result, out_dir, plots: bool = True) -> dict[str, Path]:
     p.write_text(json.dumps(_finite(racing_line_json(result))))
     paths["racing_line.json"] = p
     p = out / "summary.json"
-    p.write_text(json.dumps(_finite(result.summary()), indent=2))
+    p.write_text(json.dumps(_finite({**result.summary(), **(extra_summary or {})}), indent=2))
     paths["summary.json"] = p
     if plots:
         from .plots import plot_all
