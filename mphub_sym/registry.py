@@ -18,7 +18,8 @@ from .car import (INPUT_NAMES, OCP_INPUT_NAMES, STATE_NAMES, demo_forces, newton
 from .integrate import DT, rk4
 from .params import BridgeParams, CarParams
 
-__all__ = ["car_rhs", "car_step", "car_rollout", "car_diagnostics", "car_ocp_rhs", "car_ocp_forces",
+__all__ = ["car_rhs", "car_step", "car_rollout", "car_diagnostics", "car_ocp_rhs", "car_ocp_step",
+           "car_ocp_forces",
            "bicycle_rhs_function", "bicycle_step", "bridge_rhs", "bridge_step", "bridge_response",
            "coupled_step", "REGISTRY", "get", "N_MODES", "N_SPANS"]
 
@@ -103,6 +104,13 @@ def car_ocp_rhs() -> ca.Function:
     w = ocp_forces(x, u, p)
     return ca.Function("car_ocp_rhs", [x, u, pv], [newton_euler(x, w.ax, w.ay, w.Mz, p)],
                        ["x", "u", "p"], ["xdot"], _OPTS)
+
+
+@lru_cache(maxsize=None)
+def car_ocp_step(dt: float = DT) -> ca.Function:
+    """``car_ocp_step(x, u, p) -> x_next``: one RK4 step of the double-track car under the lap-time
+    inputs ``[delta, F_drive, F_brake]`` (250 Hz by default), fixed-point load transfer."""
+    return _step_of(car_ocp_rhs(), "car_ocp_step", dt)
 
 
 @lru_cache(maxsize=None)
@@ -209,6 +217,7 @@ REGISTRY = {
     "car_rollout": car_rollout,
     "car_diagnostics": car_diagnostics,
     "car_ocp_rhs": car_ocp_rhs,
+    "car_ocp_step": car_ocp_step,
     "car_ocp_forces": car_ocp_forces,
     "bicycle_rhs": bicycle_rhs_function,
     "bicycle_step": bicycle_step,

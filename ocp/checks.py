@@ -15,6 +15,7 @@ import casadi as ca
 import numpy as np
 
 from mphub_sym import car_diagnostics, car_step
+from mphub_sym.registry import car_ocp_step
 from mphub_sym.integrate import DT, rk4
 from mphub_sym.params import CarParams
 from mphub_sym.tyre import friction_ellipse_headroom, peak_force
@@ -107,24 +108,46 @@ class Resimulation:
     vx: np.ndarray
 
 
+def _ocp_tracking_step() -> ca.Function:
+    """``(x, delta, F, thr_prev, p) -> (x_next, 0)``: the lap-time layer's step (registry
+    ``car_ocp_step``) with a net longitudinal command ``F`` split into drive (``F > 0``, capped by
+    ``F_drive_max`` and ``P_max / vx``) or brake force (capped by ``F_brake_max``)."""
+    x = ca.SX.sym("x", 6)
+    delta, F, thr_prev = ca.SX.sym("delta"), ca.SX.sym("F"), ca.SX.sym("thr_prev")
+    pv, p = CarParams.symbolic("p")
+    drive = ca.fmin(ca.fmin(ca.fmax(F, 0), p.F_drive_max), p.P_max / ca.fmax(x[3], 1.0))
+    brake = ca.fmin(ca.fmax(-F, 0), p.F_brake_max)
+    xn = car_ocp_step(DT)(x, ca.vertcat(delta, drive, brake), pv)
+    return ca.Function("ocp_tracking_step", [x, delta, F, thr_prev, pv], [xn, 0 * thr_prev])
+
+
 def resimulate(result, k_xi: float = 1.0, k_n: float = 1.5, k_r: float = 0.05, k_v: float = 2.0,
-               max_factor: float = 1.5) -> Resimulation:
+               max_factor: float = 1.5, layer: str = "auto") -> Resimulation:
     """Drive one lap with ``mphub_sym.car_step`` (RK4, 250 Hz, demo inputs ``[delta, thr, hb]``).
 
     Controller: ``delta = delta_ref - k_xi (xi - xi_ref) - atan(k_n (n - n_ref) / vx)
     - k_r (r - r_ref)``; longitudinal force ``F = F_drive_ref - F_brake_ref + m k_v (vx_ref - vx)``
     on the rear wheels, converted to the demo's ``thr = F / H`` with the rear headroom ``H``
     (:func:`demo_rear_headroom`), clipped to [-1, 1]. References are interpolated at the car's
-    projection on the centre line. Valid for rear-driven, rear-braked cars (the demo layer has no
-    front longitudinal force), e.g. ``seed_car()``.
+    projection on the centre line.
+
+    ``layer``: ``"demo"`` drives the demo's stepper (rear-driven, rear-braked cars only, e.g.
+    ``seed_car()``: the demo layer has no front longitudinal force); ``"ocp"`` the lap-time
+    layer's ``car_ocp_step`` (any car, e.g. ``tum_racecar()`` with front brakes); ``"auto"`` the
+    demo layer where it applies.
     """
     car, line, tr = result.car, result.racing_line, result.track
-    if car.drive_split_f > 0 or car.brake_split_f > 0:
+    rear_only = car.drive_split_f == 0 and car.brake_split_f == 0
+    if layer == "auto":
+        layer = "demo" if rear_only else "ocp"
+    if layer not in ("demo", "ocp"):
+        raise ValueError(f"layer must be 'auto', 'demo' or 'ocp', got {layer!r}")
+    if layer == "demo" and not rear_only:
         raise ValueError("the demo layer drives and brakes the rear wheels only; this car has "
                          f"drive_split_f = {car.drive_split_f}, brake_split_f = {car.brake_split_f}")
     L = tr.length
     pvec = car.vector()
-    step = _tracking_step()
+    step = _tracking_step() if layer == "demo" else _ocp_tracking_step()
     s_ext = np.append(line.s_m, L)
 
     closed = {}

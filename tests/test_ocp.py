@@ -70,6 +70,12 @@ def test_250hz_car_step_with_tracking_controller_lands_near_the_optimal_lap_time
     assert sim.min_edge_margin_m > -lap.car.width / 2          # the car's centre stays on the track
 
 
+def test_250hz_lap_time_layer_step_drives_the_line_too(lap):
+    sim = resimulate(lap, layer="ocp")                        # registry car_ocp_step, forces as inputs
+    assert sim.lap_time_s == pytest.approx(lap.lap_time_s, rel=0.01)
+    assert sim.max_offset_error_m < 1.5
+
+
 def test_warm_start_from_the_solution_converges_in_few_iterations(lap):
     again = ocp.solve_lap(lap.track, lap.car, step_m=STEP_M, warm_start=lap, compile=False)
     assert again.success
