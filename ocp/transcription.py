@@ -393,8 +393,16 @@ class RadauCollocation:
         success = bool(stats.get("success", False))
         w = np.array(sol["x"]).ravel()
         lam = (np.array(sol["lam_x"]).ravel(), np.array(sol["lam_g"]).ravel())
-        if not success and cb.best is not None and not np.all(np.isfinite(w)):
-            w = cb.best
+        if not success and cb.best is not None:
+            # the best iterate: IPOPT's last one unless an earlier one was less infeasible (or the
+            # last is not finite)
+            g_last = np.array(nlp["g_fun"](w, nlp["p"])).ravel() if np.all(np.isfinite(w)) else None
+            inf_last = (np.inf if g_last is None or not np.all(np.isfinite(g_last)) else
+                        max(_violation(g_last, nlp["lbg"], nlp["ubg"]).max(initial=0.0),
+                            _violation(w, nlp["lbx"], nlp["ubx"]).max(initial=0.0)))
+            if cb.best_inf < inf_last:
+                w = cb.best
+                lam = (None, None)  # no multipliers of that iterate: warm starts use the primal only
         out = self._unpack(problem, nlp, w, status, success, int(stats.get("iter_count", cb.iteration)),
                            solve_s, build_s)
         out.lam_x, out.lam_g = lam
