@@ -26,7 +26,8 @@ def add_arguments(parser) -> None:
     parser.add_argument("--track", default="default",
                         help="track CSV (x_m,y_m,w_tr_right_m,w_tr_left_m) or 'default' (the embedded circuit)")
     parser.add_argument("--out", default="mphub-demo", help="output folder (default: ./mphub-demo)")
-    parser.add_argument("--step-m", type=float, default=3.0, help="lap-time OCP interval length in m")
+    parser.add_argument("--step", "--step-m", dest="step_m", type=float, default=3.0,
+                        help="lap-time OCP interval length in m (default 3, as mphub lap --step)")
     parser.add_argument("--resolve", action="store_true", help="solve the lap even if a matching line exists")
     parser.add_argument("--serve", action="store_true",
                         help="serve the demo on localhost and re-solve when the page saves an edited track")
