@@ -74,8 +74,21 @@ class BuildOptions:
             flags += list(FAST_MATH_FLAGS)
         return flags
 
-    def command(self, compiler: list[str], source: str, output: str) -> list[str]:
-        return [*compiler, *self.flags(), source, "-o", output, *self.libs]
+    def commands(self, compiler: list[str], source: str, output: str) -> list[list[str]]:
+        """The compiler runs that build ``output`` from ``source``.
+
+        With fast math the object is compiled with ``-ffast-math`` but linked without it: GCC links
+        ``crtfastmath.o`` into any executable or shared library linked with that flag, and its
+        constructor switches the whole process to flush-to-zero / denormals-are-zero the moment the
+        library is loaded, silently changing every other computation in the process.
+        """
+        if not self.fast_math:
+            return [[*compiler, *self.flags(), source, "-o", output, *self.libs]]
+        obj = output + ".o"
+        compile_flags = [f for f in self.flags() if f != "-shared"]
+        link_flags = ["-shared", "-fPIC"] + (["-fopenmp"] if self.openmp else [])
+        return [[*compiler, *compile_flags, "-c", source, "-o", obj],
+                [*compiler, *link_flags, obj, "-o", output, *self.libs]]
 
 
 def cache_dir() -> Path:
@@ -162,20 +175,21 @@ def _compile(source: str, name: str, folder: Path, key: str, compiler: list[str]
     _atomic_write(folder, source_path, source.encode())
     fd, tmp = tempfile.mkstemp(dir=folder, prefix=library.name + ".", suffix=".tmp")
     os.close(fd)
-    cmd = options.command(compiler, str(source_path), tmp)
     try:
-        try:
-            result = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
-        except FileNotFoundError:
-            raise CompilerNotFoundError(f"no C compiler: {compiler[0]!r} was not found "
-                                        "(set CC to a C compiler, e.g. CC=gcc)") from None
-        if result.returncode != 0:
-            raise CompileError(f"compiling {name} failed (exit {result.returncode}): {' '.join(cmd)}\n"
-                               f"{(result.stderr + result.stdout).strip()}")
+        for cmd in options.commands(compiler, str(source_path), tmp):
+            try:
+                result = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
+            except FileNotFoundError:
+                raise CompilerNotFoundError(f"no C compiler: {compiler[0]!r} was not found "
+                                            "(set CC to a C compiler, e.g. CC=gcc)") from None
+            if result.returncode != 0:
+                raise CompileError(f"compiling {name} failed (exit {result.returncode}): {' '.join(cmd)}\n"
+                                   f"{(result.stderr + result.stdout).strip()}")
         digest = _file_digest(Path(tmp))
         os.replace(tmp, library)
     finally:
         Path(tmp).unlink(missing_ok=True)
+        Path(tmp + ".o").unlink(missing_ok=True)
     _atomic_write(folder, library.with_suffix(".sha256"), digest.encode())
 
 

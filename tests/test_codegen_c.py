@@ -242,6 +242,20 @@ def test_cache_reuses_an_intact_library_and_keys_on_flags(tmp_path):
     assert src.prefix == "mphub_tiny"
 
 
+def test_loading_a_fast_math_library_keeps_the_process_ieee_subnormals(tmp_path):
+    """GCC links crtfastmath.o into libraries linked with -ffast-math; its constructor would turn on
+    flush-to-zero for the whole process. The fast-math build must link without it."""
+    script = (
+        "import sys, casadi as ca, codegen.c as cc\n"
+        "x = ca.SX.sym('x', 2); y = ca.SX.sym('y')\n"
+        "f = ca.Function('fm_probe', [x, y], [x * y])\n"
+        f"cc.CompiledFunction(f, cache={str(tmp_path)!r}, fast_math=True)\n"
+        "tiny = float.fromhex('0x0.0000000000001p-1022')\n"
+        "sys.exit(0 if tiny * 1.0 > 0 and tiny / 2 == 0 and (tiny * 3.0) / 3.0 == tiny else 3)\n")
+    out = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, check=False)
+    assert out.returncode == 0, "loading the fast-math library switched the process to flush-to-zero\n" + out.stderr
+
+
 def test_corrupt_cached_library_is_rebuilt(tmp_path):
     built = cc.CompiledFunction(_tiny_function("tiny_corrupt"), cache=tmp_path)
     path = built.library_path
