@@ -29,9 +29,10 @@ CFLAGS = ("-O1", "-fPIC", "-shared", "-fno-semantic-interposition")
 
 
 def cache_dir() -> Path:
-    """The folder of compiled NLP libraries: ``$MPHUB_CACHE`` or ``$XDG_CACHE_HOME/mphub-sym/ocp``
-    (``~/.cache/mphub-sym/ocp``)."""
-    root = os.environ.get("MPHUB_CACHE")
+    """The folder of compiled NLP libraries: ``$MPHUB_CACHE_DIR/ocp`` (the cache folder of
+    ``codegen.c`` too; ``$MPHUB_CACHE`` is accepted as an older name), else
+    ``$XDG_CACHE_HOME/mphub-sym/ocp`` (``~/.cache/mphub-sym/ocp``)."""
+    root = os.environ.get("MPHUB_CACHE_DIR") or os.environ.get("MPHUB_CACHE")
     if root:
         return Path(root) / "ocp"
     base = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
