@@ -12,6 +12,7 @@ import statistics
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 from playwright import sync_api as playwright_sync
 
@@ -342,3 +343,15 @@ def test_built_physics_module_runs_in_node_and_matches_the_build_time_casadi_val
     out = json.loads(res.stdout)
     assert out["n"] == 5000 and out["err"] <= 1e-12, out
     assert {"coupled_step", "car_step", "car_diagnostics", "bridge_step", "bridge_response"} <= set(out["names"])
+
+
+def test_stored_racing_line_is_the_one_of_the_current_default_circuit():
+    """The browser tests drive tests/data/racing_line_default.json; it must still be the line of the
+    embedded circuit (regenerate it as the module docstring says when the circuit changes)."""
+    stored = json.loads(LINE.read_text())
+    track = ocp.default_track()
+    x, y = (np.asarray(stored["track"][k], dtype=float) for k in ("x_m", "y_m"))
+    closed_length = float(np.hypot(x - np.roll(x, 1), y - np.roll(y, 1)).sum())
+    assert closed_length == pytest.approx(track.length, rel=2e-3)
+    assert stored["viaduct"]["s_start_m"] == pytest.approx(track.viaduct_start_s(120.0), abs=0.5)
+    assert stored["status"] == "Solve_Succeeded" and stored["car"] == "seed"
