@@ -14,6 +14,8 @@ from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
 
+from mphub_sym.aero import drag_force
+
 from .problem import CONTROL_NAMES, STATE_NAMES, LapProblem, lap_model
 from . import compiled
 
@@ -338,7 +340,7 @@ class RadauCollocation:
             kap = problem.track.at(nlp["s"] + 0.5 * nlp["h"])["curvature"]
             v = speed_profile_guess(problem, nlp["s"] + 0.5 * nlp["h"])
             c = problem.car
-            drag = 0.5 * c.rho * c.Cd * c.A * v ** 2 + c.c_roll * c.m * c.g
+            drag = np.array(drag_force(v, c.rho, c.Cd, c.A)).ravel() + c.c_roll * c.m * c.g
             delta = np.clip(c.L * kap, -0.9 * c.delta_max, 0.9 * c.delta_max)
             Wg[5 * d:5 * d + 3] = np.vstack([delta, np.minimum(drag, 0.9 * c.F_drive_max), 0 * v]) / Su[:, None]
             if problem.load_transfer == "exact":
