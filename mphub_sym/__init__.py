@@ -13,13 +13,13 @@ from .params import (BridgeParams, CarParams, car_by_name, load_car_toml, seed_b
                      tum_racecar)
 from .simulate import rollout
 from .registry import (REGISTRY, bicycle_step, bridge_response, bridge_rhs, bridge_step,
-                       car_diagnostics, car_ocp_forces, car_ocp_rhs, car_rhs, car_rollout, car_step,
+                       car_diagnostics, car_ocp_diagnostics, car_ocp_forces, car_ocp_rhs, car_rhs, car_rollout, car_step,
                        coupled_step, get)
 
 __all__ = [
     "BridgeParams", "CarParams", "DT", "INPUT_NAMES", "INPUT_UNITS", "OCP_INPUT_NAMES", "REGISTRY",
     "STATE_NAMES", "STATE_UNITS", "WHEELS", "bicycle_step", "bridge_response", "bridge_rhs",
-    "bridge_step", "car_by_name", "car_diagnostics", "car_ocp_forces", "car_ocp_rhs", "car_rhs",
+    "bridge_step", "car_by_name", "car_diagnostics", "car_ocp_diagnostics", "car_ocp_forces", "car_ocp_rhs", "car_rhs",
     "car_rollout", "car_step", "coupled_step", "get", "load_car_toml", "rk4", "seed_bridge",
     "seed_car", "tum_racecar", "rollout",
 ]

@@ -17,6 +17,7 @@ from .bicycle import bicycle_rhs
 from .car import (INPUT_NAMES, OCP_INPUT_NAMES, STATE_NAMES, demo_forces, newton_euler, ocp_forces)
 from .integrate import DT, rk4
 from .params import BridgeParams, CarParams
+from .tyre import friction_ellipse_headroom
 
 __all__ = ["car_rhs", "car_step", "car_rollout", "car_diagnostics", "car_ocp_rhs", "car_ocp_step",
            "car_ocp_forces",
@@ -76,21 +77,24 @@ def car_rollout(n_steps: int, dt: float = DT) -> ca.Function:
 
 
 DIAGNOSTIC_NAMES = ("Fz", "Fx", "Fy", "alpha", "grip", "ax", "ay", "drag", "downforce",
-                    "lt_residual")
+                    "lt_residual", "D", "headroom")
 
 
 def _diagnostics_outputs(w):
     grip = [ca.sqrt(w.Fx[i] ** 2 + w.Fy[i] ** 2) / ca.fmax(w.D[i], 1e-9) for i in range(4)]
     return [ca.vertcat(*w.Fz), ca.vertcat(*w.Fx), ca.vertcat(*w.Fy), ca.vertcat(*w.alpha),
             ca.vertcat(*grip), w.ax, w.ay, w.F_drag, w.F_down,
-            ca.vertcat(w.lt_residual_ax, w.lt_residual_ay)]
+            ca.vertcat(w.lt_residual_ax, w.lt_residual_ay), ca.vertcat(*w.D),
+            ca.vertcat(*[friction_ellipse_headroom(w.D[i], w.Fy[i]) for i in range(4)])]
 
 
 @lru_cache(maxsize=None)
 def car_diagnostics() -> ca.Function:
     """``car_diagnostics(x, u, p)`` -> per-wheel ``Fz, Fx, Fy, alpha, grip`` (4 each, grip = used
-    share of the friction circle), ``ax, ay`` (body frame, m/s^2), ``drag, downforce`` (N) and
-    ``lt_residual`` (residual of the exact load-transfer equation in ax, ay after the fixed point)."""
+    share of the friction circle), ``ax, ay`` (body frame, m/s^2), ``drag, downforce`` (N),
+    ``lt_residual`` (residual of the exact load-transfer equation in ax, ay after the fixed point),
+    and per wheel the peak force ``D = mu_eff(Fz) Fz`` and the friction-ellipse headroom
+    ``sqrt(max(0, D^2 - Fy^2))`` (N) left for a longitudinal force."""
     x, u, pv, p = _car_symbols()
     return ca.Function("car_diagnostics", [x, u, pv], _diagnostics_outputs(demo_forces(x, u, p)),
                        ["x", "u", "p"], list(DIAGNOSTIC_NAMES), _OPTS)
@@ -111,6 +115,18 @@ def car_ocp_step(dt: float = DT) -> ca.Function:
     """``car_ocp_step(x, u, p) -> x_next``: one RK4 step of the double-track car under the lap-time
     inputs ``[delta, F_drive, F_brake]`` (250 Hz by default), fixed-point load transfer."""
     return _step_of(car_ocp_rhs(), "car_ocp_step", dt)
+
+
+@lru_cache(maxsize=None)
+def car_ocp_diagnostics() -> ca.Function:
+    """``car_ocp_diagnostics(x, u, p)``: the lap-time layer ``[delta, F_drive, F_brake]`` with the
+    load transfer by the explicit fixed point. Returns ``xdot`` and the diagnostics (as
+    ``car_ocp_forces``, which sets the load transfer from given accelerations instead)."""
+    x, u, pv, p = _car_symbols()
+    w = ocp_forces(x, u, p)
+    return ca.Function("car_ocp_diagnostics", [x, u, pv],
+                       [newton_euler(x, w.ax, w.ay, w.Mz, p)] + _diagnostics_outputs(w),
+                       ["x", "u", "p"], ["xdot"] + list(DIAGNOSTIC_NAMES), _OPTS)
 
 
 @lru_cache(maxsize=None)
@@ -219,6 +235,7 @@ REGISTRY = {
     "car_ocp_rhs": car_ocp_rhs,
     "car_ocp_step": car_ocp_step,
     "car_ocp_forces": car_ocp_forces,
+    "car_ocp_diagnostics": car_ocp_diagnostics,
     "bicycle_rhs": bicycle_rhs_function,
     "bicycle_step": bicycle_step,
     "bridge_rhs": bridge_rhs,

@@ -18,7 +18,6 @@ from mphub_sym import car_diagnostics, car_step
 from mphub_sym.registry import car_ocp_step
 from mphub_sym.integrate import DT, rk4
 from mphub_sym.params import CarParams
-from mphub_sym.tyre import friction_ellipse_headroom, peak_force
 
 from .problem import STATE_NAMES, lap_model
 
@@ -67,16 +66,13 @@ def interval_defects(result, substeps: int = 16) -> dict:
 
 def demo_rear_headroom() -> ca.Function:
     """``(x, u, p) -> H``: the rear tyres' total friction-ellipse headroom (N) under the demo
-    inputs, from the registry's diagnostics (``Fz``, ``Fy``) and the tyre relations; the demo's
-    ``thr`` is the fraction of it that the rear wheels push with."""
+    inputs, from the registry's diagnostics (``headroom``); the demo's ``thr`` is the fraction of
+    it that the rear wheels push with."""
     x = ca.SX.sym("x", 6)
     u = ca.SX.sym("u", 3)
-    pv, p = CarParams.symbolic("p")
-    d = car_diagnostics()(x=x, u=u, p=pv)
-    H = 0
-    for i in (2, 3):
-        D = peak_force(d["Fz"][i], p.mu, p.k_load, p.Fz0)
-        H = H + friction_ellipse_headroom(D, d["Fy"][i])
+    pv = ca.SX.sym("p", CarParams.size())
+    headroom = car_diagnostics()(x=x, u=u, p=pv)["headroom"]
+    H = headroom[2] + headroom[3]
     return ca.Function("demo_rear_headroom", [x, u, pv], [H], ["x", "u", "p"], ["H"])
 
 

@@ -20,10 +20,9 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from mphub_sym import car_ocp_forces
-from mphub_sym.car import N_LOAD_ITER
+from mphub_sym import car_ocp_diagnostics, car_ocp_forces
 from mphub_sym.params import CarParams
-from mphub_sym.tyre import magic_formula, mu_effective, peak_force
+from mphub_sym.tyre import magic_formula, mu_effective
 from scipy.optimize import minimize_scalar
 
 from .track import Track, validate_track
@@ -69,16 +68,16 @@ def lap_model(load_transfer: str = "exact", ellipse: str = "peak") -> ca.Functio
 
     ``load_transfer = "exact"`` sets the wheel loads from the given ``a_lt``;
     ``"fixed_point"`` ignores ``a_lt`` and closes the loop as the explicit model does
-    (``N_LOAD_ITER`` evaluations of the registry function, each fed the previous accelerations).
+    (the registry's ``car_ocp_diagnostics``, the core's 4-iteration fixed point).
 
     ``ellipse = "peak"`` (the model's own) makes the friction ellipse's radius the tyre's peak
-    force ``D = mu_eff(Fz) Fz`` (``mphub_sym.tyre.peak_force``); ``"unloaded"`` uses
+    force ``D = mu_eff(Fz) Fz`` (the diagnostics' ``D``); ``"unloaded"`` uses
     ``mu_eff(0) Fz``, the load-insensitive radius of TUM's optimiser (its ellipse is ``mu Fz`` while
     its Magic Formula peaks at ``mu Fz (1 - 0.1 Fz / 3000)``), for the head-to-head only.
     """
     if load_transfer not in LOAD_TRANSFER_MODES:
         raise ValueError(f"load_transfer must be one of {LOAD_TRANSFER_MODES}, got {load_transfer!r}")
-    forces = car_ocp_forces()
+    forces, fixed_point = car_ocp_forces(), car_ocp_diagnostics()
     z = ca.SX.sym("z", 5)
     u = ca.SX.sym("u", 3)
     a_lt = ca.SX.sym("a_lt", 2)
@@ -88,10 +87,7 @@ def lap_model(load_transfer: str = "exact", ellipse: str = "peak") -> ca.Functio
     if load_transfer == "exact":
         out = forces(x=x6, u=u, a_lt=a_lt, p=pv)
     else:
-        acc = ca.DM.zeros(2)
-        for _ in range(N_LOAD_ITER):
-            out = forces(x=x6, u=u, a_lt=acc, p=pv)
-            acc = ca.vertcat(out["ax"], out["ay"])
+        out = fixed_point(x=x6, u=u, p=pv)
     xdot, Fz, Fx, Fy = out["xdot"], out["Fz"], out["Fx"], out["Fy"]
     vx, vy, r, n, xi = z[0], z[1], z[2], z[3], z[4]
     sf = time_per_distance(n, xi, vx, vy, kappa)
@@ -100,7 +96,7 @@ def lap_model(load_transfer: str = "exact", ellipse: str = "peak") -> ca.Functio
                     sf * r - kappa)
     if ellipse not in ELLIPSE_RADII:
         raise ValueError(f"ellipse must be one of {ELLIPSE_RADII}, got {ellipse!r}")
-    D = ca.vertcat(*[peak_force(Fz[i], p.mu, p.k_load, p.Fz0) for i in range(4)])
+    D = out["D"]
     if ellipse == "unloaded":
         D = Fz * mu_effective(0, p.mu, p.k_load, p.Fz0)
     grip2 = (Fx * Fx + Fy * Fy) / (D * D + 1e-6)
