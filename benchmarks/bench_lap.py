@@ -7,9 +7,9 @@
 
 Each solve runs in its own process, so the wall time (and the process's CPU time, which a loaded
 machine does not inflate) includes Python start-up, imports, building
-(and, on a cache miss, compiling) the NLP, and the peak RSS is that solve's alone. The compiled NLP
-is cached per grid size (see ``ocp.compiled``); ``--fresh-cache`` uses an empty cache folder to
-time a first run. Reference (TUM's own optimiser on berlin_2018, 3 m, same machine type): 85.86 s
+(and, on a cache miss, compiling) the NLP, and the peak RSS is that solve's alone. The compiled
+interval functions are cached per model structure, whatever the grid (see ``ocp.compiled``);
+``--fresh-cache`` uses an empty cache folder to time a first run. Reference (TUM's own optimiser on berlin_2018, 3 m, same machine type): 85.86 s
 lap, 537 iterations, 180 s in IPOPT, 249 s wall, 1.73 GB.
 """
 from __future__ import annotations
@@ -33,7 +33,8 @@ def _single(track: str, car: str, step: float, ellipse: str, repair: bool) -> No
     import ocp
     from mphub_sym.params import car_by_name
     tr = ocp.load_track(track, allow_crossings=repair, clip_inner_width=repair)
-    res = ocp.solve_lap(tr, car_by_name(car), step_m=step, car_name=car, ellipse=ellipse)
+    res = ocp.solve_lap(tr, car_by_name(car), step_m=step, car_name=car,
+                        ellipse=None if ellipse == "auto" else ellipse)
     wall = time.perf_counter() - t0
     usage = resource.getrusage(resource.RUSAGE_SELF)
     rss = usage.ru_maxrss / 1024 ** 2  # kB -> GB
@@ -62,9 +63,9 @@ def main() -> int:
     ap.add_argument("--track", default=str(BERLIN), help="track CSV or 'default'")
     ap.add_argument("--car", default="tum-racecar")
     ap.add_argument("--step", type=float, nargs="+", default=[3.0])
-    ap.add_argument("--ellipse", choices=("peak", "unloaded"), default="unloaded",
-                    help="friction-ellipse radius: 'unloaded' = TUM's mu Fz (the head-to-head, default), "
-                         "'peak' = the model's load-sensitive peak force")
+    ap.add_argument("--ellipse", choices=("auto", "peak", "unloaded"), default="auto",
+                    help="friction-ellipse radius: 'auto' = the car's own (TUM's mu Fz for tum-racecar: "
+                         "the head-to-head), 'peak' = the model's load-sensitive peak force, 'unloaded' = mu Fz")
     ap.add_argument("--refine", action="store_true", help="steps 5, 3 and 2 m")
     ap.add_argument("--all", action="store_true", help="every circuit in ../shared/tracks")
     ap.add_argument("--repair", action="store_true",
@@ -82,7 +83,7 @@ def main() -> int:
         return 2
     env = dict(os.environ)
     if args.fresh_cache:
-        env["MPHUB_CACHE"] = tempfile.mkdtemp(prefix="mphub-bench-cache-")
+        env["MPHUB_CACHE_DIR"] = tempfile.mkdtemp(prefix="mphub-bench-cache-")
     tracks = sorted(str(p) for p in TRACKS.glob("*/*.csv")) if args.all else [args.track]
     if args.only:
         tracks = [t for t in tracks if Path(t).stem in args.only]

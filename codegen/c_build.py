@@ -62,6 +62,8 @@ class BuildOptions:
     openmp: bool = True
     fast_math: bool = False
     libs: tuple[str, ...] = ("-lm",)
+    extra: tuple[str, ...] = ()
+    """Further flags, after the others (e.g. ``-Wno-unused-parameter`` for CasADi's own C)."""
 
     def flags(self) -> list[str]:
         """Compiler flags, without input and output files."""
@@ -72,7 +74,7 @@ class BuildOptions:
             flags.append("-fopenmp")
         if self.fast_math:
             flags += list(FAST_MATH_FLAGS)
-        return flags
+        return flags + list(self.extra)
 
     def commands(self, compiler: list[str], source: str, output: str) -> list[list[str]]:
         """The compiler runs that build ``output`` from ``source``.

@@ -22,7 +22,7 @@ def main() -> int:
     ap.add_argument("--car", default="seed", help="seed, tum-racecar or a .toml file")
     args = ap.parse_args()
     track = ocp.load_track(args.track)
-    result = ocp.solve_lap(track, car_by_name(args.car), step_m=args.step, compile=False, car_name=args.car)
+    result = ocp.solve_lap(track, car_by_name(args.car), step_m=args.step, car_name=args.car)
     paths = ocp.write_outputs(result, Path(args.out))
     print(f"{track.name}: lap {result.lap_time_s:.3f} s ({result.status}, {result.iterations} iterations, "
           f"{result.solve_s:.1f} s in IPOPT); wrote {', '.join(sorted(paths))} to {args.out}")

@@ -18,8 +18,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--smoothing", type=float, default=None,
                         help="periodic smoothing spline s (m^2) of the centre line (default 10 for files, 0 for 'default')")
     parser.add_argument("--warm-start", default=None, help="racing_line.json of an earlier solve as initial guess")
-    parser.add_argument("--ellipse", choices=("peak", "unloaded"), default="peak",
-                        help="friction-ellipse radius: the tyre's peak force (default) or TUM's unloaded mu Fz")
+    parser.add_argument("--ellipse", choices=("auto", "peak", "unloaded"), default="auto",
+                        help="friction-ellipse radius: the tyre's peak force, TUM's unloaded mu Fz, or "
+                             "auto (default): the car's own, TUM's for tum-racecar and the peak force otherwise")
     parser.add_argument("--max-iter", type=int, default=3000, help="IPOPT iteration limit")
     parser.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
     parser.add_argument("--no-compile", action="store_true",
@@ -53,7 +54,7 @@ def run(args) -> int:
     print(f"mphub lap: track {track.name} ({track.length:.0f} m), car {name}, step {args.step} m", flush=True)
     result = ocp.solve_lap(track, car, step_m=args.step, warm_start=warm, progress=_printer(args.quiet),
                            car_name=name, max_iter=args.max_iter, compile=not args.no_compile,
-                           ellipse=args.ellipse)
+                           ellipse=None if args.ellipse == "auto" else args.ellipse)
     from ocp.checks import interval_defects
     defects = interval_defects(result)
     paths = ocp.write_outputs(result, args.out, plots=not args.no_plots,

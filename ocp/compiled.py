@@ -1,20 +1,19 @@
-"""Compiled NLP functions, cached on disk, and the allocator settings that keep MUMPS fast.
+"""The interval Functions compiled to C, cached on disk, and the allocator settings that keep
+MUMPS fast.
 
-CasADi generates C for the NLP's functions (objective, constraints, their Jacobian and the
-Lagrangian's Hessian: ``generate_dependencies``); the system C compiler builds a shared library
-named by the SHA-256 of the source and flags in a user cache folder, and IPOPT loads it
-(``nlpsol(name, "ipopt", "lib.so")``). The track data, step and car parameters are NLP parameters,
-so the library is reused by every later solve on a grid with the same number of intervals.
-Two processes compiling at once each write a private temporary file and rename it atomically.
+CasADi generates C for one interval's value, Jacobian and Lagrangian-Hessian Functions
+(:mod:`ocp.assembly`); ``codegen.c_build`` compiles it at strict warnings into a shared library in
+the user cache folder (``$MPHUB_CACHE_DIR/ocp``), keyed by the SHA-256 of source, compiler and
+flags, written atomically, rebuilt when corrupt. CasADi loads the three as ``external`` Functions,
+which the NLP maps over the intervals. The track, step and car parameters are inputs, so one
+library serves every grid, track and parameter set of the same model structure; it is a few
+hundred kB of C and compiles in seconds.
 """
 from __future__ import annotations
 
 import ctypes
 import ctypes.util
-import hashlib
 import os
-import shutil
-import subprocess
 import sys
 import tempfile
 import time
@@ -22,88 +21,50 @@ from pathlib import Path
 
 import casadi as ca
 
-__all__ = ["cache_dir", "nlp_solver", "keep_freed_memory", "CFLAGS"]
+from codegen.c_build import BuildOptions, cache_dir as codegen_cache_dir, compile_cached
 
-CFLAGS = ("-O1", "-fPIC", "-shared", "-fno-semantic-interposition")
-"""Compiler flags of the NLP library (-O1: a fraction of -O2's compile time, about the same speed)."""
+from .assembly import IntervalFunctions
+
+__all__ = ["cache_dir", "compiled_interval_functions", "keep_freed_memory", "BUILD"]
+
+BUILD = BuildOptions(opt="-O2", march=None, openmp=False, extra=("-Wno-unused-parameter",))
+"""Compiler options of the interval library: portable target, IEEE semantics, strict warnings
+(except for the work-array parameters that CasADi's generated functions leave unused)."""
 
 
 def cache_dir() -> Path:
-    """The folder of compiled NLP libraries: ``$MPHUB_CACHE_DIR/ocp`` (the cache folder of
-    ``codegen.c`` too; ``$MPHUB_CACHE`` is accepted as an older name), else
-    ``$XDG_CACHE_HOME/mphub-sym/ocp`` (``~/.cache/mphub-sym/ocp``)."""
-    root = os.environ.get("MPHUB_CACHE_DIR") or os.environ.get("MPHUB_CACHE")
-    if root:
-        return Path(root) / "ocp"
-    base = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
-    return Path(base) / "mphub-sym" / "ocp"
+    """The folder of compiled interval libraries: ``ocp`` in ``codegen.c``'s cache folder
+    (``$MPHUB_CACHE_DIR``, else ``$XDG_CACHE_HOME/mphub-sym``, else ``~/.cache/mphub-sym``)."""
+    return codegen_cache_dir() / "ocp"
 
 
-def _compiler() -> str:
-    cc = os.environ.get("CC") or shutil.which("gcc") or shutil.which("cc")
-    if not cc:
-        raise RuntimeError("no C compiler found (set CC or install gcc), or pass compile=False")
-    return cc
-
-
-def compiled_library(nlp: dict, fingerprint: bytes | None = None, progress=None) -> Path:
-    """The shared library with the NLP's generated functions, compiled on first use.
-
-    ``fingerprint`` identifies the NLP's structure (e.g. the serialised interval Function and the
-    grid size); with it a cached library is found without generating the C source first
-    (generation takes seconds). Without it the key is the hash of the generated source.
-    """
-    cc = _compiler()
-    folder = cache_dir()
-    if fingerprint is not None:
-        key = hashlib.sha256(fingerprint + " ".join((cc,) + CFLAGS).encode() + ca.__version__.encode()).hexdigest()[:20]
-        lib = folder / f"lap_nlp_{key}.so"
-        if lib.is_file():
-            return lib
-    if progress is not None:
-        progress({"stage": "generating C for the NLP functions"})
-    plain = ca.nlpsol("lap_plain", "ipopt", nlp, {"ipopt.print_level": 0, "print_time": False})
+def interval_source(funs: IntervalFunctions) -> str:
+    """C source of the interval Functions (CasADi's code generator)."""
+    gen = ca.CodeGenerator("lap_interval.c", {"with_header": False})
+    for f in funs.functions():
+        gen.add(f)
+    # the value's reverse derivative, found by the external as adj1_<name>: nlpsol builds (and
+    # IPOPT's interface evaluates once, for the parameter multipliers) a gradient of its own
+    gen.add(funs.value.reverse(1))
     with tempfile.TemporaryDirectory(prefix="mphub-ocp-") as tmp:
         cwd = os.getcwd()
         try:
             os.chdir(tmp)
-            plain.generate_dependencies("lap_nlp.c")
+            gen.generate()
         finally:
             os.chdir(cwd)
-        src = (Path(tmp) / "lap_nlp.c").read_bytes()
-    if fingerprint is None:
-        key = hashlib.sha256(src + " ".join((cc,) + CFLAGS).encode() + ca.__version__.encode()).hexdigest()[:20]
-        lib = folder / f"lap_nlp_{key}.so"
-        if lib.is_file():
-            return lib
-    folder.mkdir(parents=True, exist_ok=True)
+        return (Path(tmp) / "lap_interval.c").read_text()
+
+
+def compiled_interval_functions(funs: IntervalFunctions, progress=None) -> IntervalFunctions:
+    """``funs`` with its Functions replaced by compiled ones (compiled now unless cached)."""
+    source = interval_source(funs)
     t0 = time.perf_counter()
-    if progress is not None:
-        progress({"stage": f"compiling the NLP functions ({len(src) / 1e6:.1f} MB of C) into {lib.parent}"})
-    fd, tmp_c = tempfile.mkstemp(suffix=".c", dir=folder)
-    os.close(fd)
-    tmp_so = tmp_c[:-2] + ".so.tmp"
-    try:
-        Path(tmp_c).write_bytes(src)
-        res = subprocess.run([cc, *CFLAGS, tmp_c, "-o", tmp_so, "-lm"], capture_output=True, text=True)
-        if res.returncode != 0:
-            raise RuntimeError(f"compiling the NLP failed ({cc}):\n{res.stderr[-2000:]}")
-        os.replace(tmp_so, lib)
-    finally:
-        for f in (tmp_c, tmp_so):
-            if os.path.exists(f):
-                os.remove(f)
-    if progress is not None:
-        progress({"stage": f"compiled in {time.perf_counter() - t0:.1f} s"})
-    return lib
-
-
-def nlp_solver(nlp: dict, opts: dict, compile: bool = True, fingerprint: bytes | None = None,
-               progress=None) -> ca.Function:
-    """An IPOPT ``nlpsol`` for ``nlp``, on the compiled cached library when ``compile``."""
-    if not compile:
-        return ca.nlpsol("lap", "ipopt", nlp, opts)
-    return ca.nlpsol("lap", "ipopt", str(compiled_library(nlp, fingerprint, progress)), opts)
+    path, _, built = compile_cached(source, "lap_interval", BUILD, folder=cache_dir())
+    if built and progress is not None:
+        progress({"stage": f"compiled the interval functions ({len(source) / 1e3:.0f} kB of C) "
+                           f"in {time.perf_counter() - t0:.1f} s into {path.parent}"})
+    return funs.replaced([ca.external(f.name(), str(path)) for f in funs.functions()])
 
 
 _M_TRIM_THRESHOLD, _M_TOP_PAD, _M_MMAP_THRESHOLD = -1, -2, -3

@@ -27,7 +27,7 @@ from scipy.optimize import minimize_scalar
 
 from .track import Track, validate_track
 
-__all__ = ["STATE_NAMES", "CONTROL_NAMES", "LOAD_TRANSFER_MODES", "LapProblem",
+__all__ = ["STATE_NAMES", "CONTROL_NAMES", "LOAD_TRANSFER_MODES", "LapProblem", "default_ellipse",
            "time_per_distance", "body_state", "lap_model"]
 
 STATE_NAMES = ("vx", "vy", "r", "n", "xi")
@@ -54,6 +54,14 @@ def body_state(z):
 
 
 ELLIPSE_RADII = ("peak", "unloaded")
+
+
+def default_ellipse(car: CarParams) -> str:
+    """The friction-ellipse radius a car's own formulation uses: ``"unloaded"`` for
+    ``tum_racecar()`` (TUM's optimiser bounds every wheel by ``mu Fz``; a head-to-head solves its
+    problem), ``"peak"`` (the model's load-sensitive peak force) for every other car."""
+    from mphub_sym.params import tum_racecar
+    return "unloaded" if np.array_equal(car.vector(), tum_racecar().vector()) else "peak"
 
 
 def lap_model(load_transfer: str = "exact", ellipse: str = "peak") -> ca.Function:

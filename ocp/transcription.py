@@ -1,10 +1,12 @@
 """Direct collocation (Radau IIA) of a :class:`~ocp.problem.LapProblem` and its IPOPT solve.
 
-The NLP is built from one interval's equations as an SX Function and ``map``-ped over all
-intervals, so the NLP graph (and the compiled code) has the size of one interval whatever the
-grid; the track curvature, the step and the car parameters are NLP parameters. Variables are
-scaled to order one. Controls are piecewise constant per interval; with the exact load transfer
-the accelerations that set the wheel loads are algebraic variables at each collocation point.
+The NLP is built from one interval's equations, an SX Function of that interval's local
+variables, ``map``-ped over all intervals; its gradient, Jacobian and Lagrangian Hessian are the
+interval's, assembled by :mod:`ocp.assembly` and (by default) compiled once per model structure
+by :mod:`ocp.compiled`, whatever the grid. The track curvature, the step and the car parameters
+are NLP parameters. Variables are scaled to order one. Controls are piecewise constant per
+interval; with the exact load transfer the accelerations that set the wheel loads are algebraic
+variables at each collocation point.
 """
 from __future__ import annotations
 
@@ -17,7 +19,7 @@ import numpy as np
 from mphub_sym.aero import drag_force
 
 from .problem import CONTROL_NAMES, STATE_NAMES, LapProblem, lap_model
-from . import compiled
+from . import assembly, compiled
 
 __all__ = ["RadauCollocation", "NLPSolution", "collocation_matrices"]
 
@@ -148,8 +150,8 @@ class RadauCollocation:
         ``sum_i r_i (du_i / S_i)^2 / h``, added to the lap time: they stop the piecewise-constant
         controls from chattering between intervals (the seed car has no rate limits). The force
         weight also multiplies ``F_drive F_brake / S^2``, which removes driving and braking at once.
-    compile : compile the NLP's functions to C (cached by their source's hash) instead of
-        evaluating them in CasADi's virtual machine.
+    compile : compile the interval's Functions to C (cached by their source's hash, see
+        :mod:`ocp.compiled`) instead of evaluating them in CasADi's virtual machine.
     """
 
     step_m: float = 3.0
@@ -171,7 +173,10 @@ class RadauCollocation:
 
     # --- construction -----------------------------------------------------------------------
     def _interval(self, problem: LapProblem):
-        """One interval's objective and constraints as an SX Function of scaled variables."""
+        """One interval's objective, constraints and time as an SX Function ``(v, q)`` of its
+        scaled local variables ``v = [zk, zc, uk, ak, zn, un]`` (this node's state, interior
+        collocation states, control and load-transfer accelerations, the next node's state and
+        control) and its parameters ``q = [kappa (d), h, car parameters, peak slip angles]``."""
         d = self.degree
         tau, C, B = collocation_matrices(d)
         Sz, Su, Sa = self.scales(problem)
@@ -182,16 +187,13 @@ class RadauCollocation:
         npar = car.size()
         front_fx = car.drive_split_f > 0 or car.brake_split_f > 0 or car.c_roll > 0
 
-        zk = ca.SX.sym("zk", 5)
-        zc = ca.SX.sym("zc", 5 * (d - 1))
-        zn = ca.SX.sym("zn", 5)
-        uk = ca.SX.sym("uk", 3)
-        un = ca.SX.sym("un", 3)
-        ak = ca.SX.sym("ak", 2 * d) if exact else ca.SX.sym("ak", 0)
-        kap = ca.SX.sym("kappa", d)
-        h = ca.SX.sym("h")
-        p = ca.SX.sym("p", npar)
-        alpha_peak = ca.SX.sym("alpha_peak", 2)
+        na = 2 * d if exact else 0
+        v = ca.SX.sym("v", 5 * d + 3 + na + 8)  # [zk, zc, uk, ak, zn, un]
+        q = ca.SX.sym("q", d + 1 + npar + 2)  # [kappa, h, p, alpha_peak]
+        zk, zc = v[0:5], v[5:5 * d]
+        uk, ak = v[5 * d:5 * d + 3], v[5 * d + 3:5 * d + 3 + na]
+        zn, un = v[5 * d + 3 + na:5 * d + 8 + na], v[5 * d + 8 + na:]
+        kap, h, p, alpha_peak = q[0:d], q[d], q[d + 1:d + 1 + npar], q[d + 1 + npar:]
 
         pts = [zk] + [zc[5 * i:5 * i + 5] for i in range(d - 1)] + [zn]
         u = uk * Su
@@ -235,9 +237,7 @@ class RadauCollocation:
         # degenerate direction (both act on the same wheels for a rear-braked car)
         reg = np.asarray(self.regularisation, dtype=float) * np.ones(3)
         obj = dt + (sum(reg[i] * du[i] ** 2 for i in range(3)) + reg[1] * uk[1] * uk[2]) / h
-        f = ca.Function("lap_interval", [zk, zc, zn, uk, un, ak, kap, h, ca.vertcat(p, alpha_peak)],
-                        [obj, ca.vertcat(*g), dt],
-                        ["zk", "zc", "zn", "uk", "un", "ak", "kappa", "h", "p"], ["obj", "g", "dt"],
+        f = ca.Function("lap_interval", [v, q], [obj, ca.vertcat(*g), dt], ["v", "q"], ["obj", "g", "dt"],
                         {"cse": True})
         return f, np.array(lbg, dtype=float), np.array(ubg, dtype=float), names
 
@@ -248,7 +248,7 @@ class RadauCollocation:
         tau, _, _ = collocation_matrices(self.degree)
         return s, h, s[None, :] + tau[1:, None] * h
 
-    def build(self, problem: LapProblem) -> dict:
+    def build(self, problem: LapProblem, progress=None) -> dict:
         """The NLP: symbolic variables, parameters, bounds and the helper Functions."""
         t0 = time.perf_counter()
         d = self.degree
@@ -258,23 +258,23 @@ class RadauCollocation:
         f_int, lbg1, ubg1, names = self._interval(problem)
         na = 2 * d if exact else 0
         nw = 5 + 5 * (d - 1) + 3 + na
-        W = ca.MX.sym("W", nw, N)
-        K = ca.MX.sym("K", d, N)
-        H = ca.MX.sym("H")
-        P = ca.MX.sym("P", problem.car.size() + 2)
-        Z = W[0:5, :]
-        ZC = W[5:5 + 5 * (d - 1), :]
-        U = W[5 * d:5 * d + 3, :]
-        A = W[5 * d + 3:, :]
-        Zn = ca.horzcat(Z[:, 1:], Z[:, 0])
-        Un = ca.horzcat(U[:, 1:], U[:, 0])
-        fmap = f_int.map(N)
-        obj, G, DT = fmap(Z, ZC, Zn, U, Un, A, K, ca.repmat(H, 1, N), ca.repmat(P, 1, N))
-        w = ca.vec(W)
-        par = ca.vertcat(ca.vec(K), H, P)
-        nlp = {"x": w, "p": par, "f": ca.sum2(obj), "g": ca.vec(G)}
-        dt_fun = ca.Function("lap_dt", [w, par], [ca.vec(DT)])
-        g_fun = ca.Function("lap_g", [w, par], [ca.vec(G)])
+        # interval k's local variables: column k of W (nw x N, column-major in w), then the
+        # next node's state and control
+        node = np.arange(N)
+        nxt = (node + 1) % N
+        index = np.vstack([np.arange(nw)[:, None] + nw * node[None, :],
+                           np.arange(5)[:, None] + nw * nxt[None, :],
+                           np.arange(5 * d, 5 * d + 3)[:, None] + nw * nxt[None, :]])
+        npar = problem.car.size() + 2
+
+        def interval_parameters(par):
+            K = ca.reshape(par[0:d * N], d, N)
+            return ca.vertcat(K, ca.repmat(par[d * N], 1, N), ca.repmat(par[d * N + 1:], 1, N))
+
+        funs = assembly.interval_functions(f_int)
+        if self.compile:
+            funs = compiled.compiled_interval_functions(funs, progress)
+        nlp = assembly.assemble(funs, index, nw * N, interval_parameters, d * N + 1 + npar)
 
         # bounds on the scaled variables
         Sz, Su, Sa = self.scales(problem)
@@ -299,10 +299,9 @@ class RadauCollocation:
         par_val = np.concatenate([kap.ravel(order="F"), [h], problem.car.vector(), problem.peak_slip_angles()])
         lbg = np.tile(lbg1, N)
         ubg = np.tile(ubg1, N)
-        return {"nlp": nlp, "dt_fun": dt_fun, "g_fun": g_fun, "lbx": lbw.ravel(order="F"),
+        return {"nlp": nlp.nlp, "derivatives": nlp.options(), "dt_fun": nlp.dt, "g_fun": nlp.g, "lbx": lbw.ravel(order="F"),
                 "ubx": ubw.ravel(order="F"), "lbg": lbg, "ubg": ubg, "p": par_val, "names": names,
-                "s": s, "h": h, "s_pts": s_pts, "N": N, "nw": nw, "build_s": time.perf_counter() - t0,
-                "fingerprint": f_int.serialize().encode() + f"|N={N}|{type(self).__name__}".encode()}
+                "s": s, "h": h, "s_pts": s_pts, "N": N, "nw": nw, "build_s": time.perf_counter() - t0}
 
     # --- initial guess ----------------------------------------------------------------------
     def initial_guess(self, problem: LapProblem, nlp: dict, warm_start=None) -> np.ndarray:
@@ -360,7 +359,7 @@ class RadauCollocation:
         ``objective`` in s, ``inf`` the largest constraint violation, ``elapsed_s``), and with
         ``{"stage": ...}`` messages before the solve.
         """
-        nlp = self.build(problem)
+        nlp = self.build(problem, progress)
         if progress is not None:
             progress({"stage": f"built NLP: {nlp['N']} intervals, {nlp['lbx'].size} variables, "
                                f"{nlp['lbg'].size} constraints ({nlp['build_s']:.2f} s)"})
@@ -383,8 +382,7 @@ class RadauCollocation:
             opts["ipopt.warm_start_mult_bound_push"] = 1e-6
         opts.update(ipopt_options or {})
         t0 = time.perf_counter()
-        solver = compiled.nlp_solver(nlp["nlp"], opts, compile=self.compile, fingerprint=nlp["fingerprint"],
-                                     progress=progress)
+        solver = ca.nlpsol("lap", "ipopt", nlp["nlp"], {**opts, **nlp["derivatives"]})
         build_s = nlp["build_s"] + time.perf_counter() - t0
         compiled.keep_freed_memory()
         t1 = time.perf_counter()

@@ -123,3 +123,10 @@ def test_outputs_follow_the_racing_line_schema(lap, tmp_path):
         assert key in summary
     back = ocp.RacingLine.from_json(paths["racing_line.json"])
     assert np.allclose(back.vx_mps, lap.racing_line.vx_mps)
+
+
+def test_each_car_gets_its_own_friction_ellipse_radius(lap):
+    from mphub_sym import tum_racecar
+    assert ocp.default_ellipse(tum_racecar()) == "unloaded"  # TUM's mu Fz: the head-to-head
+    assert ocp.default_ellipse(seed_car()) == "peak"
+    assert lap.summary()["ellipse"] == "peak"

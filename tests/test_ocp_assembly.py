@@ -1,0 +1,85 @@
+"""The NLP's derivatives assembled from one interval's (ocp.assembly) against CasADi's own AD of
+the whole NLP, and the compiled interval library against the SX Functions."""
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+import pytest
+
+import ocp
+from mphub_sym import seed_car, tum_racecar
+from ocp import assembly, compiled
+from ocp.problem import LapProblem
+from ocp.transcription import RadauCollocation
+
+STEP_M = 40.0
+
+
+def _nlp(car, compile: bool, **problem):
+    pb = LapProblem(ocp.default_track(), car, **problem)
+    method = RadauCollocation(step_m=STEP_M, compile=compile)
+    nlp = method.build(pb)
+    rng = np.random.default_rng(7)
+    w0 = method.initial_guess(pb, nlp)
+    w = w0 * (1 + 0.05 * rng.standard_normal(w0.size)) + 0.01 * rng.standard_normal(w0.size)
+    lam_g = rng.standard_normal(nlp["lbg"].size)
+    return nlp, w, lam_g
+
+
+def _reference(nlp):
+    """CasADi's AD through the map of the interval Function (what nlpsol would derive itself)."""
+    x, p, f, g = (nlp["nlp"][k] for k in ("x", "p", "f", "g"))
+    lam_f = ca.MX.sym("lam_f")
+    lam_g = ca.MX.sym("lam_g", g.shape[0])
+    H = ca.triu(ca.hessian(lam_f * f + ca.dot(lam_g, g), x)[0])
+    return ca.Function("ref", [x, p, lam_f, lam_g], [f, ca.gradient(f, x), g, ca.jacobian(g, x), H])
+
+
+@pytest.mark.parametrize("car, problem", [(seed_car(), {}),
+                                          (tum_racecar(), {"ellipse": "unloaded"}),
+                                          (seed_car(), {"load_transfer": "fixed_point", "slip_limit": False})])
+def test_assembled_derivatives_equal_ad_of_the_whole_nlp(car, problem):
+    nlp, w, lam_g = _nlp(car, compile=False, **problem)
+    d = nlp["derivatives"]
+    f_ref, grad_ref, g_ref, J_ref, H_ref = _reference(nlp)(w, nlp["p"], 0.7, lam_g)
+    f, grad = d["grad_f"](w, nlp["p"])
+    g, J = d["jac_g"](w, nlp["p"])
+    H = d["hess_lag"](w, nlp["p"], 0.7, lam_g)
+    assert float(f) == pytest.approx(float(f_ref), rel=1e-14)
+    scale = lambda M: max(1.0, float(ca.mmax(ca.fabs(M))))
+    assert float(ca.mmax(ca.fabs(grad - grad_ref))) <= 1e-12 * scale(grad_ref)
+    assert float(ca.mmax(ca.fabs(g - g_ref))) <= 1e-13 * scale(g_ref)
+    assert float(ca.mmax(ca.fabs(ca.densify(J - J_ref)))) <= 1e-12 * scale(J_ref)
+    assert float(ca.mmax(ca.fabs(ca.densify(H - H_ref)))) <= 1e-11 * scale(H_ref)
+    # the patterns: no structural entry missing (the reference's zeros may be structural too)
+    assert set(zip(*J_ref.sparsity().get_triplet())) <= set(zip(*J.sparsity().get_triplet()))
+    assert set(zip(*H_ref.sparsity().get_triplet())) <= set(zip(*H.sparsity().get_triplet()))
+    assert H.sparsity().is_triu()
+
+
+def test_compiled_interval_library_matches_the_sx_functions(tmp_path, monkeypatch):
+    monkeypatch.setenv("MPHUB_CACHE_DIR", str(tmp_path))
+    ref, w, lam_g = _nlp(seed_car(), compile=False)
+    got, _, _ = _nlp(seed_car(), compile=True)
+    libs = list((tmp_path / "ocp").glob("lap_interval-*.so"))
+    assert len(libs) == 1, "one library for the interval functions, in the cache folder"
+    for name, args in (("grad_f", (w, ref["p"])), ("jac_g", (w, ref["p"])),
+                       ("hess_lag", (w, ref["p"], 0.3, lam_g))):
+        for a, b in zip(ref["derivatives"][name].call(list(args)), got["derivatives"][name].call(list(args))):
+            a, b = np.array(ca.densify(a)), np.array(ca.densify(b))
+            assert np.max(np.abs(a - b)) <= 1e-13 * max(1.0, np.max(np.abs(a))), name
+    # a grid of another size reuses the library: it depends on the model, not on the grid
+    pb = LapProblem(ocp.default_track(), seed_car())
+    RadauCollocation(step_m=2 * STEP_M, compile=True).build(pb)
+    assert list((tmp_path / "ocp").glob("lap_interval-*.so")) == libs
+
+
+def test_interval_functions_refuse_mx():
+    v, q = ca.MX.sym("v", 2), ca.MX.sym("q")
+    with pytest.raises(TypeError, match="SX"):
+        assembly.interval_functions(ca.Function("f", [v, q], [v[0], v, q]))
+
+
+def test_cache_folder_is_under_the_codegen_cache(tmp_path, monkeypatch):
+    monkeypatch.setenv("MPHUB_CACHE_DIR", str(tmp_path))
+    assert compiled.cache_dir() == tmp_path / "ocp"
