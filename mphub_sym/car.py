@@ -23,7 +23,7 @@ from dataclasses import dataclass
 import casadi as ca
 
 from .aero import downforce, downforce_split, drag_force
-from .tyre import friction_ellipse_headroom, magic_formula, peak_force
+from .tyre import headroom_fraction, magic_formula, magic_formula_shape, peak_force
 
 __all__ = [
     "STATE_NAMES", "STATE_UNITS", "INPUT_NAMES", "INPUT_UNITS", "OCP_INPUT_NAMES", "OCP_INPUT_UNITS",
@@ -90,11 +90,12 @@ def wheel_loads(ax, ay, F_down, p):
     L = p.a + p.b
     Ff_static, Fr_static = static_axle_loads(p)
     Ff_aero, Fr_aero = downforce_split(F_down, p.aero_balance)
-    dlong = p.m * ax * p.h / L
+    # parameter-only factors first: shared by every wheel and stage (one division per step)
+    dlong = ax * (p.m * p.h / L)
     front = Ff_static + Ff_aero - dlong
     rear = Fr_static + Fr_aero + dlong
-    dlat_f = p.tllt_f * p.m * ay * p.h / p.track_f
-    dlat_r = (1 - p.tllt_f) * p.m * ay * p.h / p.track_r
+    dlat_f = ay * (p.tllt_f * p.m * p.h / p.track_f)
+    dlat_r = ay * ((1 - p.tllt_f) * p.m * p.h / p.track_r)
     return [ca.fmax(0, 0.5 * front - dlat_f), ca.fmax(0, 0.5 * front + dlat_f),
             ca.fmax(0, 0.5 * rear - dlat_r), ca.fmax(0, 0.5 * rear + dlat_r)]
 
@@ -104,26 +105,37 @@ def _axle_tyre(i: int, p):
     return (p.B_f, p.C_f, p.E_f) if i < 2 else (p.B_r, p.C_r, p.E_r)
 
 
+def lateral_utilisation(alpha, p):
+    """Pure lateral Magic Formula force per unit peak force ``Fy / D`` of each wheel (-), given
+    its slip angle: independent of the wheel load, so the load-transfer loop only rescales it."""
+    return [magic_formula_shape(alpha[i], *_axle_tyre(i, p)) for i in range(4)]
+
+
 def lateral_forces(alpha, D, p):
     """Pure lateral Magic Formula force of each wheel in N, given its slip angle and peak force."""
     return [magic_formula(alpha[i], D[i], *_axle_tyre(i, p)) for i in range(4)]
 
 
-def demo_longitudinal_forces(Fy, D, vx, thr, hb, p):
+def demo_longitudinal_forces(utilisation, D, vx, thr, hb, p):
     """Demo actuator layer: rear-wheel drive on the friction-ellipse headroom, and the handbrake.
 
-    ``thr`` is clipped to [-1, 1] and ``hb`` to [0, 1] (a share of the headroom cannot exceed it).
+    ``utilisation`` is each wheel's pure lateral force per unit peak force ``Fy / D``
+    (:func:`lateral_utilisation`), ``D`` its peak force (N, >= 0). ``thr`` is clipped to [-1, 1] and
+    ``hb`` to [0, 1] (a share of the headroom cannot exceed it).
 
-    Rear ``Fx = (1 - hb) thr sqrt(max(0, D^2 - Fy^2)) - sign(vx) hb D``; the handbrake also scales
-    the rear lateral force by ``1 - hb_lat_loss hb``. Front ``Fx = 0``. Returns ``(Fx, Fy)``.
+    ``Fy = D utilisation``, times ``1 - hb_lat_loss hb`` on the rear wheels; rear
+    ``Fx = (1 - hb) thr sqrt(max(0, D^2 - Fy^2)) - sign(vx) hb D``, front ``Fx = 0``. The headroom
+    is computed as ``D sqrt(max(0, 1 - (Fy/D)^2))``, whose square root does not depend on the load.
+    Returns ``(Fx, Fy)``.
     """
     thr = ca.fmin(ca.fmax(thr, -1), 1)
     hb = ca.fmin(ca.fmax(hb, 0), 1)
     lat_keep = 1 - p.hb_lat_loss * hb
-    Fy = [Fy[0], Fy[1], Fy[2] * lat_keep, Fy[3] * lat_keep]
+    s = [utilisation[0], utilisation[1], utilisation[2] * lat_keep, utilisation[3] * lat_keep]
+    Fy = [D[i] * s[i] for i in range(4)]
     Fx = [0, 0]
     for i in (2, 3):
-        drive = thr * friction_ellipse_headroom(D[i], Fy[i])
+        drive = thr * (D[i] * headroom_fraction(s[i]))
         Fx.append((1 - hb) * drive - ca.sign(vx) * hb * D[i])
     return Fx, Fy
 
@@ -145,8 +157,9 @@ def body_accelerations(Fx, Fy, delta, F_drag, p):
     c, s = ca.cos(delta), ca.sin(delta)
     fxf, fxr = Fx[0] + Fx[1], Fx[2] + Fx[3]
     fyf, fyr = Fy[0] + Fy[1], Fy[2] + Fy[3]
-    ax = (fxf * c + fxr - fyf * s - F_drag) / p.m
-    ay = (fxf * s + fyf * c + fyr) / p.m
+    inv_m = 1 / p.m
+    ax = (fxf * c + fxr - fyf * s - F_drag) * inv_m
+    ay = (fxf * s + fyf * c + fyr) * inv_m
     return ax, ay
 
 
@@ -168,7 +181,7 @@ def newton_euler(x, ax, ay, Mz, p):
     """
     psi, vx, vy, r = x[2], x[3], x[4], x[5]
     c, s = ca.cos(psi), ca.sin(psi)
-    return ca.vertcat(vx * c - vy * s, vx * s + vy * c, r, ax + vy * r, ay - vx * r, Mz / p.Iz)
+    return ca.vertcat(vx * c - vy * s, vx * s + vy * c, r, ax + vy * r, ay - vx * r, Mz * (1 / p.Iz))
 
 
 @dataclass(frozen=True)
@@ -195,7 +208,8 @@ def double_track(x, delta, longitudinal, p, n_iter: int = N_LOAD_ITER, accel=Non
     Parameters
     ----------
     x : state (6). delta : steer in rad.
-    longitudinal : callable ``(Fy, D, Fz) -> (Fx, Fy)``, the actuator layer.
+    longitudinal : callable ``(utilisation, D, Fz) -> (Fx, Fy)``, the actuator layer (``utilisation``
+        the wheels' ``Fy / D`` from the Magic Formula, ``D`` their peak forces, ``Fz`` their loads).
     p : car parameters (``CarParams`` or a ``ParamView``).
     n_iter : fixed-point iterations of the load-transfer loop, started from ``ax = ay = 0``.
     accel : optional ``(ax, ay)`` that sets the load transfer directly (for an OCP that imposes the
@@ -209,10 +223,12 @@ def double_track(x, delta, longitudinal, p, n_iter: int = N_LOAD_ITER, accel=Non
     F_drag = drag_force(vx, p.rho, p.Cd, p.A)
     F_down = downforce(vx, vy, p.rho, p.Cl, p.A)
 
+    utilisation = lateral_utilisation(alpha, p)
+
     def forces_at(ax_lt, ay_lt):
         Fz = wheel_loads(ax_lt, ay_lt, F_down, p)
         D = [peak_force(Fz[i], p.mu, p.k_load, p.Fz0) for i in range(4)]
-        Fx, Fy = longitudinal(lateral_forces(alpha, D, p), D, Fz)
+        Fx, Fy = longitudinal(utilisation, D, Fz)
         return Fz, D, Fx, Fy, body_accelerations(Fx, Fy, delta, F_drag, p)
 
     if accel is None:
@@ -234,14 +250,15 @@ def demo_forces(x, u, p, n_iter: int = N_LOAD_ITER) -> WheelForces:
     check_vector(x, 6, "car state x = [X, Y, psi, vx, vy, r]")
     check_vector(u, 3, "car input u = [delta, thr, hb]")
     vx, thr, hb = x[3], u[1], u[2]
-    return double_track(x, u[0], lambda Fy, D, Fz: demo_longitudinal_forces(Fy, D, vx, thr, hb, p), p, n_iter)
+    return double_track(x, u[0], lambda s, D, Fz: demo_longitudinal_forces(s, D, vx, thr, hb, p), p, n_iter)
 
 
 def ocp_forces(x, u, p, n_iter: int = N_LOAD_ITER, accel=None) -> WheelForces:
     """``double_track`` with the lap-time actuator layer ``u = [delta, F_drive, F_brake]``."""
     check_vector(x, 6, "car state x = [X, Y, psi, vx, vy, r]")
     check_vector(u, 3, "car input u = [delta, F_drive, F_brake]")
-    return double_track(x, u[0], lambda Fy, D, Fz: (ocp_longitudinal_forces(u[1], u[2], Fz, p), Fy),
+    return double_track(x, u[0], lambda s, D, Fz: (ocp_longitudinal_forces(u[1], u[2], Fz, p),
+                                                   [D[i] * s[i] for i in range(4)]),
                         p, n_iter, accel)
 
 

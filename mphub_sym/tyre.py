@@ -7,7 +7,8 @@ from __future__ import annotations
 
 import casadi as ca
 
-__all__ = ["mu_effective", "peak_force", "magic_formula", "friction_ellipse_headroom"]
+__all__ = ["mu_effective", "peak_force", "magic_formula", "magic_formula_shape", "friction_ellipse_headroom",
+           "headroom_fraction"]
 
 
 def mu_effective(Fz, mu, k_load, Fz0):
@@ -18,7 +19,9 @@ def mu_effective(Fz, mu, k_load, Fz0):
     Fz : wheel load in N. mu : friction coefficient at Fz0. k_load : load sensitivity (-).
     Fz0 : nominal load in N.
     """
-    return ca.fmax(0, mu * (1 - k_load * (Fz / Fz0 - 1)))
+    # written as c0 - c1 Fz: the parameter-only factors are shared by every wheel and stage, and
+    # the generated code multiplies instead of dividing by Fz0 for each wheel load
+    return ca.fmax(0, mu * (1 + k_load) - (mu * k_load / Fz0) * Fz)
 
 
 def peak_force(Fz, mu, k_load, Fz0):
@@ -36,11 +39,24 @@ def magic_formula(alpha, D, B, C, E):
 
     Its slope at zero slip, the cornering stiffness, is ``B C D`` (N/rad).
     """
+    return D * magic_formula_shape(alpha, B, C, E)
+
+
+def magic_formula_shape(alpha, B, C, E):
+    """The Magic Formula per unit peak force, ``sin(C atan(B a - E (B a - atan(B a))))`` (-): the
+    lateral utilisation ``Fy / D`` of the friction circle, independent of the wheel load."""
     Ba = B * alpha
-    return D * ca.sin(C * ca.atan(Ba - E * (Ba - ca.atan(Ba))))
+    return ca.sin(C * ca.atan(Ba - E * (Ba - ca.atan(Ba))))
 
 
 def friction_ellipse_headroom(D, Fy):
     """Longitudinal force still available on the friction circle of radius D given the lateral
     force Fy: ``sqrt(max(0, D^2 - Fy^2))`` in N."""
     return ca.sqrt(ca.fmax(0, D * D - Fy * Fy))
+
+
+def headroom_fraction(utilisation):
+    """Share of the friction circle's radius left for longitudinal force at a lateral
+    utilisation ``s = Fy / D``: ``sqrt(max(0, 1 - s^2))``; the headroom is ``D`` times it (the
+    same as :func:`friction_ellipse_headroom` for ``D >= 0``, with no square root per load)."""
+    return ca.sqrt(ca.fmax(0, 1 - utilisation * utilisation))
