@@ -64,6 +64,8 @@ def slip_angles(vx, vy, r, delta, p):
 
     Front ``delta - atan2(vy + a r, vx_side)``, rear ``-atan2(vy - b r, vx_side)`` with the wheel's
     forward speed ``vx_side = max(vx -/+ (track/2) r, vx_min_slip)`` (left minus, right plus).
+    ``vx_side`` is positive (``vx_min_slip > 0``), so ``atan2(y, vx_side)`` is written
+    ``atan(y / vx_side)``: the same angle, at half the cost of ``atan2`` in the generated code.
     """
     vf = vy + p.a * r
     vr = vy - p.b * r
@@ -71,7 +73,7 @@ def slip_angles(vx, vy, r, delta, p):
     fr = ca.fmax(vx + 0.5 * p.track_f * r, p.vx_min_slip)
     rl = ca.fmax(vx - 0.5 * p.track_r * r, p.vx_min_slip)
     rr = ca.fmax(vx + 0.5 * p.track_r * r, p.vx_min_slip)
-    return [delta - ca.atan2(vf, fl), delta - ca.atan2(vf, fr), -ca.atan2(vr, rl), -ca.atan2(vr, rr)]
+    return [delta - ca.atan(vf / fl), delta - ca.atan(vf / fr), -ca.atan(vr / rl), -ca.atan(vr / rr)]
 
 
 def static_axle_loads(p):
