@@ -52,9 +52,14 @@ def run(args) -> int:
         return 2
     name = args.car if not args.car.endswith(".toml") else "custom"
     print(f"mphub lap: track {track.name} ({track.length:.0f} m), car {name}, step {args.step} m", flush=True)
-    result = ocp.solve_lap(track, car, step_m=args.step, warm_start=warm, progress=_printer(args.quiet),
-                           car_name=name, max_iter=args.max_iter, compile=not args.no_compile,
-                           ellipse=None if args.ellipse == "auto" else args.ellipse)
+    from codegen.c_build import CodegenError
+    try:
+        result = ocp.solve_lap(track, car, step_m=args.step, warm_start=warm, progress=_printer(args.quiet),
+                               car_name=name, max_iter=args.max_iter, compile=not args.no_compile,
+                               ellipse=None if args.ellipse == "auto" else args.ellipse)
+    except CodegenError as exc:
+        print(f"mphub lap: {exc}", file=sys.stderr)
+        return 2
     from ocp.checks import interval_defects
     defects = interval_defects(result)
     paths = ocp.write_outputs(result, args.out, plots=not args.no_plots,

@@ -21,7 +21,7 @@ from pathlib import Path
 
 import casadi as ca
 
-from codegen.c_build import BuildOptions, cache_dir as codegen_cache_dir, compile_cached
+from codegen.c_build import BuildOptions, CodegenError, cache_dir as codegen_cache_dir, compile_cached
 
 from .assembly import IntervalFunctions
 
@@ -60,7 +60,10 @@ def compiled_interval_functions(funs: IntervalFunctions, progress=None) -> Inter
     """``funs`` with its Functions replaced by compiled ones (compiled now unless cached)."""
     source = interval_source(funs)
     t0 = time.perf_counter()
-    path, _, built = compile_cached(source, "lap_interval", BUILD, folder=cache_dir())
+    try:
+        path, _, built = compile_cached(source, "lap_interval", BUILD, folder=cache_dir())
+    except CodegenError as exc:
+        raise type(exc)(f"{exc}\n(or solve without compiling: compile=False, mphub lap --no-compile)") from None
     if built and progress is not None:
         progress({"stage": f"compiled the interval functions ({len(source) / 1e3:.0f} kB of C) "
                            f"in {time.perf_counter() - t0:.1f} s into {path.parent}"})

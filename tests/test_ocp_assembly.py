@@ -83,3 +83,13 @@ def test_interval_functions_refuse_mx():
 def test_cache_folder_is_under_the_codegen_cache(tmp_path, monkeypatch):
     monkeypatch.setenv("MPHUB_CACHE_DIR", str(tmp_path))
     assert compiled.cache_dir() == tmp_path / "ocp"
+
+
+def test_missing_compiler_is_named_and_points_to_the_virtual_machine(tmp_path, monkeypatch, capsys):
+    from mphub_sym.cli import main as mphub_main
+    monkeypatch.setenv("MPHUB_CACHE_DIR", str(tmp_path))
+    monkeypatch.setenv("CC", str(tmp_path / "no-such-cc"))
+    code = mphub_main(["lap", "--step", "40", "--no-plots", "--quiet", "--out", str(tmp_path / "out")])
+    err = capsys.readouterr().err
+    assert code == 2
+    assert "no C compiler" in err and "no-such-cc" in err and "--no-compile" in err
