@@ -10,6 +10,8 @@ throttle programme with hard braking, handbrake turns, standstill and reverse):
 * ``c_rollout``: the compiled N-step rollout (the loop in C), from Python;
 * ``c_batch``: one step of many cars at once (structure of arrays), exact math, 1 thread and all
   threads; ``c_batch_vector``: the same with glibc's vector math (libmvec);
+* ``c_rollout_vector``: the rollout in the vector math mode (libmvec, one value per call: a car's
+  bits alone are those it gets in a vector batch);
 * with ``--fast-math``, ``c_rollout_fast_math``: the rollout built with ``-ffast-math``.
 
 Each row has ``path``, ``ns_per_step`` (per car-step for batches), ``steps_per_s``,
@@ -130,6 +132,12 @@ def measure(repeats: int = 7, n_steps: int = 10000, numpy_steps: int = 200, n_ca
     X_c = st.rollout(x0, U)
     row("c_rollout", _median_time(lambda: st.rollout(x0, U, out=X_c), repeats), n_steps,
         float(np.abs(X_c - X_vm).max()))
+
+    if vector:
+        vr = Stepper(f, p, math="vector", cache=cache)
+        X_vr = vr.rollout(x0, U)
+        row("c_rollout_vector", _median_time(lambda: vr.rollout(x0, U, out=X_vr), repeats), n_steps,
+            float(np.abs(X_vr - X_vm).max()))
 
     if fast_math:
         fm = Stepper(f, p, fast_math=True, cache=cache)

@@ -12,9 +12,11 @@ operations as CasADi prints them):
   (entry ``j`` of car ``k`` at ``a[j * n + k]``), four cars per SIMD lane group with GCC/Clang
   vector extensions, OpenMP threads across lane groups for large batches.
 
-Two math modes for the batch: ``"exact"`` calls libm lane by lane (bit-identical to the single
-step and to the SX VM); ``"vector"`` calls glibc's vector math library (libmvec, x86-64 AVX2
-variants, a few ulp per call). An opcode this module does not know raises ``NotImplementedError``.
+Two math modes: ``"exact"`` calls libm (the batch lane by lane; bit-identical to CasADi's single
+call and to the SX VM); ``"vector"`` calls glibc's vector math library (libmvec, x86-64 AVX2
+variants, a few ulp per call) in the batch and, one value per call, in the rollout, so that in either
+mode a car gives the same bits alone as in a batch. An opcode this module does not know raises
+``NotImplementedError``.
 """
 from __future__ import annotations
 
@@ -127,13 +129,21 @@ def _opname(op: int) -> str:
     return names.get(op, str(op))
 
 
-def _scalar_expression(fn: ca.Function, k: int, op: int, a: list[str], const_first: bool = False) -> str:
+def _scalar_expression(fn: ca.Function, k: int, op: int, a: list[str], const_first: bool = False,
+                       math: str = "exact", calls: set | None = None) -> str:
     """Instruction k as scalar C, as CasADi's code generator prints it.
 
     ``const_first``: the first operand is a constant that is not NaN. Then ``fmax(c, e)`` is
     exactly ``e > c ? e : c`` (a NaN ``e`` or a tie gives ``c``, as glibc's fmax does), which
-    compilers emit as one ``maxsd``; likewise ``fmin``.
+    compilers emit as one ``maxsd``; likewise ``fmin``. With ``math="vector"`` the libm calls
+    that the batch takes from libmvec go through libmvec here too (``mphub_s_<name>``: the value in
+    every lane, lane 0 read back), so a single car gets the batch's bits; ``calls`` collects them.
     """
+    name = _UNARY_CALL.get(op) or _BINARY_CALL.get(op)
+    if math == "vector" and name in _LIBMVEC:
+        calls.add(("mvec", name, len(a)))
+        calls.add(("single", name, len(a)))
+        return f"mphub_s_{name}({', '.join(a)})"
     if const_first and op == ca.OP_FMAX:
         return f"({a[1]}>{a[0]}?{a[1]}:{a[0]})"
     if const_first and op == ca.OP_FMIN:
@@ -204,6 +214,11 @@ def _call_helpers(calls: set) -> str:
         params = ", ".join(f"mphub_v4d a{i}" for i in range(arity))
         if kind == "mvec":
             lines.append(f"extern mphub_v4d _ZGVdN4{'v' * arity}_{name}({params});")
+        elif kind == "single":
+            scalars = ", ".join(f"double a{i}" for i in range(arity))
+            splats = ", ".join(f"mphub_v_splat(a{i})" for i in range(arity))
+            lines.append(f"static inline double mphub_s_{name}({scalars}) "
+                         f"{{ return _ZGVdN4{'v' * arity}_{name}({splats})[0]; }}")
         else:
             lanes = " ".join(f"r[{l}] = {name}({', '.join(f'a{i}[{l}]' for i in range(arity))});"
                              for l in range(LANES))
@@ -280,7 +295,7 @@ def batch_signature(fn: ca.Function, prefix: str) -> str:
     return f"int {prefix}_batch(int n, {', '.join(ins + outs)})"
 
 
-def _rollout(fn: ca.Function, prefix: str, order: str) -> str:
+def _rollout(fn: ca.Function, prefix: str, order: str, math: str, calls: set) -> str:
     nx, nu = fn.nnz_in(0), fn.nnz_in(1)
     names = [fn.name_in(i) for i in range(fn.n_in())]
     X, U = f"{names[0]}_traj", f"{names[1]}_steps"
@@ -300,7 +315,8 @@ def _rollout(fn: ca.Function, prefix: str, order: str) -> str:
              f"  double xs_[{nx}];",
              f"  memcpy(xs_, {names[0]}0, sizeof xs_);",
              "  for (long s_ = 0; s_ < n_steps; ++s_) {"]
-    lines += _body(fn, lambda k, op, a, c: _scalar_expression(fn, k, op, a, c), read, write, "    ", "double", order)
+    lines += _body(fn, lambda k, op, a, c: _scalar_expression(fn, k, op, a, c, math, calls), read, write,
+                   "    ", "double", order)
     lines += [f"    memcpy(xs_, {X} + s_ * {nx}, sizeof xs_);", "  }", "  return 0;", "}", ""]
     return "\n".join(lines)
 
@@ -375,13 +391,17 @@ def kernels(fn: ca.Function, prefix: str, math: str = "exact", rollout: bool = T
     if math == "vector":
         parts.append('#if !defined(__x86_64__) || !defined(__AVX2__)\n#error "math mode vector calls glibc\'s '
                      'libmvec AVX2 variants: it needs x86-64 with AVX2 (e.g. -march=native on an AVX2 CPU)"\n#endif\n')
+    rollout_calls: set = set()
     if rollout:
         check_step_function(fn)
-        parts.append(_rollout(fn, prefix, order))
+        rollout_text = _rollout(fn, prefix, order, math, rollout_calls)
     batch, calls = _batch(fn, prefix, math, parallel_min, order)
     threads = [f"static int {prefix}_threads = 0;",
                f"/* threads of the batch kernel (0: OpenMP's default); returns the previous setting */",
                f"int {prefix}_set_threads(int n_threads) {{ int old = {prefix}_threads; "
                f"{prefix}_threads = n_threads; return old; }}", ""]
-    parts += [_call_helpers(calls), "\n".join(threads), batch]
+    parts.append(_call_helpers(calls | rollout_calls))
+    if rollout:
+        parts.append(rollout_text)
+    parts += ["\n".join(threads), batch]
     return "\n".join(parts)

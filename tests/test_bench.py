@@ -54,7 +54,7 @@ def test_bench_rows_have_the_fields_and_the_exact_paths_agree_with_the_vm(c_cach
     rows = bench.measure(repeats=1, n_steps=400, numpy_steps=4, n_cars=64, cache=c_cache)
     paths = [r["path"] for r in rows]
     assert paths[:4] == ["numpy", "sx_vm", "c_step", "c_rollout"]
-    assert "c_batch" in paths and "c_batch_vector" in paths
+    assert "c_batch" in paths and "c_batch_vector" in paths and "c_rollout_vector" in paths
     for r in rows:
         for key in ("path", "ns_per_step", "steps_per_s", "ratio_to_numpy", "ratio_to_sx_vm", "max_abs_vs_sx_vm"):
             assert key in r
@@ -65,7 +65,7 @@ def test_bench_rows_have_the_fields_and_the_exact_paths_agree_with_the_vm(c_cach
     for r in rows:
         if r["path"] in ("c_step", "c_rollout", "c_batch"):
             assert r["max_abs_vs_sx_vm"] == 0.0      # exact IEEE: bit-identical to the VM
-        if r["path"] == "c_batch_vector":
+        if r["path"] in ("c_batch_vector", "c_rollout_vector"):
             assert 0.0 <= r["max_abs_vs_sx_vm"] <= 1e-10
 
 

@@ -141,6 +141,20 @@ def test_vector_math_batch_differs_from_sx_vm_only_by_rounding(vector_stepper, v
     assert "_ZGVdN4v_atan" in vector_stepper.compiled.source.source
 
 
+def test_vector_math_single_car_has_the_batch_bits(vector_stepper, vm_trajectory):
+    """In the vector mode the rollout (and so ``step``) calls libmvec too: a batch of identical
+    cars, including the padded tail group, returns the single car's bits at every step."""
+    x0, U, _ = vm_trajectory
+    n_steps, n_cars = 600, 7
+    X_one = vector_stepper.rollout(x0, U[:n_steps])
+    assert np.array_equal(vector_stepper.step(x0, U[0]), X_one[0])
+    XB = np.tile(x0[:, None], (1, n_cars))
+    for k in range(n_steps):
+        XB = vector_stepper.batch(XB, np.tile(U[k][:, None], (1, n_cars)))
+        assert all(np.array_equal(XB[:, j], X_one[k]) for j in range(n_cars)), f"step {k}"
+    assert "mphub_s_atan(" in vector_stepper.compiled.source.source
+
+
 def test_emitted_operations_match_sx_vm_on_signed_zeros_nan_and_inf(c_cache):
     """fmax/fmin/sign/fabs/if_else/comparisons on the edge cases, call and batch vs the VM, bitwise."""
     a, b = ca.SX.sym("a"), ca.SX.sym("b")
