@@ -11,6 +11,7 @@ hundred kB of C and compiles in seconds.
 """
 from __future__ import annotations
 
+import contextlib
 import ctypes
 import ctypes.util
 import os
@@ -25,7 +26,7 @@ from codegen.c_build import BuildOptions, CodegenError, cache_dir as codegen_cac
 
 from .assembly import IntervalFunctions
 
-__all__ = ["cache_dir", "compiled_interval_functions", "keep_freed_memory", "BUILD"]
+__all__ = ["cache_dir", "compiled_interval_functions", "keep_freed_memory", "single_blas_thread", "BUILD"]
 
 BUILD = BuildOptions(opt="-O2", march=None, openmp=False, extra=("-Wno-unused-parameter",))
 """Compiler options of the interval library: portable target, IEEE semantics, strict warnings
@@ -95,3 +96,30 @@ def keep_freed_memory() -> bool:
     ok &= mallopt(_M_TRIM_THRESHOLD, 1024 * 1024 * 1024)
     ok &= mallopt(_M_TOP_PAD, 512 * 1024 * 1024)
     return bool(ok)
+
+
+@contextlib.contextmanager
+def single_blas_thread():
+    """Run the block with CasADi's bundled OpenBLAS on one thread, then restore its setting.
+
+    MUMPS calls that OpenBLAS; its worker thread spins on the second core without shortening the
+    solve (default lap: 10.9 s wall either way, 21.1 s of CPU with two threads, 11.0 s with one),
+    CPU that other work on a shared machine can use. Does nothing where the library is absent.
+    """
+    # the copy MUMPS links to: its soname, in CasADi's folder (the wheel holds other copies under
+    # other names, which would load as separate libraries)
+    path = os.path.join(os.path.dirname(ca.__file__), "libcasadi-tp-openblas.so.0")
+    try:
+        lib = ctypes.CDLL(path)
+        get, set_ = lib.openblas_get_num_threads, lib.openblas_set_num_threads
+    except (OSError, AttributeError):
+        yield
+        return
+    get.restype = ctypes.c_int
+    set_.argtypes = [ctypes.c_int]
+    before = get()
+    set_(1)
+    try:
+        yield
+    finally:
+        set_(before)

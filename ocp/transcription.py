@@ -386,7 +386,8 @@ class RadauCollocation:
         build_s = nlp["build_s"] + time.perf_counter() - t0
         compiled.keep_freed_memory()
         t1 = time.perf_counter()
-        sol = solver(x0=w0, p=nlp["p"], lbx=nlp["lbx"], ubx=nlp["ubx"], lbg=nlp["lbg"], ubg=nlp["ubg"], **duals)
+        with compiled.single_blas_thread():
+            sol = solver(x0=w0, p=nlp["p"], lbx=nlp["lbx"], ubx=nlp["ubx"], lbg=nlp["lbg"], ubg=nlp["ubg"], **duals)
         solve_s = time.perf_counter() - t1
         stats = solver.stats()
         status = str(stats.get("return_status", "unknown"))

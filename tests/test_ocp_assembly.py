@@ -93,3 +93,16 @@ def test_missing_compiler_is_named_and_points_to_the_virtual_machine(tmp_path, m
     err = capsys.readouterr().err
     assert code == 2
     assert "no C compiler" in err and "no-such-cc" in err and "--no-compile" in err
+
+
+def test_ipopt_runs_with_one_blas_thread_and_restores_the_setting():
+    import ctypes
+    import os
+    path = os.path.join(os.path.dirname(ca.__file__), "libcasadi-tp-openblas.so.0")
+    if not os.path.exists(path):
+        pytest.skip("this CasADi wheel has no bundled OpenBLAS")
+    lib = ctypes.CDLL(path)
+    before = lib.openblas_get_num_threads()
+    with compiled.single_blas_thread():
+        assert lib.openblas_get_num_threads() == 1
+    assert lib.openblas_get_num_threads() == before
