@@ -87,8 +87,7 @@ class NLPAssembly:
         return {"grad_f": self.grad_f, "jac_g": self.jac_g, "hess_lag": self.hess_lag}
 
 
-def assemble(funs: IntervalFunctions, index: np.ndarray, n_w: int, q_of, n_p: int,
-             parallel: str = "serial") -> NLPAssembly:
+def assemble(funs: IntervalFunctions, index: np.ndarray, n_w: int, q_of, n_p: int) -> NLPAssembly:
     """Assemble the NLP over ``N`` intervals.
 
     Parameters
@@ -99,11 +98,14 @@ def assemble(funs: IntervalFunctions, index: np.ndarray, n_w: int, q_of, n_p: in
     n_w : number of NLP variables. n_p : number of NLP parameters.
     q_of : callable ``q_of(par) -> Q`` giving the (nq, N) interval parameters from the NLP
         parameter vector (an MX).
-    parallel : ``map`` evaluation (``"serial"``, ``"thread"``).
     """
     nv, N = index.shape
     if nv != funs.value.size1_in(0):
         raise ValueError(f"index has {nv} rows, the interval has {funs.value.size1_in(0)} variables")
+    repeated = [k for k in range(N) if np.unique(index[:, k]).size != nv]
+    if repeated:
+        raise ValueError(f"interval {repeated[0]} refers to one NLP variable twice (a lap needs at least "
+                         "two intervals); the Hessian assembly needs distinct positions per interval")
     w = ca.MX.sym("w", n_w)
     par = ca.MX.sym("p", n_p)
     lam_f = ca.MX.sym("lam_f")
@@ -113,7 +115,7 @@ def assemble(funs: IntervalFunctions, index: np.ndarray, n_w: int, q_of, n_p: in
     Q = q_of(par)
 
     def mapped(f):
-        return f.map(N, parallel, 2) if parallel == "thread" else f.map(N)
+        return f.map(N)
 
     obj, G, DT = mapped(funs.value)(V, Q)
     f = ca.sum2(obj)

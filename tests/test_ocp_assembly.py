@@ -106,3 +106,13 @@ def test_ipopt_runs_with_one_blas_thread_and_restores_the_setting():
     with compiled.single_blas_thread():
         assert lib.openblas_get_num_threads() == 1
     assert lib.openblas_get_num_threads() == before
+
+
+def test_an_interval_that_uses_one_variable_twice_is_refused():
+    pb = LapProblem(ocp.default_track(), seed_car())
+    funs = assembly.interval_functions(RadauCollocation(step_m=STEP_M)._interval(pb)[0])
+    nv = funs.value.size1_in(0)
+    index = np.tile(np.arange(nv)[:, None], (1, 3))
+    index[1, 2] = index[0, 2]
+    with pytest.raises(ValueError, match="interval 2 refers to one NLP variable twice"):
+        assembly.assemble(funs, index, nv, lambda par: ca.repmat(par, 1, 3), funs.value.size1_in(1))
