@@ -74,7 +74,13 @@ def ensure_racing_line(track, out: Path, step_m: float = 3.0, resolve: bool = Fa
         return path
     _say(f"solving the minimum-lap-time problem on '{track.name}' (seed car, {step_m} m intervals)...")
     t0 = time.perf_counter()
-    result = ocp.solve_lap(track, seed_car(), step_m=step_m, progress=_progress)
+    from codegen.c_build import CodegenError
+    try:
+        result = ocp.solve_lap(track, seed_car(), step_m=step_m, progress=_progress)
+    except CodegenError as exc:
+        first = str(exc).splitlines()[0]
+        _say(f"cannot compile the lap's functions ({first}); solving in CasADi's virtual machine instead")
+        result = ocp.solve_lap(track, seed_car(), step_m=step_m, progress=_progress, compile=False)
     ocp.write_outputs(result, lap_dir, plots=False)
     stamp.write_text(key + "\n")
     state = "solved" if result.success else f"NOT solved ({result.status}); the best iterate is used"

@@ -116,3 +116,13 @@ def test_an_interval_that_uses_one_variable_twice_is_refused():
     index[1, 2] = index[0, 2]
     with pytest.raises(ValueError, match="interval 2 refers to one NLP variable twice"):
         assembly.assemble(funs, index, nv, lambda par: ca.repmat(par, 1, 3), funs.value.size1_in(1))
+
+
+def test_demo_without_a_compiler_solves_in_the_virtual_machine_and_says_so(tmp_path, monkeypatch, capsys):
+    from mphub_sym import cli_demo
+    monkeypatch.setenv("MPHUB_CACHE_DIR", str(tmp_path / "cache"))
+    monkeypatch.setenv("CC", str(tmp_path / "no-such-cc"))
+    path = cli_demo.ensure_racing_line(ocp.default_track(), tmp_path, step_m=30.0)
+    out = capsys.readouterr()
+    assert "virtual machine instead" in out.out + out.err and "no-such-cc" in out.out + out.err
+    assert path.is_file()
