@@ -227,7 +227,28 @@ def _call_helpers(calls: set) -> str:
 
 
 
-def _body(fn, expression, read, write, indent: str, ctype: str, order: str = "level") -> list[str]:
+def _lane_groups(ks: list[int], ops: list[int], depth: list[int], grouped) -> dict[int, tuple[int, int, list[int]]]:
+    """Instructions ``k`` that ``grouped(op)`` names a libmvec function for, bundled four at a time
+    per (dependency depth, function): ``k -> (group id, lane, members)``. Instructions of one depth
+    never depend on each other, so each bundle's operands exist before its first member."""
+    buckets: dict[tuple[int, str], list[int]] = {}
+    for k in ks:
+        name = grouped(ops[k])
+        if name is not None:
+            buckets.setdefault((depth[k], name), []).append(k)
+    groups = {}
+    gid = 0
+    for members in buckets.values():
+        for start in range(0, len(members), LANES):
+            chunk = members[start:start + LANES]
+            for lane, k in enumerate(chunk):
+                groups[k] = (gid, lane, chunk)
+            gid += 1
+    return groups
+
+
+def _body(fn, expression, read, write, indent: str, ctype: str, order: str = "level",
+          grouped=None, calls: set | None = None) -> list[str]:
     """The instruction list as C statements, one single-assignment variable per instruction.
 
     ``order="casadi"`` keeps CasADi's sequence; ``"level"`` (default) emits the same statements in
@@ -237,6 +258,10 @@ def _body(fn, expression, read, write, indent: str, ctype: str, order: str = "le
     Measured on the car step: rollout 2.25 -> 1.66 us/step, vector batch 626 -> 518 ns/car-step
     (best of 15, one core); ordering by height (critical path first) or putting the libm calls
     first or last within a level was slower.
+
+    ``grouped(op)``: for the scalar rollout in the vector math mode, the libmvec function of an
+    opcode (or None). Same-depth calls of one function, e.g. the four wheels' tyre curves, then go
+    through one four-lane call (unused lanes repeat the first); ``calls`` collects the functions.
     """
     n = fn.n_instructions()
     slot_def: dict[int, int] = {}
@@ -261,10 +286,24 @@ def _body(fn, expression, read, write, indent: str, ctype: str, order: str = "le
         sequence = sorted(range(n), key=lambda k: (depth[k], k))
     else:
         raise ValueError(f"order must be 'level' or 'casadi', got {order!r}")
+    groups = _lane_groups(sequence, ops, depth, grouped) if grouped is not None and order == "level" else {}
     out = []
     for k in sequence:
         op = ops[k]
-        if op == ca.OP_INPUT:
+        if k in groups:
+            gid, lane, members = groups[k]
+            if lane == 0:
+                name = grouped(op)
+                arity = len(deps[k])
+                calls.add(("mvec", name, arity))
+                args = []
+                for i in range(arity):
+                    operands = [f"t{deps[m][i]}" for m in members]
+                    operands += [operands[0]] * (LANES - len(members))
+                    args.append(f"(mphub_v4d){{{', '.join(operands)}}}")
+                out.append(f"{indent}const mphub_v4d g{gid} = _ZGVdN4{'v' * arity}_{name}({', '.join(args)});")
+            out.append(f"{indent}const {ctype} t{k} = g{gid}[{lane}];")
+        elif op == ca.OP_INPUT:
             i, j = fn.instruction_input(k)
             out.append(f"{indent}const {ctype} t{k} = {read(i, j)};")
         elif op == ca.OP_OUTPUT:
@@ -315,8 +354,12 @@ def _rollout(fn: ca.Function, prefix: str, order: str, math: str, calls: set) ->
              f"  double xs_[{nx}];",
              f"  memcpy(xs_, {names[0]}0, sizeof xs_);",
              "  for (long s_ = 0; s_ < n_steps; ++s_) {"]
+    def grouped(op):
+        name = _UNARY_CALL.get(op) or _BINARY_CALL.get(op)
+        return name if math == "vector" and name in _LIBMVEC else None
+
     lines += _body(fn, lambda k, op, a, c: _scalar_expression(fn, k, op, a, c, math, calls), read, write,
-                   "    ", "double", order)
+                   "    ", "double", order, grouped, calls)
     lines += [f"    memcpy(xs_, {X} + s_ * {nx}, sizeof xs_);", "  }", "  return 0;", "}", ""]
     return "\n".join(lines)
 

@@ -152,7 +152,7 @@ def test_vector_math_single_car_has_the_batch_bits(vector_stepper, vm_trajectory
     for k in range(n_steps):
         XB = vector_stepper.batch(XB, np.tile(U[k][:, None], (1, n_cars)))
         assert all(np.array_equal(XB[:, j], X_one[k]) for j in range(n_cars)), f"step {k}"
-    assert "mphub_s_atan(" in vector_stepper.compiled.source.source
+    assert "_ZGVdN4v_atan((mphub_v4d){" in vector_stepper.compiled.source.source  # wheels side by side
 
 
 def test_emitted_operations_match_sx_vm_on_signed_zeros_nan_and_inf(c_cache):
