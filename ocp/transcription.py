@@ -373,7 +373,7 @@ class RadauCollocation:
             duals = {"lam_x0": prev.lam_x, "lam_g0": prev.lam_g}
         cb = _Progress(nlp["lbx"].size, nlp["lbg"].size, nlp["lbx"], nlp["ubx"], nlp["lbg"], nlp["ubg"], progress)
         opts = {"ipopt.tol": self.tol, "ipopt.max_iter": self.max_iter, "ipopt.print_level": 0,
-                "ipopt.linear_solver": "mumps", "ipopt.mu_strategy": "monotone",
+                "ipopt.linear_solver": "mumps", "ipopt.mu_strategy": "adaptive",
                 "print_time": False, "ipopt.sb": "yes", "iteration_callback": cb}
         if warm_start is not None:
             opts["ipopt.mu_init"] = 1e-6 if same_grid else 1e-3
