@@ -10,8 +10,8 @@ throttle programme with hard braking, handbrake turns, standstill and reverse):
 * ``c_rollout``: the compiled N-step rollout (the loop in C), from Python;
 * ``c_batch``: one step of many cars at once (structure of arrays), exact math, 1 thread and all
   threads; ``c_batch_vector``: the same with glibc's vector math (libmvec);
-* ``c_rollout_vector``: the rollout in the vector math mode (libmvec, one value per call: a car's
-  bits alone are those it gets in a vector batch);
+* ``c_rollout_vector``: the rollout in the vector math mode (libmvec, same-depth calls bundled
+  four at a time: a car's bits alone are those it gets in a vector batch);
 * with ``--fast-math``, ``c_rollout_fast_math``: the rollout built with ``-ffast-math``.
 
 Each row has ``path``, ``ns_per_step`` (per car-step for batches), ``steps_per_s``,

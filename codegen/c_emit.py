@@ -14,8 +14,8 @@ operations as CasADi prints them):
 
 Two math modes: ``"exact"`` calls libm (the batch lane by lane; bit-identical to CasADi's single
 call and to the SX VM); ``"vector"`` calls glibc's vector math library (libmvec, x86-64 AVX2
-variants, a few ulp per call) in the batch and, one value per call, in the rollout, so that in either
-mode a car gives the same bits alone as in a batch. An opcode this module does not know raises
+variants, a few ulp per call) in the batch and in the rollout (same-depth calls bundled four at a
+time), so that in either mode a car gives the same bits alone as in a batch. An opcode this module does not know raises
 ``NotImplementedError``.
 """
 from __future__ import annotations
