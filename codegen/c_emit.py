@@ -129,81 +129,67 @@ def _opname(op: int) -> str:
     return names.get(op, str(op))
 
 
-def _scalar_expression(fn: ca.Function, k: int, op: int, a: list[str], const_first: bool = False,
-                       math: str = "exact", calls: set | None = None) -> str:
-    """Instruction k as scalar C, as CasADi's code generator prints it.
+# How each target prints an instruction: "scalar" (one car, as CasADi's code generator does) and
+# "vector" (four cars in an mphub_v4d). {0}, {1} are the operands; {c} a constant's literal; {f}
+# a libm function's name and {args} its operands.
+_TEMPLATES = {
+    "scalar": {
+        "const": "{c}", "arith": "({0}{op}{1})", "compare": "({0}{op}{1})", "logic": "({0}{op}{1})",
+        "call": "{f}({args})", "fmax_c": "({1}>{0}?{1}:{0})", "fmin_c": "({1}<{0}?{1}:{0})",
+        ca.OP_NEG: "(-{0})", ca.OP_SQ: "({0}*{0})", ca.OP_TWICE: "(2.*{0})", ca.OP_INV: "(1./{0})",
+        ca.OP_NOT: "(!{0})", ca.OP_FABS: "fabs({0})", ca.OP_SIGN: "mphub_sign({0})",
+        ca.OP_IF_ELSE_ZERO: "({0}?{1}:0)", ca.OP_FMAX: "mphub_fmax({0},{1})",
+        ca.OP_FMIN: "mphub_fmin({0},{1})",
+    },
+    "vector": {
+        "const": "mphub_v_splat({c})", "arith": "({0}{op}{1})", "compare": "mphub_v_bool({0}{op}{1})",
+        "logic": "mphub_v_bool(({0}!=0){op}({1}!=0))", "call": "mphub_v_{f}({args})",
+        "fmax_c": "mphub_v_select({1}>{0},{1},{0})", "fmin_c": "mphub_v_select({1}<{0},{1},{0})",
+        ca.OP_NEG: "(-{0})", ca.OP_SQ: "({0}*{0})", ca.OP_TWICE: "(mphub_v_splat(2.)*{0})",
+        ca.OP_INV: "(mphub_v_splat(1.)/{0})", ca.OP_NOT: "mphub_v_bool({0}==0)",
+        ca.OP_FABS: "mphub_v_fabs({0})", ca.OP_SIGN: "mphub_v_sign({0})",
+        ca.OP_IF_ELSE_ZERO: "mphub_v_select({0}!=0,{1},mphub_v_splat(0.))",
+        ca.OP_FMAX: "mphub_v_fmax({0},{1})", ca.OP_FMIN: "mphub_v_fmin({0},{1})",
+    },
+}
+
+
+def _libm_name(op: int) -> str | None:
+    """The libm function of a call opcode (``atan``, ``atan2``, ...), else None."""
+    return _UNARY_CALL.get(op) or _BINARY_CALL.get(op)
+
+
+def _expression(target: str, fn: ca.Function, k: int, op: int, a: list[str], const_first: bool = False,
+                math: str = "exact", calls: set | None = None) -> str:
+    """Instruction k as C for ``target`` (``"scalar"`` or ``"vector"``, see ``_TEMPLATES``).
 
     ``const_first``: the first operand is a constant that is not NaN. Then ``fmax(c, e)`` is
     exactly ``e > c ? e : c`` (a NaN ``e`` or a tie gives ``c``, as glibc's fmax does), which
-    compilers emit as one ``maxsd``; likewise ``fmin``. With ``math="vector"`` the libm calls
-    that the batch takes from libmvec go through libmvec here too (``mphub_s_<name>``: the value in
-    every lane, lane 0 read back), so a single car gets the batch's bits; ``calls`` collects them.
+    compilers emit as one ``maxsd``; likewise ``fmin``. Vector libm calls go to libmvec in the
+    ``"vector"`` math mode, else lane by lane; ``calls`` collects the helpers they need.
     """
-    name = _UNARY_CALL.get(op) or _BINARY_CALL.get(op)
-    if math == "vector" and name in _LIBMVEC:
-        calls.add(("mvec", name, len(a)))
-        calls.add(("single", name, len(a)))
-        return f"mphub_s_{name}({', '.join(a)})"
-    if const_first and op == ca.OP_FMAX:
-        return f"({a[1]}>{a[0]}?{a[1]}:{a[0]})"
-    if const_first and op == ca.OP_FMIN:
-        return f"({a[1]}<{a[0]}?{a[1]}:{a[0]})"
+    t = _TEMPLATES[target]
+    if const_first and op in (ca.OP_FMAX, ca.OP_FMIN):
+        return t["fmax_c" if op == ca.OP_FMAX else "fmin_c"].format(*a)
     if op == ca.OP_CONST:
-        return _constant(fn.instruction_constant(k))
+        return t["const"].format(c=_constant(fn.instruction_constant(k)))
     if op == ca.OP_ASSIGN:
         return a[0]
-    if op in _ARITH:
-        return f"({a[0]}{_ARITH[op]}{a[1]})"
-    if op in _COMPARE:
-        return f"({a[0]}{_COMPARE[op]}{a[1]})"
+    for kind, table in (("arith", _ARITH), ("compare", _COMPARE)):
+        if op in table:
+            return t[kind].format(*a, op=table[op])
     if op in _LOGIC:
-        return f"({a[0]}{_LOGIC[op][0]}{a[1]})"
-    if op in _UNARY_CALL:
-        return f"{_UNARY_CALL[op]}({a[0]})"
-    if op in _BINARY_CALL:
-        return f"{_BINARY_CALL[op]}({a[0]},{a[1]})"
-    simple = {ca.OP_NEG: "(-{0})", ca.OP_SQ: "({0}*{0})", ca.OP_TWICE: "(2.*{0})", ca.OP_INV: "(1./{0})",
-              ca.OP_NOT: "(!{0})", ca.OP_FABS: "fabs({0})", ca.OP_SIGN: "mphub_sign({0})",
-              ca.OP_IF_ELSE_ZERO: "({0}?{1}:0)", ca.OP_FMAX: "mphub_fmax({0},{1})",
-              ca.OP_FMIN: "mphub_fmin({0},{1})"}
-    if op in simple:
-        return simple[op].format(*a)
-    raise NotImplementedError(f"{fn.name()!r}: instruction {k} has opcode {_opname(op)}, which the C "
-                              "kernel emitter does not handle")
-
-
-def _vector_expression(fn: ca.Function, k: int, op: int, a: list[str], math: str, calls: set,
-                       const_first: bool = False) -> str:
-    """Instruction k on four lanes; ``calls`` collects the lane-wise libm helpers needed
-    (``const_first`` as in ``_scalar_expression``)."""
-    if const_first and op == ca.OP_FMAX:
-        return f"mphub_v_select({a[1]}>{a[0]},{a[1]},{a[0]})"
-    if const_first and op == ca.OP_FMIN:
-        return f"mphub_v_select({a[1]}<{a[0]},{a[1]},{a[0]})"
-    if op == ca.OP_CONST:
-        return f"mphub_v_splat({_constant(fn.instruction_constant(k))})"
-    if op == ca.OP_ASSIGN:
-        return a[0]
-    if op in _ARITH:
-        return f"({a[0]}{_ARITH[op]}{a[1]})"
-    if op in _COMPARE:
-        return f"mphub_v_bool({a[0]}{_COMPARE[op]}{a[1]})"
-    if op in _LOGIC:
-        return f"mphub_v_bool(({a[0]}!=0){_LOGIC[op][1]}({a[1]}!=0))"
-    name = _UNARY_CALL.get(op) or _BINARY_CALL.get(op)
+        return t["logic"].format(*a, op=_LOGIC[op][0 if target == "scalar" else 1])
+    name = _libm_name(op)
     if name is not None:
-        if math == "vector" and name in _LIBMVEC:
-            calls.add(("mvec", name, len(a)))
-            return f"_ZGVdN4{'v' * len(a)}_{name}({', '.join(a)})"
-        calls.add(("lane", name, len(a)))
-        return f"mphub_v_{name}({', '.join(a)})"
-    simple = {ca.OP_NEG: "(-{0})", ca.OP_SQ: "({0}*{0})", ca.OP_TWICE: "(mphub_v_splat(2.)*{0})",
-              ca.OP_INV: "(mphub_v_splat(1.)/{0})", ca.OP_NOT: "mphub_v_bool({0}==0)",
-              ca.OP_FABS: "mphub_v_fabs({0})", ca.OP_SIGN: "mphub_v_sign({0})",
-              ca.OP_IF_ELSE_ZERO: "mphub_v_select({0}!=0,{1},mphub_v_splat(0.))",
-              ca.OP_FMAX: "mphub_v_fmax({0},{1})", ca.OP_FMIN: "mphub_v_fmin({0},{1})"}
-    if op in simple:
-        return simple[op].format(*a)
+        if target == "vector":
+            if math == "vector" and name in _LIBMVEC:
+                calls.add(("mvec", name, len(a)))
+                return f"_ZGVdN4{'v' * len(a)}_{name}({', '.join(a)})"
+            calls.add(("lane", name, len(a)))
+        return t["call"].format(f=name, args=",".join(a) if target == "scalar" else ", ".join(a))
+    if op in t:
+        return t[op].format(*a)
     raise NotImplementedError(f"{fn.name()!r}: instruction {k} has opcode {_opname(op)}, which the C "
                               "kernel emitter does not handle")
 
@@ -214,11 +200,6 @@ def _call_helpers(calls: set) -> str:
         params = ", ".join(f"mphub_v4d a{i}" for i in range(arity))
         if kind == "mvec":
             lines.append(f"extern mphub_v4d _ZGVdN4{'v' * arity}_{name}({params});")
-        elif kind == "single":
-            scalars = ", ".join(f"double a{i}" for i in range(arity))
-            splats = ", ".join(f"mphub_v_splat(a{i})" for i in range(arity))
-            lines.append(f"static inline double mphub_s_{name}({scalars}) "
-                         f"{{ return _ZGVdN4{'v' * arity}_{name}({splats})[0]; }}")
         else:
             lanes = " ".join(f"r[{l}] = {name}({', '.join(f'a{i}[{l}]' for i in range(arity))});"
                              for l in range(LANES))
@@ -227,15 +208,16 @@ def _call_helpers(calls: set) -> str:
 
 
 
-def _lane_groups(ks: list[int], ops: list[int], depth: list[int], grouped) -> dict[int, tuple[int, int, list[int]]]:
+def _lane_groups(ks: list[int], ops: list[int], level: list[int], grouped) -> dict[int, tuple[int, int, list[int]]]:
     """Instructions ``k`` that ``grouped(op)`` names a libmvec function for, bundled four at a time
-    per (dependency depth, function): ``k -> (group id, lane, members)``. Instructions of one depth
-    never depend on each other, so each bundle's operands exist before its first member."""
+    per (``level[k]``, function): ``k -> (group id, lane, members)``. With the dependency depth as
+    level, bundled instructions never depend on each other, so each bundle's operands exist before
+    its first member; distinct levels give one call per instruction."""
     buckets: dict[tuple[int, str], list[int]] = {}
     for k in ks:
         name = grouped(ops[k])
         if name is not None:
-            buckets.setdefault((depth[k], name), []).append(k)
+            buckets.setdefault((level[k], name), []).append(k)
     groups = {}
     gid = 0
     for members in buckets.values():
@@ -260,8 +242,9 @@ def _body(fn, expression, read, write, indent: str, ctype: str, order: str = "le
     first or last within a level was slower.
 
     ``grouped(op)``: for the scalar rollout in the vector math mode, the libmvec function of an
-    opcode (or None). Same-depth calls of one function, e.g. the four wheels' tyre curves, then go
-    through one four-lane call (unused lanes repeat the first); ``calls`` collects the functions.
+    opcode (or None). Such calls go through four-lane calls, unused lanes repeating the first; in
+    the ``"level"`` order the same-depth calls of one function, e.g. the four wheels' tyre curves,
+    share one. ``calls`` collects the functions.
     """
     n = fn.n_instructions()
     slot_def: dict[int, int] = {}
@@ -286,7 +269,9 @@ def _body(fn, expression, read, write, indent: str, ctype: str, order: str = "le
         sequence = sorted(range(n), key=lambda k: (depth[k], k))
     else:
         raise ValueError(f"order must be 'level' or 'casadi', got {order!r}")
-    groups = _lane_groups(sequence, ops, depth, grouped) if grouped is not None and order == "level" else {}
+    groups = {}
+    if grouped is not None:
+        groups = _lane_groups(sequence, ops, depth if order == "level" else list(range(n)), grouped)
     out = []
     for k in sequence:
         op = ops[k]
@@ -355,10 +340,10 @@ def _rollout(fn: ca.Function, prefix: str, order: str, math: str, calls: set) ->
              f"  memcpy(xs_, {names[0]}0, sizeof xs_);",
              "  for (long s_ = 0; s_ < n_steps; ++s_) {"]
     def grouped(op):
-        name = _UNARY_CALL.get(op) or _BINARY_CALL.get(op)
+        name = _libm_name(op)
         return name if math == "vector" and name in _LIBMVEC else None
 
-    lines += _body(fn, lambda k, op, a, c: _scalar_expression(fn, k, op, a, c, math, calls), read, write,
+    lines += _body(fn, lambda k, op, a, c: _expression("scalar", fn, k, op, a, c), read, write,
                    "    ", "double", order, grouped, calls)
     lines += [f"    memcpy(xs_, {X} + s_ * {nx}, sizeof xs_);", "  }", "  return 0;", "}", ""]
     return "\n".join(lines)
@@ -371,7 +356,7 @@ def _batch(fn: ca.Function, prefix: str, math: str, parallel_min: int, order: st
     outs = [fn.name_out(i) for i in range(n_out)]
     lane_params = ", ".join([f"const double *restrict {n}, long ld_{n}" for n in ins]
                             + [f"double *restrict {n}, long ld_{n}" for n in outs])
-    body = _body(fn, lambda k, op, a, c: _vector_expression(fn, k, op, a, math, calls, c),
+    body = _body(fn, lambda k, op, a, c: _expression("vector", fn, k, op, a, c, math, calls),
                  lambda i, j: f"mphub_v_load({ins[i]} + {j} * ld_{ins[i]})",
                  lambda i, j, w: f"mphub_v_store({outs[i]} + {j} * ld_{outs[i]}, {w})", "  ", "mphub_v4d", order)
     lanes = [f"/* {fn.name()} on {LANES} cars at once, math mode {math!r}. The body is throughput-bound;",
