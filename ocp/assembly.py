@@ -23,23 +23,25 @@ __all__ = ["IntervalFunctions", "interval_functions", "NLPAssembly", "assemble"]
 class IntervalFunctions:
     """One interval's value and derivative Functions of ``(v, q)``.
 
-    ``value(v, q) -> (obj, g, dt)``; ``jac(v, q) -> (obj, grad_obj, g, jac_nz)`` with the
-    nonzeros of ``dg/dv`` in the order of ``jac_sp``; ``hess(v, q, lam_f, lam_g) -> hess_nz``,
+    ``value(v, q) -> (obj, g, dt)``; ``grad(v, q) -> (obj, grad_obj)``; ``jac(v, q) -> (g, jac_nz)``
+    with the nonzeros of ``dg/dv`` in the order of ``jac_sp`` (IPOPT asks for the gradient and the
+    Jacobian separately, so neither computes the other); ``hess(v, q, lam_f, lam_g) -> hess_nz``,
     the nonzeros of the Lagrangian's Hessian ``d2(lam_f obj + lam_g' g)/dv2`` (both triangles) in
     the order of ``hess_sp``.
     """
 
     value: ca.Function
+    grad: ca.Function
     jac: ca.Function
     hess: ca.Function
     jac_sp: ca.Sparsity
     hess_sp: ca.Sparsity
 
     def functions(self) -> list[ca.Function]:
-        return [self.value, self.jac, self.hess]
+        return [self.value, self.grad, self.jac, self.hess]
 
     def replaced(self, functions: list[ca.Function]) -> "IntervalFunctions":
-        """The same with ``value``, ``jac``, ``hess`` replaced (e.g. by compiled externals)."""
+        """The same with ``value``, ``grad``, ``jac``, ``hess`` replaced (e.g. by compiled externals)."""
         return IntervalFunctions(*functions, self.jac_sp, self.hess_sp)
 
 
@@ -52,14 +54,16 @@ def interval_functions(value: ca.Function) -> IntervalFunctions:
     q = ca.SX.sym("q", value.sparsity_in(1))
     obj, g, _ = value(v, q)
     J = ca.jacobian(g, v)
-    jac = ca.Function("lap_interval_jac", [v, q], [obj, ca.gradient(obj, v), g, ca.vertcat(*J.nonzeros())],
-                      ["v", "q"], ["obj", "grad_obj", "g", "jac_nz"], {"cse": True})
+    grad = ca.Function("lap_interval_grad", [v, q], [obj, ca.gradient(obj, v)], ["v", "q"], ["obj", "grad_obj"],
+                       {"cse": True})
+    jac = ca.Function("lap_interval_jac", [v, q], [g, ca.vertcat(*J.nonzeros())], ["v", "q"], ["g", "jac_nz"],
+                      {"cse": True})
     lam_f = ca.SX.sym("lam_f")
     lam_g = ca.SX.sym("lam_g", g.shape[0])
     H, _ = ca.hessian(lam_f * obj + ca.dot(lam_g, g), v)
     hess = ca.Function("lap_interval_hess", [v, q, lam_f, lam_g], [ca.vertcat(*H.nonzeros())],
                        ["v", "q", "lam_f", "lam_g"], ["hess_nz"], {"cse": True})
-    return IntervalFunctions(value, jac, hess, J.sparsity(), H.sparsity())
+    return IntervalFunctions(value, grad, jac, hess, J.sparsity(), H.sparsity())
 
 
 def _scatter(rows: np.ndarray, cols: np.ndarray, shape: tuple[int, int],
@@ -114,17 +118,14 @@ def assemble(funs: IntervalFunctions, index: np.ndarray, n_w: int, q_of, n_p: in
     V = ca.reshape(w[index.ravel(order="F").tolist()], nv, N)
     Q = q_of(par)
 
-    def mapped(f):
-        return f.map(N)
-
-    obj, G, DT = mapped(funs.value)(V, Q)
+    obj, G, DT = funs.value.map(N)(V, Q)
     f = ca.sum2(obj)
     g = ca.vec(G)
 
     # gradient: each interval's gradient scattered (and summed) onto the global variables
     flat = index.ravel(order="F")
     A_grad = ca.DM(ca.Sparsity.triplet(n_w, nv * N, flat.tolist(), list(range(nv * N))), 1.0)
-    obj_j, GO, G_j, JNZ = mapped(funs.jac)(V, Q)
+    obj_j, GO = funs.grad.map(N)(V, Q)
     grad = ca.densify(ca.mtimes(A_grad, ca.vec(GO)))
 
     # Jacobian: row r of interval k is global row k ng1 + r; column c its variable index[c, k]
@@ -132,6 +133,7 @@ def assemble(funs: IntervalFunctions, index: np.ndarray, n_w: int, q_of, n_p: in
     ks = np.repeat(np.arange(N), jr.size)
     J_sp, A_jac = _scatter(np.tile(jr, N) + ng1 * ks, index[np.tile(jc, N), ks], (ng1 * N, n_w),
                            np.arange(jr.size * N), jr.size * N)
+    G_j, JNZ = funs.jac.map(N)(V, Q)
     J = ca.MX(J_sp, ca.mtimes(A_jac, ca.vec(JNZ)))
 
     # Hessian: both triangles of every interval's Hessian, kept where the global row <= column
@@ -141,7 +143,7 @@ def assemble(funs: IntervalFunctions, index: np.ndarray, n_w: int, q_of, n_p: in
     rows, cols = index[np.tile(hr, N), ks], index[np.tile(hc, N), ks]
     keep = np.flatnonzero(rows <= cols)
     H_sp, A_hess = _scatter(rows[keep], cols[keep], (n_w, n_w), keep, hr.size * N)
-    HNZ = mapped(funs.hess)(V, Q, ca.repmat(lam_f, 1, N), ca.reshape(lam_g, ng1, N))
+    HNZ = funs.hess.map(N)(V, Q, ca.repmat(lam_f, 1, N), ca.reshape(lam_g, ng1, N))
     H = ca.MX(H_sp, ca.mtimes(A_hess, ca.vec(HNZ)))
 
     nlp = {"x": w, "p": par, "f": f, "g": g}
