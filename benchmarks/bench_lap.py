@@ -26,28 +26,27 @@ TRACKS = Path(__file__).resolve().parents[1] / ".." / "shared" / "tracks"
 BERLIN = TRACKS / "gtro" / "berlin_2018.csv"
 
 
-def _single(track: str, car: str, step: float, ellipse: str, repair: bool) -> None:
+def _single(track: str, car: str, step: float, repair: bool) -> None:
     import resource
     import time
     t0 = time.perf_counter()
     import ocp
     from mphub_sym.params import car_by_name
     tr = ocp.load_track(track, allow_crossings=repair, clip_inner_width=repair)
-    res = ocp.solve_lap(tr, car_by_name(car), step_m=step, car_name=car,
-                        ellipse=None if ellipse == "auto" else ellipse)
+    res = ocp.solve_lap(tr, car_by_name(car), step_m=step, car_name=car)
     wall = time.perf_counter() - t0
     usage = resource.getrusage(resource.RUSAGE_SELF)
     rss = usage.ru_maxrss / 1024 ** 2  # kB -> GB
     cpu = usage.ru_utime + usage.ru_stime
-    print(json.dumps({"track": res.track.name, "car": car, "step_m": step, "ellipse": ellipse,
+    print(json.dumps({"track": res.track.name, "car": car, "step_m": step,
                       "n_intervals": res.n_intervals,
                       "lap_time_s": res.lap_time_s, "status": res.status, "iterations": res.iterations,
                       "solve_s": res.solve_s, "build_s": res.build_s, "wall_s": wall, "cpu_s": cpu, "peak_rss_gb": rss,
                       "s_per_iteration": res.solve_s / max(res.iterations, 1)}))
 
 
-def run(track: str, car: str, step: float, ellipse: str, repair: bool, env: dict) -> dict:
-    out = subprocess.run([sys.executable, __file__, "--single", track, car, str(step), ellipse, str(int(repair))],
+def run(track: str, car: str, step: float, repair: bool, env: dict) -> dict:
+    out = subprocess.run([sys.executable, __file__, "--single", track, car, str(step), str(int(repair))],
                          capture_output=True,
                          text=True, env=env, check=False)
     lines = [ln for ln in out.stdout.splitlines() if ln.startswith("{")]
@@ -59,13 +58,12 @@ def run(track: str, car: str, step: float, ellipse: str, repair: bool, env: dict
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--single", nargs=5, metavar=("TRACK", "CAR", "STEP", "ELLIPSE", "REPAIR"), help=argparse.SUPPRESS)
+    ap.add_argument("--single", nargs=4, metavar=("TRACK", "CAR", "STEP", "REPAIR"), help=argparse.SUPPRESS)
     ap.add_argument("--track", default=str(BERLIN), help="track CSV or 'default'")
-    ap.add_argument("--car", default="tum-racecar")
+    ap.add_argument("--car", default="tum-racecar",
+                    help="seed, tum-racecar or a .toml file (e.g. base = \"tum-racecar\" with "
+                         "ellipse_load_sensitivity = 1 for the model's own friction-ellipse radius)")
     ap.add_argument("--step", type=float, nargs="+", default=[3.0])
-    ap.add_argument("--ellipse", choices=("auto", "peak", "unloaded"), default="auto",
-                    help="friction-ellipse radius: 'auto' = the car's own (TUM's mu Fz for tum-racecar: "
-                         "the head-to-head), 'peak' = the model's load-sensitive peak force, 'unloaded' = mu Fz")
     ap.add_argument("--refine", action="store_true", help="steps 5, 3 and 2 m")
     ap.add_argument("--all", action="store_true", help="every circuit in ../shared/tracks")
     ap.add_argument("--repair", action="store_true",
@@ -76,7 +74,7 @@ def main() -> int:
     ap.add_argument("--json", default=None, help="also write the rows to this JSON file")
     args = ap.parse_args()
     if args.single:
-        _single(args.single[0], args.single[1], float(args.single[2]), args.single[3], args.single[4] == "1")
+        _single(args.single[0], args.single[1], float(args.single[2]), args.single[3] == "1")
         return 0
     if not TRACKS.is_dir():
         print(f"reference tracks not found at {TRACKS}", file=sys.stderr)
@@ -90,12 +88,12 @@ def main() -> int:
     repair = args.repair or args.all
     steps = [5.0, 3.0, 2.0] if args.refine else args.step
     rows = []
-    print(f"car {args.car}, friction ellipse radius: {args.ellipse}, track repair: {repair}")
+    print(f"car {args.car}, track repair: {repair}")
     print(f"{'track':22s} {'step':>5s} {'N':>5s} {'lap s':>9s} {'iter':>5s} {'IPOPT s':>8s} {'build s':>8s} "
           f"{'wall s':>7s} {'CPU s':>7s} {'RSS GB':>7s}  status", flush=True)
     for tr in tracks:
         for st in steps:
-            r = run(tr, args.car, st, args.ellipse, repair, env)
+            r = run(tr, args.car, st, repair, env)
             rows.append(r)
             if r["status"] == "crashed":
                 print(f"{r['track']:22s} {st:5.1f}  crashed: {r['error'][-200:]}", flush=True)

@@ -171,6 +171,9 @@ class CarParams(_ParamSet):
     v_min: float = _p("m/s", "lowest speed allowed in the lap-time problem", 0, lo_open=True)
     v_max: float = _p("m/s", "highest speed allowed in the lap-time problem", 0, lo_open=True)
     width: float = _p("m", "vehicle width including the margin kept to each track edge", 0, lo_open=True)
+    ellipse_load_sensitivity: float = _p(
+        "-", "share of the tyre's load sensitivity in the radius of the lap-time friction ellipse: "
+        "1 = the peak force mu_eff(Fz) Fz, 0 = mu_eff(0) Fz (TUM's mu Fz)", 0, 1, default=1.0)
 
     def _check_consistency(self) -> None:
         if self.v_min >= self.v_max:
@@ -218,7 +221,7 @@ def seed_car() -> CarParams:
         tllt_f=0.50, hb_lat_loss=0.85, vx_min_slip=0.5,
         P_max=_INF, F_drive_max=_INF, F_brake_max=_INF, brake_split_f=0.0, drive_split_f=0.0,
         c_roll=0.0, delta_max=0.6, delta_rate_max=_INF, F_drive_rate_max=_INF, F_brake_rate_max=_INF,
-        v_min=1.0, v_max=90.0, width=2.0,
+        v_min=1.0, v_max=90.0, width=2.0, ellipse_load_sensitivity=1.0,
     )
 
 
@@ -229,7 +232,9 @@ def tum_racecar() -> CarParams:
     Its peak friction ``mu Fz (1 - 0.1 Fz / 3000 N)`` with mu = 1.0 is written in this model's form
     ``mu' (1 - k (Fz/Fz0 - 1))`` with Fz0 = 3000 N, mu' = 0.9, k = 1/9 (identical up to rounding).
     Drag 0.75 v^2 N and downforce 0.45 / 0.75 v^2 N front / rear become 1/2 rho Cd A = 0.75,
-    1/2 rho Cl A = 1.2 and an aero balance of 0.375 with rho = 1.225, A = 1 m^2.
+    1/2 rho Cl A = 1.2 and an aero balance of 0.375 with rho = 1.225, A = 1 m^2. Its friction
+    ellipse has radius ``mu Fz`` while its Magic Formula peaks lower: ``ellipse_load_sensitivity
+    = 0``.
     """
     rho, A = 1.225, 1.0
     q = 0.5 * rho * A
@@ -242,7 +247,7 @@ def tum_racecar() -> CarParams:
         P_max=230e3, F_drive_max=7e3, F_brake_max=20e3, brake_split_f=0.6, drive_split_f=0.0,
         c_roll=0.013, delta_max=0.35, delta_rate_max=0.35 / 0.2,
         F_drive_rate_max=7e3 / 0.05, F_brake_rate_max=20e3 / 0.05,
-        v_min=1.0, v_max=70.0, width=3.4,
+        v_min=1.0, v_max=70.0, width=3.4, ellipse_load_sensitivity=0.0,
     )
 
 

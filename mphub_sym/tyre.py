@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import casadi as ca
 
-__all__ = ["mu_effective", "peak_force", "magic_formula", "magic_formula_shape", "friction_ellipse_headroom",
+__all__ = ["mu_effective", "peak_force", "ellipse_radius", "magic_formula", "magic_formula_shape", "friction_ellipse_headroom",
            "headroom_fraction"]
 
 
@@ -27,6 +27,16 @@ def mu_effective(Fz, mu, k_load, Fz0):
 def peak_force(Fz, mu, k_load, Fz0):
     """Peak tyre force ``D = mu_eff(Fz) Fz`` in N (the radius of the friction circle)."""
     return mu_effective(Fz, mu, k_load, Fz0) * Fz
+
+
+def ellipse_radius(Fz, mu, k_load, Fz0, load_sensitivity):
+    """Radius of a friction ellipse in N, ``mu_eff(s Fz) Fz`` with ``s = load_sensitivity`` in
+    [0, 1] (``mu_eff`` is linear in the load away from its floor at 0): 1 gives the peak force (``peak_force``), 0 the
+    load-insensitive ``mu_eff(0) Fz`` of optimisers that bound every wheel by ``mu Fz`` whatever
+    their tyre's peak (TUM's). Written as the peak force plus ``(1 - s)`` times the difference, so
+    that for ``s = 1`` it is the peak force's own expression."""
+    peak = peak_force(Fz, mu, k_load, Fz0)
+    return peak + (1 - load_sensitivity) * (mu_effective(0, mu, k_load, Fz0) * Fz - peak)
 
 
 def magic_formula(alpha, D, B, C, E):

@@ -11,13 +11,13 @@ Public API::
 """
 from .default_track import default_track
 from .lap import LapResult, solve_lap
-from .problem import LapProblem, default_ellipse, lap_model, time_per_distance
+from .problem import LapProblem, lap_model, time_per_distance
 from .racing_line import SCHEMA, RacingLine
 from .track import DEFAULT_SMOOTHING, Track, TrackError, load_track, read_track_csv, track_from_points
 from .transcription import RadauCollocation
 from .output import write_outputs
 from .checks import interval_defects, resimulate
 
-__all__ = ["DEFAULT_SMOOTHING", "LapProblem", "default_ellipse", "LapResult", "RacingLine", "RadauCollocation", "SCHEMA",
+__all__ = ["DEFAULT_SMOOTHING", "LapProblem", "LapResult", "RacingLine", "RadauCollocation", "SCHEMA",
            "Track", "TrackError", "default_track", "interval_defects", "resimulate", "lap_model", "load_track", "read_track_csv",
            "solve_lap", "time_per_distance", "track_from_points", "write_outputs"]

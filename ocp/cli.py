@@ -18,9 +18,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--smoothing", type=float, default=None,
                         help="periodic smoothing spline s (m^2) of the centre line (default 10 for files, 0 for 'default')")
     parser.add_argument("--warm-start", default=None, help="racing_line.json of an earlier solve as initial guess")
-    parser.add_argument("--ellipse", choices=("auto", "peak", "unloaded"), default="auto",
-                        help="friction-ellipse radius: the tyre's peak force, TUM's unloaded mu Fz, or "
-                             "auto (default): the car's own, TUM's for tum-racecar and the peak force otherwise")
     parser.add_argument("--max-iter", type=int, default=3000, help="IPOPT iteration limit")
     parser.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
     parser.add_argument("--no-compile", action="store_true",
@@ -55,8 +52,7 @@ def run(args) -> int:
     from codegen.c_build import CodegenError
     try:
         result = ocp.solve_lap(track, car, step_m=args.step, warm_start=warm, progress=_printer(args.quiet),
-                               car_name=name, max_iter=args.max_iter, compile=not args.no_compile,
-                               ellipse=None if args.ellipse == "auto" else args.ellipse)
+                               car_name=name, max_iter=args.max_iter, compile=not args.no_compile)
     except CodegenError as exc:
         print(f"mphub lap: {exc}", file=sys.stderr)
         return 2

@@ -9,7 +9,7 @@ import numpy as np
 
 from mphub_sym.params import CarParams
 
-from .problem import LapProblem, default_ellipse, lap_model
+from .problem import LapProblem, lap_model
 from .racing_line import RacingLine, line_curvature
 from .track import Track
 from .transcription import NLPSolution, RadauCollocation
@@ -45,7 +45,6 @@ class LapResult:
     wall_s: float
     load_transfer: str
     nlp: NLPSolution = field(repr=False)
-    ellipse: str = "peak"
 
     def summary(self) -> dict:
         """The figures of ``summary.json``."""
@@ -53,7 +52,7 @@ class LapResult:
                 "iterations": self.iterations, "solve_s": self.solve_s, "build_s": self.build_s,
                 "wall_s": self.wall_s, "n_intervals": self.n_intervals, "step_m": self.step_m,
                 "track": self.track.name, "track_length_m": self.track.length, "car": self.car_name,
-                "load_transfer": self.load_transfer, "ellipse": self.ellipse, "max_violation": self.max_violation,
+                "load_transfer": self.load_transfer, "max_violation": self.max_violation,
                 "violations": self.violations}
 
 
@@ -87,7 +86,7 @@ def _car_name(car: CarParams) -> str:
 
 
 def solve_lap(track: Track, car: CarParams, step_m: float = 3.0, warm_start=None, progress=None, *,
-              car_name: str | None = None, load_transfer: str = "exact", slip_limit: bool = True, ellipse: str | None = None,
+              car_name: str | None = None, load_transfer: str = "exact", slip_limit: bool = True,
               degree: int = 2,
               compile: bool = True, max_iter: int = 3000, tol: float = 1e-6,
               ipopt_options: dict | None = None) -> LapResult:
@@ -104,8 +103,6 @@ def solve_lap(track: Track, car: CarParams, step_m: float = 3.0, warm_start=None
     car_name : name written to the outputs (default: recognised named set or ``"custom"``).
     load_transfer : ``"exact"`` or ``"fixed_point"`` (see :class:`~ocp.problem.LapProblem`).
     slip_limit : keep the tyres at or below their peak slip angle (see ``LapProblem``).
-    ellipse : friction-ellipse radius, ``"peak"`` (the model's) or ``"unloaded"`` (TUM's); None
-        takes the car's own (:func:`~ocp.problem.default_ellipse`: TUM's for ``tum_racecar()``).
     degree : Radau collocation degree. compile : compile the NLP to C (cached).
     max_iter, tol : IPOPT's iteration limit and tolerance. ipopt_options : extra IPOPT options.
 
@@ -116,8 +113,7 @@ def solve_lap(track: Track, car: CarParams, step_m: float = 3.0, warm_start=None
         worst violations; ``success`` is False. Never raises for a solver failure.
     """
     t0 = time.perf_counter()
-    problem = LapProblem(track, car, load_transfer=load_transfer, slip_limit=slip_limit,
-                         ellipse=default_ellipse(car) if ellipse is None else ellipse)
+    problem = LapProblem(track, car, load_transfer=load_transfer, slip_limit=slip_limit)
     method = RadauCollocation(step_m=step_m, degree=degree, compile=compile, max_iter=max_iter, tol=tol)
     sol = method.solve(problem, warm_start=warm_start, progress=progress, ipopt_options=ipopt_options)
     line = racing_line_of(problem, sol)
@@ -127,4 +123,4 @@ def solve_lap(track: Track, car: CarParams, step_m: float = 3.0, warm_start=None
                      max_violation=sol.max_violation, track=track, car=car,
                      car_name=car_name or _car_name(car), step_m=float(sol.h), n_intervals=int(sol.s.size),
                      solve_s=sol.solve_s, build_s=sol.build_s, wall_s=time.perf_counter() - t0,
-                     load_transfer=load_transfer, nlp=sol, ellipse=problem.ellipse)
+                     load_transfer=load_transfer, nlp=sol)

@@ -9,7 +9,7 @@ variables constrained by the registry's ``lt_residual = 0``.
 
 Objective: the lap time ``T = integral of dt/ds ds`` over a closed lap (periodic states and
 controls). Constraints: the body model (registry ``car_ocp_forces``) in the s-domain, the friction
-ellipse of every wheel ``Fx^2 + Fy^2 <= D(Fz)^2`` with ``D = mphub_sym.tyre.peak_force``, the power
+ellipse of every wheel ``Fx^2 + Fy^2 <= D(Fz)^2`` with ``D = mphub_sym.tyre.ellipse_radius``, the power
 limit ``F_drive vx <= P_max``, force, steering and speed limits, actuator rate limits, and the track
 limits keeping the car's half ``width`` from each edge. Infinite limits are left out.
 """
@@ -22,12 +22,12 @@ import numpy as np
 
 from mphub_sym import car_ocp_diagnostics, car_ocp_forces
 from mphub_sym.params import CarParams
-from mphub_sym.tyre import magic_formula, mu_effective
+from mphub_sym.tyre import ellipse_radius, magic_formula
 from scipy.optimize import minimize_scalar
 
 from .track import Track, validate_track
 
-__all__ = ["STATE_NAMES", "CONTROL_NAMES", "LOAD_TRANSFER_MODES", "LapProblem", "default_ellipse",
+__all__ = ["STATE_NAMES", "CONTROL_NAMES", "LOAD_TRANSFER_MODES", "LapProblem",
            "time_per_distance", "body_state", "lap_model"]
 
 STATE_NAMES = ("vx", "vy", "r", "n", "xi")
@@ -53,18 +53,7 @@ def body_state(z):
     return ca.vertcat(0, 0, 0, z[0], z[1], z[2])
 
 
-ELLIPSE_RADII = ("peak", "unloaded")
-
-
-def default_ellipse(car: CarParams) -> str:
-    """The friction-ellipse radius a car's own formulation uses: ``"unloaded"`` for
-    ``tum_racecar()`` (TUM's optimiser bounds every wheel by ``mu Fz``; a head-to-head solves its
-    problem), ``"peak"`` (the model's load-sensitive peak force) for every other car."""
-    from mphub_sym.params import tum_racecar
-    return "unloaded" if np.array_equal(car.vector(), tum_racecar().vector()) else "peak"
-
-
-def lap_model(load_transfer: str = "exact", ellipse: str = "peak") -> ca.Function:
+def lap_model(load_transfer: str = "exact") -> ca.Function:
     """``lap_model(z, u, a_lt, kappa, p)``: the car in the s-domain.
 
     Outputs ``dz_ds`` (5), ``dt_ds`` (s/m), ``grip2`` (4, ``(Fx^2 + Fy^2) / D^2`` per wheel,
@@ -78,10 +67,10 @@ def lap_model(load_transfer: str = "exact", ellipse: str = "peak") -> ca.Functio
     ``"fixed_point"`` ignores ``a_lt`` and closes the loop as the explicit model does
     (the registry's ``car_ocp_diagnostics``, the core's 4-iteration fixed point).
 
-    ``ellipse = "peak"`` (the model's own) makes the friction ellipse's radius the tyre's peak
-    force ``D = mu_eff(Fz) Fz`` (the diagnostics' ``D``); ``"unloaded"`` uses
-    ``mu_eff(0) Fz``, the load-insensitive radius of TUM's optimiser (its ellipse is ``mu Fz`` while
-    its Magic Formula peaks at ``mu Fz (1 - 0.1 Fz / 3000)``), for the head-to-head only.
+    ``D`` is the friction ellipse's radius ``mphub_sym.tyre.ellipse_radius`` with the car's
+    ``ellipse_load_sensitivity``: 1 (the default) the tyre's peak force ``mu_eff(Fz) Fz``, 0 the
+    load-insensitive ``mu_eff(0) Fz`` of TUM's optimiser (``tum_racecar()``: its ellipse is
+    ``mu Fz`` while its Magic Formula peaks at ``mu Fz (1 - 0.1 Fz / 3000)``).
     """
     if load_transfer not in LOAD_TRANSFER_MODES:
         raise ValueError(f"load_transfer must be one of {LOAD_TRANSFER_MODES}, got {load_transfer!r}")
@@ -102,11 +91,7 @@ def lap_model(load_transfer: str = "exact", ellipse: str = "peak") -> ca.Functio
     dz = ca.vertcat(sf * xdot[3], sf * xdot[4], sf * xdot[5],
                     sf * (vx * ca.sin(xi) + vy * ca.cos(xi)),
                     sf * r - kappa)
-    if ellipse not in ELLIPSE_RADII:
-        raise ValueError(f"ellipse must be one of {ELLIPSE_RADII}, got {ellipse!r}")
-    D = out["D"]
-    if ellipse == "unloaded":
-        D = Fz * mu_effective(0, p.mu, p.k_load, p.Fz0)
+    D = ellipse_radius(Fz, p.mu, p.k_load, p.Fz0, p.ellipse_load_sensitivity)
     grip2 = (Fx * Fx + Fy * Fy) / (D * D + 1e-6)
     fx = Fx / D
     fy = Fy / D
@@ -128,14 +113,12 @@ class LapProblem:
     load_transfer : ``"exact"`` (algebraic accelerations, the exact load-transfer equation as a
         constraint) or ``"fixed_point"`` (the explicit model's fixed point).
     slip_limit : keep every tyre at or below its peak slip angle (see :meth:`peak_slip_angles`).
-    ellipse : radius of the friction ellipse, ``"peak"`` or ``"unloaded"`` (see :func:`lap_model`).
     """
 
     track: Track
     car: CarParams
     load_transfer: str = "exact"
     slip_limit: bool = True
-    ellipse: str = "peak"
 
     def __post_init__(self) -> None:
         if not isinstance(self.car, CarParams):

@@ -181,7 +181,7 @@ class RadauCollocation:
         tau, C, B = collocation_matrices(d)
         Sz, Su, Sa = self.scales(problem)
         exact = problem.load_transfer == "exact"
-        model = lap_model(problem.load_transfer, problem.ellipse)
+        model = lap_model(problem.load_transfer)
         car = problem.car
         rates = problem.rate_limits()
         npar = car.size()

@@ -164,3 +164,13 @@ def test_throttle_and_handbrake_are_clipped_to_their_ranges():
     x = [0, 0, 0, 20.0, 0, 0]
     assert np.array(f(x, [0, 5.0, 0], P.vector())) == pytest.approx(np.array(f(x, [0, 1.0, 0], P.vector())))
     assert np.array(f(x, [0, 0, 3.0], P.vector())) == pytest.approx(np.array(f(x, [0, 0, 1.0], P.vector())))
+
+
+def test_ellipse_radius_spans_peak_force_to_load_insensitive_mu_fz():
+    from mphub_sym.tyre import ellipse_radius, mu_effective, peak_force
+    for Fz in (500.0, 3000.0, 6500.0):
+        assert float(ellipse_radius(Fz, 1.3, 0.1, 4000.0, 1.0)) == float(peak_force(Fz, 1.3, 0.1, 4000.0))
+        assert float(ellipse_radius(Fz, 1.3, 0.1, 4000.0, 0.0)) == pytest.approx(
+            float(mu_effective(0.0, 1.3, 0.1, 4000.0)) * Fz, rel=1e-15)
+        assert float(ellipse_radius(Fz, 1.3, 0.1, 4000.0, 0.4)) == pytest.approx(
+            float(mu_effective(0.4 * Fz, 1.3, 0.1, 4000.0)) * Fz, rel=1e-14)

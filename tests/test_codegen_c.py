@@ -230,8 +230,9 @@ def test_wrong_shapes_and_dtypes_are_refused_with_the_argument_named(stepper):
         stepper.batch(np.zeros((10, 6)), np.zeros((3, 10)))
     with pytest.raises(ValueError, match=r"U .*shape \(3, 10\)"):
         stepper.batch(np.zeros((6, 10)), np.zeros((3, 9)))
-    with pytest.raises(ValueError, match=r"P .*shape \(38, 10\)"):
-        stepper.batch(np.zeros((6, 10)), np.zeros((3, 10)), np.zeros(37))
+    n_p = ms.CarParams.size()
+    with pytest.raises(ValueError, match=rf"P .*shape \({n_p}, 10\)"):
+        stepper.batch(np.zeros((6, 10)), np.zeros((3, 10)), np.zeros(n_p - 1))
     with pytest.raises(ValueError, match="params"):
         stepper.params = np.zeros(5)
     with pytest.raises(ValueError, match="out for step"):

@@ -125,8 +125,18 @@ def test_outputs_follow_the_racing_line_schema(lap, tmp_path):
     assert np.allclose(back.vx_mps, lap.racing_line.vx_mps)
 
 
-def test_each_car_gets_its_own_friction_ellipse_radius(lap):
+def test_friction_ellipse_radius_follows_the_cars_load_sensitivity():
+    """The ellipse constraint's D: the peak force mu_eff(Fz) Fz for the seed car, TUM's
+    load-insensitive mu_eff(0) Fz = mu Fz for tum-racecar."""
     from mphub_sym import tum_racecar
-    assert ocp.default_ellipse(tum_racecar()) == "unloaded"  # TUM's mu Fz: the head-to-head
-    assert ocp.default_ellipse(seed_car()) == "peak"
-    assert lap.summary()["ellipse"] == "peak"
+    from mphub_sym.tyre import mu_effective, peak_force
+    model = ocp.lap_model("exact")
+    z, u, a_lt = [40.0, 0.4, 0.2, 0.5, 0.02], [0.03, 1500.0, 0.0], [1.0, 6.0]
+    for car, unloaded in ((seed_car(), False), (tum_racecar(), True)):
+        assert car.ellipse_load_sensitivity == (0.0 if unloaded else 1.0)
+        out = model(z=z, u=u, a_lt=a_lt, kappa=0.01, p=car.vector())
+        forces = ocp.problem.car_ocp_forces()(x=ocp.problem.body_state(z), u=u, a_lt=a_lt, p=car.vector())
+        Fz, Fx = np.array(forces["Fz"]).ravel(), np.array(forces["Fx"]).ravel()
+        D = np.array([float(mu_effective(0.0, car.mu, car.k_load, car.Fz0)) * f if unloaded
+                      else float(peak_force(f, car.mu, car.k_load, car.Fz0)) for f in Fz])
+        assert np.array(out["fx"]).ravel() == pytest.approx(Fx / D, rel=1e-12, abs=1e-15)

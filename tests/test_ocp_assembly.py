@@ -36,7 +36,7 @@ def _reference(nlp):
 
 
 @pytest.mark.parametrize("car, problem", [(seed_car(), {}),
-                                          (tum_racecar(), {"ellipse": "unloaded"}),
+                                          (tum_racecar(), {}),
                                           (seed_car(), {"load_transfer": "fixed_point", "slip_limit": False})])
 def test_assembled_derivatives_equal_ad_of_the_whole_nlp(car, problem):
     nlp, w, lam_g = _nlp(car, compile=False, **problem)
