@@ -67,6 +67,12 @@ class Page:
     def close(self):
         self.page.close()
 
+    def __enter__(self) -> "Page":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
 
 def test_page_loads_from_file_url_with_no_errors_and_crosscheck_matches_casadi(browser, site):
     html = (site / "index.html").read_text()
@@ -74,8 +80,7 @@ def test_page_loads_from_file_url_with_no_errors_and_crosscheck_matches_casadi(b
     for name in ("physics.js", "data.js", "racing_line.js", "crosscheck.js", "sim.js", "flow.js", "app.js",
                  "racing_line.json", "physics.mjs"):
         assert (site / name).is_file(), name
-    p = Page(browser, site)
-    try:
+    with Page(browser, site) as p:
         time.sleep(1.0)
         check = p.page.evaluate("window.mphub.crosscheck")
         assert check["pass"], check
@@ -93,13 +98,10 @@ def test_page_loads_from_file_url_with_no_errors_and_crosscheck_matches_casadi(b
         drag, down = (float(p.page.inner_text(s)) for s in ("#aero-drag", "#aero-down"))
         assert drag > 0 and down > 0                                       # car_diagnostics readouts
         assert p.problems == []
-    finally:
-        p.close()
 
 
 def test_self_driving_two_laps_on_track_within_2_percent_of_optimiser_with_viaduct_daf_above_1(browser, site):
-    p = Page(browser, site, "?speed=16")
-    try:
+    with Page(browser, site, "?speed=16") as p:
         opt = p.state()["optimalLap"]
         p.wait("window.mphub.state().lapTimes.length >= 2", timeout_s=2 * opt / 16 * 3 + 20)
         st = p.state()
@@ -111,14 +113,11 @@ def test_self_driving_two_laps_on_track_within_2_percent_of_optimiser_with_viadu
         assert min(st["dafPeaks"][:2]) > 1.0, st["dafPeaks"]
         assert st["events"] == 0, "the car touched a barrier"
         assert p.problems == []
-    finally:
-        p.close()
 
 
 def test_drive_key_hands_over_and_gears_handbrake_reverse_reset_work(browser, site):
-    p = Page(browser, site, "?speed=2")
-    kb = p.page.keyboard
-    try:
+    with Page(browser, site, "?speed=2") as p:
+        kb = p.page.keyboard
         assert p.state()["auto"]
         kb.down("ArrowUp")
         p.wait("!window.mphub.state().auto", 2)
@@ -145,13 +144,10 @@ def test_drive_key_hands_over_and_gears_handbrake_reverse_reset_work(browser, si
         kb.press("Enter")
         p.wait("window.mphub.state().auto && window.mphub.state().vx > 5", 3)
         assert p.problems == []
-    finally:
-        p.close()
 
 
 def test_track_editor_changes_the_track_and_its_export_reads_back(browser, site, tmp_path):
-    p = Page(browser, site)
-    try:
+    with Page(browser, site) as p:
         length0 = p.state()["trackLength"]
         p.page.keyboard.press("k")
         assert p.state()["editing"]
@@ -192,13 +188,10 @@ def test_track_editor_changes_the_track_and_its_export_reads_back(browser, site,
         out = web.build(tmp_path / "solved-site", solved, track_csv=csv)
         assert "line_stale: false" in (out.parent / "data.js").read_text()
         assert p.problems == []
-    finally:
-        p.close()
 
 
 def test_frame_rate_and_physics_time_at_1400x900_and_screenshot(browser, site, tmp_path):
-    p = Page(browser, site)
-    try:
+    with Page(browser, site) as p:
         time.sleep(3.0)
         fps, phys = [], []
         for _ in range(5):
@@ -212,8 +205,6 @@ def test_frame_rate_and_physics_time_at_1400x900_and_screenshot(browser, site, t
         p.page.screenshot(path=str(shot))
         assert shot.stat().st_size > 50_000
         assert p.problems == []
-    finally:
-        p.close()
 
 
 def test_racing_line_with_a_missing_field_is_rejected(tmp_path):
