@@ -1,4 +1,4 @@
-"""``mphub bench``: how fast each stepping path runs the double-track RK4 step at 250 Hz.
+"""How fast each stepping path runs the double-track RK4 step at 250 Hz.
 
 Measured in one process, medians over repeats, each path on the same inputs (a steering and
 throttle programme with hard braking, handbrake turns, standstill and reverse):
@@ -24,23 +24,10 @@ measured steps (0 means bit-identical).
 """
 from __future__ import annotations
 
-import argparse
-import json
 import os
 import time
 
-__all__ = ["add_arguments", "run", "measure", "demanding_inputs"]
-
-
-def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--json", action="store_true", help="print the rows as a JSON list")
-    parser.add_argument("--repeats", type=int, default=7, help="repeats per path (median), default 7")
-    parser.add_argument("--steps", type=int, default=10000, help="steps of the compiled rollout, default 10000")
-    parser.add_argument("--numpy-steps", type=int, default=200, help="steps of the numpy and per-call paths")
-    parser.add_argument("--cars", type=int, default=1000, help="cars in the batch, default 1000")
-    parser.add_argument("--no-vector", action="store_true", help="skip the libmvec batch")
-    parser.add_argument("--fast-math", action="store_true",
-                        help="also time a rollout built with -ffast-math (and report its deviation)")
+__all__ = ["measure", "format_table", "demanding_inputs"]
 
 
 def demanding_inputs(n_steps: int):
@@ -179,14 +166,3 @@ def format_table(rows: list[dict]) -> str:
                      f"{r['steps_per_s']:>11.3g}{r['ratio_to_numpy']:>9.1f}{r['ratio_to_sx_vm']:>9.2f}"
                      f"{r['max_abs_vs_sx_vm']:>15.2g}")
     return "\n".join(lines)
-
-
-def run(args) -> int:
-    rows = measure(repeats=args.repeats, n_steps=args.steps, numpy_steps=args.numpy_steps,
-                   n_cars=args.cars, vector=not args.no_vector, fast_math=args.fast_math)
-    if args.json:
-        print(json.dumps(rows, indent=1))
-    else:
-        print("double-track car, RK4 at 250 Hz, seed car; medians over repeats (batch: per car-step)")
-        print(format_table(rows))
-    return 0

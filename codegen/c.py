@@ -269,8 +269,17 @@ class Stepper:
 
     @params.setter
     def params(self, value) -> None:
-        np.copyto(self._p, _checked(value, (self.np,), "params"))
+        value = _checked(value, (self.np,), "params")
+        self._check_params(value)
+        np.copyto(self._p, value)
         self._tiled = None
+
+    def _check_params(self, P) -> None:
+        """Car parameter vectors go through the car's own field checks (a negative mass or a NaN
+        is refused here, not turned into a trajectory of NaNs)."""
+        from mphub_sym.params import CarParams
+        if self.np == CarParams.size() and self.function.name_in(2) == "p":
+            CarParams.check_vectors(P)
 
     @property
     def function(self) -> ca.Function:
@@ -320,6 +329,7 @@ class Stepper:
             if P.shape == (self.np,):
                 P = np.broadcast_to(P[:, None], (self.np, n))
             P = _checked(P, (self.np, n), "P")
+            self._check_params(P)
         return self.compiled.batch(X, U, P, out=out)
 
     def _bound_params_for(self, n: int) -> np.ndarray:

@@ -7,6 +7,11 @@ writes a temporary file in the cache folder, which is then renamed over the fina
 ``os.replace``, so two processes compiling the same source at once each install a complete
 library and neither ever sees a partial one. Each library has a digest file beside it; a cached
 library whose bytes no longer match (truncated, overwritten) is rebuilt instead of loaded.
+
+The cache is trusted as ssh trusts its keys: the folder is created readable by its owner only
+(mode 0700), and a cache folder that another user could write, or a library (or digest) that the
+current user does not own or that others could write, is refused with a ``CacheError`` instead of
+being loaded (loading a library runs its code).
 """
 from __future__ import annotations
 
@@ -22,7 +27,7 @@ from functools import lru_cache
 from pathlib import Path
 
 __all__ = ["CodegenError", "CompilerNotFoundError", "CompileError", "CacheError", "BuildOptions",
-           "cache_dir", "compiler_command", "build_key", "key_symbol", "compile_cached", "load_library",
+           "cache_dir", "compiler_command", "build_key", "key_symbol", "compile_cached", "load_library", "check_trusted",
            "IEEE_FLAGS", "WARNING_FLAGS"]
 
 WARNING_FLAGS = ("-Wall", "-Wextra", "-Werror")
@@ -160,9 +165,31 @@ def _atomic_write(folder: Path, final: Path, data: bytes) -> None:
         raise
 
 
+def _untrusted(path: Path) -> str | None:
+    """Why ``path`` (a cache folder or file) must not be trusted, or None."""
+    st = path.stat()
+    uid = os.getuid() if hasattr(os, "getuid") else None
+    if uid is not None and st.st_uid != uid:
+        return f"it belongs to another user (uid {st.st_uid}, you are {uid})"
+    if st.st_mode & 0o022:
+        return f"other users can write it (mode {st.st_mode & 0o777:04o}; fix with chmod go-w {str(path)!r})"
+    return None
+
+
+def check_trusted(path: Path, what: str = "cache folder") -> None:
+    """Raise ``CacheError`` if the existing ``path`` is not safe to load code from."""
+    reason = _untrusted(path)
+    if reason is not None:
+        raise CacheError(f"refusing the C {what} {str(path)!r}: {reason}; a library loaded from it runs "
+                         "its code (set MPHUB_CACHE_DIR to a folder of your own)")
+
+
 def _ensure_writable(folder: Path) -> None:
     try:
-        folder.mkdir(parents=True, exist_ok=True)
+        if not folder.exists():
+            folder.parent.mkdir(parents=True, exist_ok=True)
+            folder.mkdir(mode=0o700, exist_ok=True)
+        check_trusted(folder)
         probe = tempfile.NamedTemporaryFile(dir=folder, prefix=".probe.", delete=True)
         probe.close()
     except OSError as exc:
@@ -187,6 +214,7 @@ def _compile(source: str, name: str, folder: Path, key: str, compiler: list[str]
             if result.returncode != 0:
                 raise CompileError(f"compiling {name} failed (exit {result.returncode}): {' '.join(cmd)}\n"
                                    f"{(result.stderr + result.stdout).strip()}")
+        os.chmod(tmp, 0o700)   # whatever the umask: the trust check refuses group-writable libraries
         digest = _file_digest(Path(tmp))
         os.replace(tmp, library)
     finally:
@@ -196,9 +224,16 @@ def _compile(source: str, name: str, folder: Path, key: str, compiler: list[str]
 
 
 def _is_intact(library: Path) -> bool:
+    """Whether the cached ``library`` is complete (its digest matches); ``CacheError`` if it is
+    there but not trusted (see the module docstring)."""
     digest_file = library.with_suffix(".sha256")
+    if not (library.is_file() and digest_file.is_file()):
+        return False
+    check_trusted(library.parent)
+    check_trusted(library, "library")
+    check_trusted(digest_file, "library digest")
     try:
-        return library.is_file() and digest_file.read_text().strip() == _file_digest(library)
+        return digest_file.read_text().strip() == _file_digest(library)
     except OSError:
         return False
 
@@ -235,6 +270,8 @@ def compile_cached(source: str, name: str, options: BuildOptions | None = None,
     compiler = compiler_command()
     key = build_key(source, compiler, options)
     library = folder / f"{name}-{key[:16]}.so"
+    if folder.exists():
+        check_trusted(folder)
     if not force and _is_intact(library):
         return library, key, False
     text = source + f'\nconst char *{key_symbol(name)}(void);\nconst char *{key_symbol(name)}(void) {{ return "{key}"; }}\n'

@@ -70,6 +70,7 @@ class CSource:
     def write(self, out_dir) -> dict[str, Path]:
         """Write ``<prefix>.c``, ``<prefix>.h``, ``<prefix>_example.c`` and ``<prefix>_build.sh`` (the
         build line) into ``out_dir`` (created); returns the paths by kind."""
+        from mphub_sym.atomic import atomic_write_text
         out = Path(out_dir)
         out.mkdir(parents=True, exist_ok=True)
         files = {"source": (f"{self.prefix}.c", self.source), "header": (f"{self.prefix}.h", self.header),
@@ -77,9 +78,7 @@ class CSource:
                  "build": (f"{self.prefix}_build.sh", self.build_line() + "\n")}
         paths = {}
         for kind, (name, text) in files.items():
-            path = out / name
-            path.write_text(text)
-            paths[kind] = path
+            paths[kind] = atomic_write_text(out / name, text)
         return paths
 
 

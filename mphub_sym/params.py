@@ -23,6 +23,9 @@ __all__ = [
     "seed_bridge",
     "tum_racecar",
     "load_car_toml",
+    "car_by_name",
+    "car_toml",
+    "CAR_NAMES",
 ]
 
 _INF = float("inf")
@@ -37,6 +40,25 @@ def _p(unit: str, doc: str, lo: float = -_INF, hi: float = _INF, *, lo_open: boo
     return field(default=default, metadata=meta)
 
 
+def range_text(meta) -> str:
+    """A field's admissible range as text, e.g. ``(0, inf]`` or ``[0, 1]``."""
+    left = "(" if meta["lo_open"] else "["
+    hi = meta["hi"]
+    right = "]" if (np.isfinite(hi) or meta["allow_inf"]) else ")"
+    fmt = lambda v: "inf" if v == _INF else ("-inf" if v == -_INF else f"{v:g}")
+    return f"{left}{fmt(meta['lo'])}, {fmt(hi)}{right}"
+
+
+def field_table(cls) -> str:
+    """The fields of a parameter set as a numpydoc ``Parameters`` list (name, unit, range, meaning)."""
+    lines = ["Parameters", "----------"]
+    for f in fields(cls):
+        m = f.metadata
+        lines.append(f"{f.name} : float, {m['unit']}, {range_text(m)}")
+        lines.append(f"    {m['doc']}")
+    return "\n".join(lines)
+
+
 class _ParamSet:
     """Mixin: validation, vector conversion, symbolic views."""
 
@@ -44,6 +66,9 @@ class _ParamSet:
         for f in fields(self):
             value = getattr(self, f.name)
             meta = f.metadata
+            if isinstance(value, (bool, np.bool_)):
+                raise ValueError(f"{type(self).__name__}.{f.name} must be a real number in {meta['unit']}, "
+                                 f"got the boolean {bool(value)}")
             try:
                 value = float(value)
             except (TypeError, ValueError):
@@ -53,16 +78,46 @@ class _ParamSet:
             lo, hi = meta["lo"], meta["hi"]
             below = value <= lo if meta["lo_open"] else value < lo
             if below or value > hi:
-                left = "(" if meta["lo_open"] else "["
                 raise ValueError(
                     f"{type(self).__name__}.{f.name} = {value!r} {meta['unit']} is outside the physical "
-                    f"range {left}{lo}, {hi}]: {meta['doc']}"
+                    f"range {range_text(meta)}: {meta['doc']}"
                 )
             object.__setattr__(self, f.name, value)
         self._check_consistency()
 
     def _check_consistency(self) -> None:
         """Cross-field checks; overridden where needed."""
+
+    @classmethod
+    def _inconsistent_columns(cls, P: np.ndarray) -> list[int]:
+        """Columns of ``P`` that fail the cross-field checks; overridden where needed."""
+        return []
+
+    @classmethod
+    def field_docs(cls) -> dict[str, dict]:
+        """Every field's metadata by name: ``unit``, ``doc``, ``lo``, ``hi``, ``lo_open``, ``allow_inf``."""
+        return {f.name: dict(f.metadata) for f in fields(cls)}
+
+    @classmethod
+    def check_vectors(cls, P) -> None:
+        """Validate parameter vectors without building objects: ``P`` is ``(size,)`` or
+        ``(size, n)`` (one column a set). Raises ``ValueError`` naming the field, the column and
+        the value, like construction does (cross-field checks included)."""
+        P = np.asarray(P, dtype=float)
+        if P.ndim == 1:
+            P = P[:, None]
+        if P.ndim != 2 or P.shape[0] != cls.size():
+            raise ValueError(f"{cls.__name__} vectors must have {cls.size()} rows, got shape {P.shape}")
+        for i, f in enumerate(fields(cls)):
+            m, row = f.metadata, P[i]
+            lo_bad = row <= m["lo"] if m["lo_open"] else row < m["lo"]
+            bad = np.isnan(row) | lo_bad | (row > m["hi"]) | (np.isinf(row) & ~((row > 0) & m["allow_inf"]))
+            if bad.any():
+                k = int(np.flatnonzero(bad)[0])
+                raise ValueError(f"{cls.__name__}.{f.name} = {float(row[k])!r} {m['unit']} (column {k}) is outside "
+                                 f"the physical range {range_text(m)}: {m['doc']}")
+        for k in cls._inconsistent_columns(P):
+            cls.from_vector(P[:, k])   # raises with the cross-field message
 
     @classmethod
     def names(cls) -> tuple[str, ...]:
@@ -177,7 +232,12 @@ class CarParams(_ParamSet):
 
     def _check_consistency(self) -> None:
         if self.v_min >= self.v_max:
-            raise ValueError(f"CarParams.v_min = {self.v_min} must be below v_max = {self.v_max}")
+            raise ValueError(f"CarParams.v_min = {self.v_min:g} m/s must be below v_max = {self.v_max:g} m/s")
+
+    @classmethod
+    def _inconsistent_columns(cls, P: np.ndarray) -> list[int]:
+        names = cls.names()
+        return np.flatnonzero(P[names.index("v_min")] >= P[names.index("v_max")]).tolist()
 
     @property
     def L(self) -> float:
@@ -201,6 +261,10 @@ class BridgeParams(_ParamSet):
     def static_midspan_deflection(self, P: float) -> float:
         """Exact static mid-span deflection under a mid-span point load P (N): P L^3 / (48 EI)."""
         return P * self.L ** 3 / (48.0 * self.EI)
+
+
+CarParams.__doc__ += "\n" + field_table(CarParams)
+BridgeParams.__doc__ += "\n" + field_table(BridgeParams)
 
 
 def seed_car() -> CarParams:
@@ -258,31 +322,113 @@ def seed_bridge() -> BridgeParams:
 
 
 _CAR_SETS = {"seed": seed_car, "tum-racecar": tum_racecar}
+CAR_NAMES = tuple(_CAR_SETS)
+"""The named cars."""
+
+
+def _key_line(text: str, key: str) -> int | None:
+    """The line (1-based) where ``key = ...`` or ``[key]`` is written in a TOML text, if found."""
+    import re
+    pat = re.compile(rf"""^\s*(\[\s*{re.escape(key)}\s*\]|(["']?){re.escape(key)}\2\s*=)""")
+    for i, line in enumerate(text.splitlines(), 1):
+        if pat.match(line):
+            return i
+    return None
 
 
 def load_car_toml(path) -> CarParams:
-    """Read a car from a TOML file: ``base = "seed"`` (or ``"tum-racecar"``) and any field overrides
-    at top level or in a ``[car]`` table. An unknown key raises ``ValueError``."""
+    """Read a car from a TOML file.
+
+    The file is either flat (``base = "seed"`` or ``"tum-racecar"`` and field overrides at top
+    level) or holds everything in one ``[car]`` table, never both. Unknown keys or tables, values
+    that are not numbers (``true`` is not 1 kg) and values outside a field's range raise
+    ``ValueError`` naming the file, the line and the key (``mphub car --show seed`` prints a
+    complete file to start from).
+    """
     try:
         import tomllib
     except ModuleNotFoundError:  # Python 3.10
         import tomli as tomllib
-    with open(path, "rb") as fh:
-        data = tomllib.load(fh)
-    data = dict(data.get("car", data))
+    import difflib
+    from pathlib import Path
+
+    path = Path(path)
+    if path.is_dir():
+        raise ValueError(f"car file {path} is a directory, not a TOML file")
+    if not path.exists():
+        raise ValueError(f"car file {path}: no such file")
+    try:
+        text = path.read_bytes().decode("utf-8-sig")
+    except UnicodeDecodeError:
+        raise ValueError(f"{path}: not UTF-8 text (a car file is TOML)") from None
+    except OSError as exc:
+        raise ValueError(f"car file {path} cannot be read: {exc.strerror}") from None
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ValueError(f"{path}: not valid TOML: {exc}") from None
+
+    def where(key: str) -> str:
+        line = _key_line(text, key)
+        return f"{path}:{line}" if line else str(path)
+
+    tables = [k for k, v in data.items() if isinstance(v, dict)]
+    if tables:
+        if tables != ["car"]:
+            other = next(k for k in tables if k != "car")
+            raise ValueError(f"{where(other)}: unknown table [{other}]: a car file holds its fields at top level "
+                             f"or in one [car] table")
+        flat = [k for k in data if k != "car"]
+        if flat:
+            raise ValueError(f"{where(flat[0])}: {', '.join(flat)} at top level and a [car] table: write the car "
+                             f"either flat or in one [car] table, not both")
+        data = dict(data["car"])
+        nested = [k for k, v in data.items() if isinstance(v, dict)]
+        if nested:
+            raise ValueError(f"{where(nested[0])}: unknown table [car.{nested[0]}]")
+    data = dict(data)
     base = data.pop("base", "seed")
-    if base not in _CAR_SETS:
-        raise ValueError(f"{path}: unknown base car {base!r}; choose one of {sorted(_CAR_SETS)}")
-    unknown = sorted(set(data) - set(CarParams.names()))
-    if unknown:
-        raise ValueError(f"{path}: unknown car parameter(s) {unknown}; known: {list(CarParams.names())}")
-    return _CAR_SETS[base]().replace(**data)
+    if not isinstance(base, str) or base not in _CAR_SETS:
+        raise ValueError(f"{where('base')}: unknown base car {base!r}; choose one of {sorted(_CAR_SETS)}")
+    names = CarParams.names()
+    for key, value in data.items():
+        if key not in names:
+            close = difflib.get_close_matches(key, names, n=1)
+            hint = f" (did you mean {close[0]}?)" if close else ""
+            raise ValueError(f"{where(key)}: unknown car parameter {key!r}{hint}; mphub car --show seed lists them")
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            unit = CarParams.field_docs()[key]["unit"]
+            raise ValueError(f"{where(key)}: {key} must be a number in {unit}, got {value!r}")
+    try:
+        return _CAR_SETS[base]().replace(**data)
+    except ValueError as exc:
+        bad = next((k for k in data if f"CarParams.{k} " in str(exc) or f"CarParams.{k} =" in str(exc)), None)
+        raise ValueError(f"{where(bad) if bad else path}: {exc}") from None
 
 
 def car_by_name(name: str) -> CarParams:
     """A named car (``seed``, ``tum-racecar``) or a TOML file path."""
-    if name in _CAR_SETS:
-        return _CAR_SETS[name]()
-    if name.endswith(".toml"):
-        return load_car_toml(name)
-    raise ValueError(f"unknown car {name!r}: use one of {sorted(_CAR_SETS)} or a .toml file")
+    from pathlib import Path
+    text = str(name)
+    if text in _CAR_SETS:
+        return _CAR_SETS[text]()
+    if text.endswith(".toml") or "/" in text or Path(text).exists():
+        return load_car_toml(text)
+    raise ValueError(f"unknown car {text!r}: use one of {sorted(_CAR_SETS)} or a .toml file")
+
+
+def car_toml(name: str = "seed") -> str:
+    """A complete TOML file of a named car, every field with its unit, range and meaning as a
+    comment, ready to edit and load with ``load_car_toml`` (``mphub car --show NAME``)."""
+    car = _CAR_SETS[name]()
+    docs = CarParams.field_docs()
+    lines = [f"# mphub-sym car: {name} (every field of mphub_sym.CarParams, SI units).",
+             "# Load it with `mphub lap --car THIS_FILE.toml`; fields left out keep the base car's values.",
+             "# `inf` means no limit where a field allows it.", "", f'base = "{name}"', ""]
+    for key in CarParams.names():
+        m = docs[key]
+        v = getattr(car, key)
+        value = "inf" if v == _INF else repr(float(v))
+        lines.append(f"# {m['doc']} [{m['unit']}], range {range_text(m)}")
+        lines.append(f"{key} = {value}")
+    return "\n".join(lines) + "\n"

@@ -31,6 +31,28 @@ N_SPANS = 3
 
 _OPTS = {"cse": True}
 
+MAX_DT = 0.1
+"""Longest admitted integration step in s (10 Hz); the simulation runs at 250 Hz."""
+
+
+def check_dt(dt) -> float:
+    """``dt`` as a float if it is a time step in ``(0, MAX_DT]`` s, else ``ValueError`` (NaN, an
+    infinity, zero, a negative step and booleans included)."""
+    if isinstance(dt, bool) or not isinstance(dt, (int, float)) and not hasattr(dt, "__float__"):
+        raise ValueError(f"the time step dt must be a number of seconds, got {dt!r}")
+    value = float(dt)
+    if not (value > 0 and value <= MAX_DT):
+        raise ValueError(f"the time step dt must be in (0, {MAX_DT:g}] s, got {value:g} s "
+                         f"(the simulation's own step is 0.004 s, 250 Hz)")
+    return value
+
+
+def check_steps(n_steps) -> int:
+    """``n_steps`` if it is a whole number >= 1, else ``ValueError``."""
+    if isinstance(n_steps, bool) or not isinstance(n_steps, int) or n_steps < 1:
+        raise ValueError(f"n_steps must be a whole number >= 1, got {n_steps!r}")
+    return n_steps
+
 
 def _car_symbols():
     x = ca.SX.sym("x", 6)
@@ -49,6 +71,7 @@ def car_rhs() -> ca.Function:
 
 
 def _step_of(rhs: ca.Function, name: str, dt: float) -> ca.Function:
+    dt = check_dt(dt)
     x = ca.SX.sym("x", rhs.size1_in(0))
     u = ca.SX.sym("u", rhs.size1_in(1))
     pv = ca.SX.sym("p", rhs.size1_in(2))
@@ -67,6 +90,7 @@ def car_step(dt: float = DT) -> ca.Function:
 def car_rollout(n_steps: int, dt: float = DT) -> ca.Function:
     """``car_rollout(x0, U, p) -> X``: ``n_steps`` RK4 steps, ``U`` is 3 x N, ``X`` is 6 x N (the
     state after each step)."""
+    check_steps(n_steps)
     step = car_step(dt)
     acc = step.mapaccum("car_rollout_acc", n_steps)
     x0 = ca.MX.sym("x0", 6)
@@ -174,6 +198,7 @@ def bridge_rhs(n_modes: int = N_MODES, n_spans: int = N_SPANS) -> ca.Function:
 def bridge_step(dt: float = DT, n_modes: int = N_MODES, n_spans: int = N_SPANS) -> ca.Function:
     """``bridge_step(z, s, v, P, pb) -> z_next``: one RK4 step of the viaduct with the load moving
     at speed v (m/s) from s, so the stages see it at ``s``, ``s + v dt/2`` and ``s + v dt``."""
+    dt = check_dt(dt)
     z, pbv, pb = _bridge_symbols(n_modes, n_spans)
     s, v, P = ca.SX.sym("s"), ca.SX.sym("v"), ca.SX.sym("P")
     f = lambda t, zz: _bridge.viaduct_rhs(zz, s + v * t, P, pb, n_modes, n_spans)
@@ -210,6 +235,7 @@ def coupled_step(dt: float = DT, n_modes: int = N_MODES, n_spans: int = N_SPANS)
     the viaduct together. ``s`` is the car's arc-length position along the viaduct (m, negative or
     beyond the last span when the car is off it), advanced at the car's ground speed; the load is
     the car's weight plus its downforce at each stage."""
+    dt = check_dt(dt)
     x, u, pv, p = _car_symbols()
     z, pbv, pb = _bridge_symbols(n_modes, n_spans)
     s = ca.SX.sym("s")

@@ -5,9 +5,11 @@ gives a positive lateral force.
 """
 from __future__ import annotations
 
+import math
+
 import casadi as ca
 
-__all__ = ["mu_effective", "peak_force", "ellipse_radius", "magic_formula", "magic_formula_shape", "friction_ellipse_headroom",
+__all__ = ["peak_slip_angle", "mu_effective", "peak_force", "ellipse_radius", "magic_formula", "magic_formula_shape", "friction_ellipse_headroom",
            "headroom_fraction"]
 
 
@@ -70,3 +72,42 @@ def headroom_fraction(utilisation):
     utilisation ``s = Fy / D``: ``sqrt(max(0, 1 - s^2))``; the headroom is ``D`` times it (the
     same as :func:`friction_ellipse_headroom` for ``D >= 0``, with no square root per load)."""
     return ca.sqrt(ca.fmax(0, 1 - utilisation * utilisation))
+
+
+def peak_slip_angle(B: float, C: float, E: float) -> float:
+    """Slip angle (rad) at which the Magic Formula peaks, ``alpha* = x*/B`` (numeric, floats only).
+
+    ``sin(C atan(phi))`` with ``phi(x) = x - E (x - atan x)``, ``x = B alpha``, is largest where
+    ``C atan(phi) = pi/2``, i.e. ``x* - E (x* - atan x*) = tan(pi / (2C))``. For ``E <= 1``
+    ``phi`` increases with ``x``, so the root is unique and is found by bisection to machine
+    precision.
+
+    Raises ``ValueError`` when the curve has no peak: ``C <= 1`` (it rises monotonically towards
+    ``sin(C pi/2) D``), or ``E = 1`` with ``tan(pi/(2C)) >= pi/2`` (``phi`` stays below ``pi/2``).
+    """
+    B, C, E = float(B), float(C), float(E)
+    if not (B > 0 and math.isfinite(B)):
+        raise ValueError(f"stiffness factor B = {B:g} must be positive")
+    if C <= 1:
+        raise ValueError(f"shape factor C = {C:g} <= 1: the Magic Formula rises monotonically towards "
+                         f"sin(C pi/2) D and has no peak slip angle")
+    if E > 1:
+        raise ValueError(f"curvature factor E = {E:g} > 1 is outside the Magic Formula's range")
+    target = math.tan(math.pi / (2 * C))
+    phi = lambda x: x - E * (x - math.atan(x))
+    hi = 1.0
+    while phi(hi) < target:
+        hi *= 2
+        if hi > 1e9:
+            raise ValueError(f"the Magic Formula with C = {C:g}, E = {E:g} has no peak: "
+                             f"x - E (x - atan x) never reaches tan(pi/(2C)) = {target:.4g}")
+    lo = 0.0
+    for _ in range(200):
+        mid = 0.5 * (lo + hi)
+        if mid in (lo, hi):
+            break
+        if phi(mid) < target:
+            lo = mid
+        else:
+            hi = mid
+    return 0.5 * (lo + hi) / B

@@ -2,12 +2,11 @@
 
 Each check is a function returning one or more ``Row``s (check, reference, value, tolerance,
 passed). ``mphub verify`` prints them as a table (``--json`` as JSON) and exits non-zero if any row
-fails; the test suite asserts on the same functions.
+fails (:mod:`mphub_sym.cli.verify`); the test suite asserts on the same functions.
 """
 from __future__ import annotations
 
-import json
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 
 import casadi as ca
 import numpy as np
@@ -19,7 +18,7 @@ from .params import BridgeParams, CarParams, seed_bridge, seed_car
 from .steady_state import cornering_stiffness, steady_steer_at_radius, steady_turn_at_steer
 from .tyre import magic_formula, peak_force
 
-__all__ = ["Row", "CHECKS", "run_all", "add_arguments", "run"]
+__all__ = ["Row", "CHECKS", "run_all", "format_table"]
 
 
 @dataclass(frozen=True)
@@ -356,17 +355,3 @@ def format_table(rows: list[Row]) -> str:
     widths = [max(len(c[i]) for c in [head] + cells) for i in range(5)]
     line = lambda c: "  ".join(s.ljust(w) for s, w in zip(c, widths))
     return "\n".join([line(head), line(["-" * w for w in widths])] + [line(c) for c in cells])
-
-
-def add_arguments(parser) -> None:
-    parser.add_argument("--json", action="store_true", help="print the rows as JSON")
-
-
-def run(args) -> int:
-    rows = run_all()
-    if args.json:
-        print(json.dumps([asdict(r) for r in rows], indent=2))
-    else:
-        print(format_table(rows))
-        print(f"\n{sum(r.passed for r in rows)} of {len(rows)} checks pass")
-    return 0 if all(r.passed for r in rows) else 1

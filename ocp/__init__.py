@@ -4,20 +4,46 @@ Public API::
 
     import ocp
     from mphub_sym import seed_car
-    track = ocp.default_track()                      # or ocp.load_track("path.csv", smoothing=10)
+    track = ocp.load_track("Spa")                    # a shipped circuit, "default" or a CSV path
     result = ocp.solve_lap(track, seed_car(), step_m=3.0)
     print(result.status, result.lap_time_s)
     ocp.write_outputs(result, "out/")                # racing_line.csv/.json, summary.json, plots
-"""
-from .default_track import default_track
-from .lap import LapResult, solve_lap
-from .problem import LapProblem, lap_model, time_per_distance
-from .racing_line import SCHEMA, RacingLine
-from .track import DEFAULT_SMOOTHING, Track, TrackError, load_track, read_track_csv, track_from_points
-from .transcription import RadauCollocation
-from .output import write_outputs
-from .checks import interval_defects, resimulate
 
-__all__ = ["DEFAULT_SMOOTHING", "LapProblem", "LapResult", "RacingLine", "RadauCollocation", "SCHEMA",
-           "Track", "TrackError", "default_track", "interval_defects", "resimulate", "lap_model", "load_track", "read_track_csv",
-           "solve_lap", "time_per_distance", "track_from_points", "write_outputs"]
+The names are loaded on first use, so that the data modules (``ocp.track``, ``ocp.racing_line``,
+``ocp.circuits``) can be imported without the solver.
+"""
+from __future__ import annotations
+
+import importlib
+
+from .default_track import default_track   # the function (same name as its module)
+
+_NAMES = {
+    "LapResult": "lap", "solve_lap": "lap", "check_lap_inputs": "lap", "STEP_RANGE_M": "lap",
+    "MAX_INTERVALS": "lap",
+    "LapProblem": "problem", "lap_model": "problem", "time_per_distance": "problem",
+    "SCHEMA": "racing_line", "RacingLine": "racing_line", "RacingLineError": "racing_line",
+    "load_racing_line": "racing_line",
+    "DEFAULT_SMOOTHING": "track", "Track": "track", "TrackError": "track", "load_track": "track",
+    "read_track_csv": "track", "track_from_points": "track",
+    "find_circuit": "circuits",
+    "RadauCollocation": "transcription",
+    "write_outputs": "output",
+    "interval_defects": "checks", "resimulate": "checks",
+}
+
+__all__ = sorted([*_NAMES, "default_track"])
+
+
+def __getattr__(name: str):
+    try:
+        module = _NAMES[name]
+    except KeyError:
+        raise AttributeError(f"module 'ocp' has no attribute {name!r}") from None
+    value = getattr(importlib.import_module(f"{__name__}.{module}"), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__():
+    return sorted(set(globals()) | set(_NAMES))

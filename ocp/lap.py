@@ -14,7 +14,51 @@ from .racing_line import RacingLine, line_curvature
 from .track import Track
 from .transcription import NLPSolution, RadauCollocation
 
-__all__ = ["LapResult", "solve_lap", "racing_line_of"]
+__all__ = ["LapResult", "solve_lap", "racing_line_of", "check_lap_inputs", "STEP_RANGE_M", "MAX_INTERVALS",
+           "memory_estimate_gb"]
+
+STEP_RANGE_M = (0.5, 20.0)
+"""Admitted collocation step (m): below 0.5 m the grid only costs time and memory; above 20 m the
+intervals are longer than the shortest corners and the lap is wrong (at 1e6 m the default circuit
+solved to 46.8 s instead of 60.06 s) while IPOPT still reports success."""
+MAX_INTERVALS = 20_000
+"""Largest admitted number of collocation intervals (about 2.7 GB of memory)."""
+
+
+def memory_estimate_gb(n_intervals: int) -> float:
+    """Peak memory (GB) of a solve with ``n_intervals`` intervals: 0.1 GB plus 0.13 MB an interval
+    (measured on the 29 shipped circuits, 465 to 1,835 intervals, 0.16 to 0.34 GB)."""
+    return 0.1 + 1.3e-4 * n_intervals
+
+
+def check_lap_inputs(track: Track, car: CarParams, step_m: float, max_iter: int = 3000) -> int:
+    """Refuse inputs that would make a lap meaningless or its work unbounded, before any work.
+
+    Checks the step (a finite number in :data:`STEP_RANGE_M`), the number of intervals it makes
+    (at most :data:`MAX_INTERVALS`, the memory it would need named), the iteration limit
+    (a whole number >= 0), and the problem itself (``LapProblem``: a track wider than the car, tyres
+    with a Magic-Formula peak). Returns the number of intervals; raises ``ValueError``.
+    """
+    if isinstance(step_m, bool) or not isinstance(step_m, (int, float, np.floating, np.integer)):
+        raise ValueError(f"the step must be a number of m, got {step_m!r}")
+    step = float(step_m)
+    lo, hi = STEP_RANGE_M
+    if not (np.isfinite(step) and lo <= step <= hi):
+        raise ValueError(f"the step must be between {lo:g} m and {hi:g} m, got {step:g} m: longer "
+                         f"intervals than {hi:g} m cut corners (the lap comes out too fast), shorter ones "
+                         f"than {lo:g} m only cost time")
+    if isinstance(max_iter, bool) or not isinstance(max_iter, (int, np.integer)) or max_iter < 0:
+        raise ValueError(f"the iteration limit must be a whole number >= 0, got {max_iter!r}")
+    n = max(int(round(track.length / step)), 8)
+    if n > MAX_INTERVALS:
+        need = int(np.ceil(track.length / MAX_INTERVALS * 10)) / 10
+        raise ValueError(f"a {step:g} m step splits the {track.length / 1e3:.1f} km lap into {n:,} intervals, "
+                         f"more than the {MAX_INTERVALS:,} allowed (it would need about "
+                         f"{memory_estimate_gb(n):.1f} GB of memory); use a step of at least {need:g} m")
+    if not isinstance(car, CarParams):
+        raise TypeError(f"car must be a CarParams, got {type(car).__name__}")
+    LapProblem(track, car)
+    return n
 
 
 @dataclass(eq=False)
@@ -45,15 +89,17 @@ class LapResult:
     wall_s: float
     load_transfer: str
     nlp: NLPSolution = field(repr=False)
+    stopped: bool = False
+    car_source: str | None = None
 
     def summary(self) -> dict:
-        """The figures of ``summary.json``."""
-        return {"lap_time_s": self.lap_time_s, "status": self.status, "success": self.success,
-                "iterations": self.iterations, "solve_s": self.solve_s, "build_s": self.build_s,
-                "wall_s": self.wall_s, "n_intervals": self.n_intervals, "step_m": self.step_m,
-                "track": self.track.name, "track_length_m": self.track.length, "car": self.car_name,
-                "load_transfer": self.load_transfer, "max_violation": self.max_violation,
-                "violations": self.violations}
+        """The figures of ``summary.json`` (plain Python numbers)."""
+        return {"lap_time_s": float(self.lap_time_s), "status": self.status, "success": bool(self.success),
+                "stopped": bool(self.stopped), "iterations": int(self.iterations), "solve_s": float(self.solve_s),
+                "build_s": float(self.build_s), "wall_s": float(self.wall_s), "n_intervals": int(self.n_intervals),
+                "step_m": float(self.step_m), "track": self.track.name, "track_length_m": float(self.track.length),
+                "car": self.car_name, "car_file": self.car_source, "load_transfer": self.load_transfer,
+                "max_violation": float(self.max_violation), "violations": self.violations}
 
 
 def racing_line_of(problem: LapProblem, sol: NLPSolution) -> RacingLine:
@@ -89,7 +135,7 @@ def solve_lap(track: Track, car: CarParams, step_m: float = 3.0, warm_start=None
               car_name: str | None = None, load_transfer: str = "exact", slip_limit: bool = True,
               degree: int = 2,
               compile: bool = True, max_iter: int = 3000, tol: float = 1e-6,
-              ipopt_options: dict | None = None) -> LapResult:
+              ipopt_options: dict | None = None, should_stop=None, car_source: str | None = None) -> LapResult:
     """Minimum-lap-time racing line of ``car`` on ``track``.
 
     Parameters
@@ -105,6 +151,12 @@ def solve_lap(track: Track, car: CarParams, step_m: float = 3.0, warm_start=None
     slip_limit : keep the tyres at or below their peak slip angle (see ``LapProblem``).
     degree : Radau collocation degree. compile : compile the NLP to C (cached).
     max_iter, tol : IPOPT's iteration limit and tolerance. ipopt_options : extra IPOPT options.
+    should_stop : callable checked after every IPOPT iteration; when it returns true the solve
+        stops and returns its best iterate (``stopped`` is True, ``success`` False).
+    car_source : where the car came from (a TOML file's path), recorded in the summary.
+
+    The inputs are checked first (:func:`check_lap_inputs`): a step outside :data:`STEP_RANGE_M`,
+    too many intervals, a track not wider than the car raise ``ValueError`` before any work.
 
     Returns
     -------
@@ -113,9 +165,11 @@ def solve_lap(track: Track, car: CarParams, step_m: float = 3.0, warm_start=None
         worst violations; ``success`` is False. Never raises for a solver failure.
     """
     t0 = time.perf_counter()
+    check_lap_inputs(track, car, step_m, max_iter)
     problem = LapProblem(track, car, load_transfer=load_transfer, slip_limit=slip_limit)
     method = RadauCollocation(step_m=step_m, degree=degree, compile=compile, max_iter=max_iter, tol=tol)
-    sol = method.solve(problem, warm_start=warm_start, progress=progress, ipopt_options=ipopt_options)
+    sol = method.solve(problem, warm_start=warm_start, progress=progress, ipopt_options=ipopt_options,
+                       should_stop=should_stop)
     line = racing_line_of(problem, sol)
     lap = line.lap_time_s if np.isfinite(line.lap_time_s) else float("nan")
     return LapResult(status=sol.status, success=sol.success, lap_time_s=lap, iterations=sol.iterations,
@@ -123,4 +177,4 @@ def solve_lap(track: Track, car: CarParams, step_m: float = 3.0, warm_start=None
                      max_violation=sol.max_violation, track=track, car=car,
                      car_name=car_name or _car_name(car), step_m=float(sol.h), n_intervals=int(sol.s.size),
                      solve_s=sol.solve_s, build_s=sol.build_s, wall_s=time.perf_counter() - t0,
-                     load_transfer=load_transfer, nlp=sol)
+                     load_transfer=load_transfer, nlp=sol, stopped=sol.stopped, car_source=car_source)

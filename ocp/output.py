@@ -1,4 +1,11 @@
-"""Files of a solved lap: racing_line.csv, racing_line.json (the demo's input), summary.json, plots."""
+"""Files of a solved lap: racing_line.csv, racing_line.json (the demo's input), summary.json, plots.
+
+:func:`write_outputs` writes them as one set (``mphub_sym.atomic``): into a staging folder beside
+the target, published in one rename when complete. A converged result replaces the target folder
+as a whole; a result that did not converge (IPOPT's status is not a success, or the solve was
+stopped) goes to ``<target>/unconverged/`` and leaves a converged result in the target untouched,
+so a failed or interrupted re-run never destroys a good lap.
+"""
 from __future__ import annotations
 
 import json
@@ -6,12 +13,28 @@ from pathlib import Path
 
 import numpy as np
 
+from mphub_sym.atomic import StagingFolder, atomic_write_text, check_result_folder
+
 from .racing_line import SCHEMA
 
-__all__ = ["write_outputs", "racing_line_json", "VIADUCT_SPANS", "VIADUCT_SPAN_M"]
+__all__ = ["write_outputs", "write_lap_files", "racing_line_json", "viaduct_of", "result_target",
+           "LAP_SUMMARY_SCHEMA", "VIADUCT_SPANS", "VIADUCT_SPAN_M", "UNCONVERGED"]
 
 VIADUCT_SPANS = 3
 VIADUCT_SPAN_M = 40.0
+LAP_SUMMARY_SCHEMA = "mphub.lap_summary/1"
+UNCONVERGED = "unconverged"
+"""Sub-folder of an output folder that receives a result that did not converge."""
+
+
+def viaduct_of(track) -> dict | None:
+    """Where the demo's viaduct (three 40 m spans) stands on ``track``: the straightest stretch
+    (``Track.viaduct_start_s``), or None when the lap is too short to carry it (at least twice the
+    viaduct's length)."""
+    length = VIADUCT_SPANS * VIADUCT_SPAN_M
+    if track.length < 2 * length:
+        return None
+    return {"s_start_m": track.viaduct_start_s(length), "n_spans": VIADUCT_SPANS, "span_m": VIADUCT_SPAN_M}
 
 
 def racing_line_json(result) -> dict:
@@ -26,36 +49,61 @@ def racing_line_json(result) -> dict:
         "car_params": {k: (v if np.isfinite(v) else None) for k, v in result.car.as_dict().items()},
         "track": {"name": tr.name, "x_m": d["x"].tolist(), "y_m": d["y"].tolist(),
                   "w_tr_right_m": d["w_right"].tolist(), "w_tr_left_m": d["w_left"].tolist()},
-        "viaduct": {"s_start_m": tr.viaduct_start_s(VIADUCT_SPANS * VIADUCT_SPAN_M),
-                    "n_spans": VIADUCT_SPANS, "span_m": VIADUCT_SPAN_M},
+        "viaduct": viaduct_of(tr),
         "line": result.racing_line.json_line(),
     }
 
 
 def _finite(obj):
-    """JSON-safe copy: non-finite floats become None."""
+    """JSON-safe copy: non-finite floats become None, numpy scalars plain numbers."""
     if isinstance(obj, dict):
         return {k: _finite(v) for k, v in obj.items()}
     if isinstance(obj, (list, tuple)):
         return [_finite(v) for v in obj]
+    if isinstance(obj, np.generic):
+        obj = obj.item()
     if isinstance(obj, float) and not np.isfinite(obj):
         return None
     return obj
 
 
-def write_outputs(result, out_dir, plots: bool = True, extra_summary: dict | None = None) -> dict[str, Path]:
-    """Write ``racing_line.csv``, ``racing_line.json``, ``summary.json`` (with ``extra_summary``
-    merged in) and (``plots``) the PNG plots into ``out_dir`` (created). Returns the paths by name."""
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
+def lap_summary(result, extra: dict | None = None) -> dict:
+    """The ``summary.json`` document: the result's figures, whether it converged, the schema."""
+    return _finite({"schema": LAP_SUMMARY_SCHEMA, "converged": bool(result.success), **result.summary(),
+                    **(extra or {})})
+
+
+def write_lap_files(result, folder, plots: bool = True, extra_summary: dict | None = None) -> dict[str, Path]:
+    """Write the lap's files into the existing ``folder`` (no atomicity of its own: use it on a
+    staging folder, as :func:`write_outputs` does). Returns the paths by name."""
+    out = Path(folder)
     paths = {"racing_line.csv": result.racing_line.to_csv(out / "racing_line.csv")}
-    p = out / "racing_line.json"
-    p.write_text(json.dumps(_finite(racing_line_json(result))))
-    paths["racing_line.json"] = p
-    p = out / "summary.json"
-    p.write_text(json.dumps(_finite({**result.summary(), **(extra_summary or {})}), indent=2))
-    paths["summary.json"] = p
+    paths["racing_line.json"] = atomic_write_text(out / "racing_line.json", json.dumps(_finite(racing_line_json(result))))
+    paths["summary.json"] = atomic_write_text(out / "summary.json", json.dumps(lap_summary(result, extra_summary), indent=2))
     if plots:
         from .plots import plot_all
         paths.update(plot_all(result, out))
     return paths
+
+
+def result_target(out_dir, converged: bool) -> Path:
+    """Where a result goes: ``out_dir`` itself when it converged, else ``out_dir/unconverged``."""
+    out = Path(out_dir)
+    return out if converged else out / UNCONVERGED
+
+
+def write_outputs(result, out_dir, plots: bool = True, extra_summary: dict | None = None) -> dict[str, Path]:
+    """Write ``racing_line.csv``, ``racing_line.json``, ``summary.json`` (with ``extra_summary``
+    merged in) and (``plots``) the PNG plots as one set.
+
+    A converged result replaces ``out_dir`` as a whole; one that did not converge is written to
+    ``out_dir/unconverged/`` (see the module docstring). ``out_dir`` is checked first
+    (``mphub_sym.atomic.check_result_folder``: a file, an unwritable place or a folder of other
+    files raise ``ResultFolderError``). Returns the written paths by name.
+    """
+    out = check_result_folder(out_dir, "output folder")
+    target = result_target(out, bool(result.success))
+    with StagingFolder(target) as staging:
+        written = write_lap_files(result, staging.path, plots=plots, extra_summary=extra_summary)
+        staging.commit()
+    return {name: target / p.name for name, p in written.items()}

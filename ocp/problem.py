@@ -22,8 +22,7 @@ import numpy as np
 
 from mphub_sym import car_ocp_diagnostics, car_ocp_forces
 from mphub_sym.params import CarParams
-from mphub_sym.tyre import ellipse_radius, magic_formula
-from scipy.optimize import minimize_scalar
+from mphub_sym.tyre import ellipse_radius, peak_slip_angle
 
 from .track import Track, validate_track
 
@@ -126,6 +125,8 @@ class LapProblem:
         if self.load_transfer not in LOAD_TRANSFER_MODES:
             raise ValueError(f"load_transfer must be one of {LOAD_TRANSFER_MODES}, got {self.load_transfer!r}")
         validate_track(self.track, min_width_m=self.car.width)
+        if self.slip_limit:
+            self.peak_slip_angles()
 
     def n_bounds(self, s) -> tuple[np.ndarray, np.ndarray]:
         """Track limits on the lateral offset at arc lengths ``s``: the car's centre stays half its
@@ -153,10 +154,12 @@ class LapProblem:
         model, not the tyre, allows)."""
         c = self.car
         out = []
-        for B, C, E in ((c.B_f, c.C_f, c.E_f), (c.B_r, c.C_r, c.E_r)):
-            res = minimize_scalar(lambda a: -float(magic_formula(a, 1.0, B, C, E)), bounds=(1e-4, 1.5),
-                                  method="bounded", options={"xatol": 1e-10})
-            out.append(float(res.x))
+        for axle, (B, C, E) in (("front", (c.B_f, c.C_f, c.E_f)), ("rear", (c.B_r, c.C_r, c.E_r))):
+            try:
+                out.append(peak_slip_angle(B, C, E))
+            except ValueError as exc:
+                raise ValueError(f"the {axle} tyre's {exc}; the lap-time problem keeps the tyres at or "
+                                 f"below their peak (slip_limit), so it needs a curve with a peak") from None
         return np.array(out)
 
     def rate_limits(self) -> np.ndarray:

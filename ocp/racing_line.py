@@ -1,7 +1,10 @@
 """The racing line: per-node arrays of the optimal lap, and its CSV and JSON forms.
 
 ``racing_line.json`` is what the browser demo reads (schema ``mphub.racing_line/1``); arrays hold
-one value per node of the closed lap, without repeating the first node at the end.
+one value per node of the closed lap, without repeating the first node at the end. This module is
+the one definition of that format: :func:`load_racing_line` validates a document (the optimiser's
+warm start and the demo both read through it), :func:`~ocp.output.racing_line_json` writes it.
+It is a data module: it imports neither the solver nor CasADi.
 """
 from __future__ import annotations
 
@@ -12,12 +15,94 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["RacingLine", "SCHEMA", "JSON_LINE_FIELDS", "line_curvature"]
+__all__ = ["RacingLine", "SCHEMA", "JSON_LINE_FIELDS", "OPTIONAL_LINE_FIELDS", "TRACK_FIELDS", "RacingLineError", "load_racing_line",
+           "line_curvature"]
 
 SCHEMA = "mphub.racing_line/1"
 JSON_LINE_FIELDS = ("s_m", "t_s", "x_m", "y_m", "psi_rad", "kappa_radpm", "vx_mps", "vy_mps", "r_radps",
                     "ax_mps2", "ay_mps2", "n_m", "delta_rad", "F_drive_N", "F_brake_N")
 """The per-node arrays of ``racing_line.json``'s ``line`` object."""
+OPTIONAL_LINE_FIELDS = ("xi_rad",)
+"""Arrays written since the schema's first files and read when present (``xi_rad``: the heading
+relative to the centre line, which a warm start needs)."""
+TRACK_FIELDS = ("x_m", "y_m", "w_tr_right_m", "w_tr_left_m")
+"""The arrays of its ``track`` object (the track's centre line and widths, CSV column names)."""
+
+
+class RacingLineError(ValueError):
+    """A ``racing_line.json`` that does not follow the schema; the message names the file and the
+    problem."""
+
+
+def _arrays(obj, keys, where: str, what: str, n_min: int = 4, allow_missing=()) -> int:
+    if not isinstance(obj, dict):
+        raise RacingLineError(f"{where}: {what} must be an object, got {type(obj).__name__}")
+    n = None
+    for k in keys:
+        if k not in obj:
+            if k in allow_missing:
+                continue
+            raise RacingLineError(f"{where}: {what} has no field {k!r}")
+        v = obj[k]
+        if not isinstance(v, list) or any(isinstance(e, bool) or not isinstance(e, (int, float)) for e in v):
+            raise RacingLineError(f"{where}: {what} field {k!r} must be a list of numbers")
+        if n is None:
+            n = len(v)
+        elif len(v) != n:
+            raise RacingLineError(f"{where}: {what} field {k!r} has {len(v)} values, expected {n}")
+        bad = [i for i, e in enumerate(v) if not np.isfinite(e)]
+        if bad:
+            raise RacingLineError(f"{where}: {what} field {k!r} has a non-finite value at index {bad[0]}")
+    if n is None or n < n_min:
+        raise RacingLineError(f"{where}: {what} needs at least {n_min} points, got {n or 0}")
+    return n
+
+
+def load_racing_line(path_or_doc, *, need_line: bool = True) -> dict:
+    """Read and validate a ``mphub.racing_line/1`` document (a path or an already parsed dict).
+
+    Checks the schema name, the keys, that every array of ``line`` (:data:`JSON_LINE_FIELDS`) and of
+    ``track`` (:data:`TRACK_FIELDS`) is a list of finite numbers of one length, a positive lap time
+    and the ``viaduct`` object (or null: no viaduct). ``need_line = False`` admits ``line = null``
+    (a track without a solved line, as the demo uses). Raises :class:`RacingLineError` naming the
+    file; ``OSError`` if it cannot be read.
+    """
+    if isinstance(path_or_doc, dict):
+        doc, where = path_or_doc, "racing line"
+    else:
+        where = str(path_or_doc)
+        p = Path(path_or_doc)
+        if p.is_dir():
+            raise RacingLineError(f"{where} is a directory, not a racing_line.json file")
+        try:
+            doc = json.loads(p.read_text(encoding="utf-8-sig"))
+        except UnicodeDecodeError:
+            raise RacingLineError(f"{where}: not UTF-8 text (a racing_line.json is JSON)") from None
+        except json.JSONDecodeError as exc:
+            raise RacingLineError(f"{where}:{exc.lineno}: not JSON ({exc.msg})") from None
+    if not isinstance(doc, dict):
+        raise RacingLineError(f"{where}: a racing line is a JSON object, got a {type(doc).__name__}")
+    if doc.get("schema") != SCHEMA:
+        raise RacingLineError(f"{where}: not a {SCHEMA} file (schema {doc.get('schema')!r})")
+    for key in ("lap_time_s", "track", "viaduct", "line"):
+        if key not in doc:
+            raise RacingLineError(f"{where}: missing {key!r}")
+    _arrays(doc["track"], TRACK_FIELDS, where, "track")
+    if doc["line"] is None and not need_line:
+        return doc
+    _arrays(doc["line"], JSON_LINE_FIELDS + OPTIONAL_LINE_FIELDS, where, "line", allow_missing=OPTIONAL_LINE_FIELDS)
+    lap = doc["lap_time_s"]
+    if isinstance(lap, bool) or not isinstance(lap, (int, float)) or not (np.isfinite(lap) and lap > 0):
+        raise RacingLineError(f"{where}: lap_time_s must be a positive number, got {lap!r}")
+    s = np.asarray(doc["line"]["s_m"], dtype=float)
+    if np.any(np.diff(s) <= 0):
+        raise RacingLineError(f"{where}: line s_m must increase along the lap")
+    v = doc["viaduct"]
+    if v is not None:
+        if not isinstance(v, dict) or not all(isinstance(v.get(k), (int, float)) and not isinstance(v.get(k), bool)
+                                              for k in ("s_start_m", "n_spans", "span_m")):
+            raise RacingLineError(f"{where}: viaduct must be null or have numbers s_start_m, n_spans, span_m")
+    return doc
 
 
 @dataclass(frozen=True, eq=False)
@@ -72,15 +157,14 @@ class RacingLine:
 
     def json_line(self) -> dict[str, list]:
         """The ``line`` object of ``racing_line.json``."""
-        return {k: np.asarray(getattr(self, k), dtype=float).tolist() for k in JSON_LINE_FIELDS}
+        return {k: np.asarray(getattr(self, k), dtype=float).tolist() for k in JSON_LINE_FIELDS + OPTIONAL_LINE_FIELDS}
 
     @classmethod
-    def from_json(cls, path) -> "RacingLine":
-        """Read the line of a ``racing_line.json`` (``xi_rad`` is rebuilt as 0 where missing)."""
-        data = json.loads(Path(path).read_text())
-        if data.get("schema") != SCHEMA:
-            raise ValueError(f"{path}: not a {SCHEMA} file (schema {data.get('schema')!r})")
-        line = {k: np.asarray(v, dtype=float) for k, v in data["line"].items()}
+    def from_json(cls, path_or_doc) -> "RacingLine":
+        """Read the line of a ``racing_line.json`` (path or parsed document), validated by
+        :func:`load_racing_line` (``xi_rad`` is rebuilt as 0 where missing)."""
+        data = load_racing_line(path_or_doc)
+        line = {k: np.asarray(v, dtype=float) for k, v in data["line"].items() if k in JSON_LINE_FIELDS + OPTIONAL_LINE_FIELDS}
         line.setdefault("xi_rad", np.zeros_like(line["s_m"]))
         return cls(**{k: line[k] for k in (f.name for f in fields(cls)) if k != "lap_time_s"},
                    lap_time_s=float(data["lap_time_s"]))

@@ -18,12 +18,19 @@ from pathlib import Path
 import numpy as np
 from scipy.interpolate import splev, splprep
 
-__all__ = ["Track", "TrackError", "track_from_points", "load_track", "read_track_csv", "DEFAULT_SMOOTHING"]
+__all__ = ["Track", "TrackError", "track_from_points", "load_track", "load_track_file", "read_track_csv",
+           "DEFAULT_SMOOTHING", "MAX_COORDINATE_M", "MAX_LAP_M"]
 
 DEFAULT_SMOOTHING = 10.0
 """Default smoothing of surveyed centre lines: ``splprep``'s ``s`` (m^2, sum of squared deviations)
 on the points resampled at 1 m. 0 interpolates the points exactly."""
 
+MAX_COORDINATE_M = 1e6
+"""Largest admitted coordinate or width (m): 1,000 km from the origin."""
+MAX_LAP_M = 100e3
+"""Longest admitted centre line (m); the Nordschleife is 20.8 km."""
+MIN_LAP_M = 200.0
+"""A lap shorter than this (m) that is wider than its radius is taken for one drawn in km."""
 _RESAMPLE_M = 1.0
 _SAMPLE_M = 0.5
 
@@ -85,7 +92,7 @@ class Track:
     def nodes(self, step_m: float) -> tuple[np.ndarray, float]:
         """Arc lengths of ``N = round(length / step_m)`` evenly spaced nodes and their spacing ``h``."""
         if not (np.isfinite(step_m) and step_m > 0):
-            raise ValueError(f"step_m must be a positive length in m, got {step_m!r}")
+            raise ValueError(f"step_m must be a positive length in m, got {float(step_m)}")
         n = max(int(round(self.length / step_m)), 8)
         h = self.length / n
         return np.arange(n) * h, h
@@ -180,7 +187,21 @@ def validate_raw_points(x, y, w_right, w_left) -> None:
     for key in ("w_right", "w_left"):
         bad = np.flatnonzero(arrays[key] <= 0)
         if bad.size:
-            raise TrackError(f"track width {key} must be positive; point {bad[0]} has {arrays[key][bad[0]]!r} m")
+            raise TrackError(f"track width {key} must be positive; point {bad[0]} has {float(arrays[key][bad[0]]):g} m")
+    for key, v in arrays.items():
+        far = np.flatnonzero(np.abs(v) > MAX_COORDINATE_M)
+        if far.size:
+            raise TrackError(f"track {key} = {float(v[far[0]]):g} m at point {far[0]} is beyond "
+                             f"{MAX_COORDINATE_M / 1e3:,.0f} km: the format is in metres")
+    loop = float(np.hypot(np.diff(np.append(x, x[0])), np.diff(np.append(y, y[0]))).sum())
+    if loop > MAX_LAP_M:
+        raise TrackError(f"the centre line is {loop / 1e3:,.0f} km long, longer than any circuit "
+                         f"({MAX_LAP_M / 1e3:.0f} km at most): the format is in metres")
+    radius = loop / (2 * np.pi)
+    width = float(np.median(w_right + w_left))
+    if loop < MIN_LAP_M and width > radius:
+        raise TrackError(f"the lap is only {loop:.3g} m long but {width:.3g} m wide (wider than its "
+                         f"radius {radius:.3g} m): are the coordinates in km? The format is in metres")
 
 
 def _segments_intersect(x, y) -> tuple[int, int] | None:
@@ -241,7 +262,8 @@ def validate_track(track: Track, min_width_m: float = 0.0) -> None:
         k = int(np.argmax(ratio))
         raise TrackError(f"track {track.name!r}: corner radius {1 / abs(track.curvature[k]):.2f} m at "
                          f"s = {track.s[k]:.1f} m is smaller than the inner half-width {inner[k]:.2f} m "
-                         f"(the edge normals cross); smooth the centre line more or check the widths")
+                         f"(the inner edge would fold over itself); check the widths there, or load the track with "
+                         f"clip_inner_width (mphub --clip-inner-width) to clip the inner width to 0.9 times the radius")
 
 
 # --- construction -----------------------------------------------------------------------------
@@ -293,7 +315,7 @@ def track_from_points(x, y, w_right, w_left=None, *, name: str = "track",
     w_right = np.array(np.broadcast_to(np.asarray(w_right, dtype=float), x.shape))
     w_left = np.array(np.broadcast_to(np.asarray(w_left, dtype=float), x.shape))
     if not (np.isfinite(smoothing) and smoothing >= 0):
-        raise ValueError(f"smoothing must be a finite non-negative number, got {smoothing!r}")
+        raise ValueError(f"smoothing must be a finite non-negative number, got {float(smoothing)}")
     validate_raw_points(x, y, w_right, w_left)
     x, y, w_right, w_left = _open_loop(x, y, w_right, w_left)
     validate_raw_points(x, y, w_right, w_left)
@@ -338,54 +360,106 @@ def track_from_points(x, y, w_right, w_left=None, *, name: str = "track",
                  allow_crossings=allow_crossings)
 
 
-def read_track_csv(path) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+def read_track_csv(path, text: str | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Read ``x_m, y_m, w_tr_right_m, w_tr_left_m`` (or 3 columns: x, y, total width split evenly),
-    separated by ``,`` or ``;``, lines starting with ``#`` ignored.
+    separated by ``,`` or ``;``, lines starting with ``#`` ignored, UTF-8 with or without a BOM.
 
-    Raises ``FileNotFoundError`` for a missing file and :class:`TrackError` for a malformed one.
+    This is the one reader of the track format (the optimiser's and the demo's). ``text``, when
+    given, is read instead of the file and ``path`` only names it in messages.
+
+    Raises ``FileNotFoundError`` for a missing file, ``IsADirectoryError`` for a folder and
+    :class:`TrackError` for a malformed one; every message names the file (and the line).
     """
     path = Path(path)
-    if not path.is_file():
-        raise FileNotFoundError(f"track file {path} not found")
-    rows = []
-    with open(path, newline="") as fh:
-        text = fh.read()
-    delim = ";" if text.count(";") > text.count(",") else ","
-    for lineno, row in enumerate(csv.reader(text.splitlines(), delimiter=delim), start=1):
-        if not row or not "".join(row).strip() or row[0].lstrip().startswith("#"):
-            continue
-        if len(row) not in (3, 4):
-            raise TrackError(f"{path}:{lineno}: expected 3 or 4 columns (x_m, y_m, w_tr_right_m, w_tr_left_m), got {len(row)}")
+    if text is None:
+        if path.is_dir():
+            raise IsADirectoryError(f"track file {path} is a directory, not a CSV file")
+        if not path.exists():
+            raise FileNotFoundError(f"track file {path} not found")
+        raw = path.read_bytes()
         try:
-            rows.append([float(v) for v in row])
-        except ValueError:
-            raise TrackError(f"{path}:{lineno}: not a number in {row!r}") from None
+            text = raw.decode("utf-8-sig")
+        except UnicodeDecodeError as exc:
+            line = raw[:exc.start].count(b"\n") + 1
+            raise TrackError(f"{path}:{line}: not UTF-8 text (byte 0x{raw[exc.start]:02x} at offset "
+                             f"{exc.start}): a track is a CSV text file") from None
+    elif text.startswith("\ufeff"):
+        text = text[1:]
+    rows, lines = [], []
+    delim = ";" if text.count(";") > text.count(",") else ","
+    try:
+        for lineno, row in enumerate(csv.reader(text.splitlines(), delimiter=delim), start=1):
+            if not row or not "".join(row).strip() or row[0].lstrip().startswith("#"):
+                continue
+            if len(row) not in (3, 4):
+                raise TrackError(f"{path}:{lineno}: expected 3 or 4 columns (x_m, y_m, w_tr_right_m, "
+                                 f"w_tr_left_m), got {len(row)}")
+            try:
+                rows.append([float(v) for v in row])
+            except ValueError:
+                shown = ", ".join(v if len(v) <= 20 else v[:17] + "..." for v in row)
+                raise TrackError(f"{path}:{lineno}: not a number in '{shown}'") from None
+            lines.append(lineno)
+    except csv.Error as exc:
+        raise TrackError(f"{path}:{lineno + 1}: {exc}") from None
     if not rows:
         raise TrackError(f"{path}: no track points")
     ncol = {len(r) for r in rows}
     if len(ncol) != 1:
         raise TrackError(f"{path}: rows have different numbers of columns {sorted(ncol)}")
     a = np.array(rows)
+    bad = np.argwhere(~np.isfinite(a))
+    if bad.size:
+        i, j = bad[0]
+        raise TrackError(f"{path}:{lines[i]}: column {j + 1} is not a finite number ({float(a[i, j])})")
     if a.shape[1] == 3:
         return a[:, 0], a[:, 1], a[:, 2] / 2, a[:, 2] / 2
     return a[:, 0], a[:, 1], a[:, 2], a[:, 3]
 
 
-def load_track(path_or_default="default", smoothing: float | None = None, *, allow_crossings: bool = False,
-               clip_inner_width: bool = False) -> Track:
-    """The embedded default circuit (``"default"``) or a track CSV file.
+def load_track_file(path, smoothing: float | None = None, *, name: str | None = None,
+                    allow_crossings: bool = False, clip_inner_width: bool = False, text: str | None = None) -> Track:
+    """A track from a CSV file (see :func:`read_track_csv` and :func:`track_from_points`); every
+    error names the file."""
+    x, y, wr, wl = read_track_csv(path, text=text)
+    try:
+        return track_from_points(x, y, wr, wl, name=name or Path(path).stem, allow_crossings=allow_crossings,
+                                 clip_inner_width=clip_inner_width,
+                                 smoothing=DEFAULT_SMOOTHING if smoothing is None else smoothing)
+    except TrackError as exc:
+        raise TrackError(f"{path}: {exc}") from None
+
+
+def load_track(name_or_path="default", smoothing: float | None = None, *, allow_crossings: bool | None = None,
+               clip_inner_width: bool | None = None) -> Track:
+    """The embedded default circuit (``"default"``), a shipped circuit by name (``"Spa"``,
+    case-insensitive; ``mphub tracks`` lists them) or a track CSV file.
 
     Parameters
     ----------
-    path_or_default : ``"default"`` or a path to a ``# x_m,y_m,w_tr_right_m,w_tr_left_m`` file.
+    name_or_path : ``"default"``, a circuit name, or a path to a ``# x_m,y_m,w_tr_right_m,w_tr_left_m``
+        file. A string with a path separator or a ``.csv`` ending is always a path.
     smoothing : periodic smoothing spline's ``s`` (m^2, on 1 m resampled points); default
-        :data:`DEFAULT_SMOOTHING` for files, 0 (interpolation) for the designed default circuit.
-    allow_crossings, clip_inner_width : see :func:`track_from_points`.
+        :data:`DEFAULT_SMOOTHING` for surveyed tracks, 0 (interpolation) for the designed default circuit.
+    allow_crossings, clip_inner_width : see :func:`track_from_points`; ``None`` takes a shipped
+        circuit's own setting (off for files).
+
+    Raises
+    ------
+    FileNotFoundError, IsADirectoryError, TrackError
+        Naming the file, or the unknown name with the closest circuit names.
     """
-    if str(path_or_default) == "default":
+    from .circuits import find_circuit, suggestion
+    text = str(name_or_path)
+    if text.lower() == "default":
         from .default_track import default_track
         return default_track() if smoothing is None else default_track(smoothing=smoothing)
-    x, y, wr, wl = read_track_csv(path_or_default)
-    return track_from_points(x, y, wr, wl, name=Path(path_or_default).stem, allow_crossings=allow_crossings,
-                             clip_inner_width=clip_inner_width,
-                             smoothing=DEFAULT_SMOOTHING if smoothing is None else smoothing)
+    looks_like_path = isinstance(name_or_path, Path) or "/" in text or "\\" in text or text.lower().endswith(".csv")
+    circuit = None if looks_like_path else find_circuit(text)
+    if circuit is not None:
+        return circuit.load(smoothing=smoothing, allow_crossings=allow_crossings, clip_inner_width=clip_inner_width)
+    if not looks_like_path and not Path(text).exists():
+        raise TrackError(f"no track called {text!r}{suggestion(text)}: give a circuit name "
+                         f"(mphub tracks lists them), 'default' or a CSV file")
+    return load_track_file(text, smoothing=smoothing, allow_crossings=bool(allow_crossings),
+                           clip_inner_width=bool(clip_inner_width))

@@ -79,20 +79,28 @@ class NLPSolution:
     w: np.ndarray | None = None
     lam_x: np.ndarray | None = None
     lam_g: np.ndarray | None = None
+    stopped: bool = False
+    """Whether ``should_stop`` ended the solve (an interrupt, a time limit, a client gone)."""
 
 
 class _Progress(ca.Callback):
-    """IPOPT iteration callback: reports objective and constraint violation, keeps the least
-    infeasible iterate (the best iterate returned when the solve fails)."""
+    """IPOPT iteration callback: reports objective, lap time and constraint violation, keeps the
+    least infeasible iterate (the best iterate returned when the solve fails) and asks IPOPT to
+    stop (``User_Requested_Stop``) when ``should_stop()`` is true. A ``KeyboardInterrupt`` raised
+    while it runs (a second Ctrl-C) stops IPOPT too and is raised again once IPOPT has returned."""
 
-    def __init__(self, nx, ng, lbx, ubx, lbg, ubg, report):
+    def __init__(self, nx, ng, lbx, ubx, lbg, ubg, report, should_stop=None, lap_time=None):
         ca.Callback.__init__(self)
         self.nx, self.ng = nx, ng
         self.lbx, self.ubx, self.lbg, self.ubg = lbx, ubx, lbg, ubg
         self.report = report
+        self.should_stop = should_stop
+        self.lap_time = lap_time
         self.iteration = 0
         self.best = None
         self.best_inf = np.inf
+        self.stopped = False
+        self.aborted = False
         self.t0 = time.perf_counter()
         self.construct("lap_progress", {})
 
@@ -119,17 +127,26 @@ class _Progress(ca.Callback):
         return ca.Sparsity(0, 0)
 
     def eval(self, arg):
-        x = np.array(arg[0]).ravel()
-        f = float(arg[1])
-        g = np.array(arg[2]).ravel()
-        inf = max(_violation(g, self.lbg, self.ubg).max(initial=0.0), _violation(x, self.lbx, self.ubx).max(initial=0.0))
-        if inf <= self.best_inf:
-            self.best_inf, self.best = inf, x.copy()
-        if self.report is not None:
-            self.report({"iteration": self.iteration, "objective": f, "inf": inf,
-                         "elapsed_s": time.perf_counter() - self.t0})
-        self.iteration += 1
-        return [0]
+        try:
+            x = np.array(arg[0]).ravel()
+            f = float(arg[1])
+            g = np.array(arg[2]).ravel()
+            inf = float(max(_violation(g, self.lbg, self.ubg).max(initial=0.0),
+                            _violation(x, self.lbx, self.ubx).max(initial=0.0)))
+            if inf <= self.best_inf:
+                self.best_inf, self.best = inf, x.copy()
+            if self.report is not None:
+                lap = float(self.lap_time(x)) if self.lap_time is not None else None
+                self.report({"iteration": self.iteration, "objective": f, "lap_time_s": lap, "inf": inf,
+                             "elapsed_s": time.perf_counter() - self.t0})
+            self.iteration += 1
+            if self.should_stop is not None and self.should_stop():
+                self.stopped = True
+                return [1]
+            return [0]
+        except KeyboardInterrupt:
+            self.aborted = True
+            return [1]
 
 
 def _violation(v, lo, hi):
@@ -352,12 +369,16 @@ class RadauCollocation:
         return np.clip(w0, nlp["lbx"], nlp["ubx"])
 
     # --- solve ------------------------------------------------------------------------------
-    def solve(self, problem: LapProblem, warm_start=None, progress=None, ipopt_options=None) -> NLPSolution:
+    def solve(self, problem: LapProblem, warm_start=None, progress=None, ipopt_options=None,
+              should_stop=None) -> NLPSolution:
         """Build, (compile,) and solve the NLP with IPOPT.
 
-        ``progress`` is called after every IPOPT iteration with a dict (``iteration``,
-        ``objective`` in s, ``inf`` the largest constraint violation, ``elapsed_s``), and with
-        ``{"stage": ...}`` messages before the solve.
+        ``progress`` is called after every IPOPT iteration with a dict of plain floats
+        (``iteration``, ``objective`` in s: the lap time plus the control regularisation,
+        ``lap_time_s`` the iterate's lap time, ``inf`` the largest constraint violation,
+        ``elapsed_s``), and with ``{"stage": ...}`` messages before the solve. ``should_stop``,
+        called after every iteration, stops IPOPT (status ``User_Requested_Stop``) when it
+        returns true; the best iterate is returned as for any other failure.
         """
         nlp = self.build(problem, progress)
         if progress is not None:
@@ -371,7 +392,9 @@ class RadauCollocation:
         if same_grid:  # same grid: the primal-dual point itself
             w0 = np.clip(prev.w, nlp["lbx"], nlp["ubx"])
             duals = {"lam_x0": prev.lam_x, "lam_g0": prev.lam_g}
-        cb = _Progress(nlp["lbx"].size, nlp["lbg"].size, nlp["lbx"], nlp["ubx"], nlp["lbg"], nlp["ubg"], progress)
+        lap_time = (lambda x: float(ca.sum1(nlp["dt_fun"](x, nlp["p"])))) if progress is not None else None
+        cb = _Progress(nlp["lbx"].size, nlp["lbg"].size, nlp["lbx"], nlp["ubx"], nlp["lbg"], nlp["ubg"], progress,
+                       should_stop, lap_time)
         opts = {"ipopt.tol": self.tol, "ipopt.max_iter": self.max_iter, "ipopt.print_level": 0,
                 "ipopt.linear_solver": "mumps", "ipopt.mu_strategy": "adaptive",
                 "print_time": False, "ipopt.sb": "yes", "iteration_callback": cb}
@@ -389,6 +412,8 @@ class RadauCollocation:
         with compiled.single_blas_thread():
             sol = solver(x0=w0, p=nlp["p"], lbx=nlp["lbx"], ubx=nlp["ubx"], lbg=nlp["lbg"], ubg=nlp["ubg"], **duals)
         solve_s = time.perf_counter() - t1
+        if cb.aborted:
+            raise KeyboardInterrupt
         stats = solver.stats()
         status = str(stats.get("return_status", "unknown"))
         success = bool(stats.get("success", False))
@@ -407,6 +432,7 @@ class RadauCollocation:
         out = self._unpack(problem, nlp, w, status, success, int(stats.get("iter_count", cb.iteration)),
                            solve_s, build_s)
         out.lam_x, out.lam_g = lam
+        out.stopped = cb.stopped
         return out
 
     def _unpack(self, problem, nlp, w, status, success, iterations, solve_s, build_s) -> NLPSolution:

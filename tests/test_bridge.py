@@ -89,5 +89,6 @@ def test_mphub_verify_passes_every_row_and_prints_json():
 def test_mphub_verify_exits_nonzero_when_a_row_fails(monkeypatch, capsys):
     failing = lambda: [verify.Row.error("deliberately failing", "reference", 1.0, 0.5)]
     monkeypatch.setattr(verify, "CHECKS", [failing])
-    assert verify.run(type("Args", (), {"json": False})()) == 1
+    from mphub_sym.cli import verify as verify_command
+    assert verify_command.run(type("Args", (), {"json": False})()) == 1
     assert "FAIL" in capsys.readouterr().out

@@ -10,7 +10,7 @@ import ocp
 from mphub_sym import seed_car
 from mphub_sym.cli import main as mphub_main
 from ocp.checks import interval_defects, resimulate
-from ocp.racing_line import JSON_LINE_FIELDS
+from ocp.racing_line import JSON_LINE_FIELDS, OPTIONAL_LINE_FIELDS
 
 STEP_M = 8.0
 REFERENCE_LAP_S = 60.138
@@ -100,7 +100,8 @@ def test_cli_exits_non_zero_and_names_the_failure(tmp_path, capsys):
     err = capsys.readouterr().err
     assert code == 1
     assert "Maximum_Iterations_Exceeded" in err and "at s =" in err
-    assert (tmp_path / "racing_line.json").is_file()
+    assert (tmp_path / "unconverged" / "racing_line.json").is_file()   # kept, as unconverged
+    assert not (tmp_path / "racing_line.json").exists()
 
 
 def test_outputs_follow_the_racing_line_schema(lap, tmp_path):
@@ -110,7 +111,7 @@ def test_outputs_follow_the_racing_line_schema(lap, tmp_path):
     doc = json.loads(paths["racing_line.json"].read_text())
     assert doc["schema"] == "mphub.racing_line/1"
     assert set(doc) == {"schema", "lap_time_s", "status", "car", "car_params", "track", "viaduct", "line"}
-    assert set(doc["line"]) == set(JSON_LINE_FIELDS)
+    assert set(doc["line"]) == set(JSON_LINE_FIELDS + OPTIONAL_LINE_FIELDS)
     N = lap.n_intervals
     assert all(len(v) == N for v in doc["line"].values())
     assert doc["line"]["s_m"][0] == 0 and doc["line"]["s_m"][-1] < lap.track.length

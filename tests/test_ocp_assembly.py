@@ -89,7 +89,7 @@ def test_missing_compiler_is_named_and_points_to_the_virtual_machine(tmp_path, m
     from mphub_sym.cli import main as mphub_main
     monkeypatch.setenv("MPHUB_CACHE_DIR", str(tmp_path))
     monkeypatch.setenv("CC", str(tmp_path / "no-such-cc"))
-    code = mphub_main(["lap", "--step", "40", "--no-plots", "--quiet", "--out", str(tmp_path / "out")])
+    code = mphub_main(["lap", "--step", "20", "--no-plots", "--quiet", "--out", str(tmp_path / "out")])
     err = capsys.readouterr().err
     assert code == 2
     assert "no C compiler" in err and "no-such-cc" in err and "--no-compile" in err
@@ -119,10 +119,10 @@ def test_an_interval_that_uses_one_variable_twice_is_refused():
 
 
 def test_demo_without_a_compiler_solves_in_the_virtual_machine_and_says_so(tmp_path, monkeypatch, capsys):
-    from mphub_sym import cli_demo
+    from mphub_sym.cli import demo
     monkeypatch.setenv("MPHUB_CACHE_DIR", str(tmp_path / "cache"))
     monkeypatch.setenv("CC", str(tmp_path / "no-such-cc"))
-    path = cli_demo.ensure_racing_line(ocp.default_track(), tmp_path, step_m=30.0)
+    doc, result = demo.racing_line_for(ocp.default_track(), seed_car(), step_m=20.0)
     out = capsys.readouterr()
     assert "virtual machine instead" in out.out + out.err and "no-such-cc" in out.out + out.err
-    assert path.is_file()
+    assert result is not None and doc["schema"] == "mphub.racing_line/1"

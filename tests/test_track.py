@@ -1,24 +1,12 @@
 """Track construction and validation (issue 4: tracks)."""
 from __future__ import annotations
 
-from pathlib import Path
-
 import numpy as np
 import pytest
 from hypothesis import assume, given, settings, strategies as st
 
 import ocp
 from ocp.track import TrackError, read_track_csv, track_from_points
-
-SHARED_TRACKS = Path(__file__).resolve().parents[1] / ".." / "shared" / "tracks"
-
-
-def shared_track(rel: str) -> Path:
-    path = SHARED_TRACKS / rel
-    if not path.is_file():
-        pytest.fail(f"shared track data missing: {path} (the tests read ../shared/tracks next to the repository)")
-    return path
-
 
 def ellipse(n=40, a=120.0, b=70.0):
     t = np.linspace(0, 2 * np.pi, n, endpoint=False)
@@ -65,9 +53,9 @@ def test_three_column_csv_splits_the_total_width_evenly(tmp_path):
 
 
 def test_berlin_smoothing_gives_the_reference_grid():
-    tr = ocp.load_track(shared_track("gtro/berlin_2018.csv"))
+    tr = ocp.load_track("berlin_2018")                    # shipped with the package
     assert tr.nodes(3.0)[0].size == 776                  # TUM's 776 intervals at 3 m
-    rough = ocp.load_track(shared_track("gtro/berlin_2018.csv"), smoothing=0.0)
+    rough = ocp.load_track("berlin_2018", smoothing=0.0)
     variation = lambda k: np.abs(np.diff(k)).sum()      # 1/m: the survey noise shows in curvature
     assert variation(rough.curvature) > 5 * variation(tr.curvature)
 

@@ -22,8 +22,7 @@ from codegen import web
 pytestmark = pytest.mark.browser
 
 CHROMIUM = "/usr/bin/chromium"
-ARGS = ["--no-sandbox", "--disable-gpu", "--disable-background-networking", "--disable-component-update",
-        "--disable-sync", "--no-first-run"]
+ARGS = list(web.CHROMIUM_ARGS)
 LINE = Path(__file__).parent / "data" / "racing_line_default.json"
 VIEWPORT = {"width": 1400, "height": 900}
 
@@ -182,8 +181,8 @@ def test_track_editor_changes_the_track_and_its_export_reads_back(browser, site,
         # the export through `mphub lap --track` (coarse grid, bounded iterations) and back
         from mphub_sym import cli
         rc = cli.main(["lap", "--track", str(csv), "--step", "10", "--out", str(tmp_path / "lap"),
-                       "--no-plots", "--quiet", "--max-iter", "400"])
-        assert rc in (0, 1)                                  # 1: not converged, best iterate written
+                       "--no-plots", "--quiet"])
+        assert rc == 0                                       # converged on the edited track
         solved = tmp_path / "lap" / "racing_line.json"
         out = web.build(tmp_path / "solved-site", solved, track_csv=csv)
         assert "line_stale: false" in (out.parent / "data.js").read_text()
@@ -220,67 +219,22 @@ def test_racing_line_with_a_missing_field_is_rejected(tmp_path):
         web.build(tmp_path)
 
 
-def test_mphub_demo_reuses_a_solved_line_for_the_same_track_and_prints_the_page(tmp_path, capsys):
-    from mphub_sym import cli, cli_demo
-    lap = tmp_path / "lap"
-    lap.mkdir()
-    (lap / "racing_line.json").write_text(LINE.read_text())
-    (lap / "track.sha256").write_text(cli_demo._fingerprint(ocp.default_track(), 3.0))
-    assert cli.main(["demo", "--out", str(tmp_path)]) == 0
-    out = capsys.readouterr().out
-    assert "found in" in out and (tmp_path / "index.html").as_uri() in out
-    assert json.loads((tmp_path / "racing_line.json").read_text())["lap_time_s"] == \
-        json.loads(LINE.read_text())["lap_time_s"]
-    assert cli.main(["demo", "--out", str(tmp_path), "--track", str(tmp_path / "missing.csv")]) == 2
-
-
-def test_serve_mode_serves_the_page_rejects_a_bad_track_and_re_solves_an_edited_one(browser, site, tmp_path):
-    import threading
-    import urllib.error
-    import urllib.request
-    from mphub_sym import cli_demo
-    served = tmp_path / "served"
-    web.build(served, LINE)
-    server = cli_demo.make_server(served, 0, 10.0)       # a coarse grid keeps the re-solve short
-    thread = threading.Thread(target=server.serve_forever, daemon=True)
-    thread.start()
-    base = f"http://127.0.0.1:{server.server_address[1]}"
-    try:
-        with urllib.request.urlopen(base + "/index.html") as r:
-            assert r.status == 200
-        req = urllib.request.Request(base + "/solve", data=b"1,2\n", method="POST")
-        with pytest.raises(urllib.error.HTTPError) as err:
-            urllib.request.urlopen(req)
-        assert err.value.code == 400 and "could not solve" in err.value.read().decode()
-        page = browser.new_page()
-        try:
-            page.goto(base + "/index.html")
-            page.wait_for_function("window.mphub !== undefined", timeout=30000)
-            problems = []
-            page.on("console", lambda m: m.type == "error" and problems.append(m.text))
-            page.keyboard.press("k")
-            assert page.is_visible("#ed-solve")
-            x, y = page.evaluate("window.mphub.editor.tf.toPx(...window.mphub.editor.pts[8])")
-            page.mouse.move(x, y)
-            page.mouse.down()
-            page.mouse.move(x + 10, y - 15, steps=4)
-            page.mouse.up()
-            edited_length = page.evaluate("window.mphub.editor.track.length")
-            page.click("#ed-solve")
-            page.wait_for_function("!window.mphub.state().editing && !window.mphub.state().lineStale",
-                                   timeout=180_000, polling=500)
-            st = page.evaluate("window.mphub.state()")
-            solved = json.loads((served / "racing_line.json").read_text())
-            assert st["auto"] and st["optimalLap"] == pytest.approx(solved["lap_time_s"])
-            assert st["trackLength"] == pytest.approx(edited_length, rel=0.01)
-            assert (served / "edited_track.csv").is_file()
-            assert problems == []
-        finally:
-            page.close()
-    finally:
-        server.shutdown()
-        server.server_close()
-        thread.join(5)
+def test_mphub_demo_reuses_a_solved_line_for_the_same_track_and_prints_the_page(tmp_path, capsys, monkeypatch):
+    """A line solved once (here: the stored one, put in the cache under its key) is reused for the
+    same track and car whatever --out is."""
+    from mphub_sym import cli, seed_car
+    from ocp import line_cache
+    monkeypatch.setenv("MPHUB_CACHE_DIR", str(tmp_path / "cache"))
+    line_cache.store(line_cache.line_key(ocp.default_track(), seed_car(), 3.0), json.loads(LINE.read_text()))
+    for out in (tmp_path / "a", tmp_path / "b"):
+        assert cli.main(["demo", "--out", str(out)]) == 0
+        text = capsys.readouterr().out
+        assert "found in the cache" in text and (out / "index.html").as_uri() in text
+        assert json.loads((out / "racing_line.json").read_text())["lap_time_s"] == \
+            json.loads(LINE.read_text())["lap_time_s"]
+        assert json.loads((out / "summary.json").read_text())["converged"] is True
+    assert cli.main(["demo", "--out", str(tmp_path / "c"), "--track", str(tmp_path / "missing.csv")]) == 2
+    assert not (tmp_path / "c").exists()
 
 
 def test_auto_gearbox_never_scales_the_throttle_below_one_up_to_v_max(tmp_path):

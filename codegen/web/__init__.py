@@ -14,7 +14,9 @@
 * ``data.js`` (``window.MPHUB_DATA``: parameter vectors on tarmac and on grass, bridge data);
 * ``crosscheck.js`` (``window.MPHUB_CROSSCHECK``: inputs and CasADi outputs the page re-checks).
 
-The racing line arrives as data (the lap-time optimiser's JSON); this package never imports ``ocp``.
+The racing line arrives as data (the lap-time optimiser's JSON). Tracks and racing lines are read
+through the one definition of those formats, the data modules ``ocp.track`` (the CSV reader) and
+``ocp.racing_line`` (the ``mphub.racing_line/1`` schema); this package never imports the solver.
 """
 from __future__ import annotations
 
@@ -30,86 +32,39 @@ from .. import js
 from .crosscheck import crosscheck_data
 
 __all__ = ["build", "load_racing_line", "read_track_csv", "STATIC_DIR", "RACING_LINE_SCHEMA",
-           "GRASS_MU_FACTOR", "BARRIER_OFFSET_M"]
+           "GRASS_MU_FACTOR", "BARRIER_OFFSET_M", "CHROMIUM_ARGS"]
 
 STATIC_DIR = Path(__file__).resolve().parent / "static"
-RACING_LINE_SCHEMA = "mphub.racing_line/1"
+RACING_LINE_SCHEMA = "mphub.racing_line/1"   # ocp.racing_line.SCHEMA
 GRASS_MU_FACTOR = 0.45
 """Grass grip as a share of the tarmac's peak friction mu."""
 BARRIER_OFFSET_M = 12.0
 """Run-off between each track edge and its barrier, m."""
+CHROMIUM_ARGS = ("--no-sandbox", "--disable-gpu", "--disable-quic", "--disable-background-networking",
+                 "--disable-component-update", "--disable-sync", "--no-first-run")
+"""Headless Chromium's arguments for the demo (screenshots, tests): no sandbox (root in CI), no
+GPU, and none of the background connections that a machine without a network refuses."""
 STATIC_FILES = ("index.html", "app.js", "sim.js", "style.css")
 OPTIONAL_STATIC_FILES = ("flow.js",)
-LINE_FIELDS = ("s_m", "t_s", "x_m", "y_m", "psi_rad", "kappa_radpm", "vx_mps", "vy_mps", "r_radps",
-               "ax_mps2", "ay_mps2", "n_m", "delta_rad", "F_drive_N", "F_brake_N")
-TRACK_FIELDS = ("x_m", "y_m", "w_tr_right_m", "w_tr_left_m")
 
 
 def read_track_csv(path) -> dict:
-    """A track CSV (``x_m, y_m, w_tr_right_m, w_tr_left_m``, ``#`` comments) as the racing-line
-    JSON's ``track`` object. Raises ``ValueError`` naming the file and the problem."""
+    """A track CSV as the racing-line JSON's ``track`` object, read by the one reader of the format
+    (``ocp.track.read_track_csv``). Raises ``ValueError`` naming the file and the problem."""
+    from ocp.track import read_track_csv as read_csv
     path = Path(path)
-    rows = []
-    for k, line in enumerate(path.read_text().splitlines(), 1):
-        line = line.strip()
-        if not line or line.startswith("#"):
-            continue
-        try:
-            vals = [float(v) for v in line.split(",")]
-        except ValueError:
-            raise ValueError(f"{path}:{k}: not four numbers: {line!r}") from None
-        if len(vals) != 4:
-            raise ValueError(f"{path}:{k}: expected x_m,y_m,w_tr_right_m,w_tr_left_m, got {len(vals)} values")
-        rows.append(vals)
-    if len(rows) < 4:
-        raise ValueError(f"{path}: a closed track needs at least 4 points, got {len(rows)}")
-    a = np.array(rows)
-    if not np.all(np.isfinite(a)) or np.any(a[:, 2:] <= 0):
-        raise ValueError(f"{path}: coordinates must be finite and widths positive")
-    return {"name": path.stem, "x_m": a[:, 0].tolist(), "y_m": a[:, 1].tolist(),
-            "w_tr_right_m": a[:, 2].tolist(), "w_tr_left_m": a[:, 3].tolist()}
-
-
-def _check_track(track: dict, where: str) -> None:
-    n = None
-    for k in TRACK_FIELDS:
-        if k not in track:
-            raise ValueError(f"{where}: track has no field {k!r}")
-        if n is None:
-            n = len(track[k])
-        elif len(track[k]) != n:
-            raise ValueError(f"{where}: track field {k!r} has {len(track[k])} values, expected {n}")
-    if n < 4:
-        raise ValueError(f"{where}: the track needs at least 4 points")
+    x, y, wr, wl = read_csv(path)
+    if x.size < 4:
+        raise ValueError(f"{path}: a closed track needs at least 4 points, got {x.size}")
+    return {"name": path.stem, "x_m": x.tolist(), "y_m": y.tolist(), "w_tr_right_m": wr.tolist(),
+            "w_tr_left_m": wl.tolist()}
 
 
 def load_racing_line(path_or_dict) -> dict:
-    """Read and validate a racing line (schema ``mphub.racing_line/1``)."""
-    if isinstance(path_or_dict, dict):
-        data, where = path_or_dict, "racing line"
-    else:
-        where = str(path_or_dict)
-        data = json.loads(Path(path_or_dict).read_text())
-    if data.get("schema") != RACING_LINE_SCHEMA:
-        raise ValueError(f"{where}: schema is {data.get('schema')!r}, expected {RACING_LINE_SCHEMA!r}")
-    for key in ("lap_time_s", "track", "viaduct", "line"):
-        if key not in data:
-            raise ValueError(f"{where}: missing {key!r}")
-    _check_track(data["track"], where)
-    line = data["line"]
-    n = len(line.get("x_m", []))
-    for k in LINE_FIELDS:
-        if k not in line:
-            raise ValueError(f"{where}: line has no field {k!r}")
-        if len(line[k]) != n:
-            raise ValueError(f"{where}: line field {k!r} has {len(line[k])} values, expected {n}")
-        if not np.all(np.isfinite(np.asarray(line[k], dtype=float))):
-            raise ValueError(f"{where}: line field {k!r} has non-finite values")
-    if n < 4:
-        raise ValueError(f"{where}: the line needs at least 4 points")
-    if not (np.isfinite(data["lap_time_s"]) and data["lap_time_s"] > 0):
-        raise ValueError(f"{where}: lap_time_s must be positive, got {data['lap_time_s']!r}")
-    return data
+    """Read and validate a racing line (``ocp.racing_line.load_racing_line``, schema
+    ``mphub.racing_line/1``)."""
+    from ocp.racing_line import load_racing_line as load
+    return load(path_or_dict)
 
 
 def _car_of(line: dict | None) -> CarParams:
@@ -166,10 +121,15 @@ def _data_js(car: CarParams, line_info: dict) -> str:
     return "// Generated by mphub codegen.web: parameters of the demo. Do not edit.\nwindow.MPHUB_DATA = {\n" + body + "\n};\n"
 
 
-def _default_viaduct(track: dict) -> dict:
+def _default_viaduct(track: dict) -> dict | None:
+    """A viaduct 10 % into a track without a solved line, or None when the lap is shorter than
+    twice the viaduct (the demo then runs without one)."""
     x, y = np.asarray(track["x_m"]), np.asarray(track["y_m"])
     length = float(np.sum(np.hypot(np.diff(x, append=x[0]), np.diff(y, append=y[0]))))
-    return {"s_start_m": 0.1 * length, "n_spans": registry.N_SPANS, "span_m": seed_bridge().L}
+    span = seed_bridge().L
+    if length < 2 * registry.N_SPANS * span:
+        return None
+    return {"s_start_m": 0.1 * length, "n_spans": registry.N_SPANS, "span_m": span}
 
 
 def _distance_to_loop(px, py, x, y):

@@ -51,7 +51,11 @@
 
   // ------------------------------------------------------------ simulation
   const sim = new S.Sim(P, D, RL, {stale: D.line_stale});
-  let serverMode = location.protocol === 'http:' || location.protocol === 'https:';
+  // Served by `mphub demo --serve`: the server writes a per-run token into the page it serves, and
+  // accepts a re-solve only with that token in a header (a page of another site cannot read it).
+  const serveTokenTag = document.querySelector('meta[name="mphub-token"]');
+  const serveToken = serveTokenTag ? serveTokenTag.getAttribute('content') : null;
+  const serverMode = !!serveToken && (location.protocol === 'http:' || location.protocol === 'https:');
 
   // ------------------------------------------------------------ canvases and the cached track layer
   const view = $('view'), ctx = view.getContext('2d');
@@ -538,7 +542,7 @@
     async solve() {
       $('ed-status').textContent = 'solving the lap on the server…';
       try {
-        const res = await fetch('solve', {method: 'POST', headers: {'Content-Type': 'text/csv'}, body: this.csv()});
+        const res = await fetch('/solve', {method: 'POST', headers: {'Content-Type': 'text/csv', 'X-Mphub-Token': serveToken}, body: this.csv()});
         if (!res.ok) throw new Error(await res.text());
         const line = await res.json();
         this.close(); sim.setRacingLine(line); buildLayer();

@@ -1,0 +1,221 @@
+"""``mphub demo --serve``: the demo folder on localhost, re-solving the lap of an edited track.
+
+A local development server that no other web page can drive:
+
+* bound to 127.0.0.1 only; the ``Host`` header must be ``127.0.0.1:PORT`` or ``localhost:PORT``
+  (a DNS-rebinding page has another name), or the request is refused with 403;
+* ``POST /solve`` (exactly that path) must come from the page itself: a same-origin ``Origin``
+  header and the per-run random token that the server writes into the ``index.html`` it serves
+  (``<meta name="mphub-token">``), sent back in the ``X-Mphub-Token`` header. A page of another
+  site cannot read that token, a simple cross-site form or ``text/plain`` POST carries neither,
+  and a custom header makes the browser ask first (a CORS preflight that this server never allows);
+* ``Content-Length`` is required, a whole number, at most :data:`MAX_BODY` bytes (413 beyond);
+  the body is read with a timeout; a body that is not UTF-8 or not a track is refused with 400
+  and a message that names no server path;
+* one solve at a time (409 while one runs), with a time limit, stopped as soon as its client
+  disconnects, so the lock is always released; a solve that does not converge leaves the served
+  demo as it was (422); a converged one replaces it as a whole (``mphub_sym.atomic``);
+* no directory listings; the port is bound before the demo folder is touched, so a port in use is
+  reported (exit 2) before any work.
+"""
+from __future__ import annotations
+
+import hmac
+import http.server
+import json
+import re
+import secrets
+import select
+import socket
+import threading
+import time
+import urllib.parse
+from pathlib import Path
+
+from .rules import UsageError
+
+__all__ = ["DemoServer", "MAX_BODY", "SOLVE_TIMEOUT_S", "TOKEN_HEADER", "bind_server"]
+
+MAX_BODY = 1_000_000
+"""Largest accepted request body (bytes); an edited track of 3,000 points is about 120 kB."""
+SOLVE_TIMEOUT_S = 300.0
+"""Longest re-solve (s)."""
+BODY_TIMEOUT_S = 10.0
+"""Longest wait for the rest of a request (s)."""
+TOKEN_HEADER = "X-Mphub-Token"
+
+
+class DemoServer(http.server.ThreadingHTTPServer):
+    """The demo folder ``folder`` served on 127.0.0.1:``port`` (0: any free port) with
+    ``POST /solve``. ``solve(track) -> (doc | None, message)`` re-solves an edited track and
+    rebuilds the folder; it receives a ``should_stop`` callable to pass to the solver."""
+
+    daemon_threads = True
+    allow_reuse_address = False
+
+    def __init__(self, folder: Path, port: int, solve, solve_timeout_s: float = SOLVE_TIMEOUT_S) -> None:
+        self.folder = Path(folder)
+        self.token = secrets.token_urlsafe(24)
+        self.solve = solve
+        self.solve_timeout_s = solve_timeout_s
+        self.lock = threading.Lock()
+        super().__init__(("127.0.0.1", port), _Handler)
+
+    @property
+    def port(self) -> int:
+        return self.server_address[1]
+
+    def allowed_hosts(self) -> set[str]:
+        return {f"127.0.0.1:{self.port}", f"localhost:{self.port}"}
+
+    def allowed_origins(self) -> set[str]:
+        return {f"http://{h}" for h in self.allowed_hosts()}
+
+    def url(self) -> str:
+        return f"http://127.0.0.1:{self.port}/index.html"
+
+
+def bind_server(folder: Path, port: int, solve, solve_timeout_s: float = SOLVE_TIMEOUT_S) -> DemoServer:
+    """The bound :class:`DemoServer`, or :class:`UsageError` when the port is in use."""
+    try:
+        return DemoServer(folder, port, solve, solve_timeout_s)
+    except OSError as exc:
+        raise UsageError(f"--port {port}: cannot listen on 127.0.0.1:{port} ({exc.strerror or exc}); "
+                         f"choose another port (0 picks a free one)") from None
+
+
+class _Reply(Exception):
+    def __init__(self, code: int, message: str) -> None:
+        super().__init__(message)
+        self.code = code
+
+
+class _Handler(http.server.SimpleHTTPRequestHandler):
+    server: DemoServer
+    timeout = BODY_TIMEOUT_S
+
+    def __init__(self, *args, **kwargs) -> None:
+        super().__init__(*args, directory=str(args[2].folder), **kwargs)
+
+    def log_message(self, fmt, *args) -> None:  # the terminal belongs to the solve's progress
+        pass
+
+    # -- replies --------------------------------------------------------------------------
+    def _send(self, code: int, body: bytes, content_type: str) -> None:
+        self.send_response(code)
+        self.send_header("Content-Type", content_type)
+        self.send_header("Content-Length", str(len(body)))
+        self.send_header("Cache-Control", "no-store")
+        self.send_header("X-Content-Type-Options", "nosniff")
+        self.end_headers()
+        if self.command != "HEAD":
+            self.wfile.write(body)
+
+    def _text(self, code: int, message: str) -> None:
+        self.close_connection = True
+        self._send(code, (message + "\n").encode(), "text/plain; charset=utf-8")
+
+    def send_error(self, code, message=None, explain=None) -> None:  # no server paths, plain text
+        self._text(code, message or http.HTTPStatus(code).phrase)
+
+    def list_directory(self, path):
+        self.send_error(404, "not found")
+        return None
+
+    # -- checks ---------------------------------------------------------------------------
+    def _check_host(self) -> None:
+        if self.headers.get("Host", "") not in self.server.allowed_hosts():
+            raise _Reply(403, "refused: wrong Host header (this server answers only 127.0.0.1 and localhost)")
+
+    def _path(self) -> str:
+        return urllib.parse.urlsplit(self.path).path
+
+    # -- GET ------------------------------------------------------------------------------
+    def _index(self) -> None:
+        html = (self.server.folder / "index.html").read_text(encoding="utf-8")
+        tag = f'<meta name="mphub-token" content="{self.server.token}">'
+        html = html.replace("<head>", "<head>\n" + tag, 1)
+        self._send(200, html.encode(), "text/html; charset=utf-8")
+
+    def do_GET(self) -> None:
+        try:
+            self._check_host()
+            if self._path() in ("/", "/index.html"):
+                self._index()
+                return
+        except _Reply as r:
+            self._text(r.code, str(r))
+            return
+        super().do_GET()
+
+    def do_HEAD(self) -> None:
+        try:
+            self._check_host()
+        except _Reply as r:
+            self._text(r.code, str(r))
+            return
+        super().do_HEAD()
+
+    # -- POST /solve ----------------------------------------------------------------------
+    def _body(self) -> str:
+        length = self.headers.get("Content-Length")
+        if length is None:
+            raise _Reply(411, "refused: Content-Length is required")
+        if not re.fullmatch(r"[0-9]{1,12}", length.strip()):
+            raise _Reply(400, "refused: Content-Length must be a whole number of bytes")
+        n = int(length)
+        if n > MAX_BODY:
+            raise _Reply(413, f"refused: the body is {n} bytes, more than {MAX_BODY} allowed")
+        try:
+            data = self.rfile.read(n)
+        except (TimeoutError, socket.timeout):
+            raise _Reply(408, f"refused: the body did not arrive within {BODY_TIMEOUT_S:g} s") from None
+        if len(data) != n:
+            raise _Reply(400, "refused: the body is shorter than its Content-Length")
+        try:
+            return data.decode("utf-8")
+        except UnicodeDecodeError:
+            raise _Reply(400, "could not read the edited track: it is not UTF-8 text") from None
+
+    def _client_gone(self) -> bool:
+        try:
+            readable, _, _ = select.select([self.connection], [], [], 0)
+            if not readable:
+                return False
+            return self.connection.recv(1, socket.MSG_PEEK) == b""
+        except (OSError, ValueError):
+            return True
+
+    def do_POST(self) -> None:
+        try:
+            self._check_host()
+            if self._path() != "/solve" or urllib.parse.urlsplit(self.path).query:
+                raise _Reply(404, "not found: the only POST is /solve")
+            if self.headers.get("Origin", "") not in self.server.allowed_origins():
+                raise _Reply(403, "refused: a re-solve must come from the demo page itself (cross-origin request)")
+            token = self.headers.get(TOKEN_HEADER, "")
+            if not hmac.compare_digest(token.encode(), self.server.token.encode()):
+                raise _Reply(403, f"refused: missing or wrong {TOKEN_HEADER}")
+            body = self._body()
+            if not self.server.lock.acquire(blocking=False):
+                raise _Reply(409, "a solve is already running; try again when it has finished")
+            try:
+                start = time.monotonic()
+                limit = self.server.solve_timeout_s
+
+                def should_stop() -> bool:
+                    return self._client_gone() or time.monotonic() - start > limit
+
+                doc, message = self.server.solve(body, should_stop)
+            finally:
+                self.server.lock.release()
+            if self._client_gone():
+                self.close_connection = True
+                return
+            if doc is None:
+                raise _Reply(message[0], message[1])
+            self._send(200, json.dumps(doc).encode(), "application/json")
+        except _Reply as r:
+            self._text(r.code, str(r))
+        except (BrokenPipeError, ConnectionResetError):
+            self.close_connection = True

@@ -1,0 +1,118 @@
+"""The circuits shipped with the package, by name.
+
+29 real circuits in ``ocp/track_data`` (LGPL-3.0, see ``track_data/README.md`` and its licence
+file): four from TUM's minimum-time optimiser (``gtro/``) and 25 from TUM's racetrack database
+(``rtdb/``, with that database's racing lines in ``rtdb/racelines/``). Each CSV has a manifest
+beside it (``<name>.toml``: name, source, length, corner count and the loading options the circuit
+needs, e.g. Suzuka's overpass crossing or the clipped inner widths of surveyed hairpins), so the
+circuit loads with ``ocp.load_track("Spa")`` or ``--track spa`` (names are case-insensitive)
+without the user knowing those options.
+"""
+from __future__ import annotations
+
+import difflib
+from dataclasses import dataclass
+from functools import lru_cache
+from pathlib import Path
+
+import numpy as np
+
+__all__ = ["DATA_DIR", "Circuit", "circuits", "find_circuit", "count_corners", "CORNER_RADIUS_M",
+           "CORNER_TURN_RAD"]
+
+DATA_DIR = Path(__file__).resolve().parent / "track_data"
+CORNER_RADIUS_M = 300.0
+"""A stretch of centre line tighter than this radius (m) may be a corner (see :func:`count_corners`)."""
+CORNER_TURN_RAD = np.radians(25.0)
+"""... if it turns the car by at least this much (rad) in one direction."""
+
+
+@dataclass(frozen=True)
+class Circuit:
+    """One shipped circuit: ``name``, the CSV ``path``, its ``source`` (attribution), the
+    manifest's ``length_m`` and ``corners`` (from the smoothed centre line), the loading options
+    ``allow_crossings`` and ``clip_inner_width``, and the optional reference ``raceline`` CSV
+    (``# x_m,y_m``) of the database it comes from."""
+
+    name: str
+    path: Path
+    source: str
+    length_m: float
+    corners: int
+    allow_crossings: bool
+    clip_inner_width: bool
+    raceline: Path | None
+    manifest: Path
+
+    def load(self, smoothing: float | None = None, **options):
+        """The circuit as a :class:`~ocp.track.Track` (``options`` override the manifest's)."""
+        from .track import load_track_file
+        opts = {"allow_crossings": self.allow_crossings, "clip_inner_width": self.clip_inner_width}
+        opts.update({k: v for k, v in options.items() if v is not None})
+        return load_track_file(self.path, smoothing=smoothing, name=self.name, **opts)
+
+
+def _read_manifest(path: Path) -> Circuit:
+    try:
+        import tomllib
+    except ModuleNotFoundError:  # Python 3.10
+        import tomli as tomllib
+    data = tomllib.loads(path.read_text(encoding="utf-8"))
+    raceline = data.get("raceline")
+    return Circuit(name=data["name"], path=path.with_name(data["file"]), source=data["source"],
+                   length_m=float(data["length_m"]), corners=int(data["corners"]),
+                   allow_crossings=bool(data.get("allow_crossings", False)),
+                   clip_inner_width=bool(data.get("clip_inner_width", False)),
+                   raceline=path.parent / raceline if raceline else None, manifest=path)
+
+
+@lru_cache(maxsize=1)
+def circuits() -> dict[str, Circuit]:
+    """Every shipped circuit by name, in alphabetical order (case-insensitive)."""
+    found = [_read_manifest(p) for p in sorted(DATA_DIR.glob("*/*.toml"))]
+    return {c.name: c for c in sorted(found, key=lambda c: c.name.lower())}
+
+
+def find_circuit(name: str) -> Circuit | None:
+    """The circuit called ``name`` (case-insensitive), or None."""
+    key = str(name).strip().lower()
+    for c in circuits().values():
+        if c.name.lower() == key:
+            return c
+    return None
+
+
+def suggestion(name: str) -> str:
+    """``" (did you mean X?)"`` for the closest circuit names, or ``""``."""
+    names = list(circuits()) + ["default"]
+    close = difflib.get_close_matches(str(name).lower(), [n.lower() for n in names], n=2, cutoff=0.6)
+    real = [n for n in names if n.lower() in close]
+    return f" (did you mean {' or '.join(real)}?)" if real else ""
+
+
+def count_corners(track, radius_m: float = CORNER_RADIUS_M, turn_rad: float = CORNER_TURN_RAD) -> int:
+    """Number of corners of a closed track: maximal stretches of its centre line whose radius is
+    below ``radius_m`` and whose curvature keeps one sign, that turn by at least ``turn_rad``
+    (a chicane counts as two corners, a slight kink as none)."""
+    k = np.asarray(track.curvature, dtype=float)
+    ds = track.length / k.size
+    tight = np.abs(k) > 1.0 / radius_m
+    sign = np.sign(k) * tight
+    if not tight.any():
+        return 0
+    # start the scan where the track is not in a corner, so no corner is split by the wrap-around
+    start = int(np.flatnonzero(~tight)[0]) if (~tight).any() else 0
+    sign = np.roll(sign, -start)
+    kk = np.roll(k, -start)
+    count, i, n = 0, 0, sign.size
+    while i < n:
+        if sign[i] == 0:
+            i += 1
+            continue
+        j = i
+        while j < n and sign[j] == sign[i]:
+            j += 1
+        if abs(kk[i:j].sum() * ds) >= turn_rad:
+            count += 1
+        i = j
+    return count
