@@ -122,13 +122,11 @@ def test_divergence_after_projection_below_1e8_of_velocity_scale_and_not_without
     assert without.max_divergence > 1e-2 * without.velocity_scale
 
 
-@pytest.mark.slow
 def test_projection_holds_every_step_for_10000_steps(car_run):
     assert car_run["converged"]
     assert np.max(car_run["div"]) < 1e-8
 
 
-@pytest.mark.slow
 def test_stable_for_10000_steps_at_highest_demo_inflow(car_run):
     ke, umax = car_run["ke"], car_run["umax"]
     ke_uniform = 0.5 * U_MAX ** 2 * (NX + 1) * NY  # the undisturbed stream on the u faces
@@ -140,7 +138,6 @@ def test_stable_for_10000_steps_at_highest_demo_inflow(car_run):
     assert abs(late / early - 1.0) < 0.05
 
 
-@pytest.mark.slow
 def test_bluff_body_wake_has_clear_velocity_deficit(cylinder_run):
     """Time-averaged u three diameters behind the cylinder: a deficit on the axis, not at the walls."""
     u_mean = cylinder_run["u_mean"]
@@ -152,7 +149,6 @@ def test_bluff_body_wake_has_clear_velocity_deficit(cylinder_run):
     assert np.allclose(upstream, U_MAX, rtol=0.05)
 
 
-@pytest.mark.slow
 def test_cylinder_sheds_vortices_with_strouhal_number_015_022(cylinder_run, capsys):
     probe = cylinder_run["probe"][CYL_TRANSIENT:]
     assert np.ptp(probe) > 0.5 * U_MAX  # a periodic wake, not a steady one
@@ -167,7 +163,6 @@ def test_cylinder_sheds_vortices_with_strouhal_number_015_022(cylinder_run, caps
     assert 1.0 < cd < 2.5  # 2D cylinder near Re = 100: 1.3-1.4 unconfined, more with blockage
 
 
-@pytest.mark.slow
 def test_drag_coefficient_from_penalisation_force_beside_coefficient_model(car_run, capsys):
     s = car_run["solver"]
     force = np.mean(car_run["force"][LONG_STEPS // 2:])
