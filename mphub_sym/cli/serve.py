@@ -53,11 +53,13 @@ class DemoServer(http.server.ThreadingHTTPServer):
     daemon_threads = True
     allow_reuse_address = False
 
-    def __init__(self, folder: Path, port: int, solve, solve_timeout_s: float = SOLVE_TIMEOUT_S) -> None:
+    def __init__(self, folder: Path, port: int, solve, solve_timeout_s: float = SOLVE_TIMEOUT_S,
+                 body_timeout_s: float = BODY_TIMEOUT_S) -> None:
         self.folder = Path(folder)
         self.token = secrets.token_urlsafe(24)
         self.solve = solve
         self.solve_timeout_s = solve_timeout_s
+        self.body_timeout_s = body_timeout_s
         self.lock = threading.Lock()
         super().__init__(("127.0.0.1", port), _Handler)
 
@@ -92,10 +94,13 @@ class _Reply(Exception):
 
 class _Handler(http.server.SimpleHTTPRequestHandler):
     server: DemoServer
-    timeout = BODY_TIMEOUT_S
 
     def __init__(self, *args, **kwargs) -> None:
         super().__init__(*args, directory=str(args[2].folder), **kwargs)
+
+    def setup(self) -> None:
+        self.timeout = self.server.body_timeout_s   # every read of this connection times out
+        super().setup()
 
     def log_message(self, fmt, *args) -> None:  # the terminal belongs to the solve's progress
         pass
@@ -169,7 +174,7 @@ class _Handler(http.server.SimpleHTTPRequestHandler):
         try:
             data = self.rfile.read(n)
         except (TimeoutError, socket.timeout):
-            raise _Reply(408, f"refused: the body did not arrive within {BODY_TIMEOUT_S:g} s") from None
+            raise _Reply(408, f"refused: the body did not arrive within {self.server.body_timeout_s:g} s") from None
         if len(data) != n:
             raise _Reply(400, "refused: the body is shorter than its Content-Length")
         try:
@@ -217,5 +222,11 @@ class _Handler(http.server.SimpleHTTPRequestHandler):
             self._send(200, json.dumps(doc).encode(), "application/json")
         except _Reply as r:
             self._text(r.code, str(r))
-        except (BrokenPipeError, ConnectionResetError):
+        except (BrokenPipeError, ConnectionResetError, TimeoutError, socket.timeout):
+            self.close_connection = True
+
+    def handle_one_request(self) -> None:  # a client that never finishes its headers times out quietly
+        try:
+            super().handle_one_request()
+        except (TimeoutError, socket.timeout):
             self.close_connection = True

@@ -1,0 +1,286 @@
+"""``mphub demo --serve`` as a local development server that no other page can drive.
+
+Real HTTP on 127.0.0.1 (``http.client`` and raw sockets), a real re-solve of an edited track, a
+real ``mphub demo`` process for the port check, and the page itself in headless Chromium sending
+its token. References: the server's rules (mphub_sym/cli/serve.py docstring): Host and Origin
+checks, the per-run token, Content-Length rules, a 1 MB limit, one solve at a time that stops when
+its client leaves.
+"""
+from __future__ import annotations
+
+import http.client
+import json
+import socket
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import ocp
+from codegen import web
+from mphub_sym.cli import demo
+from mphub_sym.cli.serve import MAX_BODY, TOKEN_HEADER, DemoServer
+
+LINE = Path(__file__).parent / "data" / "racing_line_default.json"
+STEP_M = 10.0   # a coarse grid keeps the re-solves short
+
+
+def _edited_csv(dx: float = 6.0) -> str:
+    """The default circuit with one stretch moved sideways: a different, valid track."""
+    tr = ocp.default_track()
+    s, _ = tr.nodes(5.0)
+    d = tr.at(s)
+    x, y = d["x"].copy(), d["y"].copy()
+    near = (s > 900) & (s < 1000)
+    y[near] += dx * 0.5 * (1 - np.cos(2 * np.pi * (s[near] - 900) / 100))
+    rows = "\n".join(f"{a:.3f},{b:.3f},6.0,6.0" for a, b in zip(x, y))
+    return "# x_m,y_m,w_tr_right_m,w_tr_left_m\n" + rows + "\n"
+
+
+class Served:
+    """A demo folder served by a DemoServer in a thread, with a record of the solves."""
+
+    def __init__(self, folder: Path, solve_timeout_s: float = 120.0, step_m: float = STEP_M):
+        web.build(folder, LINE)
+        self.folder = folder
+        self.results = []
+        real = demo._server_solver(folder, step_m, quiet=True)
+
+        def solve(text, should_stop):
+            out = real(text, should_stop)
+            self.results.append(out)
+            return out
+
+        self.server = DemoServer(folder, 0, solve, solve_timeout_s=solve_timeout_s, body_timeout_s=1.0)
+        self.thread = threading.Thread(target=self.server.serve_forever, daemon=True)
+        self.thread.start()
+        self.port = self.server.port
+        self.host = f"127.0.0.1:{self.port}"
+        self.origin = f"http://{self.host}"
+
+    def request(self, method: str, path: str, body: bytes | None = None, headers: dict | None = None,
+                host: str | None = None):
+        conn = http.client.HTTPConnection("127.0.0.1", self.port, timeout=300)
+        try:
+            conn.putrequest(method, path, skip_host=True, skip_accept_encoding=True)
+            conn.putheader("Host", host or self.host)
+            for k, v in (headers or {}).items():
+                conn.putheader(k, v)
+            conn.endheaders(body)
+            r = conn.getresponse()
+            return r.status, r.read().decode("utf-8", "replace")
+        finally:
+            conn.close()
+
+    def post(self, body: bytes, token: str | None = "ok", origin: str | None = "ok", **kw):
+        headers = {"Content-Type": "text/csv", "Content-Length": str(len(body))}
+        if origin is not None:
+            headers["Origin"] = self.origin if origin == "ok" else origin
+        if token is not None:
+            headers[TOKEN_HEADER] = self.server.token if token == "ok" else token
+        headers.update(kw.pop("headers", {}))
+        return self.request("POST", kw.pop("path", "/solve"), body, headers, **kw)
+
+    def raw(self, data: bytes, read: bool = True) -> bytes:
+        with socket.create_connection(("127.0.0.1", self.port), timeout=30) as sk:
+            sk.sendall(data)
+            if not read:
+                return b""
+            chunks = []
+            while True:
+                c = sk.recv(65536)
+                if not c:
+                    break
+                chunks.append(c)
+            return b"".join(chunks)
+
+    def close(self):
+        self.server.shutdown()
+        self.server.server_close()
+        self.thread.join(10)
+
+
+@pytest.fixture
+def served(tmp_path, monkeypatch):
+    monkeypatch.setenv("MPHUB_CACHE_DIR", str(tmp_path / "cache"))
+    s = Served(tmp_path / "served")
+    yield s
+    s.close()
+
+
+def _wait(cond, timeout_s: float, what: str):
+    t0 = time.monotonic()
+    while not cond():
+        if time.monotonic() - t0 > timeout_s:
+            raise AssertionError(f"timed out after {timeout_s} s waiting for {what}")
+        time.sleep(0.02)
+
+
+def test_index_carries_the_token_and_host_header_is_checked(served):
+    status, html = served.request("GET", "/index.html")
+    assert status == 200 and f'<meta name="mphub-token" content="{served.server.token}">' in html
+    assert served.request("GET", "/")[0] == 200
+    assert served.request("GET", "/racing_line.json")[0] == 200
+    status, text = served.request("GET", "/index.html", host="evil.example")    # DNS rebinding
+    assert status == 403 and "Host" in text
+    assert served.request("GET", "/racing_line.json", host=f"evil.example:{served.port}")[0] == 403
+
+
+def test_no_directory_listing_and_no_server_paths_in_replies(served):
+    (served.folder / "sub").mkdir()
+    status, text = served.request("GET", "/sub/")
+    assert status == 404 and str(served.folder) not in text
+    status, text = served.request("GET", "/does-not-exist.js")
+    assert status == 404 and str(served.folder) not in text
+
+
+@pytest.mark.parametrize("origin, token, why", [
+    ("http://evil.example", "ok", "cross-origin"),
+    ("ok", None, "no token"),
+    ("ok", "forged-token", "wrong token"),
+    (None, "ok", "no Origin"),
+    (None, None, "a plain form post"),
+])
+def test_a_post_that_is_not_from_the_page_itself_is_refused_and_changes_nothing(served, origin, token, why):
+    before = (served.folder / "racing_line.json").read_bytes()
+    status, text = served.post(_edited_csv().encode(), token=token, origin=origin,
+                               headers={"Content-Type": "text/plain"})
+    assert status == 403, (why, status, text)
+    assert served.results == [], "nothing may be solved"
+    assert (served.folder / "racing_line.json").read_bytes() == before
+
+
+def test_wrong_host_and_other_paths_are_refused(served):
+    assert served.post(b"1,2,3,4\n", host="evil.example")[0] == 403
+    assert served.post(b"1,2,3,4\n", path="/foo/solve")[0] == 404
+    assert served.post(b"1,2,3,4\n", path="/solve/")[0] == 404
+    assert served.post(b"1,2,3,4\n", path="/solve?x=1")[0] == 404
+    assert served.results == []
+
+
+@pytest.mark.parametrize("length, expected", [("abc", 400), ("1e12", 400), ("-1", 400), ("  ", 400),
+                                              (str(MAX_BODY + 1), 413), ("99999999999999", 400)])
+def test_bad_content_length_is_answered_not_crashed(served, length, expected):
+    head = (f"POST /solve HTTP/1.1\r\nHost: {served.host}\r\nOrigin: {served.origin}\r\n"
+            f"{TOKEN_HEADER}: {served.server.token}\r\nContent-Length: {length}\r\n\r\n").encode()
+    reply = served.raw(head + b"1,2,3,4\n")
+    assert reply.startswith(f"HTTP/1.0 {expected}".encode()), reply[:200]
+    assert served.results == []
+
+
+def test_missing_content_length_and_a_body_shorter_than_announced(served):
+    head = (f"POST /solve HTTP/1.1\r\nHost: {served.host}\r\nOrigin: {served.origin}\r\n"
+            f"{TOKEN_HEADER}: {served.server.token}\r\n")
+    assert served.raw((head + "\r\n").encode()).startswith(b"HTTP/1.0 411")
+    t0 = time.monotonic()
+    reply = served.raw((head + "Content-Length: 5000\r\n\r\n").encode() + b"1,2,3,4\n")   # then waits
+    assert reply.startswith(b"HTTP/1.0 408") and time.monotonic() - t0 < 10
+    # the server still answers afterwards (no thread left blocked)
+    assert served.request("GET", "/index.html")[0] == 200
+
+
+def test_oversize_body_is_refused_before_it_is_read(served):
+    status, text = served.post(b"0" * (MAX_BODY + 10))
+    assert status == 413 and str(MAX_BODY) in text
+    assert not (served.folder / "edited_track.csv").exists()
+
+
+def test_invalid_utf8_and_a_malformed_track_get_400_naming_no_server_path(served):
+    status, text = served.post(b"\xff\xfe0,0,5,5\n")
+    assert status == 400 and "UTF-8" in text
+    status, text = served.post(b"0,0,5,5\n1,oops,5,5\n")
+    assert status == 400 and "edited track" in text and "not a number" in text
+    for t in (text,):
+        assert str(served.folder) not in t and "/tmp" not in t
+
+
+def test_a_client_that_leaves_stops_its_solve_and_the_next_post_succeeds(tmp_path, monkeypatch):
+    monkeypatch.setenv("MPHUB_CACHE_DIR", str(tmp_path / "cache"))
+    s = Served(tmp_path / "served", step_m=3.0)       # a solve long enough to leave in the middle
+    try:
+        body = _edited_csv(8.0).encode()
+        head = (f"POST /solve HTTP/1.1\r\nHost: {s.host}\r\nOrigin: {s.origin}\r\n"
+                f"{TOKEN_HEADER}: {s.server.token}\r\nContent-Type: text/csv\r\n"
+                f"Content-Length: {len(body)}\r\n\r\n").encode()
+        sk = socket.create_connection(("127.0.0.1", s.port), timeout=30)
+        sk.sendall(head + body)
+        _wait(s.server.lock.locked, 30, "the solve to start")
+        t_left = time.monotonic()
+        sk.close()                                    # the client goes away mid-solve
+        _wait(lambda: not s.server.lock.locked(), 20, "the abandoned solve to stop")
+        assert s.results and s.results[0][0] is None and s.results[0][1][0] == 503, s.results
+        assert time.monotonic() - t_left < 20
+        before = json.loads((s.folder / "racing_line.json").read_text())
+        status, text = s.post(_edited_csv(8.0).encode())
+        assert status == 200, text
+        line = json.loads(text)
+        assert line["status"] == "Solve_Succeeded"
+        served_line = json.loads((s.folder / "racing_line.json").read_text())
+        assert served_line["lap_time_s"] == pytest.approx(line["lap_time_s"]) != before["lap_time_s"]
+        assert json.loads((s.folder / "summary.json").read_text())["converged"] is True
+    finally:
+        s.close()
+
+
+def test_a_solve_runs_alone_and_has_a_time_limit(tmp_path, monkeypatch):
+    monkeypatch.setenv("MPHUB_CACHE_DIR", str(tmp_path / "cache"))
+    s = Served(tmp_path / "served", solve_timeout_s=0.01, step_m=3.0)
+    try:
+        status, text = s.post(_edited_csv().encode())
+        assert status == 503 and "ran out of time" in text
+        s.server.lock.acquire()                        # as if a solve were running
+        try:
+            assert s.post(_edited_csv().encode())[0] == 409
+        finally:
+            s.server.lock.release()
+    finally:
+        s.close()
+
+
+def test_port_in_use_is_reported_before_the_demo_folder_is_touched(tmp_path):
+    with socket.socket() as busy:
+        busy.bind(("127.0.0.1", 0))
+        busy.listen(1)
+        port = busy.getsockname()[1]
+        out = tmp_path / "demo"
+        res = subprocess.run([sys.executable, "-m", "mphub_sym.cli", "demo", "--serve", "--port", str(port),
+                              "--out", str(out)], capture_output=True, text=True, timeout=120)
+    assert res.returncode == 2, res.stderr
+    assert f"--port {port}" in res.stderr and "Traceback" not in res.stderr
+    assert len(res.stderr.strip().splitlines()) == 1
+    assert not out.exists()
+
+
+@pytest.mark.browser
+def test_the_served_page_re_solves_an_edited_track_with_its_token(served):
+    from playwright import sync_api
+    with sync_api.sync_playwright() as pw:
+        browser = pw.chromium.launch(executable_path="/usr/bin/chromium", headless=True, args=list(web.CHROMIUM_ARGS))
+        try:
+            page = browser.new_page()
+            problems = []
+            page.on("console", lambda m: m.type == "error" and problems.append(m.text))
+            page.goto(f"http://{served.host}/index.html")
+            page.wait_for_function("window.mphub !== undefined", timeout=30000)
+            page.keyboard.press("k")
+            assert page.is_visible("#ed-solve")
+            x, y = page.evaluate("window.mphub.editor.tf.toPx(...window.mphub.editor.pts[8])")
+            page.mouse.move(x, y)
+            page.mouse.down()
+            page.mouse.move(x + 10, y - 15, steps=4)
+            page.mouse.up()
+            edited_length = page.evaluate("window.mphub.editor.track.length")
+            page.click("#ed-solve")
+            page.wait_for_function("!window.mphub.state().editing && !window.mphub.state().lineStale",
+                                   timeout=180_000, polling=200)
+            st = page.evaluate("window.mphub.state()")
+            solved = json.loads((served.folder / "racing_line.json").read_text())
+            assert st["auto"] and st["optimalLap"] == pytest.approx(solved["lap_time_s"])
+            assert st["trackLength"] == pytest.approx(edited_length, rel=0.01)
+            assert problems == []
+        finally:
+            browser.close()
