@@ -166,22 +166,29 @@ def read_summary(folder) -> dict | None:
     return None
 
 
-def _is_result_folder(folder: Path) -> bool:
-    if read_summary(folder) is not None:
-        return True
+def _result_kind(folder: Path) -> str | None:
+    """The schema of the result in ``folder`` (``"legacy"`` for an old lap summary), or None."""
+    summary = read_summary(folder)
+    if summary is not None:
+        return summary.get("schema", "legacy")
+    if all((folder / f).is_file() for f in ("index.html", "physics.js", "data.js")):
+        return "legacy-demo"   # a demo folder written before demos had a summary
     entries = [p for p in folder.iterdir() if not p.name.startswith(".")]
     # a folder holding only an unconverged result (a first run that did not converge)
-    return bool(entries) and all(p.name == "unconverged" and read_summary(p) is not None for p in entries)
+    if len(entries) == 1 and entries[0].name == "unconverged" and entries[0].is_dir():
+        return _result_kind(entries[0])
+    return None
 
 
-def check_result_folder(path, what: str = "--out") -> Path:
+def check_result_folder(path, what: str = "--out", kinds: tuple[str, ...] | None = None) -> Path:
     """Refuse an output folder before any work; returns it as an absolute path.
 
     Accepted: a folder that does not exist yet and whose nearest existing parent is a writable
     folder; an empty folder; a folder of an earlier result of this project (its ``summary.json``).
     Refused with :class:`ResultFolderError`: an empty name, an existing file or device, a dangling
     symbolic link, a folder of other files (a result replaces its folder as a whole, so those would
-    be lost), a place that cannot be written.
+    be lost), a result of another kind than ``kinds`` (summary schemas, e.g.
+    ``("mphub.lap_summary/1",)``; None admits any), a place that cannot be written.
     """
     text = os.fspath(path)
     if not str(text).strip():
@@ -194,10 +201,15 @@ def check_result_folder(path, what: str = "--out") -> Path:
         if not p.is_dir():
             kind = "a file" if p.is_file() else "not a folder (a device or special file)"
             raise ResultFolderError(f"{what} {text} is {kind}; name a folder for the results")
-        if any(True for _ in p.iterdir()) and not _is_result_folder(p):
-            raise ResultFolderError(
-                f"{what} {text} holds files that are not a result of this project (no mphub "
-                f"{SUMMARY}); a result replaces its folder as a whole, so choose a new or empty folder")
+        if any(True for _ in p.iterdir()):
+            kind = _result_kind(p)
+            if kind is None:
+                raise ResultFolderError(
+                    f"{what} {text} holds files that are not a result of this project (no mphub "
+                    f"{SUMMARY}); a result replaces its folder as a whole, so choose a new or empty folder")
+            if kinds is not None and kind not in kinds:
+                raise ResultFolderError(f"{what} {text} holds another kind of result ({kind}); choose a "
+                                        f"new or empty folder")
         parent = p.parent
     else:
         parent = p.parent

@@ -101,7 +101,7 @@ def write_outputs(result, out_dir, plots: bool = True, extra_summary: dict | Non
     (``mphub_sym.atomic.check_result_folder``: a file, an unwritable place or a folder of other
     files raise ``ResultFolderError``). Returns the written paths by name.
     """
-    out = check_result_folder(out_dir, "output folder")
+    out = check_result_folder(out_dir, "output folder", kinds=(LAP_SUMMARY_SCHEMA, "legacy"))
     target = result_target(out, bool(result.success))
     with StagingFolder(target) as staging:
         written = write_lap_files(result, staging.path, plots=plots, extra_summary=extra_summary)

@@ -176,6 +176,11 @@ def validate_raw_points(x, y, w_right, w_left) -> None:
         bad = np.flatnonzero(~np.isfinite(v))
         if bad.size:
             raise TrackError(f"track {key} has non-finite values at point(s) {bad[:5].tolist()}")
+    for key, v in arrays.items():
+        far = np.flatnonzero(np.abs(v) > MAX_COORDINATE_M)
+        if far.size:
+            raise TrackError(f"track {key} = {float(v[far[0]]):g} m at point {far[0]} is beyond "
+                             f"{MAX_COORDINATE_M / 1e3:,.0f} km: the format is in metres")
     distinct = np.unique(np.round(np.column_stack([x, y]), 9), axis=0).shape[0]
     if distinct < 4:
         raise TrackError(f"a closed track needs at least 4 distinct centre-line points, got {distinct}")
@@ -188,11 +193,6 @@ def validate_raw_points(x, y, w_right, w_left) -> None:
         bad = np.flatnonzero(arrays[key] <= 0)
         if bad.size:
             raise TrackError(f"track width {key} must be positive; point {bad[0]} has {float(arrays[key][bad[0]]):g} m")
-    for key, v in arrays.items():
-        far = np.flatnonzero(np.abs(v) > MAX_COORDINATE_M)
-        if far.size:
-            raise TrackError(f"track {key} = {float(v[far[0]]):g} m at point {far[0]} is beyond "
-                             f"{MAX_COORDINATE_M / 1e3:,.0f} km: the format is in metres")
     loop = float(np.hypot(np.diff(np.append(x, x[0])), np.diff(np.append(y, y[0]))).sum())
     if loop > MAX_LAP_M:
         raise TrackError(f"the centre line is {loop / 1e3:,.0f} km long, longer than any circuit "
@@ -385,7 +385,7 @@ def read_track_csv(path, text: str | None = None) -> tuple[np.ndarray, np.ndarra
                              f"{exc.start}): a track is a CSV text file") from None
     elif text.startswith("\ufeff"):
         text = text[1:]
-    rows, lines = [], []
+    rows, lines, lineno = [], [], 0
     delim = ";" if text.count(";") > text.count(",") else ","
     try:
         for lineno, row in enumerate(csv.reader(text.splitlines(), delimiter=delim), start=1):

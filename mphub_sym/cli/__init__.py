@@ -49,7 +49,10 @@ def main(argv=None) -> int:
     """Run ``mphub`` with ``argv`` (default ``sys.argv[1:]``); returns the exit status."""
     parser = build_parser()
     try:
-        args = parser.parse_args(argv)
+        args, extra = parser.parse_known_args(argv)
+        if extra:
+            raise UsageError(f"unrecognized arguments: {' '.join(extra)} (see mphub {args.command} --help)",
+                             prog=f"mphub {args.command}")
     except UsageError as exc:
         print(f"{exc.prog or 'mphub'}: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT

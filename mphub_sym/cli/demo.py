@@ -15,7 +15,6 @@ nothing and exits 130. A line that did not converge is never stored for reuse.
 """
 from __future__ import annotations
 
-import importlib.util
 import json
 import shutil
 import time
@@ -114,8 +113,10 @@ def publish_demo(out: Path, doc: dict, step_m: float) -> Path:
 
 
 def _check_screenshot(png: str, chromium: str) -> Path:
-    if importlib.util.find_spec("playwright") is None:
-        raise UsageError("--screenshot needs Playwright for Python (pip install playwright) and Chromium")
+    try:
+        import playwright.sync_api  # noqa: F401  (imported now so that a broken install is found before work)
+    except ImportError:
+        raise UsageError("--screenshot needs Playwright for Python (pip install playwright) and Chromium") from None
     exe = shutil.which(chromium) or (chromium if Path(chromium).is_file() else None)
     if exe is None:
         raise UsageError(f"--chromium {chromium}: no such program (install Debian's chromium, or name it)")
@@ -181,7 +182,7 @@ def _server_solver(out: Path, step_m: float, quiet: bool):
 def run(args) -> int:
     """Solve the lap if needed, build the demo folder, print the page's address; with ``--serve``
     serve it until interrupted. Exit status: see the module docstring."""
-    out = output_folder(args.out)
+    out = output_folder(args.out, kinds=(DEMO_SUMMARY_SCHEMA, "legacy-demo"))
     track = load_track_arg(args)
     import ocp
     from mphub_sym import seed_car
@@ -199,6 +200,7 @@ def run(args) -> int:
         with Interrupts("demo", "stopping the solve; nothing will be written") as stop:
             doc, result = racing_line_for(track, car, args.step, args.resolve, should_stop=stop,
                                           progress=lap_progress(args.quiet, 25))
+            stop.check()
             if result is not None and result.stopped:
                 warn("mphub demo: interrupted during the solve; nothing was written (earlier results are unchanged)")
                 return EXIT_INTERRUPTED

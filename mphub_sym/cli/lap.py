@@ -125,7 +125,8 @@ class LapInputs:
 def lap_inputs(args) -> LapInputs:
     """Check every input of ``mphub lap`` before any work; :class:`UsageError` on the first problem."""
     import ocp
-    out = output_folder(args.out)
+    from ocp.output import LAP_SUMMARY_SCHEMA
+    out = output_folder(args.out, kinds=(LAP_SUMMARY_SCHEMA, "legacy"))
     track = load_track_arg(args)
     car, label, source = load_car_arg(args.car)
     try:
@@ -160,6 +161,7 @@ def run(args) -> int:
                                    car_source=inp.car_source)
         except CodegenError as exc:
             raise UsageError(str(exc).splitlines()[0] + " (or solve without compiling: --no-compile)") from None
+        stop.check()
         defects = interval_defects(result)
         extra = {"interval_defects": defects}
         if result.stopped:

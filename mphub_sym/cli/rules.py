@@ -127,12 +127,13 @@ def port(text: str) -> int:
 
 
 # ---------------------------------------------------------------- files and folders
-def output_folder(path, option: str = "--out") -> Path:
+def output_folder(path, option: str = "--out", kinds: tuple[str, ...] | None = None) -> Path:
     """The output folder as an absolute path, or :class:`UsageError` (see
-    ``mphub_sym.atomic.check_result_folder``)."""
+    ``mphub_sym.atomic.check_result_folder``; ``kinds``: the summary schemas of results it may
+    replace)."""
     from mphub_sym.atomic import ResultFolderError, check_result_folder
     try:
-        return check_result_folder(path, option)
+        return check_result_folder(path, option, kinds)
     except ResultFolderError as exc:
         raise UsageError(str(exc)) from None
 
@@ -162,25 +163,35 @@ class Interrupts:
     """Ctrl-C handling for a command (a context manager; call the object to ask whether a stop
     was requested, e.g. as ``solve_lap(..., should_stop=stop)``).
 
-    The first SIGINT sets :attr:`requested` and prints how to abort; the second raises
-    ``KeyboardInterrupt`` at once (``main`` turns it into exit status 130). Installed only in
-    the main thread; elsewhere (a test calling ``main`` in a thread) it does nothing.
+    The first SIGINT sets :attr:`requested` and prints how to abort; the second sets
+    :attr:`aborted` and raises ``KeyboardInterrupt`` at once (``main`` turns it into exit status
+    130). Native code may swallow that exception (CasADi turns a pending signal inside IPOPT into a
+    failed solve), so a command calls :meth:`check` after such work, which raises it again.
+    Installed only in the main thread; elsewhere (a test calling ``main`` in a thread) it does
+    nothing.
     """
 
     def __init__(self, command: str, what: str = "stopping at the next iteration and keeping the best iterate") -> None:
         self.command = command
         self.what = what
         self.requested = False
+        self.aborted = False
         self._previous = None
 
     def _handler(self, signum, frame) -> None:
         if self.requested:
+            self.aborted = True
             raise KeyboardInterrupt
         self.requested = True
         warn(f"\nmphub {self.command}: interrupted: {self.what} (Ctrl-C again to abort at once)")
 
     def __call__(self) -> bool:
         return self.requested
+
+    def check(self) -> None:
+        """Raise ``KeyboardInterrupt`` if the work was aborted (a second Ctrl-C)."""
+        if self.aborted:
+            raise KeyboardInterrupt
 
     def __enter__(self) -> "Interrupts":
         if threading.current_thread() is threading.main_thread():

@@ -1,0 +1,328 @@
+"""Every bad input through the real ``mphub`` command in a subprocess: refused before any work
+with one line ``mphub CMD: ...`` naming the problem, exit status 2, no traceback, and an earlier
+converged result in ``--out`` left byte for byte as it was. Then Ctrl-C (a real SIGINT) during
+``mphub lap`` and ``mphub demo``: exit 130, earlier results unchanged, no half-written file.
+
+Reference: the rules of ``mphub_sym/cli/rules.py`` (exit codes 0/1/2/3/130, validation before work)
+and ``mphub_sym/atomic.py`` (results published as a whole, unconverged to ``OUT/unconverged``).
+"""
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import signal
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+LINE = Path(__file__).parent / "data" / "racing_line_default.json"
+
+
+def _env(cache: Path, **extra) -> dict:
+    env = dict(os.environ, MPHUB_CACHE_DIR=str(cache), MPLBACKEND="Agg")
+    env.update(extra)
+    return env
+
+
+def mphub(args, env, timeout=300, **kw) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "mphub_sym.cli", *map(str, args)], capture_output=True,
+                          text=True, env=env, timeout=timeout, **kw)
+
+
+def snapshot(folder: Path) -> dict:
+    """Every file below ``folder`` (relative path -> SHA-256), hidden ones included."""
+    return {str(p.relative_to(folder)): hashlib.sha256(p.read_bytes()).hexdigest()
+            for p in sorted(folder.rglob("*")) if p.is_file()}
+
+
+def leftovers(parent: Path) -> list[str]:
+    """Staging folders or temporary files left beside or inside results."""
+    return [str(p) for p in parent.rglob("*") if ".mphub-" in p.name or p.name.endswith(".tmp")]
+
+
+@pytest.fixture(scope="module")
+def world(tmp_path_factory):
+    """A cache folder, an earlier converged lap and demo, and a collection of bad input files."""
+    root = tmp_path_factory.mktemp("cli")
+    cache = root / "cache"
+    env = _env(cache)
+    lap = root / "lap_out"
+    res = mphub(["lap", "--step", "10", "--out", lap, "--quiet"], env)
+    assert res.returncode == 0, res.stderr
+    demo = root / "demo_out"
+    res = mphub(["demo", "--step", "10", "--out", demo, "--quiet"], env)
+    assert res.returncode == 0, res.stderr
+    f = root / "files"
+    f.mkdir()
+    t = np.linspace(0, 2 * np.pi, 60, endpoint=False)
+
+    def csv(name, rows, header="# x_m,y_m,w_tr_right_m,w_tr_left_m\n", mode="w"):
+        (f / name).write_text(header + "\n".join(",".join(str(v) for v in r) for r in rows) + "\n")
+
+    ring = [(200 * np.cos(a), 120 * np.sin(a), 5, 5) for a in t]
+    csv("ring.csv", ring)
+    (f / "ring_bom.csv").write_bytes(b"\xef\xbb\xbf" + (f / "ring.csv").read_bytes())
+    csv("three_points.csv", ring[:3])
+    csv("nan.csv", ring[:10] + [(1, "nan", 5, 5)] + ring[11:])
+    csv("word.csv", ring[:10] + [(1, "abc", 5, 5)] + ring[11:])
+    csv("five_columns.csv", ring[:5] + [(1, 2, 3, 4, 5)] + ring[6:])
+    csv("negative_width.csv", ring[:5] + [(ring[5][0], ring[5][1], -5, 5)] + ring[6:])
+    csv("narrow.csv", [(x, y, 0.5, 0.5) for x, y, _, _ in ring])
+    csv("figure_eight.csv", [(200 * np.sin(a), 100 * np.sin(2 * a), 3, 3) for a in t])
+    csv("km.csv", [(0.2 * np.cos(a), 0.12 * np.sin(a), 6, 6) for a in t])
+    csv("huge.csv", ring[:5] + [(1e300, 0, 5, 5)] + ring[6:])
+    csv("long_field.csv", ring[:5] + [("1" * 140_000, 0, 5, 5)] + ring[6:])
+    (f / "latin1.csv").write_bytes((f / "ring.csv").read_bytes().replace(b"# x_m", "# x_m é".encode("latin-1")))
+    (f / "empty.csv").write_text("")
+    big = [(20_000 / (2 * np.pi) * np.cos(a), 20_000 / (2 * np.pi) * np.sin(a), 6, 6)
+           for a in np.linspace(0, 2 * np.pi, 4000, endpoint=False)]
+    csv("twenty_km.csv", big)
+    (f / "folder.csv").mkdir()
+    toml = {
+        "both.toml": 'base = "seed"\nm = 1200\n[car]\nm = 1300\n',
+        "table.toml": 'base = "seed"\n[engine]\npower = 3\n',
+        "bool.toml": 'm = true\n',
+        "negative.toml": 'm = -5\n',
+        "syntax.toml": 'm = \n',
+        "unknown_key.toml": 'mass = 1200\n',
+        "speeds.toml": 'v_min = 50\nv_max = 40\n',
+        "string.toml": 'm = "heavy"\n',
+    }
+    for name, text in toml.items():
+        (f / name).write_text(text)
+    (f / "car_dir.toml").mkdir()
+    doc = json.loads((lap / "racing_line.json").read_text())
+    (f / "no_line.json").write_text(json.dumps({k: v for k, v in doc.items() if k != "line"}))
+    (f / "list.json").write_text("[1, 2, 3]")
+    short = json.loads(json.dumps(doc))
+    short["line"]["vx_mps"] = short["line"]["vx_mps"][:-5]
+    (f / "short.json").write_text(json.dumps(short))
+    nan = json.loads(json.dumps(doc))
+    nan["line"]["vx_mps"][3] = float("nan")
+    (f / "nan.json").write_text(json.dumps(nan))
+    (f / "not_json.json").write_text("{schema: racing line")
+    other = json.loads(json.dumps(doc))
+    other["line"]["s_m"] = [5 * v for v in other["line"]["s_m"]]
+    (f / "other_track.json").write_text(json.dumps(other))
+    (f / "a_file").write_text("not a folder")
+    (f / "foreign").mkdir()
+    (f / "foreign" / "thesis.tex").write_text("my thesis")
+    os.symlink(f / "nowhere", f / "dangling")
+    shim = f / "no_playwright"
+    (shim / "playwright").mkdir(parents=True)
+    (shim / "playwright" / "__init__.py").write_text("raise ImportError('no playwright here')\n")
+    return {"root": root, "env": env, "lap": lap, "demo": demo, "files": f,
+            "lap_before": snapshot(lap), "demo_before": snapshot(demo)}
+
+
+F = "{files}"
+# (id, command line, text the one-line message must contain); every case expects exit 2
+LAP_CASES = [
+    ("step zero", ["lap", "--step", "0"], "--step"),
+    ("step negative", ["lap", "--step", "-3"], "--step"),
+    ("step nan", ["lap", "--step", "nan"], "must be a number"),
+    ("step inf", ["lap", "--step", "inf"], "finite"),
+    ("step huge", ["lap", "--step", "1e6"], "between 0.5 m and 20 m"),
+    ("step tiny", ["lap", "--step", "0.01"], "between 0.5 m and 20 m"),
+    ("step word", ["lap", "--step", "abc"], "must be a number"),
+    ("max-iter negative", ["lap", "--max-iter", "-1"], "--max-iter"),
+    ("max-iter fraction", ["lap", "--max-iter", "1.5"], "whole number"),
+    ("smoothing negative", ["lap", "--smoothing", "-1"], "--smoothing"),
+    ("smoothing nan", ["lap", "--smoothing", "nan"], "--smoothing"),
+    ("unknown option", ["lap", "--stepp", "3"], "unrecognized arguments"),
+    ("too many intervals", ["lap", "--track", F + "/twenty_km.csv", "--step", "0.5"], "GB of memory"),
+    ("out is a file", ["lap", "--out", F + "/a_file"], "is a file"),
+    ("out is a device", ["lap", "--out", "/dev/null"], "not a folder"),
+    ("out dangling link", ["lap", "--out", F + "/dangling"], "symbolic link to nothing"),
+    ("out unwritable", ["lap", "--out", "/proc/mphub-results"], "cannot be written"),
+    ("out empty", ["lap", "--out", ""], "--out is empty"),
+    ("out foreign folder", ["lap", "--out", F + "/foreign"], "not a result of this project"),
+    ("out holds a demo", ["lap", "--out", "{demo}"], "another kind of result"),
+    ("track missing", ["lap", "--track", F + "/missing.csv"], "not found"),
+    ("track is a folder", ["lap", "--track", F + "/folder.csv"], "is a directory"),
+    ("track unknown name", ["lap", "--track", "Spaa"], "did you mean"),
+    ("track three points", ["lap", "--track", F + "/three_points.csv"], "at least 4 distinct"),
+    ("track nan", ["lap", "--track", F + "/nan.csv"], "not a finite number"),
+    ("track word", ["lap", "--track", F + "/word.csv"], "not a number"),
+    ("track five columns", ["lap", "--track", F + "/five_columns.csv"], "3 or 4 columns"),
+    ("track negative width", ["lap", "--track", F + "/negative_width.csv"], "must be positive"),
+    ("track narrower than the car", ["lap", "--track", F + "/narrow.csv"], "not wider than the car"),
+    ("track crosses itself", ["lap", "--track", F + "/figure_eight.csv"], "intersects itself"),
+    ("track in km", ["lap", "--track", F + "/km.csv"], "in km"),
+    ("track 1e300", ["lap", "--track", F + "/huge.csv"], "the format is in metres"),
+    ("track 140 kB field", ["lap", "--track", F + "/long_field.csv"], "long_field.csv:"),
+    ("track not UTF-8", ["lap", "--track", F + "/latin1.csv"], "not UTF-8"),
+    ("track empty file", ["lap", "--track", F + "/empty.csv"], "no track points"),
+    ("car is a folder", ["lap", "--car", F + "/car_dir.toml"], "is a directory"),
+    ("car missing", ["lap", "--car", F + "/missing.toml"], "no such file"),
+    ("car flat and table", ["lap", "--car", F + "/both.toml"], "not both"),
+    ("car unknown table", ["lap", "--car", F + "/table.toml"], "unknown table [engine]"),
+    ("car boolean mass", ["lap", "--car", F + "/bool.toml"], "bool.toml:1: m must be a number"),
+    ("car negative mass", ["lap", "--car", F + "/negative.toml"], "negative.toml:1:"),
+    ("car TOML syntax", ["lap", "--car", F + "/syntax.toml"], "line 1"),
+    ("car unknown key", ["lap", "--car", F + "/unknown_key.toml"], "unknown car parameter 'mass'"),
+    ("car string value", ["lap", "--car", F + "/string.toml"], "must be a number"),
+    ("car speeds", ["lap", "--car", F + "/speeds.toml"], "v_min"),
+    ("car unknown name", ["lap", "--car", "formula-e"], "unknown car"),
+    ("warm start folder", ["lap", "--warm-start", F + "/folder.csv"], "is a directory"),
+    ("warm start missing", ["lap", "--warm-start", F + "/nothing.json"], "no such file"),
+    ("warm start without line", ["lap", "--warm-start", F + "/no_line.json"], "missing 'line'"),
+    ("warm start list", ["lap", "--warm-start", F + "/list.json"], "JSON object"),
+    ("warm start short arrays", ["lap", "--warm-start", F + "/short.json"], "vx_mps"),
+    ("warm start nan", ["lap", "--warm-start", F + "/nan.json"], "non-finite"),
+    ("warm start not JSON", ["lap", "--warm-start", F + "/not_json.json"], "not JSON"),
+    ("warm start other track", ["lap", "--warm-start", F + "/other_track.json"], "another track"),
+]
+DEMO_CASES = [
+    ("demo port too big", ["demo", "--port", "70000", "--serve"], "--port"),
+    ("demo port negative", ["demo", "--port", "-1", "--serve"], "--port"),
+    ("demo step zero", ["demo", "--step", "0"], "--step"),
+    ("demo out is a file", ["demo", "--out", F + "/a_file"], "is a file"),
+    ("demo out holds a lap", ["demo", "--out", "{lap}"], "another kind of result"),
+    ("demo track missing", ["demo", "--track", F + "/missing.csv"], "not found"),
+    ("demo screenshot folder missing", ["demo", "--screenshot", F + "/nowhere/shot.png"], "does not exist"),
+    ("demo chromium missing", ["demo", "--screenshot", F + "/shot.png", "--chromium", "/no/chromium"], "--chromium"),
+    ("codegen dt nan", ["codegen", "--out", F + "/c", "--dt", "nan"], "--dt"),
+    ("codegen dt negative", ["codegen", "--out", F + "/c", "--dt", "-1"], "--dt"),
+    ("codegen dt zero", ["codegen", "--out", F + "/c", "--dt", "0"], "--dt"),
+    ("codegen unknown function", ["codegen", "--out", F + "/c", "--function", "car_stepp"], "no registry Function"),
+    ("codegen out is a file", ["codegen", "--out", F + "/a_file"], "is a file"),
+    ("bench repeats zero", ["bench", "--repeats", "0"], "--repeats"),
+    ("car show unknown", ["car", "--show", "formula-e"], "--show"),
+]
+
+
+def _fill(argv, world):
+    return [a.format(files=world["files"], lap=world["lap"], demo=world["demo"]) for a in argv]
+
+
+@pytest.mark.parametrize("argv, needle", [c[1:] for c in LAP_CASES + DEMO_CASES],
+                         ids=[c[0] for c in LAP_CASES + DEMO_CASES])
+def test_bad_input_is_one_line_exit_2_and_nothing_changes(world, argv, needle):
+    argv = _fill(argv, world)
+    if "--out" not in argv and argv[0] in ("lap", "demo"):
+        argv += ["--out", world[argv[0]]]
+    res = mphub(argv, world["env"])
+    lines = [ln for ln in res.stderr.splitlines() if ln.strip()]
+    assert res.returncode == 2, (res.returncode, res.stdout[-500:], res.stderr[-2000:])
+    assert "Traceback" not in res.stderr
+    assert len(lines) == 1, res.stderr
+    assert lines[0].startswith(f"mphub {argv[0]}: "), lines[0]
+    assert needle in lines[0], lines[0]
+    assert "np.float64" not in lines[0]
+    assert snapshot(world["lap"]) == world["lap_before"]
+    assert snapshot(world["demo"]) == world["demo_before"]
+    assert leftovers(world["root"]) == []
+
+
+def test_there_are_at_least_forty_bad_inputs():
+    assert len(LAP_CASES) + len(DEMO_CASES) >= 40
+
+
+def test_screenshot_without_playwright_is_refused_up_front(world):
+    env = dict(world["env"], PYTHONPATH=os.pathsep.join([str(world["files"] / "no_playwright"),
+                                                        os.environ.get("PYTHONPATH", "")]))
+    res = mphub(["demo", "--out", world["demo"], "--screenshot", world["files"] / "shot.png"], env)
+    assert res.returncode == 2 and "Playwright" in res.stderr and "Traceback" not in res.stderr
+    assert snapshot(world["demo"]) == world["demo_before"]
+
+
+def test_a_bom_track_and_the_loading_options_are_accepted(world, tmp_path):
+    res = mphub(["lap", "--track", world["files"] / "ring_bom.csv", "--step", "20", "--out", tmp_path / "a",
+                 "--no-plots", "--quiet"], world["env"])
+    assert res.returncode == 0, res.stderr
+    res = mphub(["lap", "--track", world["files"] / "figure_eight.csv", "--allow-crossings", "--step", "20",
+                 "--max-iter", "0", "--out", tmp_path / "b", "--no-plots", "--quiet"], world["env"])
+    assert res.returncode == 1, res.stderr                 # accepted; 0 iterations cannot converge
+    assert (tmp_path / "b" / "unconverged" / "summary.json").is_file()
+
+
+def test_an_unconverged_rerun_keeps_the_converged_result_and_writes_beside_it(world, tmp_path):
+    import shutil
+    out = tmp_path / "lap"
+    shutil.copytree(world["lap"], out)
+    before = snapshot(out)
+    res = mphub(["lap", "--step", "10", "--max-iter", "3", "--out", out, "--quiet"], world["env"])
+    assert res.returncode == 1, res.stderr
+    after = snapshot(out)
+    assert {k: v for k, v in after.items() if not k.startswith("unconverged/")} == before
+    summary = json.loads((out / "unconverged" / "summary.json").read_text())
+    assert summary["converged"] is False and summary["status"] == "Maximum_Iterations_Exceeded"
+    assert {"racing_line.json", "racing_line.csv", "gg.png"} <= {p.name for p in (out / "unconverged").iterdir()}
+    # a converged run replaces the whole folder, the old unconverged result included
+    res = mphub(["lap", "--step", "10", "--out", out, "--quiet", "--no-plots"], world["env"])
+    assert res.returncode == 0
+    assert sorted(p.name for p in out.iterdir()) == ["racing_line.csv", "racing_line.json", "summary.json"]
+
+
+def test_a_warm_start_inside_the_output_folder_is_read_first_and_said(world, tmp_path):
+    import shutil
+    out = tmp_path / "lap"
+    shutil.copytree(world["lap"], out)
+    res = mphub(["lap", "--step", "10", "--out", out, "--warm-start", out / "racing_line.json", "--quiet",
+                 "--no-plots"], world["env"])
+    assert res.returncode == 0, res.stderr
+    assert "lies in the output folder" in res.stderr
+
+
+def _png_complete(path: Path) -> bool:
+    data = path.read_bytes()
+    return data.startswith(b"\x89PNG") and data.endswith(b"IEND\xaeB`\x82")
+
+
+def _interrupt(argv, env, after: str, signals: int = 1, timeout=300):
+    """Run ``mphub argv``, send SIGINT ``signals`` times once ``after`` appears on its output."""
+    p = subprocess.Popen([sys.executable, "-m", "mphub_sym.cli", *map(str, argv)], stdout=subprocess.PIPE,
+                         stderr=subprocess.PIPE, text=True, env=env)
+    seen, early_err = [], []
+    for line in p.stdout:
+        seen.append(line)
+        if after in line:
+            p.send_signal(signal.SIGINT)
+            if signals == 2:             # the second once the first has been handled (signals coalesce)
+                for err_line in p.stderr:
+                    early_err.append(err_line)
+                    if "interrupted:" in err_line:
+                        break
+                p.send_signal(signal.SIGINT)
+            break
+    out, err = p.communicate(timeout=timeout)
+    return p.returncode, "".join(seen) + out, "".join(early_err) + err
+
+
+@pytest.mark.parametrize("signals", [1, 2], ids=["once", "twice"])
+def test_ctrl_c_during_mphub_lap_keeps_the_converged_result(world, tmp_path, signals):
+    import shutil
+    out = tmp_path / "lap"
+    shutil.copytree(world["lap"], out)
+    before = snapshot(out)
+    rc, stdout, stderr = _interrupt(["lap", "--step", "3", "--out", out], world["env"], "iter    1", signals)
+    assert rc == 130, (stdout[-1000:], stderr)
+    assert "Traceback" not in stderr
+    after = snapshot(out)
+    assert {k: v for k, v in after.items() if not k.startswith("unconverged/")} == before
+    if signals == 1:                     # the best iterate kept as unconverged, complete
+        summary = json.loads((out / "unconverged" / "summary.json").read_text())
+        assert summary["converged"] is False and summary["stopped"] is True
+        json.loads((out / "unconverged" / "racing_line.json").read_text())
+        for png in (out / "unconverged").glob("*.png"):
+            assert _png_complete(png), png
+    else:                                # aborted at once: nothing new at all
+        assert after == before
+    assert leftovers(tmp_path) == []
+
+
+def test_ctrl_c_during_mphub_demo_exits_130_and_writes_nothing(world, tmp_path):
+    import shutil
+    out = tmp_path / "demo"
+    shutil.copytree(world["demo"], out)
+    before = snapshot(out)
+    rc, stdout, stderr = _interrupt(["demo", "--resolve", "--step", "3", "--out", out], world["env"], "iter    0")
+    assert rc == 130, (stdout[-1000:], stderr)
+    assert snapshot(out) == before
+    assert "nothing was written" in stderr and "Traceback" not in stderr
+    assert leftovers(tmp_path) == []
