@@ -326,3 +326,17 @@ def test_ctrl_c_during_mphub_demo_exits_130_and_writes_nothing(world, tmp_path):
     assert snapshot(out) == before
     assert "nothing was written" in stderr and "Traceback" not in stderr
     assert leftovers(tmp_path) == []
+
+
+def test_a_track_too_short_for_the_viaduct_gets_a_lap_and_a_demo_without_it(world, tmp_path):
+    t = np.linspace(0, 2 * np.pi, 40, endpoint=False)
+    csv = tmp_path / "small_ring.csv"
+    csv.write_text("\n".join(f"{35 * np.cos(a):.4f},{25 * np.sin(a):.4f},5,5" for a in t) + "\n")
+    res = mphub(["lap", "--track", csv, "--step", "5", "--out", tmp_path / "lap", "--no-plots", "--quiet"],
+                world["env"])
+    assert res.returncode == 0, res.stderr
+    assert json.loads((tmp_path / "lap" / "racing_line.json").read_text())["viaduct"] is None
+    res = mphub(["demo", "--track", csv, "--step", "5", "--out", tmp_path / "demo", "--quiet"], world["env"])
+    assert res.returncode == 0, res.stderr
+    assert "too short for the 120 m viaduct" in res.stdout
+    assert json.loads((tmp_path / "demo" / "racing_line.json").read_text())["viaduct"] is None
