@@ -1,0 +1,143 @@
+"""Bad input refused by the library itself (not only by the command line): time steps, parameter
+vectors, booleans, lap steps and interval counts, and an untrusted compile cache.
+
+References: the admitted ranges documented with each check (``registry.check_dt``: (0, 0.1] s;
+``ocp.check_lap_inputs``: 0.5–20 m and 20,000 intervals; ``CarParams`` field metadata) and the
+ssh-like trust rule of ``codegen.c_build`` (a cache folder or library that another user could
+have written is never loaded).
+"""
+from __future__ import annotations
+
+import os
+import stat
+
+import numpy as np
+import pytest
+
+import mphub_sym as ms
+import ocp
+from codegen import c_build
+from codegen.c import Stepper
+from mphub_sym import registry
+
+
+@pytest.mark.parametrize("dt", [-1.0, 0.0, 10.0, float("nan"), float("inf"), True, "0.004"])
+@pytest.mark.parametrize("builder", [ms.car_step, registry.bridge_step, registry.coupled_step, ms.bicycle_step])
+def test_a_time_step_outside_0_to_0_1_s_is_refused(builder, dt):
+    with pytest.raises(ValueError, match="time step dt"):
+        builder(dt)
+
+
+def test_rollout_needs_a_positive_whole_number_of_steps_and_a_valid_dt():
+    for n in (0, -3, 2.5, True):
+        with pytest.raises(ValueError, match="n_steps"):
+            ms.car_rollout(n)
+    with pytest.raises(ValueError, match="time step dt"):
+        ms.car_rollout(10, float("nan"))
+    assert ms.car_step(0.1) is not None and ms.car_step(np.float64(0.004)) is not None
+
+
+@pytest.mark.parametrize("field, value", [("m", True), ("mu", False), ("Cl", np.True_)])
+def test_booleans_are_not_numbers(field, value):
+    with pytest.raises(ValueError, match=rf"CarParams\.{field} must be a real number .* boolean"):
+        ms.seed_car().replace(**{field: value})
+
+
+@pytest.fixture(scope="module")
+def stepper(tmp_path_factory):
+    return Stepper(cache=tmp_path_factory.mktemp("c-cache"))
+
+
+@pytest.mark.parametrize("field, value", [("m", -5.0), ("m", 0.0), ("Iz", float("nan")), ("tllt_f", 1.5),
+                                          ("v_min", 100.0)])
+def test_stepper_parameters_go_through_the_cars_own_checks(stepper, field, value):
+    good = stepper.params
+    p = good.copy()
+    p[ms.CarParams.names().index(field)] = value
+    with pytest.raises(ValueError, match=field):
+        stepper.params = p
+    assert np.array_equal(stepper.params, good), "a refused vector must leave the bound one in place"
+    P = np.tile(good[:, None], (1, 5))
+    P[:, 3] = p
+    with pytest.raises(ValueError, match=rf"{field}.*column 3|v_min"):
+        stepper.batch(np.zeros((6, 5)), np.zeros((3, 5)), P)
+
+
+def test_check_vectors_agrees_with_construction_on_random_vectors():
+    """The vectorised check refuses exactly what the dataclass refuses (independent paths)."""
+    rng = np.random.default_rng(5)
+    base = ms.seed_car().vector()
+    names = ms.CarParams.names()
+    for _ in range(300):
+        p = base.copy()
+        i = rng.integers(len(names))
+        factor = rng.choice([-1.0, 0.0, 0.5, 2.0, 1e3])
+        with np.errstate(invalid="ignore"):       # 0 * inf for the unlimited fields: NaN, also refused
+            p[i] = rng.choice([np.inf, np.nan]) if rng.random() < 0.2 else factor * (1 if rng.random() < 0.5 else base[i])
+        try:
+            ms.CarParams.from_vector(p)
+            ok = True
+        except ValueError:
+            ok = False
+        try:
+            ms.CarParams.check_vectors(p)
+            ok_vec = True
+        except ValueError:
+            ok_vec = False
+        assert ok == ok_vec, (names[i], p[i])
+
+
+@pytest.mark.parametrize("step, message", [(0.49, "between 0.5 m and 20 m"), (20.5, "between 0.5 m and 20 m"),
+                                           (float("nan"), "between"), (True, "must be a number")])
+def test_solve_lap_refuses_a_step_that_makes_the_lap_meaningless(step, message):
+    with pytest.raises(ValueError, match=message):
+        ocp.solve_lap(ocp.default_track(), ms.seed_car(), step_m=step)
+
+
+def test_too_many_intervals_are_refused_with_the_memory_they_would_need():
+    t = np.linspace(0, 2 * np.pi, 2000, endpoint=False)
+    R = 15_000 / (2 * np.pi)
+    track = ocp.track_from_points(R * np.cos(t), R * np.sin(t), 6.0, 6.0, smoothing=0)
+    with pytest.raises(ValueError, match=r"30,000 intervals.*about 4\.\d GB"):
+        ocp.check_lap_inputs(track, ms.seed_car(), 0.5)
+    assert ocp.check_lap_inputs(track, ms.seed_car(), 1.0) == 15_000
+
+
+def test_a_magic_formula_without_a_peak_is_refused_by_the_lap_problem():
+    car = ms.seed_car().replace(C_r=0.9)
+    with pytest.raises(ValueError, match=r"rear tyre.*C = 0\.9 <= 1"):
+        ocp.LapProblem(ocp.default_track(), car)
+
+
+# ---------------------------------------------------------------- the compile cache
+SOURCE = "double mphub_trust_probe(double x) { return 2.0 * x; }\n"
+
+
+def test_a_new_cache_folder_is_private(tmp_path):
+    folder = tmp_path / "fresh" / "cache"
+    path, _, built = c_build.compile_cached(SOURCE, "probe", c_build.BuildOptions(openmp=False), folder=folder)
+    assert built and stat.S_IMODE(folder.stat().st_mode) == 0o700
+    assert not stat.S_IMODE(path.stat().st_mode) & 0o022
+
+
+def test_a_cache_folder_others_can_write_is_refused(tmp_path):
+    folder = tmp_path / "shared-cache"
+    folder.mkdir()
+    folder.chmod(0o777)
+    with pytest.raises(c_build.CacheError, match="other users can write it"):
+        c_build.compile_cached(SOURCE, "probe", c_build.BuildOptions(openmp=False), folder=folder)
+
+
+def test_a_planted_library_is_not_loaded(tmp_path, monkeypatch):
+    folder = tmp_path / "cache"
+    opts = c_build.BuildOptions(openmp=False)
+    path, key, _ = c_build.compile_cached(SOURCE, "probe", opts, folder=folder)
+    path.chmod(0o777)                                   # writable by anyone: refused
+    with pytest.raises(c_build.CacheError, match="other users can write it"):
+        c_build.compile_cached(SOURCE, "probe", opts, folder=folder)
+    path.chmod(0o700)
+    assert c_build.compile_cached(SOURCE, "probe", opts, folder=folder)[2] is False   # trusted again
+    owner = path.stat().st_uid
+    monkeypatch.setattr(os, "getuid", lambda: owner + 1)   # as seen by another user
+    with pytest.raises(c_build.CacheError, match="belongs to another user"):
+        c_build.compile_cached(SOURCE, "probe", opts, folder=folder)
