@@ -23,6 +23,7 @@ SUBCOMMANDS = {
     "car": ("mphub_sym.cli.car", "print a car's parameters as a commented TOML file to edit"),
     "codegen": ("mphub_sym.cli.codegen", "generate C sources, header and example for the registry Functions"),
     "bench": ("mphub_sym.cli.bench", "benchmark the stepping paths (numpy, SX VM, compiled C)"),
+    "handling": ("mphub_sym.cli.handling", "handling analysis: trim, grip limit, ISO 4138 diagram, root locus, ISO 7401 step steer"),
 }
 
 
