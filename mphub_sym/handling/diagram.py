@@ -16,6 +16,7 @@ import casadi as ca
 import numpy as np
 
 from ..params import CarParams
+from .linear import linearise
 from .model import car_model
 from .trim import MIN_SPEED, GripLimit, Trim, TrimError, _continue, _make_trim, _straight, radius_limit
 
@@ -29,8 +30,9 @@ class HandlingDiagram:
     ``radius`` (m) and the car's front share of lateral load transfer ``tllt_f``; per point the
     lateral acceleration ``ay`` (m/s^2), ``speed`` (m/s), ``delta``, ``ackermann`` (L/R),
     ``understeer_angle`` (delta - L/R), ``beta`` (side-slip), ``thr``, the axle-mean slip angles
-    ``alpha_front``, ``alpha_rear`` and the trim ``residual``; the last point is the grip limit
-    (``limit``). ``understeer_gradient`` is the slope ``d delta / d ay`` at the first point
+    ``alpha_front``, ``alpha_rear``, the trim ``residual`` and ``max_eig_real``, the largest real
+    part of the linearisation's eigenvalues (1/s; positive: the steady turn with steer and throttle
+    held is unstable); the last point is the grip limit (``limit``). ``understeer_gradient`` is the slope ``d delta / d ay`` at the first point
     (rad per m/s^2), at ``understeer_gradient_ay``.
     """
 
@@ -47,18 +49,20 @@ class HandlingDiagram:
     alpha_front: np.ndarray
     alpha_rear: np.ndarray
     residual: np.ndarray
+    max_eig_real: np.ndarray
     understeer_gradient: float
     understeer_gradient_ay: float
     limit: GripLimit
 
     COLUMNS = ("ay_m_s2", "speed_m_s", "delta_rad", "ackermann_rad", "understeer_angle_rad", "beta_rad", "thr",
-               "alpha_front_rad", "alpha_rear_rad", "residual")
+               "alpha_front_rad", "alpha_rear_rad", "residual", "max_eig_real_1_s")
 
     def table(self) -> np.ndarray:
         """The points as rows of :attr:`COLUMNS`."""
         n = len(self.ay)
         return np.column_stack([self.ay, self.speed, self.delta, np.full(n, self.ackermann), self.understeer_angle,
-                                self.beta, self.thr, self.alpha_front, self.alpha_rear, self.residual])
+                                self.beta, self.thr, self.alpha_front, self.alpha_rear, self.residual,
+                                self.max_eig_real])
 
     def as_dict(self) -> dict:
         return {"model": self.model, "radius_m": self.radius, "tllt_f": self.tllt_f,
@@ -125,6 +129,7 @@ def handling_diagram(car: CarParams, radius: float = 40.0, n_points: int = 50, *
         understeer_angle=np.array([t.understeer_angle for t in trims]), beta=np.array([t.beta for t in trims]),
         thr=np.array([t.thr for t in trims]), alpha_front=alpha[:, 0], alpha_rear=alpha[:, 1],
         residual=np.array([t.residual for t in trims]),
+        max_eig_real=np.array([float(np.max(linearise(car, t).eigenvalues.real)) for t in trims]),
         understeer_gradient=understeer_gradient_at(trims[0], car), understeer_gradient_ay=float(trims[0].ay),
         limit=limit)
 

@@ -1,0 +1,386 @@
+"""Handling analysis (mphub_sym.handling, mphub handling) against independent references.
+
+The references: the closed forms of the linear single-track model written out below (cornering
+stiffness C = B C D of the Magic Formula at the static wheel loads), the bicycle as the limit of
+the double-track car, the closed-form load transfer of a steady turn, long simulations with the
+registry's 250 Hz step, finite differences of the exactly solved load transfer, and the step
+response of first- and second-order systems for the ISO 7401 figures.
+"""
+import json
+import math
+
+import casadi as ca
+import numpy as np
+import pytest
+
+import mphub_sym as ms
+from mphub_sym import handling as h
+from mphub_sym import registry
+from mphub_sym.cli import main
+
+SEED = ms.seed_car()
+UNDERSTEER = SEED.replace(B_f=8.0, a=1.2, b=1.5)            # soft front tyres, CoG forward
+OVERSTEER = SEED.replace(B_r=7.0, Cl=0.0)                    # rear cornering stiffness reduced, no downforce
+
+
+# ---------------------------------------------------------------- the textbook single-track model
+def single_track_closed_form(car, u):
+    """Linear single-track model at forward speed u (m/s), written out from the textbook
+    (Mitschke & Wallentowitz; Rajamani, Vehicle Dynamics and Control, ch. 2):
+
+    axle loads  Fz_f = m g b / L + balance F_down,  Fz_r = m g a / L + (1 - balance) F_down,
+                F_down = 1/2 rho Cl A u^2; each wheel carries half of its axle's load;
+    peak force  D = mu (1 - k_load (Fz_w / Fz0 - 1)) Fz_w  per wheel;
+    stiffness   C_f = 2 B_f C_f D_f,  C_r = 2 B_r C_r D_r  per axle (N/rad);
+    A = [[-(Cf+Cr)/(m u), -(a Cf - b Cr)/(m u) - u], [-(a Cf - b Cr)/(Iz u), -(a^2 Cf + b^2 Cr)/(Iz u)]]
+    B = [Cf / m, a Cf / Iz]  for the states (vy, r) and the steer;
+    K = m/L (b/Cf - a/Cr);  r/delta = u / (L + K u^2);  beta/delta = (b - m a u^2/(L Cr)) / (L + K u^2);
+    wn^2 = Cf Cr L^2 / (m Iz u^2) + (b Cr - a Cf) / Iz;  2 zeta wn = (Cf+Cr)/(m u) + (a^2 Cf + b^2 Cr)/(Iz u);
+    eigenvalues -zeta wn +- sqrt((zeta wn)^2 - wn^2).
+    """
+    m, Iz, a, b, g = car.m, car.Iz, car.a, car.b, car.g
+    L = a + b
+    F_down = 0.5 * car.rho * car.Cl * car.A * u ** 2
+    Fzw_f = 0.5 * (m * g * b / L + car.aero_balance * F_down)
+    Fzw_r = 0.5 * (m * g * a / L + (1 - car.aero_balance) * F_down)
+    D_f = car.mu * (1 - car.k_load * (Fzw_f / car.Fz0 - 1)) * Fzw_f
+    D_r = car.mu * (1 - car.k_load * (Fzw_r / car.Fz0 - 1)) * Fzw_r
+    Cf, Cr = 2 * car.B_f * car.C_f * D_f, 2 * car.B_r * car.C_r * D_r
+    A = np.array([[-(Cf + Cr) / (m * u), -(a * Cf - b * Cr) / (m * u) - u],
+                  [-(a * Cf - b * Cr) / (Iz * u), -(a * a * Cf + b * b * Cr) / (Iz * u)]])
+    B = np.array([Cf / m, a * Cf / Iz])
+    K = m / L * (b / Cf - a / Cr)
+    wn2 = Cf * Cr * L ** 2 / (m * Iz * u ** 2) + (b * Cr - a * Cf) / Iz
+    two_zeta_wn = (Cf + Cr) / (m * u) + (a * a * Cf + b * b * Cr) / (Iz * u)
+    disc = complex(0.25 * two_zeta_wn ** 2 - wn2) ** 0.5
+    eig = np.array([-0.5 * two_zeta_wn - disc, -0.5 * two_zeta_wn + disc])
+    return {"A": A, "B": B, "K": K, "yaw_rate_gain": u / (L + K * u ** 2),
+            "sideslip_gain": (b - m * a * u ** 2 / (L * Cr)) / (L + K * u ** 2),
+            "wn": math.sqrt(wn2), "zeta": two_zeta_wn / (2 * math.sqrt(wn2)), "eig": eig, "Cf": Cf, "Cr": Cr}
+
+
+def _rel(a, b):
+    a, b = np.asarray(a, complex), np.asarray(b, complex)
+    return float(np.max(np.abs(a - b)) / np.max(np.abs(b)))
+
+
+def _sorted(e):
+    e = np.asarray(e, complex)
+    return e[np.lexsort((e.imag, e.real))]
+
+
+@pytest.mark.parametrize("car", [SEED.replace(Cl=0.0), UNDERSTEER, OVERSTEER, SEED],
+                         ids=["seed-no-downforce", "understeer", "oversteer", "seed-with-downforce"])
+def test_linear_bicycle_equals_single_track_closed_forms_with_C_BCD_at_static_loads(car):
+    for u in (8.0, 20.0, 35.0):
+        ref = single_track_closed_form(car, u)
+        f = h.linear_figures(car, u, model="bicycle")
+        A, B = f.linearisation.A, f.linearisation.B
+        assert _rel(A[1:, 1:], ref["A"]) < 1e-9
+        assert _rel(B[1:, 0], ref["B"]) < 1e-9
+        assert _rel(_sorted(f.lateral_eigenvalues), _sorted(ref["eig"])) < 1e-9
+        assert f.yaw_rate_gain == pytest.approx(ref["yaw_rate_gain"], rel=1e-9)
+        assert f.sideslip_gain == pytest.approx(ref["sideslip_gain"], rel=1e-9)
+        assert f.natural_frequency == pytest.approx(ref["wn"], rel=1e-9)
+        assert f.damping == pytest.approx(ref["zeta"], rel=1e-9)
+        # K is 0 for the seed car (a = b, equal tyres): compare on the scale of the understeering car's K
+        scale = abs(single_track_closed_form(UNDERSTEER, u)["K"])
+        assert abs(f.understeer_gradient - ref["K"]) < 1e-9 * scale
+
+
+def test_double_track_without_load_sensitivity_and_cg_height_equals_bicycle_to_1e_6():
+    """At low ay (straight running) with k_load = h = 0 the four wheels act as the bicycle's two
+    axles; with both scaled by s the difference shrinks in proportion to s."""
+    def worst_difference(scale):
+        car = UNDERSTEER.replace(k_load=0.1 * scale, h=0.5 * scale)
+        worst = 0.0
+        for u in (10.0, 25.0, 40.0):
+            d = h.linear_figures(car, u, model="double-track")
+            b = h.linear_figures(car, u, model="bicycle")
+            worst = max(worst, _rel(_sorted(d.eigenvalues), _sorted(b.eigenvalues)),
+                        *(abs(getattr(d, k) / getattr(b, k) - 1) for k in
+                          ("understeer_gradient", "yaw_rate_gain", "sideslip_gain", "natural_frequency", "damping")))
+        return worst
+
+    assert worst_difference(0.0) < 1e-6
+    assert worst_difference(1e-2) < worst_difference(1.0) / 50
+
+
+def test_trim_residual_below_1e_10_on_every_handling_diagram_point_and_the_limits():
+    for model in h.MODELS:
+        for d in h.handling_diagrams(SEED, 40.0, (0.3, 0.5, 0.7), 25, model=model):
+            assert d.residual.max() < 1e-10
+            assert d.limit.trim.residual < 1e-10
+        assert h.grip_limit(SEED, 30.0, model=model).trim.residual < 1e-10
+
+
+def test_trim_load_transfer_is_exact_closed_form_of_the_steady_turn():
+    """In a steady turn the body accelerations are ax = -vy r, ay = vx r; the trim's loads carry
+    exactly their transfer: FR - FL = 2 tllt_f m ay h / track_f, RR - RL = 2 (1 - tllt_f) m ay h /
+    track_r, front minus static = -m ax h / L (per axle), total m g + 1/2 rho Cl A V^2."""
+    car = SEED
+    t = h.trim(car, 25.0, ay=8.0)
+    ax, ay = -t.vy * t.yaw_rate, t.vx * t.yaw_rate
+    assert t.accel_lt == pytest.approx((ax, ay), rel=1e-12, abs=1e-12)
+    FL, FR, RL, RR = t.Fz
+    m, hh, L = car.m, car.h, car.L
+    assert FR - FL == pytest.approx(2 * car.tllt_f * m * ay * hh / car.track_f, rel=1e-10)
+    assert RR - RL == pytest.approx(2 * (1 - car.tllt_f) * m * ay * hh / car.track_r, rel=1e-10)
+    F_down = 0.5 * car.rho * car.Cl * car.A * t.speed ** 2
+    assert FL + FR + RL + RR == pytest.approx(m * car.g + F_down, rel=1e-12)
+    front_static = m * car.g * car.b / L + car.aero_balance * F_down
+    assert FL + FR - front_static == pytest.approx(-m * ax * hh / L, rel=1e-9)
+
+
+def test_exact_load_transfer_model_reproduces_the_registry_car_rhs_without_cg_height():
+    """With h = 0 there is no load transfer, so the exact model's body equations must equal the
+    registry's car_rhs (the same demo actuator layer) at any state and input."""
+    car = SEED.replace(h=0.0)
+    rng = np.random.default_rng(3)
+    body = h.car_model("double-track").body
+    for _ in range(20):
+        x = np.array([0, 0, 0, rng.uniform(5, 50), rng.uniform(-2, 2), rng.uniform(-0.8, 0.8)])
+        u = np.array([rng.uniform(-0.1, 0.1), rng.uniform(-1, 1), 0.0])
+        f, _ = body(x[3:], u, rng.uniform(-5, 5, 2), car.vector())
+        ref = np.array(registry.car_rhs()(x, u, car.vector())).ravel()[3:]
+        assert np.array(f).ravel() == pytest.approx(ref, rel=1e-13, abs=1e-13)
+
+
+def test_exact_load_transfer_linearisation_matches_differences_of_the_solved_load_transfer():
+    """A and B with the accelerations eliminated by the implicit-function theorem equal central
+    differences of the body equations with the load transfer solved exactly at each point."""
+    car = SEED
+    t = h.trim(car, 25.0, ay=8.0)
+    lin = h.linearise(car, t)
+    body = h.car_model("double-track").body
+    a, xb, u = ca.SX.sym("a", 2), ca.SX.sym("xb", 3), ca.SX.sym("u", 3)
+    g = ca.Function("g", [a, xb, u], [body(xb, u, a, car.vector())[1]])
+    solve_a = ca.rootfinder("a", "newton", g, {"abstol": 1e-14})
+
+    def f(z):
+        xs, us = z[:3], np.array([z[3], z[4], 0.0])
+        a_star = solve_a(np.array(t.accel_lt), xs, us)
+        return np.array(body(xs, us, a_star, car.vector())[0]).ravel()
+
+    z0 = np.array([t.vx, t.vy, t.yaw_rate, t.delta, t.thr])
+    J = np.zeros((3, 5))
+    for k in range(5):
+        e = np.zeros(5)
+        e[k] = 1e-6 * max(1.0, abs(z0[k]))
+        J[:, k] = (f(z0 + e) - f(z0 - e)) / (2 * e[k])
+    assert _rel(np.hstack([lin.A, lin.B]), J) < 1e-7
+
+
+def _settle(car, x0, u, seconds):
+    roll = h.vm_rollout("double-track", car)
+    return roll(np.asarray(x0, float), np.tile(u, (int(250 * seconds), 1)))
+
+
+def test_stable_trim_agrees_with_a_long_car_step_simulation_radius_within_0_1_percent():
+    """From straight running at the trim's speed, the registry's 250 Hz car_step (4 fixed-point
+    load-transfer iterations) with the trim's steer and throttle held settles on the trim's turn."""
+    for ay in (3.0, 7.0, 10.0):
+        t = h.trim(SEED, 20.0, ay=ay)
+        assert np.max(h.linearise(SEED, t).eigenvalues.real) < 0      # stable: it can settle there
+        X = _settle(SEED, [0, 0, 0, 20.0, 0, 0], [t.delta, t.thr, 0.0], 120.0)
+        speed, r = math.hypot(X[-1, 3], X[-1, 4]), X[-1, 5]
+        assert np.abs(X[-1, 3:] - X[-251, 3:]).max() < 1e-4        # settled: < 1e-4 change in the last second
+        assert speed / r == pytest.approx(t.radius, rel=1e-3)
+        assert speed == pytest.approx(t.speed, rel=1e-3)
+
+
+def test_unstable_trim_is_left_by_the_simulation_as_its_positive_eigenvalue_says():
+    t = h.trim(SEED, 20.0, ay=11.5)
+    lam = np.max(h.linearise(SEED, t).eigenvalues.real)
+    assert lam > 0.1
+    X = _settle(SEED, [0, 0, 0, t.vx, t.vy, t.yaw_rate], [t.delta, t.thr, 0.0], 20.0)
+    assert abs(X[-1, 5] / t.yaw_rate - 1) > 0.05
+
+
+def test_step_steer_final_yaw_rate_equals_the_trim_within_1e_4():
+    s = h.step_steer(SEED, 20.0, 4.0, ramp=0.1, duration=60.0)
+    assert abs(s.final_error) < 1e-4
+    assert s.final_yaw_rate == pytest.approx(s.target.yaw_rate, rel=1e-4)
+    assert s.target.delta == pytest.approx(h.trim(SEED, 20.0, ay=4.0).delta, rel=1e-12)
+
+
+def test_step_steer_compiled_rollout_returns_the_virtual_machine_bits():
+    c = pytest.importorskip("codegen.c")
+    try:
+        stepper = c.Stepper("car_step", SEED.vector())
+    except c.CodegenError as exc:
+        pytest.skip(f"no working C compiler: {exc}")
+    vm = h.step_steer(SEED, 20.0, 4.0, duration=5.0)
+    cc = h.step_steer(SEED, 20.0, 4.0, duration=5.0, rollout=stepper.rollout, engine="compiled C")
+    assert np.array_equal(vm.r, cc.r) and np.array_equal(vm.vy, cc.vy)
+
+
+def _synthetic_rollout(r_of_t, V=20.0):
+    def rollout(x0, U):
+        t = (np.arange(U.shape[0]) + 1) * ms.DT
+        X = np.zeros((len(t), 6))
+        X[:, 3], X[:, 5] = V, r_of_t(t)
+        return X
+    return rollout
+
+
+def test_step_response_figures_of_a_second_order_system_match_its_closed_forms():
+    """An underdamped yaw response r_ss (1 - e^(-zeta wn t)(cos wd t + zeta/sqrt(1-zeta^2) sin wd t))
+    starting at the 50 % steer instant peaks at t = pi/wd with overshoot exp(-pi zeta/sqrt(1-zeta^2))."""
+    zeta, wn = 0.4, 12.0
+    wd = wn * math.sqrt(1 - zeta ** 2)
+    r_ss = h.trim(SEED, 20.0, ay=4.0).yaw_rate
+    t50 = 0.05
+
+    def r(t):
+        tau = np.maximum(t - t50, 0)
+        return r_ss * (1 - np.exp(-zeta * wn * tau) * (np.cos(wd * tau) + zeta / math.sqrt(1 - zeta ** 2)
+                                                        * np.sin(wd * tau)))
+    s = h.step_steer(SEED, 20.0, 4.0, ramp=0.1, duration=5.0, rollout=_synthetic_rollout(r))
+    assert s.t50 == pytest.approx(t50)
+    assert s.peak_response_time == pytest.approx(math.pi / wd, abs=ms.DT)
+    assert s.overshoot == pytest.approx(math.exp(-math.pi * zeta / math.sqrt(1 - zeta ** 2)), rel=1e-3)
+
+
+def test_step_response_time_of_a_first_order_system_is_tau_ln_10():
+    tau, t50 = 0.2, 0.05
+    r_ss = h.trim(SEED, 20.0, ay=4.0).yaw_rate
+    s = h.step_steer(SEED, 20.0, 4.0, ramp=0.1, duration=5.0,
+                     rollout=_synthetic_rollout(lambda t: r_ss * (1 - np.exp(-np.maximum(t - t50, 0) / tau))))
+    assert s.response_time == pytest.approx(tau * math.log(10), rel=1e-4)
+    assert s.overshoot == 0.0 and s.peak_response_time is None
+
+
+@pytest.mark.parametrize("model, car", [("bicycle", OVERSTEER), ("double-track", OVERSTEER.replace(Cd=0.0))],
+                         ids=["bicycle", "double-track-no-drag"])
+def test_oversteering_car_critical_speed_is_where_the_closed_form_puts_it(model, car):
+    """v_crit = sqrt(L^2 Cf Cr / (m (a Cf - b Cr))) = sqrt(-L/K): where det A_lat = 0. (Without drag
+    the double-track needs no drive force on a straight, so its linear figures are the bicycle's
+    whatever its CoG height and load sensitivity.)"""
+    ref = single_track_closed_form(car, 30.0)
+    L = car.L
+    v_crit = math.sqrt(L ** 2 * ref["Cf"] * ref["Cr"] / (car.m * (car.a * ref["Cf"] - car.b * ref["Cr"])))
+    assert v_crit == pytest.approx(math.sqrt(-L / ref["K"]), rel=1e-12)
+    sweep = h.speed_sweep(car, np.linspace(5, 80, 16), model=model)
+    assert sweep.critical_speed == pytest.approx(v_crit, rel=1e-6)
+    assert sweep.characteristic_speed is None
+    assert 0 < v_crit < 80
+
+
+def test_understeering_car_characteristic_speed_is_sqrt_L_over_K():
+    car = UNDERSTEER.replace(Cl=0.0)
+    ref = single_track_closed_form(car, 30.0)
+    sweep = h.speed_sweep(car, np.linspace(5, 80, 16), model="bicycle")
+    assert sweep.characteristic_speed == pytest.approx(math.sqrt(car.L / ref["K"]), rel=1e-6)
+    assert sweep.critical_speed is None
+
+
+def test_a_point_beyond_the_grip_limit_is_refused_naming_the_largest_lateral_acceleration():
+    lim = h.grip_limit(SEED, 20.0)
+    with pytest.raises(h.BeyondGripLimit) as exc:
+        h.trim(SEED, 20.0, ay=1.01 * lim.ay_max)
+    assert exc.value.limit.ay_max == pytest.approx(lim.ay_max, rel=1e-9)
+    assert f"largest lateral acceleration at 20 m/s is {lim.ay_max:.4g} m/s^2" in str(exc.value)
+    assert h.trim(SEED, 20.0, radius=1.001 * lim.radius).residual < 1e-10
+
+
+def test_grip_limit_is_where_the_throttle_to_hold_the_speed_reaches_1():
+    """The seed car's limit at 20 m/s is set by the demo layer's throttle (a share of the rear
+    friction-ellipse headroom): approaching it, 1 - thr shrinks in proportion to the distance."""
+    lim = h.grip_limit(SEED, 20.0)
+    assert lim.binding == "throttle" and lim.trim.thr == pytest.approx(1.0, abs=1e-8)
+    gaps = [1 - h.trim(SEED, 20.0, ay=lim.ay_max * (1 - eps)).thr for eps in (1e-2, 1e-3)]
+    assert 0 < gaps[1] < gaps[0] / 5
+
+
+def test_handling_diagram_slope_approaches_the_linear_understeer_gradient_as_the_radius_grows():
+    """ISO 4138's constant-radius slope at low ay includes the steer geometry (L/R = 0.07 rad on
+    40 m): within 5 % of the linear K there, within 1e-3 on 1000 m."""
+    car = UNDERSTEER.replace(Cl=0.0)
+    errors = []
+    for R in (40.0, 1000.0):
+        d = h.handling_diagram(car, R, 20, model="bicycle")
+        K = single_track_closed_form(car, d.speed[0])["K"]
+        errors.append(abs(d.understeer_gradient / K - 1))
+    assert errors[0] < 0.05 and errors[1] < 1e-3 and errors[1] < errors[0] / 10
+
+
+def test_more_front_load_transfer_understeers_more_near_the_limit():
+    """Load sensitivity: moving lateral load transfer to the front costs front grip (verify's
+    trend of the turn radius with tllt_f, here on the handling diagram)."""
+    curves = h.handling_diagrams(SEED, 40.0, (0.3, 0.5, 0.7), 30)
+    ay = 0.9 * min(d.limit.ay_max for d in curves)
+    angles = [np.interp(ay, d.ay, d.understeer_angle) for d in curves]
+    assert angles[0] < angles[1] < angles[2]
+
+
+# ---------------------------------------------------------------- mphub handling
+FAST = ["--points", "8", "--n-speeds", "6", "--duration", "5", "--shares", "0.4,0.6"]
+
+
+def test_cli_writes_the_documented_files_with_the_api_numbers(tmp_path):
+    out = tmp_path / "h"
+    assert main(["handling", "--out", str(out), "--speed", "20", "--ay", "4", *FAST, "--no-compile"]) == 0
+    names = {p.name for p in out.iterdir()}
+    assert {"handling.json", "summary.json", "linear_vs_speed.csv", "step_steer.csv", "handling_diagram.png",
+            "root_locus.png", "linear_vs_speed.png", "step_steer.png", "handling_diagram_tllt_f_0.40.csv",
+            "handling_diagram_tllt_f_0.60.csv"} == names
+    doc = json.loads((out / "handling.json").read_text())
+    assert doc["schema"] == "mphub.handling/1"
+    assert {"model", "load_transfer", "car", "trim", "grip_limit", "linearisation", "linear_at_speed",
+            "handling_diagram", "linear_vs_speed", "step_steer", "files"} <= set(doc)
+    t = h.trim(SEED, 20.0, ay=4.0)
+    assert doc["trim"]["delta_rad"] == t.delta and doc["trim"]["thr"] == t.thr
+    assert doc["grip_limit"]["ay_max_m_s2"] == pytest.approx(h.grip_limit(SEED, 20.0).ay_max, rel=1e-9)
+    assert [c["tllt_f"] for c in doc["handling_diagram"]["curves"]] == [0.4, 0.6]
+    assert doc["step_steer"]["engine"] == "SX virtual machine"
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["schema"] == "mphub.handling_summary/1"
+    header = (out / "handling_diagram_tllt_f_0.40.csv").read_text().splitlines()[0].split(",")
+    assert tuple(header) == h.HandlingDiagram.COLUMNS
+    rows = np.loadtxt(out / "handling_diagram_tllt_f_0.40.csv", delimiter=",", skiprows=1)
+    assert rows.shape == (8, len(header)) and rows[-1, 0] == pytest.approx(doc["handling_diagram"]["curves"][0]
+                                                                            ["limit"]["ay_max_m_s2"])
+
+
+def test_cli_refuses_a_turn_beyond_the_grip_limit_with_exit_2_naming_the_limit(tmp_path, capsys):
+    out = tmp_path / "h"
+    assert main(["handling", "--out", str(out), "--speed", "20", "--ay", "13", *FAST]) == 2
+    err = capsys.readouterr().err
+    lim = h.grip_limit(SEED, 20.0).ay_max
+    assert "beyond the grip limit" in err and f"{lim:.4g} m/s^2" in err and len(err.strip().splitlines()) == 1
+    assert not out.exists()
+    assert main(["handling", "--out", str(out), "--speed", "20", "--turn-radius", "30", *FAST]) == 2
+    assert "--turn-radius" in capsys.readouterr().err and not out.exists()
+
+
+@pytest.mark.parametrize("argv, words", [
+    (["--v-min", "30", "--v-max", "20"], "--v-min"),
+    (["--speed", "95"], "speed range"),
+    (["--shares", "0.3,1.5"], "--shares"),
+    (["--shares", "0.3,0.3"], "twice"),
+    (["--ay", "nan"], "--ay"),
+    (["--ay", "4", "--turn-radius", "50"], "not allowed with"),
+    (["--radius", "2"], "--radius"),
+    (["--duration", "1"], "--duration"),
+    (["--car", "no_such_car.toml"], "--car"),
+])
+def test_cli_refuses_bad_options_before_any_work(tmp_path, capsys, argv, words):
+    out = tmp_path / "h"
+    assert main(["handling", "--out", str(out), *argv]) == 2
+    err = capsys.readouterr().err
+    assert words in err and len(err.strip().splitlines()) == 1
+    assert not out.exists()
+
+
+def test_cli_refuses_a_folder_of_other_files_and_replaces_its_own_result(tmp_path, capsys):
+    foreign = tmp_path / "foreign"
+    foreign.mkdir()
+    (foreign / "notes.txt").write_text("mine")
+    assert main(["handling", "--out", str(foreign), *FAST]) == 2
+    assert (foreign / "notes.txt").read_text() == "mine"
+    out = tmp_path / "h"
+    assert main(["handling", "--out", str(out), *FAST, "--no-plots", "--no-compile"]) == 0
+    assert main(["handling", "--out", str(out), *FAST, "--no-plots", "--no-compile", "--speed", "25"]) == 0
+    assert json.loads((out / "handling.json").read_text())["trim"]["speed_m_s"] == 25.0
+    assert not any(p.name.endswith(".png") for p in out.iterdir())
