@@ -384,3 +384,26 @@ def test_cli_refuses_a_folder_of_other_files_and_replaces_its_own_result(tmp_pat
     assert main(["handling", "--out", str(out), *FAST, "--no-plots", "--no-compile", "--speed", "25"]) == 0
     assert json.loads((out / "handling.json").read_text())["trim"]["speed_m_s"] == 25.0
     assert not any(p.name.endswith(".png") for p in out.iterdir())
+
+
+def test_a_limit_where_the_front_tyres_peak_first_is_a_fold_of_the_trim():
+    """With all lateral load transfer at the front, strong load sensitivity and no drag, the front
+    axle saturates while the throttle has margin: the branch of steady turns folds there, so the
+    steer approaches its limit value like sqrt(ay_max - ay) (a square-root law: a 100 times smaller
+    distance, a 10 times smaller steer difference)."""
+    car = SEED.replace(tllt_f=1.0, k_load=0.3, h=0.6, Cd=0.0)
+    lim = h.grip_limit(car, 20.0)
+    assert lim.binding == "tyres" and lim.trim.thr < 0.5 and lim.trim.residual < 1e-10
+    gaps = [lim.trim.delta - h.trim(car, 20.0, ay=lim.ay_max * (1 - eps)).delta for eps in (1e-4, 1e-6)]
+    assert gaps[0] / gaps[1] == pytest.approx(10.0, rel=0.05)
+
+
+def test_trims_lie_on_the_branch_reached_by_steering_in():
+    """Newton from straight running can land on a far solution of the same equations (for this
+    car at 10 m/s and 5 m/s^2, one at 1.2 rad of steer past the front tyres' peak); the trim is the
+    one continuous with straight running: steer rising with ay, every slip angle before its peak."""
+    from mphub_sym.tyre import peak_slip_angle
+    peak = peak_slip_angle(OVERSTEER.B_f, OVERSTEER.C_f, OVERSTEER.E_f)
+    trims = [h.trim(OVERSTEER, 10.0, ay=ay, model="double-track") for ay in (1.0, 3.0, 5.0, 7.0, 9.0)]
+    assert np.all(np.diff([t.delta for t in trims]) > 0)
+    assert max(abs(a) for t in trims for a in t.alpha[:2]) < peak

@@ -22,6 +22,7 @@ import casadi as ca
 import numpy as np
 
 from ..params import CarParams
+from ..tyre import peak_slip_angle
 from .model import W_NAMES, car_model
 
 __all__ = ["Trim", "GripLimit", "BeyondGripLimit", "TrimError", "trim", "trim_at_steer", "grip_limit",
@@ -220,13 +221,34 @@ def _make_trim(model: str, w: np.ndarray, car: CarParams) -> Trim:
                 wheels=m.wheels, Fz=Fz, alpha=alpha, Fx=Fx, Fy=Fy, residual=res, w=tuple(float(v) for v in w))
 
 
-def _acceptable(w: np.ndarray, car: CarParams, res: float) -> bool:
-    """A trim solution: small residual, throttle within its range, slip floors inactive."""
+SLIP_MARGIN = 1.25
+"""A trim's slip angles stay below this multiple of their tyre's peak slip angle: the steady turns
+a driver reaches by steering in lie before the peaks (the limit straddles them at most)."""
+
+
+@lru_cache(maxsize=64)
+def _peak_slip(B: float, C: float, E: float) -> float:
+    """The Magic Formula's peak slip angle in rad (pi/2 for a curve without a peak)."""
+    try:
+        return peak_slip_angle(B, C, E)
+    except ValueError:
+        return 0.5 * math.pi
+
+
+def _acceptable(model: str, w: np.ndarray, car: CarParams, res: float) -> bool:
+    """A trim on the branch reached from straight running: small residual, throttle within its
+    range, slip floors inactive, every slip angle below ``SLIP_MARGIN`` times its tyre's peak
+    (a Newton step can land on a far branch, e.g. past the front tyres' peak at a huge steer)."""
     if not (np.all(np.isfinite(w)) and res < TRIM_TOL and abs(w[4]) <= 1.0):
         return False
     vx, r = w[0] * math.cos(w[2]), w[0] * w[1]
     half = 0.5 * max(car.track_f, car.track_r)
-    return vx - half * abs(r) > car.vx_min_slip and abs(w[2]) < 0.5 * math.pi
+    if not (vx - half * abs(r) > car.vx_min_slip and abs(w[2]) < 0.5 * math.pi):
+        return False
+    alpha = np.abs(np.array(car_model(model).forces(w, car.vector())[1]).ravel())
+    front, rear = _peak_slip(car.B_f, car.C_f, car.E_f), _peak_slip(car.B_r, car.C_r, car.E_r)
+    peaks = np.array([front, rear] if len(alpha) == 2 else [front, front, rear, rear])
+    return bool(np.all(alpha <= SLIP_MARGIN * peaks))
 
 
 def _newton(model: str, fixed: tuple, q, w_guess: np.ndarray, car: CarParams) -> np.ndarray | None:
@@ -239,7 +261,7 @@ def _newton(model: str, fixed: tuple, q, w_guess: np.ndarray, car: CarParams) ->
     w[free] = z
     w[list(fixed)] = q
     res = float(np.abs(np.array(m.residual(w, pv))).max())
-    return w if _acceptable(w, car, res) else None
+    return w if _acceptable(model, w, car, res) else None
 
 
 def _straight(model: str, speed: float, car: CarParams) -> np.ndarray:
@@ -366,50 +388,63 @@ def _bounds(n_w: int) -> tuple[dict, dict]:
     return lbx, ubx
 
 
-def _start_near_limit(model: str, V: float, car: CarParams) -> np.ndarray:
-    """A trim on the way to the limit (half of mu g, or less) to start the limit search from."""
-    w_straight = _straight(model, V, car)
-    ay = 0.5 * car.mu * car.g
-    for _ in range(30):
-        w, last = _continue(model, (0, 1), w_straight, np.array([V, ay / V ** 2]), car, min_step=1e-3)
-        if w is not None:
-            return w
-        ay *= 0.5
-    return w_straight
+def _approach(model: str, w_start: np.ndarray, target, car: CarParams) -> np.ndarray:
+    """The last trim that continuation at fixed ``(V, kappa)`` reaches on its way from
+    ``w_start`` to the (unreachable) ``target``: a start for the limit search close to the limit."""
+    w, last = _continue(model, (0, 1), w_start, target, car, min_step=1e-4)
+    if w is not None:
+        raise TrimError(f"steady turns reach {target[0] ** 2 * target[1]:.4g} m/s^2 at {target[0]:.4g} m/s: "
+                        f"no grip limit below three times mu g")
+    return last
+
+
+def _limit_from(model: str, fixed: int, q: float, objective: int, w0: np.ndarray, car: CarParams) -> np.ndarray:
+    """The limit beyond the near-limit trim ``w0`` (``w[fixed] = q`` held, ``w[objective]`` to be
+    maximised). First the throttle's bound: Newton on the trim with the throttle at 1 and
+    ``w[objective]`` free, accepted if it lies just beyond ``w0`` on the same branch (within the
+    continuation's last failed step); otherwise (the tyre forces peak first) IPOPT from ``w0``."""
+    guess = np.array(w0, float)
+    guess[4] = 1.0
+    w = _newton(model, tuple(sorted((fixed, 4))), guess[sorted((fixed, 4))], guess, car)
+    if w is not None and w0[objective] * (1 - 1e-12) <= w[objective] <= w0[objective] * (1 + 2e-3):
+        return w
+    lbx, ubx = _bounds(len(w0))
+    lbx[objective] = MIN_SPEED if objective == 0 else 0.0
+    return _solve_limit(model, (fixed,), [q], objective, w0, car, lbx, ubx)
+
+
+def _far_ay(car: CarParams) -> float:
+    """A lateral acceleration no car of these tyres reaches: 3 mu g (m/s^2)."""
+    return 3.0 * car.mu * (1 + car.k_load) * car.g
 
 
 def grip_limit(car: CarParams, speed: float, *, model: str = "double-track") -> GripLimit:
-    """The largest lateral acceleration of a steady (left) turn at ``speed`` (m/s)."""
+    """The largest lateral acceleration of a steady (left) turn at ``speed`` (m/s).
+
+    Continuation in the curvature from straight running until no trim is found; from the last
+    trim, the limit is the trim with the throttle at 1 just beyond it (Newton) or, where the tyre
+    forces peak first, the largest curvature with the throttle in [-1, 1] (IPOPT)."""
     _check_car(car)
     V = _check_speed(speed)
-    w0 = _start_near_limit(model, V, car)
-    lbx, ubx = _bounds(len(w0))
-    lbx[1] = 0.0
-    w = _solve_limit(model, (0,), [V], 1, w0, car, lbx, ubx)
+    w0 = _approach(model, _straight(model, V, car), np.array([V, _far_ay(car) / V ** 2]), car)
+    w = _limit_from(model, 0, V, 1, w0, car)
     t = _make_trim(model, w, car)
     return GripLimit(speed=V, radius=t.radius, ay_max=t.ay, binding=_binding(w), trim=t)
 
 
 def radius_limit(car: CarParams, radius: float, *, model: str = "double-track") -> GripLimit:
     """The largest steady lateral acceleration (and speed) on a circle of ``radius`` (m): the end
-    of the constant-radius handling diagram (ISO 4138)."""
+    of the constant-radius handling diagram (ISO 4138). Continuation in the speed from
+    ``MIN_SPEED`` on that circle until no trim is found, then as :func:`grip_limit`."""
     _check_car(car)
     R = _check_real(radius, "radius (m)")
     if R <= 0.5 * max(car.track_f, car.track_r):
         raise ValueError(f"radius must exceed half the track, got {R:g} m")
     kappa = 1.0 / R
-    V0 = max(MIN_SPEED, math.sqrt(0.5 * car.mu * car.g * R))
-    w0 = None
-    for _ in range(30):
-        w_straight = _straight(model, V0, car)
-        w0, _ = _continue(model, (0, 1), w_straight, np.array([V0, kappa]), car, min_step=1e-3)
-        if w0 is not None:
-            break
-        V0 = max(MIN_SPEED, 0.7 * V0)
-    if w0 is None:
-        raise TrimError(f"no steady turn found on the radius {R:g} m")
-    lbx, ubx = _bounds(len(w0))
-    lbx[0] = MIN_SPEED
-    w = _solve_limit(model, (1,), [kappa], 0, w0, car, lbx, ubx)
+    w, _ = _continue(model, (0, 1), _straight(model, MIN_SPEED, car), np.array([MIN_SPEED, kappa]), car)
+    if w is None:
+        raise TrimError(f"no steady turn found on the radius {R:g} m at {MIN_SPEED:g} m/s")
+    w0 = _approach(model, w, np.array([math.sqrt(_far_ay(car) * R), kappa]), car)
+    w = _limit_from(model, 1, kappa, 0, w0, car)
     t = _make_trim(model, w, car)
     return GripLimit(speed=t.speed, radius=R, ay_max=t.ay, binding=_binding(w), trim=t)
