@@ -18,7 +18,7 @@ import numpy as np
 from ..params import CarParams
 from .linear import linearise
 from .model import car_model
-from .trim import MIN_SPEED, GripLimit, Trim, TrimError, _continue, _make_trim, _straight, radius_limit
+from .trim import MIN_SPEED, GripLimit, Trim, TrimError, _continue, _make_trim, _straight, _vector, radius_limit
 
 __all__ = ["HandlingDiagram", "handling_diagram", "handling_diagrams", "understeer_gradient_at"]
 
@@ -85,7 +85,7 @@ def _residual_jacobian(model: str) -> ca.Function:
 def understeer_gradient_at(t: Trim, car: CarParams) -> float:
     """``d delta / d ay`` at constant radius through the trim ``t`` (rad per m/s^2), by implicit
     differentiation of the trim residual: ``dz/dV = -G_z^-1 G_V`` in the free variables z."""
-    J = np.array(_residual_jacobian(t.model)(np.array(t.w), car.vector()))
+    J = np.array(_residual_jacobian(t.model)(np.array(t.w), _vector(car)))
     free = [i for i in range(J.shape[1]) if i not in (0, 1)]
     dz_dV = -np.linalg.solve(J[:, free], J[:, 0])
     d_delta_dV = dz_dV[free.index(3)]

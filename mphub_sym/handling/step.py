@@ -24,7 +24,7 @@ import numpy as np
 from .. import registry
 from ..integrate import DT
 from ..params import CarParams
-from .trim import Trim, _check_car, _make_trim, _straight, trim
+from .trim import Trim, _check_car, _make_trim, _straight, _vector, trim
 
 __all__ = ["StepSteer", "step_steer", "vm_rollout", "STEP_FUNCTIONS"]
 
@@ -100,7 +100,7 @@ def vm_rollout(model: str, car: CarParams):
     (N, 6) the state after each step (the signature of ``codegen.c.Stepper.rollout``). The steps
     run one second at a time (a mapaccum of ``N`` steps takes seconds to build for a minute)."""
     chunk = _vm_chunk(model)
-    P = np.tile(car.vector()[:, None], (1, _CHUNK))
+    P = np.tile(_vector(car)[:, None], (1, _CHUNK))
 
     def rollout(x0, U):
         U = np.asarray(U, float)

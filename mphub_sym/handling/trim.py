@@ -32,7 +32,7 @@ MIN_SPEED = 1.0
 """Lowest trim speed in m/s (the slip angles floor the wheel's forward speed at ``vx_min_slip``)."""
 TRIM_TOL = 1e-10
 """Largest accepted trim residual (m/s^2 for the accelerations, rad/s^2 for the yaw)."""
-_NEWTON = {"abstol": 1e-13, "abstolStep": 1e-15, "max_iter": 60, "error_on_fail": False,
+_NEWTON = {"abstol": 1e-13, "abstolStep": 1e-15, "max_iter": 25, "error_on_fail": False,
            "show_eval_warnings": False}
 _LIMIT_TOL = 1e-11
 
@@ -187,10 +187,18 @@ def _limit_nlp(model: str, fixed: tuple, objective: int):
 
 
 # ---------------------------------------------------------------- checks and construction
+@lru_cache(maxsize=64)
+def _vector(car: CarParams) -> np.ndarray:
+    """``car.vector()``, read-only, built once per parameter set (it is asked for at every solve)."""
+    v = car.vector()
+    v.setflags(write=False)
+    return v
+
+
 def _check_car(car) -> np.ndarray:
     if not isinstance(car, CarParams):
         raise TypeError(f"car must be a CarParams, got {type(car).__name__}")
-    return car.vector()
+    return _vector(car)
 
 
 def _check_speed(speed) -> float:
@@ -213,7 +221,7 @@ def _check_real(value, what: str) -> float:
 
 def _make_trim(model: str, w: np.ndarray, car: CarParams) -> Trim:
     m = car_model(model)
-    pv = car.vector()
+    pv = _vector(car)
     res = float(np.abs(np.array(m.residual(w, pv))).max())
     Fz, alpha, Fx, Fy = (tuple(float(v) for v in np.array(o).ravel()) for o in m.forces(w, pv))
     return Trim(model=model, speed=float(w[0]), kappa=float(w[1]), beta=float(w[2]), delta=float(w[3]),
@@ -245,7 +253,7 @@ def _acceptable(model: str, w: np.ndarray, car: CarParams, res: float) -> bool:
     half = 0.5 * max(car.track_f, car.track_r)
     if not (vx - half * abs(r) > car.vx_min_slip and abs(w[2]) < 0.5 * math.pi):
         return False
-    alpha = np.abs(np.array(car_model(model).forces(w, car.vector())[1]).ravel())
+    alpha = np.abs(np.array(car_model(model).forces(w, _vector(car))[1]).ravel())
     front, rear = _peak_slip(car.B_f, car.C_f, car.E_f), _peak_slip(car.B_r, car.C_r, car.E_r)
     peaks = np.array([front, rear] if len(alpha) == 2 else [front, front, rear, rear])
     return bool(np.all(alpha <= SLIP_MARGIN * peaks))
@@ -255,7 +263,7 @@ def _newton(model: str, fixed: tuple, q, w_guess: np.ndarray, car: CarParams) ->
     """One rootfinder solve from ``w_guess``; the full trim vector, or None if not acceptable."""
     m = car_model(model)
     free = _free(m.n_w, fixed)
-    pv = car.vector()
+    pv = _vector(car)
     z = np.array(_rootfinder(model, fixed)(w_guess[free], q, pv)).ravel()
     w = np.array(w_guess, dtype=float)
     w[free] = z
@@ -371,12 +379,12 @@ def _solve_limit(model: str, fixed: tuple, q, objective: int, w0: np.ndarray, ca
     solver, free = _limit_nlp(model, fixed, objective)
     lb = np.array([lbx.get(i, -np.inf) for i in free])
     ub = np.array([ubx.get(i, np.inf) for i in free])
-    sol = solver(x0=np.clip(w0[free], lb, ub), p=np.concatenate([q, car.vector()]), lbx=lb, ubx=ub, lbg=0, ubg=0)
+    sol = solver(x0=np.clip(w0[free], lb, ub), p=np.concatenate([q, _vector(car)]), lbx=lb, ubx=ub, lbg=0, ubg=0)
     stats = solver.stats()
     w = np.array(w0, float)
     w[free] = np.array(sol["x"]).ravel()
     w[list(fixed)] = q
-    res = float(np.abs(np.array(car_model(model).residual(w, car.vector()))).max())
+    res = float(np.abs(np.array(car_model(model).residual(w, _vector(car)))).max())
     if not stats["success"] or res > _LIMIT_TOL * 10:
         raise TrimError(f"the grip-limit search did not converge ({stats['return_status']}, residual {res:.2g})")
     return w
