@@ -299,7 +299,7 @@ def test_handling_diagram_slope_approaches_the_linear_understeer_gradient_as_the
     car = UNDERSTEER.replace(Cl=0.0)
     errors = []
     for R in (40.0, 1000.0):
-        d = h.handling_diagram(car, R, 20, model="bicycle")
+        d = h.handling_diagram(car, R, 100, model="bicycle")
         K = single_track_closed_form(car, d.speed[0])["K"]
         errors.append(abs(d.understeer_gradient / K - 1))
     assert errors[0] < 0.05 and errors[1] < 1e-3 and errors[1] < errors[0] / 10

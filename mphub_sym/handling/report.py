@@ -116,7 +116,7 @@ def report_json(report: HandlingReport, plots: bool = True) -> dict:
         "car": {"name": report.car_name, "source": report.car_source, "parameters": report.car.as_dict()},
         "trim": report.trim.as_dict(),
         "grip_limit": report.grip_limit.as_dict(),
-        "linearisation": report.linearisation.as_dict(),
+        "linearisation": {k: v for k, v in report.linearisation.as_dict().items() if k != "trim"},
         "linear_at_speed": _linear_dict(report.linear),
         "handling_diagram": {"test": "ISO 4138 steady-state circular test, constant radius",
                              "radius_m": report.diagrams[0].radius if report.diagrams else None,
