@@ -407,3 +407,11 @@ def test_trims_lie_on_the_branch_reached_by_steering_in():
     trims = [h.trim(OVERSTEER, 10.0, ay=ay, model="double-track") for ay in (1.0, 3.0, 5.0, 7.0, 9.0)]
     assert np.all(np.diff([t.delta for t in trims]) > 0)
     assert max(abs(a) for t in trims for a in t.alpha[:2]) < peak
+
+
+def test_trim_at_a_held_steer_is_the_trim_at_the_radius_it_gives():
+    """Two parametrisations of one steady turn: (V, R) -> delta and (V, delta) -> R."""
+    for model in h.MODELS:
+        t = h.trim(SEED, 20.0, ay=6.0, model=model)
+        s = h.trim_at_steer(SEED, 20.0, t.delta, model=model)
+        assert s.radius == pytest.approx(t.radius, rel=1e-9) and s.beta == pytest.approx(t.beta, rel=1e-8)

@@ -7,10 +7,12 @@ exactly) with ``casadi.rootfinder("newton")`` on the symbolic Jacobian. A point 
 continuation from straight running, so the trim is the one on the branch a driver reaches by
 steering in (not the post-peak branch of the same radius).
 
-The grip limit at a speed is the largest lateral acceleration of any trim at that speed with the
-throttle in [-1, 1]: a small NLP (IPOPT) over the trim variables with the residual as equality
-constraints. A point beyond it is refused with :class:`BeyondGripLimit`, whose message names the
-limit.
+The grip limit at a speed is the largest lateral acceleration of a trim on that branch with the
+throttle in [-1, 1]. Continuation runs until no trim is found; from the last trim the limit is
+either the throttle's bound (Newton with the throttle fixed at 1) or, where the tyre forces peak
+first, the fold of the branch (a small IPOPT problem over the trim variables with the residual as
+equality constraints). A point beyond it is refused with :class:`BeyondGripLimit`, whose message
+names the limit.
 """
 from __future__ import annotations
 
@@ -23,7 +25,7 @@ import numpy as np
 
 from ..params import CarParams
 from ..tyre import peak_slip_angle
-from .model import W_NAMES, car_model
+from .model import car_model
 
 __all__ = ["Trim", "GripLimit", "BeyondGripLimit", "TrimError", "trim", "trim_at_steer", "grip_limit",
            "radius_limit", "MIN_SPEED", "TRIM_TOL"]
@@ -42,7 +44,8 @@ class TrimError(RuntimeError):
 
 
 class BeyondGripLimit(ValueError):
-    """A requested steady turn beyond the grip limit; ``limit`` is the :class:`GripLimit` found."""
+    """A requested steady turn beyond the grip limit; ``limit`` is the :class:`GripLimit` found
+    (None when the speed itself cannot be held on a straight, or for a steer held beyond reach)."""
 
     def __init__(self, message: str, limit: "GripLimit") -> None:
         super().__init__(message)
@@ -390,10 +393,9 @@ def _solve_limit(model: str, fixed: tuple, q, objective: int, w0: np.ndarray, ca
     return w
 
 
-def _bounds(n_w: int) -> tuple[dict, dict]:
-    lbx = {2: -1.2, 3: -1.2, 4: -1.0}
-    ubx = {2: 1.2, 3: 1.2, 4: 1.0}
-    return lbx, ubx
+def _bounds() -> tuple[dict, dict]:
+    """Bounds of the limit search on side-slip and steer (rad) and the throttle."""
+    return {2: -1.2, 3: -1.2, 4: -1.0}, {2: 1.2, 3: 1.2, 4: 1.0}
 
 
 def _approach(model: str, w_start: np.ndarray, target, car: CarParams) -> np.ndarray:
@@ -416,7 +418,7 @@ def _limit_from(model: str, fixed: int, q: float, objective: int, w0: np.ndarray
     w = _newton(model, tuple(sorted((fixed, 4))), guess[sorted((fixed, 4))], guess, car)
     if w is not None and w0[objective] * (1 - 1e-12) <= w[objective] <= w0[objective] * (1 + 2e-3):
         return w
-    lbx, ubx = _bounds(len(w0))
+    lbx, ubx = _bounds()
     lbx[objective] = MIN_SPEED if objective == 0 else 0.0
     return _solve_limit(model, (fixed,), [q], objective, w0, car, lbx, ubx)
 
