@@ -6,23 +6,88 @@ Nothing here is physics: every number comes from the Function.
 """
 from __future__ import annotations
 
+import shlex
 from dataclasses import dataclass
 from pathlib import Path
 
 import casadi as ca
 
-from mphub_sym.params import BridgeParams, CarParams
+from mphub_sym.car import INPUT_NAMES, INPUT_UNITS, OCP_INPUT_NAMES, OCP_INPUT_UNITS, STATE_NAMES, STATE_UNITS
+from mphub_sym.params import BridgeParams, CarParams, range_text
 
 from .c_build import BuildOptions
 from .c_emit import _SCALAR_HELPERS, MATH_MODES, check_step_function, kernels
 
-__all__ = ["CSource", "generate_source", "c_identifier"]
+__all__ = ["CSource", "VectorField", "generate_source", "c_identifier", "vector_fields", "index_macro"]
 
 
 def c_identifier(name: str) -> str:
     """``name`` made into a C identifier (``-`` and other characters become ``_``)."""
     out = "".join(ch if ch.isalnum() or ch == "_" else "_" for ch in name)
     return out if out and not out[0].isdigit() else "_" + out
+
+
+@dataclass(frozen=True)
+class VectorField:
+    """One named entry of a Function's input vector: its position, name, SI unit and meaning
+    (``doc``; for a parameter, its admissible range in ``range``, e.g. ``(0, inf)``)."""
+
+    index: int
+    name: str
+    unit: str
+    doc: str
+    range: str = ""
+
+
+_STATE_DOCS = ("global x position of the centre of gravity", "global y position of the centre of gravity",
+               "heading (yaw angle), positive to the left", "forward velocity in the body frame",
+               "lateral velocity in the body frame, positive to the left", "yaw rate, positive to the left")
+_INPUT_DOCS = ("steer angle of the front wheels, positive to the left",
+               "throttle: share of each rear tyre's friction-ellipse headroom, negative brakes (clipped to [-1, 1])",
+               "handbrake: 1 locks the rear wheels (clipped to [0, 1])")
+_OCP_INPUT_DOCS = ("steer angle of the front wheels, positive to the left", "total drive force",
+                   "total brake force (positive brakes)")
+
+
+def _param_fields(cls) -> tuple[VectorField, ...]:
+    docs = cls.field_docs()
+    return tuple(VectorField(i, n, docs[n]["unit"], docs[n]["doc"], range_text(docs[n]))
+                 for i, n in enumerate(cls.names()))
+
+
+def _named(names, units, docs) -> tuple[VectorField, ...]:
+    return tuple(VectorField(i, n, u, d) for i, (n, u, d) in enumerate(zip(names, units, docs)))
+
+
+def vector_fields(fn: ca.Function, i: int) -> tuple[VectorField, ...] | None:
+    """The named entries of input ``i`` of a registry Function, or None for an input without names.
+
+    Car parameters ``p`` are the fields of ``CarParams`` in vector order, bridge parameters ``pb``
+    those of ``BridgeParams``; a car state ``x`` (or ``x0``) is ``X, Y, psi, vx, vy, r``; a car input
+    ``u`` is ``delta, thr, hb`` (``delta, F_drive, F_brake`` for the lap-time Functions ``car_ocp_*``).
+    This is the one definition of those positions: the generated header's index macros, the example
+    program and the FMU's value references are all made from it.
+    """
+    name, n = fn.name_in(i), fn.nnz_in(i)
+    if not fn.sparsity_in(i).is_column():
+        return None
+    if name == "p" and n == CarParams.size():
+        return _param_fields(CarParams)
+    if name == "pb" and n == BridgeParams.size():
+        return _param_fields(BridgeParams)
+    if name in ("x", "x0") and n == len(STATE_NAMES):
+        return _named(STATE_NAMES, STATE_UNITS, _STATE_DOCS)
+    if name == "u" and n == len(INPUT_NAMES):
+        if fn.name().startswith("car_ocp"):
+            return _named(OCP_INPUT_NAMES, OCP_INPUT_UNITS, _OCP_INPUT_DOCS)
+        return _named(INPUT_NAMES, INPUT_UNITS, _INPUT_DOCS)
+    return None
+
+
+def index_macro(prefix: str, input_name: str, field: str) -> str:
+    """The header's macro for one named entry, e.g. ``MPHUB_CAR_STEP_P_m`` (the position of ``m`` in
+    ``p``)."""
+    return f"{prefix.upper()}_{input_name.upper()}_{field}"
 
 
 def _is_step(fn: ca.Function) -> bool:
@@ -62,20 +127,27 @@ class CSource:
         return BuildOptions(libs=self.libs(), **changes)
 
     def build_line(self, compiler: str = "cc") -> str:
-        """One shell line that builds the example program from the written files."""
+        """One shell line, run in the folder of the written files, that builds the example program
+        (every word shell-quoted; ``compiler`` may be a command with arguments, e.g. ``"ccache gcc"``)."""
         flags = [f for f in BuildOptions().flags() if f not in ("-fPIC", "-shared")]
-        return " ".join([compiler, *flags, f"{self.prefix}.c", f"{self.prefix}_example.c",
-                         "-o", f"{self.prefix}_example", *self.libs()])
+        return shlex.join([*shlex.split(compiler), *flags, f"{self.prefix}.c", f"{self.prefix}_example.c",
+                           "-o", f"{self.prefix}_example", *self.libs()])
+
+    def build_script(self) -> str:
+        """``<prefix>_build.sh``: the build line, run in the script's own folder (so that
+        ``sh path/to/<prefix>_build.sh`` works from anywhere, spaces in the path included)."""
+        return (f"#!/bin/sh\n# Build {self.prefix}_example beside this script (generated by mphub-sym).\n"
+                f'cd "$(dirname "$0")" && {self.build_line()}\n')
 
     def write(self, out_dir) -> dict[str, Path]:
         """Write ``<prefix>.c``, ``<prefix>.h``, ``<prefix>_example.c`` and ``<prefix>_build.sh`` (the
-        build line) into ``out_dir`` (created); returns the paths by kind."""
+        build script) into ``out_dir`` (created); returns the paths by kind."""
         from mphub_sym.atomic import atomic_write_text
         out = Path(out_dir)
         out.mkdir(parents=True, exist_ok=True)
         files = {"source": (f"{self.prefix}.c", self.source), "header": (f"{self.prefix}.h", self.header),
                  "example": (f"{self.prefix}_example.c", self.example),
-                 "build": (f"{self.prefix}_build.sh", self.build_line() + "\n")}
+                 "build": (f"{self.prefix}_build.sh", self.build_script())}
         paths = {}
         for kind, (name, text) in files.items():
             paths[kind] = atomic_write_text(out / name, text)
@@ -132,6 +204,8 @@ def _header(fn: ca.Function, prefix: str, math: str, has_rollout: bool, has_batc
         lines.append(f"#define {prefix.upper()}_SIZE_{fn.name_in(i)} {fn.nnz_in(i)}")
     for i in range(fn.n_out()):
         lines.append(f"#define {prefix.upper()}_SIZE_{fn.name_out(i)} {fn.nnz_out(i)}")
+    for i in range(fn.n_in()):
+        lines += _index_macros(fn, i, prefix)
     lines += ["", "#ifdef __cplusplus", 'extern "C" {', "#endif", "",
               "/* one evaluation (CasADi's generated code); returns 0 on success */",
               _call_signature(fn, prefix) + ";"]
@@ -149,6 +223,22 @@ def _header(fn: ca.Function, prefix: str, math: str, has_rollout: bool, has_batc
                   f"int {prefix}_set_threads(int n_threads);"]
     lines += ["", "#ifdef __cplusplus", "}", "#endif", f"#endif /* {guard} */", ""]
     return "\n".join(lines)
+
+
+def _index_macros(fn: ca.Function, i: int, prefix: str) -> list[str]:
+    """``#define`` lines naming each entry of input i (its unit, range and meaning as a comment)."""
+    fields = vector_fields(fn, i)
+    if fields is None:
+        return []
+    name = fn.name_in(i)
+    first = fields[0]
+    lines = ["", f"/* entries of {name} by name, SI units: {name}[{index_macro(prefix, name, first.name)}] is "
+             f"{first.name} ({first.doc}, {first.unit}) */"]
+    width = max(len(index_macro(prefix, name, f.name)) for f in fields)
+    for f in fields:
+        rng = f" {f.range}" if f.range else ""
+        lines.append(f"#define {index_macro(prefix, name, f.name):<{width}} {f.index:2d}  /* [{f.unit}]{rng}: {f.doc} */")
+    return lines
 
 
 def _default_vector(fn: ca.Function, i: int) -> list[float]:
@@ -175,13 +265,32 @@ def _c_number(v: float) -> str:
     return repr(float(v))
 
 
+def _named_assignments(fn: ca.Function, i: int, prefix: str) -> list[str]:
+    """Lines setting input i entry by entry through the header's names (none for an unnamed input)."""
+    fields = vector_fields(fn, i)
+    if fields is None:
+        return []
+    name = fn.name_in(i)
+    what = {"p": "the car (seed_car(); edit any line to change it)", "pb": "the viaduct span (seed_bridge())"}
+    lines = [f"  /* {name}: {what.get(name, 'by name')} */"]
+    sets = [f"  {name}[{index_macro(prefix, name, f.name)}] = {_c_number(v)};"
+            for f, v in zip(fields, _default_vector(fn, i))]
+    width = max(map(len, sets))
+    return lines + [f"{line:<{width}}  /* [{f.unit}] */" for line, f in zip(sets, fields)]
+
+
 def _example(fn: ca.Function, prefix: str, has_rollout: bool, has_batch: bool) -> str:
     lines = [f"/* {prefix}_example.c: use the generated {fn.name()} from plain C. Build with the line in",
              f"   {prefix}_build.sh. */", "#include <math.h>", "#include <stdio.h>",
              f'#include "{prefix}.h"', "", "int main(void) {"]
     for i in range(fn.n_in()):
+        if vector_fields(fn, i) is not None:
+            lines.append(f"  static double {fn.name_in(i)}[{prefix.upper()}_SIZE_{fn.name_in(i)}];")
+            continue
         vals = ", ".join(_c_number(v) for v in _default_vector(fn, i))
         lines.append(f"  static const double {fn.name_in(i)}[{fn.nnz_in(i)}] = {{{vals}}};")
+    for i in range(fn.n_in()):
+        lines += _named_assignments(fn, i, prefix)
     for i in range(fn.n_out()):
         lines.append(f"  static double {fn.name_out(i)}[{fn.nnz_out(i)}];")
     args = ", ".join([fn.name_in(i) for i in range(fn.n_in())] + [fn.name_out(i) for i in range(fn.n_out())])

@@ -6,6 +6,7 @@ for faults, and the cache folder's contents for the cache behaviour.
 """
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import re
@@ -364,24 +365,99 @@ def test_two_processes_compiling_at_once_leave_one_intact_library(tmp_path):
 
 # ---------------------------------------------------------------- the generated files from plain C
 
+def _example_numbers(out: str) -> dict[str, float]:
+    """The three numbers the generated car_step example prints."""
+    return {"call": float(re.search(r"x_next\[0\] = (\S+)", out).group(1)),
+            "rollout": float(re.search(r"rollout of 1000 steps: last x\[0\] = (\S+)", out).group(1)),
+            "batch": float(re.search(r"batch of 8: x_next\[0\] of the last = (\S+)", out).group(1))}
+
+
+def _vm_example_numbers(car) -> dict[str, float]:
+    """The same numbers from the SX VM: one step and 1000 steps of the example's state and input."""
+    x0, u = [0, 0, 0, 20, 0, 0], [0.05, 0.3, 0]
+    first = float(np.array(ms.car_step()(x0, u, car.vector()))[0, 0])
+    X = np.array(ms.car_step().mapaccum(1000)(x0, np.tile(np.array(u)[:, None], (1, 1000)), car.vector()))
+    return {"call": first, "rollout": float(X[0, -1]), "batch": first}
+
+
 def test_mphub_codegen_writes_files_that_build_and_run_from_plain_c(tmp_path):
     from mphub_sym.cli import main
-    assert main(["codegen", "--out", str(tmp_path), "--function", "car_step"]) == 0
+    out_dir = tmp_path / "my project" / "c"           # a path with a space: the build script quotes it
+    assert main(["codegen", "--out", str(out_dir), "--function", "car_step"]) == 0
     for name in ("mphub_car_step.c", "mphub_car_step.h", "mphub_car_step_example.c", "mphub_car_step_build.sh"):
-        assert (tmp_path / name).is_file()
-    header = (tmp_path / "mphub_car_step.h").read_text()
+        assert (out_dir / name).is_file()
+    header = (out_dir / "mphub_car_step.h").read_text()
     for entry in ("mphub_car_step_call(", "mphub_car_step_rollout(", "mphub_car_step_batch(",
                   "mphub_car_step_set_threads("):
         assert entry in header
-    line = (tmp_path / "mphub_car_step_build.sh").read_text().strip()
-    assert "\n" not in line and "-Werror" in line
-    subprocess.run(line, shell=True, cwd=tmp_path, check=True, capture_output=True)
-    out = subprocess.run(["./mphub_car_step_example"], cwd=tmp_path, check=True, capture_output=True, text=True).stdout
-    first = float(re.search(r"x_next\[0\] = (\S+)", out).group(1))
-    batch = float(re.search(r"batch of 8: x_next\[0\] of the last = (\S+)", out).group(1))
-    ref = np.array(ms.car_step()([0, 0, 0, 20, 0, 0], [0.05, 0.3, 0], ms.seed_car().vector())).ravel()
-    assert first == ref[0] and batch == ref[0]
-    last = float(re.search(r"rollout of 1000 steps: last x\[0\] = (\S+)", out).group(1))
-    X = np.array(ms.car_step().mapaccum(1000)([0, 0, 0, 20, 0, 0], np.tile([[0.05], [0.3], [0]], (1, 1000)),
-                                               ms.seed_car().vector()))
-    assert last == X[0, -1]
+    script = out_dir / "mphub_car_step_build.sh"
+    assert "-Werror" in script.read_text()
+    subprocess.run(["sh", str(script)], cwd=tmp_path, check=True, capture_output=True)   # from another folder
+    out = subprocess.run([str(out_dir / "mphub_car_step_example")], check=True, capture_output=True, text=True).stdout
+    assert _example_numbers(out) == _vm_example_numbers(ms.seed_car())
+
+
+def test_printed_build_line_runs_in_a_shell_for_a_folder_with_spaces(tmp_path, capsys):
+    from mphub_sym.cli import main
+    out_dir = tmp_path / "a b" / "it's c"
+    assert main(["codegen", "--out", str(out_dir)]) == 0
+    printed = capsys.readouterr().out
+    build = re.search(r"^  build: (.+)$", printed, re.M).group(1)
+    which = re.search(r"^    which runs: (.+)$", printed, re.M).group(1)
+    subprocess.run(build, shell=True, cwd=tmp_path, check=True, capture_output=True)
+    assert (out_dir / "mphub_car_step_example").is_file()
+    (out_dir / "mphub_car_step_example").unlink()
+    subprocess.run(which, shell=True, cwd=tmp_path, check=True, capture_output=True)
+    assert (out_dir / "mphub_car_step_example").is_file()
+
+
+_INDEX_MACRO = re.compile(r"^#define (MPHUB_\w+?)_(X|U|P|PB)_(\w+)\s+(\d+)\s+/\* \[([^\]]*)\]", re.M)
+
+
+def _header_indices(header: str, prefix: str, vector: str) -> dict[str, tuple[int, str]]:
+    return {m.group(3): (int(m.group(4)), m.group(5)) for m in _INDEX_MACRO.finditer(header)
+            if m.group(1) == prefix and m.group(2) == vector}
+
+
+@pytest.mark.parametrize("cls, function, vector", [(ms.CarParams, "car_step", "P"), (ms.CarParams, "coupled_step", "P"),
+                                                   (ms.BridgeParams, "coupled_step", "PB")])
+def test_header_names_every_parameter_index_where_the_field_sits_in_the_vector(cls, function, vector):
+    """Reference: the dataclass itself. Changing field f of a parameter set changes exactly the entry
+    at the header's index for f, and the unit is the field's own."""
+    header = cc.generate(function).header
+    found = _header_indices(header, f"MPHUB_{function.upper()}", vector)
+    assert set(found) == {f.name for f in dataclasses.fields(cls)}
+    base = ms.seed_car() if cls is ms.CarParams else ms.seed_bridge()
+    for f in dataclasses.fields(cls):
+        index, unit = found[f.name]
+        value = getattr(base, f.name)
+        other = 1e6 if value == np.inf else 0.05 if value == 0 else 0.9 * value   # in range, different
+        changed = base.replace(**{f.name: other}).vector() != base.vector()
+        assert np.flatnonzero(changed).tolist() == [index], f.name
+        assert unit == f.metadata["unit"], f.name
+
+
+def test_header_names_the_state_and_input_entries_with_units():
+    found_x = _header_indices(cc.generate("car_step").header, "MPHUB_CAR_STEP", "X")
+    found_u = _header_indices(cc.generate("car_step").header, "MPHUB_CAR_STEP", "U")
+    assert found_x == {"X": (0, "m"), "Y": (1, "m"), "psi": (2, "rad"), "vx": (3, "m/s"), "vy": (4, "m/s"),
+                       "r": (5, "rad/s")}
+    assert found_u == {"delta": (0, "rad"), "thr": (1, "-"), "hb": (2, "-")}
+    ocp_u = _header_indices(cc.generate("car_ocp_step").header, "MPHUB_CAR_OCP_STEP", "U")
+    assert ocp_u == {"delta": (0, "rad"), "F_drive": (1, "N"), "F_brake": (2, "N")}
+
+
+def test_example_sets_the_car_by_name_so_one_edited_line_changes_the_car(tmp_path):
+    """Reference: the SX VM with the car m = 1500 kg, Cl = 2.0 (what the two edited lines say)."""
+    src = cc.generate("car_step")
+    paths = src.write(tmp_path)
+    text = paths["example"].read_text()
+    text, n_m = re.subn(r"(p\[MPHUB_CAR_STEP_P_m\] = )1300\.0;", r"\g<1>1500.0;", text)
+    text, n_cl = re.subn(r"(p\[MPHUB_CAR_STEP_P_Cl\] = )1\.0;", r"\g<1>2.0;", text)
+    assert n_m == 1 and n_cl == 1
+    paths["example"].write_text(text)
+    subprocess.run(["sh", str(paths["build"])], check=True, capture_output=True)
+    out = subprocess.run([str(tmp_path / "mphub_car_step_example")], check=True, capture_output=True, text=True).stdout
+    heavy = ms.seed_car().replace(m=1500.0, Cl=2.0)
+    assert _example_numbers(out) == _vm_example_numbers(heavy)
+    assert _example_numbers(out)["rollout"] != _vm_example_numbers(ms.seed_car())["rollout"]

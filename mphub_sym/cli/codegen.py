@@ -4,7 +4,7 @@ Example::
 
     mphub codegen --out build/c                      # car_step: RK4 at 250 Hz
     mphub codegen --out build/c --function car_diagnostics --function bridge_step
-    sh build/c/mphub_car_step_build.sh && ./mphub_car_step_example
+    sh build/c/mphub_car_step_build.sh && build/c/mphub_car_step_example
 
 The files are written one by one with write-then-rename into ``--out`` (other files there are left
 alone: the folder may be the user's C project).
@@ -65,9 +65,10 @@ def run(args) -> int:
         kernels = ["call"] + (["rollout"] if src.has_rollout else []) + (["batch"] if src.has_batch else [])
         say(f"{name}: {', '.join(str(p) for p in paths.values())}")
         say(f"  entry points: {', '.join(f'{src.prefix}_{k}' for k in kernels)}")
-        say(f"  build: (cd {shlex.quote(str(out))} && {src.build_line()})")
+        say(f"  build: sh {shlex.quote(str(paths['build']))}")
+        say(f"    which runs: cd {shlex.quote(str(out))} && {src.build_line()}")
         if args.build:
-            subprocess.run(src.build_line(), shell=True, cwd=out, check=True)
+            subprocess.run(["sh", str(paths["build"])], check=True)
             result = subprocess.run([f"./{src.prefix}_example"], cwd=out, check=True,
                                     capture_output=True, text=True)
             say("  " + result.stdout.strip().replace("\n", "\n  "))
