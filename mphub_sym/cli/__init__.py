@@ -23,6 +23,7 @@ SUBCOMMANDS = {
     "car": ("mphub_sym.cli.car", "print a car's parameters as a commented TOML file to edit"),
     "codegen": ("mphub_sym.cli.codegen", "generate C sources, header and example for the registry Functions"),
     "bench": ("mphub_sym.cli.bench", "benchmark the stepping paths (numpy, SX VM, compiled C)"),
+    "fmu": ("mphub_sym.cli.fmu", "build an FMI 2.0 co-simulation FMU of the car (or the car on the viaduct)"),
 }
 
 

@@ -1,0 +1,100 @@
+"""``mphub fmu``: the car (or the car on the viaduct) as an FMI 2.0 co-simulation FMU.
+
+Example::
+
+    mphub fmu                                        # seed car, car_step -> car.fmu
+    mphub fmu --car tum-racecar --out tum.fmu
+    mphub fmu --function coupled_step --out coupled.fmu
+
+Every input is checked before any work (the car, the Function, the output file and the C
+compiler); the ``.fmu`` is written as a whole (a temporary file renamed over ``--out``), so an
+existing FMU there is replaced only by a complete new one. Exit status 0 written, 2 bad input.
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import shutil
+from pathlib import Path
+
+from .rules import UsageError, real, say
+
+__all__ = ["add_arguments", "run", "output_file"]
+
+_FUNCTIONS = ("car_step", "coupled_step")
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    from mphub_sym.registry import MAX_DT
+    parser.add_argument("--car", default="seed", help="car: seed, tum-racecar or a .toml file (mphub car --show seed)")
+    parser.add_argument("--function", default="car_step", metavar="NAME",
+                        help="registry Function: car_step (the car; default) or coupled_step (the car on the "
+                             "three-span viaduct, with the viaduct's modal state, deflections and DAF)")
+    parser.add_argument("--out", default="car.fmu", help="the .fmu file to write (default car.fmu; replaced if there)")
+    parser.add_argument("--dt", type=real("--dt", 0, MAX_DT, lo_open=True, unit="s"), default=0.004,
+                        help=f"internal RK4 step in s, in (0, {MAX_DT:g}] (default 0.004, 250 Hz); a "
+                             "communication step must be a whole multiple of it")
+
+
+def output_file(text: str, option: str = "--out", suffix: str = ".fmu") -> Path:
+    """The output file as an absolute path, or :class:`UsageError`: an empty name, a name without
+    ``suffix``, a folder, a dangling link or a place where no file can be created is refused
+    (missing parent folders are fine: they are created when the file is written)."""
+    if not text.strip():
+        raise UsageError(f"{option} is empty: name a {suffix} file")
+    p = Path(text).expanduser()
+    if p.is_symlink() and not p.exists():
+        raise UsageError(f"{option} {text} is a symbolic link to nothing ({os.readlink(p)})")
+    if p.is_dir():
+        raise UsageError(f"{option} {text} is a folder; name a {suffix} file (e.g. {Path(text) / ('car' + suffix)})")
+    if p.suffix.lower() != suffix:
+        raise UsageError(f"{option} {text}: the file name must end in {suffix} (importers recognise an FMU by it)")
+    if p.exists() and not p.is_file():
+        raise UsageError(f"{option} {text} is not a regular file")
+    p = p.resolve()
+    parent = p.parent
+    while not parent.exists():
+        parent = parent.parent
+    if not parent.is_dir():
+        raise UsageError(f"{option} {text}: {parent} is not a folder")
+    from mphub_sym.atomic import check_result_folder, ResultFolderError
+    try:   # the same writability probe as a result folder's (a real file creation, not os.access)
+        check_result_folder(parent / f".mphub-fmu-probe-{os.getpid()}", option)
+    except ResultFolderError:
+        raise UsageError(f"{option} {text} cannot be written: no permission to create files in {parent}") from None
+    return p
+
+
+def _check_build_tools() -> None:
+    from codegen.c_build import CodegenError, compiler_command
+    from codegen.fmu import platform_folder
+    try:
+        platform_folder()
+    except CodegenError as exc:
+        raise UsageError(str(exc)) from None
+    compiler = compiler_command()
+    if shutil.which(compiler[0]) is None:
+        raise UsageError(f"no C compiler: {compiler[0]!r} was not found; mphub fmu compiles the FMU's binary "
+                         "(install one, or set CC, e.g. CC=gcc)")
+
+
+def run(args) -> int:
+    from .lap import load_car_arg
+
+    if args.function not in _FUNCTIONS:
+        raise UsageError(f"--function: an FMU is made from {' or '.join(_FUNCTIONS)}, not {args.function!r}")
+    car, label, _ = load_car_arg(args.car)
+    out = output_file(args.out)
+    _check_build_tools()
+
+    from codegen.fmu import build_fmu
+    files = build_fmu(out, args.function, car, dt=args.dt, car_label=label)
+    lay = files.layout
+    counts = {k: lay.block(k)[1] for k in ("input", "state", "derived", "parameter", "initial")}
+    say(f"wrote {out} ({out.stat().st_size / 1024:.0f} kB): FMI 2.0 co-simulation FMU {files.model_identifier} "
+        f"of {args.function} ({label} car), RK4 at {1 / lay.dt:g} Hz")
+    say(f"  {counts['input']} inputs, {counts['state'] + counts['derived']} outputs ({counts['state']} states, "
+        f"{counts['derived']} diagnostics), {counts['parameter']} tunable parameters, {counts['initial']} initial "
+        f"values; communication steps: whole multiples of {lay.dt:g} s")
+    say(f"  sources/ rebuild it: {', '.join(files.c_files)}; binaries/linux64/{files.model_identifier}.so")
+    return 0
