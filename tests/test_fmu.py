@@ -166,23 +166,29 @@ def test_fmpy_validation_reports_no_problems(which, request):
     assert {f"sources/{f}" for f in md.buildConfigurations[0].sourceFileSets[0].sourceFiles} <= set(names)
 
 
-@pytest.fixture(scope="session")
-def tum_description(tmp_path_factory):
-    """The tum-racecar FMU's modelDescription.xml and its generated header (no compile needed)."""
-    files = fmu_files("car_step", ms.tum_racecar(), car_label="tum-racecar")
-    path = tmp_path_factory.mktemp("tum") / "modelDescription.xml"
+def _description(tmp_path_factory, car, label):
+    """An FMU's modelDescription.xml (read back by FMPy) and its files (no compile needed)."""
+    files = fmu_files("car_step", car, car_label=label)
+    path = tmp_path_factory.mktemp(label) / "modelDescription.xml"
     path.write_text(files.model_description)
     return fmpy.read_model_description(str(path), validate=True), files
+
+
+@pytest.fixture(scope="session")
+def tum_description(tmp_path_factory):
+    return _description(tmp_path_factory, ms.tum_racecar(), "tum-racecar")
 
 
 def _number(text):
     return None if text is None else float(text)
 
 
-def test_every_car_parameter_is_a_tunable_parameter_with_the_fields_unit_range_and_the_cars_value(tum_description):
-    md, _ = tum_description
+@pytest.mark.parametrize("label", ["seed", "tum-racecar"])
+def test_every_car_parameter_is_a_tunable_parameter_with_the_fields_unit_range_and_the_cars_value(
+        label, tmp_path_factory):
+    car = ms.car_by_name(label)
+    md, _ = _description(tmp_path_factory, car, label)
     variables = {v.name: v for v in md.modelVariables}
-    car = ms.tum_racecar()
     for f in fields(ms.CarParams):
         v = variables[f.name]
         meta = f.metadata
@@ -260,6 +266,22 @@ def test_diagnostic_outputs_are_the_vms_car_diagnostics_of_the_state_and_input(c
                                                                         out["downforce"][0]]
         assert (row["grip_RR"], row["headroom_RL"], row["lt_residual_ay"]) == (out["grip"][3], out["headroom"][2],
                                                                                 out["lt_residual"][1])
+
+
+def test_diagnostics_follow_the_state_after_each_step_and_each_new_input(slave):
+    """Reference: the VM's car_diagnostics at the VM's state, read after steps with the inputs held
+    and after an input change without a step."""
+    slave.start(delta=0.2, thr=0.7)
+    diag = ms.car_diagnostics()
+    x = np.array([0, 0, 0, 20.0, 0, 0])
+    for u in ([0.2, 0.7, 0.0], [0.2, 0.7, 0.0], [-0.1, 0.7, 1.0]):
+        if u[0] != 0.2:
+            slave.set(delta=u[0], hb=u[2])
+        else:
+            slave.step()
+            x = _vm_rollout(x, np.array([u]), ms.seed_car())[-1]
+        Fz = np.array(diag(x, u, ms.seed_car().vector())[0]).ravel()
+        assert slave.get(*(f"Fz_{w}" for w in ms.WHEELS)) == Fz.tolist()
 
 
 def test_parameters_and_throttle_changed_through_fmpy_match_the_vm_with_that_car(car_fmu):
@@ -582,3 +604,18 @@ def test_viaduct_outputs_are_built_from_the_registry_pieces():
     static = load[0] * pb.L ** 3 / (48 * pb.EI)
     assert w_mid.tolist() == [1e-3, 0.0, 0.0] and daf[0] == pytest.approx(1e-3 / static, rel=1e-14)
     assert float(f(x, -1.0, z, car.vector(), pb.vector())[1]) == 0.0
+
+
+def test_fmu_benchmark_runs_and_its_fmu_rows_have_the_rollouts_bits(car_fmu, repo_root):
+    """The benchmark's own correctness (not its timings): every FMU path it times reproduces the
+    compiled rollout bit for bit."""
+    import json
+    import os
+    import sys
+    out = subprocess.run([sys.executable, str(repo_root / "benchmarks" / "bench_fmu.py"), "--steps", "40",
+                          "--repeats", "1", "--json", "--fmu", str(car_fmu)], capture_output=True, text=True,
+                         check=True, env={**os.environ, "PYTHONPATH": str(repo_root)}, timeout=600)
+    rows = {r["path"]: r for r in json.loads(out.stdout)}
+    assert set(rows) == {"c_rollout", "c_rollout_held", "fmu_inside", "fmpy_dostep", "fmpy_cosim", "fmpy_simulate"}
+    assert [rows[p]["max_abs_vs_rollout"] for p in ("fmu_inside", "fmpy_dostep", "fmpy_cosim")] == [0.0, 0.0, 0.0]
+    assert all(r["ns_per_step"] > 0 and r["ratio_to_rollout"] > 0 for r in rows.values())
