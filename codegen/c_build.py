@@ -28,6 +28,7 @@ from pathlib import Path
 
 __all__ = ["CodegenError", "CompilerNotFoundError", "CompileError", "CacheError", "BuildOptions",
            "cache_dir", "compiler_command", "build_key", "key_symbol", "compile_cached", "load_library", "check_trusted",
+           "run_compiler",
            "IEEE_FLAGS", "WARNING_FLAGS"]
 
 WARNING_FLAGS = ("-Wall", "-Wextra", "-Werror")
@@ -197,6 +198,19 @@ def _ensure_writable(folder: Path) -> None:
                          "set MPHUB_CACHE_DIR to a writable folder") from None
 
 
+def run_compiler(cmd: list[str], what: str) -> None:
+    """Run one compiler command (``cmd[0]`` the compiler); ``CompilerNotFoundError`` if it cannot be
+    found, ``CompileError`` with its output naming ``what`` if it fails."""
+    try:
+        result = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
+    except FileNotFoundError:
+        raise CompilerNotFoundError(f"no C compiler: {cmd[0]!r} was not found "
+                                    "(set CC to a C compiler, e.g. CC=gcc)") from None
+    if result.returncode != 0:
+        raise CompileError(f"compiling {what} failed (exit {result.returncode}): {' '.join(cmd)}\n"
+                           f"{(result.stderr + result.stdout).strip()}")
+
+
 def _compile(source: str, name: str, folder: Path, key: str, compiler: list[str], options: BuildOptions,
              library: Path) -> None:
     _ensure_writable(folder)
@@ -206,14 +220,7 @@ def _compile(source: str, name: str, folder: Path, key: str, compiler: list[str]
     os.close(fd)
     try:
         for cmd in options.commands(compiler, str(source_path), tmp):
-            try:
-                result = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
-            except FileNotFoundError:
-                raise CompilerNotFoundError(f"no C compiler: {compiler[0]!r} was not found "
-                                            "(set CC to a C compiler, e.g. CC=gcc)") from None
-            if result.returncode != 0:
-                raise CompileError(f"compiling {name} failed (exit {result.returncode}): {' '.join(cmd)}\n"
-                                   f"{(result.stderr + result.stdout).strip()}")
+            run_compiler(cmd, name)
         os.chmod(tmp, 0o700)   # whatever the umask: the trust check refuses group-writable libraries
         digest = _file_digest(Path(tmp))
         os.replace(tmp, library)

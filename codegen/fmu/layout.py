@@ -243,6 +243,56 @@ def _consistency(variables) -> tuple[tuple[int, int, str], ...]:
     return tuple(rules)
 
 
+def _state_variables(step: ca.Function) -> tuple[list[Variable], dict[str, int]]:
+    """The stepped state: the inputs that the step advances (x -> x_next, s -> s_next, z -> z_next),
+    and where each starts in the state block."""
+    variables: list[Variable] = []
+    state_at: dict[str, int] = {}
+    for i in range(step.n_in()):
+        if f"{step.name_in(i)}_next" in step.name_out():
+            state_at[step.name_in(i)] = len(variables)
+            for name, unit, doc in _state_entries(step, i):
+                variables.append(Variable(name, len(variables), "state", unit, doc, 0.0))
+    return variables, state_at
+
+
+def _input_variables(step: ca.Function, car: CarParams, vr0: int) -> list[Variable]:
+    """The car's inputs with their declared ranges (the model clips thr and hb, not delta)."""
+    ranges = {"delta": (-car.delta_max, car.delta_max), "thr": (-1.0, 1.0), "hb": (0.0, 1.0)}
+    out = []
+    for f in vector_fields(step, step.index_in("u")):
+        lo, hi = ranges[f.name]
+        doc = f.doc + ("; not limited by the model: min/max are the car's steering limit delta_max"
+                       if f.name == "delta" else "")
+        out.append(Variable(f.name, vr0 + len(out), "input", f.unit, doc, 0.0, declared_min=lo, declared_max=hi))
+    return out
+
+
+def _initial_variables(states: list[Variable], vr0: int) -> tuple[list[Variable], list[int]]:
+    """``X0 .. r0`` (and ``s0``): fixed parameters, and the state entry each one sets."""
+    out, targets = [], []
+    for v in states:
+        if v.name in INITIAL_STATE:
+            out.append(Variable(f"{v.name}0", vr0 + len(out), "initial", v.unit,
+                                f"initial value of {v.name}: {v.description}", INITIAL_STATE[v.name]))
+            targets.append(v.vr)
+    return out, targets
+
+
+def _derived_variables(fns, vr0: int, state_at, par_offsets) -> tuple[list[Variable], list[Call]]:
+    """The outputs of the derived Functions, each entry named, and the calls that fill them."""
+    table = {**DIAGNOSTICS, **_VIADUCT_OUTPUTS}
+    out, calls = [], []
+    for fn in fns:
+        outs = []
+        for j in range(fn.n_out()):
+            outs.append(f"out + {len(out)}")
+            for name, unit, doc in _output_entries(fn, j, table):
+                out.append(Variable(name, vr0 + len(out), "derived", unit, doc, 0.0))
+        calls.append(Call(fn, _args(fn, state_at, par_offsets), tuple(outs)))
+    return out, calls
+
+
 def fmu_layout(function: str = "car_step", car: CarParams | None = None, bridge: BridgeParams | None = None,
                dt: float = DT, car_label: str = "seed") -> Layout:
     """The variables of the FMU of registry Function ``function`` (``car_step`` or ``coupled_step``)
@@ -259,56 +309,20 @@ def fmu_layout(function: str = "car_step", car: CarParams | None = None, bridge:
     dt = registry.check_dt(dt)
     step = registry.get(function, dt=dt)
     derived_fns = [registry.car_diagnostics()] + ([viaduct_outputs()] if coupled else [])
-    variables: list[Variable] = []
 
-    # state: the inputs that the step advances (x -> x_next, s -> s_next, z -> z_next)
-    stepped = [i for i in range(step.n_in()) if f"{step.name_in(i)}_next" in step.name_out()]
-    state_at: dict[str, int] = {}
-    for i in stepped:
-        state_at[step.name_in(i)] = len(variables)
-        for name, unit, doc in _state_entries(step, i):
-            variables.append(Variable(name, len(variables), "state", unit, doc, 0.0))
-    n_state = len(variables)
-
-    # inputs
-    u_fields = vector_fields(step, step.index_in("u"))
-    ranges = {"delta": (-car.delta_max, car.delta_max), "thr": (-1.0, 1.0), "hb": (0.0, 1.0)}
-    for f in u_fields:
-        lo_, hi_ = ranges[f.name]
-        doc = f.doc + ("; not limited by the model: min/max are the car's steering limit delta_max"
-                       if f.name == "delta" else "")
-        variables.append(Variable(f.name, len(variables), "input", f.unit, doc, 0.0,
-                                  declared_min=lo_, declared_max=hi_))
-
-    # parameters
+    variables, state_at = _state_variables(step)
+    states = list(variables)
+    variables += _input_variables(step, car, len(variables))
     params, par_offsets = _parameter_variables([step] + derived_fns, step, car, bridge, len(variables))
     variables += params
-
-    # initial state: the car's state, and s
-    init_target = []
-    state_vars = variables[:n_state]
-    for v in state_vars:
-        if v.name in INITIAL_STATE:
-            variables.append(Variable(f"{v.name}0", len(variables), "initial", v.unit,
-                                      f"initial value of {v.name}: {v.description}", INITIAL_STATE[v.name]))
-            init_target.append(v.vr)
-
-    # derived outputs
-    vr_derived = len(variables)
-    derived_calls = []
-    table = {**DIAGNOSTICS, **_VIADUCT_OUTPUTS}
-    for fn in derived_fns:
-        outs = []
-        for j in range(fn.n_out()):
-            outs.append(f"out + {len(variables) - vr_derived}")
-            for name, unit, doc in _output_entries(fn, j, table):
-                variables.append(Variable(name, len(variables), "derived", unit, doc, 0.0))
-        derived_calls.append(Call(fn, _args(fn, state_at, par_offsets), tuple(outs)))
+    initial, init_target = _initial_variables(states, len(variables))
+    variables += initial
+    derived, derived_calls = _derived_variables(derived_fns, len(variables), state_at, par_offsets)
+    variables += derived
 
     names = [v.name for v in variables]
     if len(set(names)) != len(names):
-        dup = sorted({n for n in names if names.count(n) > 1})
-        raise ValueError(f"FMU variable names used twice: {dup}")
+        raise ValueError(f"FMU variable names used twice: {sorted({n for n in names if names.count(n) > 1})}")
     step_call = Call(step, _args(step, state_at, par_offsets),
                      tuple(f"next + {state_at[step.name_out(j)[:-len('_next')]]}" for j in range(step.n_out())))
     return Layout(function=function, dt=dt, car_label=car_label, variables=tuple(variables), step=step_call,

@@ -6,7 +6,6 @@ import hashlib
 import json
 import math
 import platform
-import subprocess
 import tempfile
 import uuid
 import zipfile
@@ -17,7 +16,7 @@ from string import Template
 from mphub_sym.integrate import DT
 from mphub_sym.params import BridgeParams, CarParams
 
-from ..c_build import BuildOptions, CompileError, CompilerNotFoundError, compiler_command
+from ..c_build import BuildOptions, CompileError, compiler_command, run_compiler
 from ..c_source import CSource, generate_source
 from .description import model_description
 from .layout import KINDS, Call, Layout, fmu_layout
@@ -184,17 +183,9 @@ def fmu_files(function: str = "car_step", car: CarParams | None = None, bridge: 
 def compile_binary(sources_dir: Path, c_files, output: Path, options: BuildOptions = FMU_BUILD_OPTIONS) -> None:
     """Compile the FMU's sources into the shared library ``output`` with the system C compiler
     (``cc`` or ``$CC``). Raises ``CompilerNotFoundError`` or ``CompileError`` (with its output)."""
-    compiler = compiler_command()
-    cmd = [*compiler, *options.flags(), "-I", str(sources_dir), *[str(Path(sources_dir) / f) for f in c_files],
-           "-o", str(output), *options.libs]
-    try:
-        result = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
-    except FileNotFoundError:
-        raise CompilerNotFoundError(f"no C compiler: {compiler[0]!r} was not found (set CC to a C compiler, "
-                                    "e.g. CC=gcc)") from None
-    if result.returncode != 0:
-        raise CompileError(f"compiling the FMU failed (exit {result.returncode}): {' '.join(cmd)}\n"
-                           f"{(result.stderr + result.stdout).strip()}")
+    cmd = [*compiler_command(), *options.flags(), "-I", str(sources_dir),
+           *[str(Path(sources_dir) / f) for f in c_files], "-o", str(output), *options.libs]
+    run_compiler(cmd, "the FMU")
 
 
 def _zip_entry(zf: zipfile.ZipFile, name: str, data: bytes, mode: int = 0o644) -> None:
