@@ -1,7 +1,7 @@
 """The cost of a 4 ms step of the car inside its FMU, called from FMPy, against the compiled rollout
 (the same generated step with the loop in C), measured in one run.
 
-    python3 benchmarks/bench_fmu.py [--steps 2500] [--repeats 7] [--json]
+    python3 benchmarks/bench_fmu.py [--steps 25000] [--repeats 9] [--json]
 
 Rows (medians over the repeats, taken in turns, per 4 ms car step, on the same demanding input programme as
 ``mphub bench``: steering, throttle, braking to a standstill, a handbrake turn, reversing):
@@ -72,7 +72,7 @@ class _Slave:
         self.fmu.freeInstance()
 
 
-def measure(n_steps: int = 2500, repeats: int = 7, fmu_path: str | None = None) -> list[dict]:
+def measure(n_steps: int = 25_000, repeats: int = 9, fmu_path: str | None = None) -> list[dict]:
     """The rows above, measured in this process."""
     import fmpy
 
@@ -164,8 +164,10 @@ def format_table(rows: list[dict]) -> str:
 
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--steps", type=int, default=2500, help="4 ms steps per repeat (default 2500, 10 s)")
-    parser.add_argument("--repeats", type=int, default=7, help="repeats of each path (default 7; medians)")
+    parser.add_argument("--steps", type=int, default=25_000,
+                        help="4 ms steps per repeat (default 25000, 100 s: long enough that a shared machine's "
+                             "interruptions average out)")
+    parser.add_argument("--repeats", type=int, default=9, help="repeats of each path, in turns (default 9; medians)")
     parser.add_argument("--fmu", default=None, help="an FMU of car_step to measure (default: build the seed car's)")
     parser.add_argument("--json", action="store_true", help="print the rows as JSON")
     args = parser.parse_args(argv)

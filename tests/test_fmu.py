@@ -619,3 +619,25 @@ def test_fmu_benchmark_runs_and_its_fmu_rows_have_the_rollouts_bits(car_fmu, rep
     assert set(rows) == {"c_rollout", "c_rollout_held", "fmu_inside", "fmpy_dostep", "fmpy_cosim", "fmpy_simulate"}
     assert [rows[p]["max_abs_vs_rollout"] for p in ("fmu_inside", "fmpy_dostep", "fmpy_cosim")] == [0.0, 0.0, 0.0]
     assert all(r["ns_per_step"] > 0 and r["ratio_to_rollout"] > 0 for r in rows.values())
+
+
+def test_an_fmu_with_a_2_ms_internal_step_takes_10_ms_communication_steps(tmp_path):
+    """``mphub fmu --dt 0.002``: reference, the VM's ``car_step(dt=0.002)``, 5 steps per 10 ms."""
+    from mphub_sym.cli import main
+    path = tmp_path / "fine.fmu"
+    assert main(["fmu", "--dt", "0.002", "--out", str(path)]) == 0
+    md = fmpy.read_model_description(str(path))
+    assert md.defaultExperiment.stepSize == "0.002"
+    s = Slave(path)
+    try:
+        s.start(delta=0.1, thr=0.5)
+        for _ in range(10):
+            s.step(0.01)
+        got = s.get(*STATES)
+        assert "multiple of the internal step 0.002" in s.refused(s.fmu.doStep, s.t, 0.003)
+    finally:
+        s.close()
+    step = ms.registry.car_step(0.002)
+    ref = np.array(step.mapaccum(50)([0, 0, 0, 20, 0, 0], np.tile([[0.1], [0.5], [0.0]], (1, 50)),
+                                     ms.seed_car().vector()))[:, -1]
+    assert got == ref.tolist()
