@@ -641,3 +641,33 @@ def test_an_fmu_with_a_2_ms_internal_step_takes_10_ms_communication_steps(tmp_pa
     ref = np.array(step.mapaccum(50)([0, 0, 0, 20, 0, 0], np.tile([[0.1], [0.5], [0.0]], (1, 50)),
                                      ms.seed_car().vector()))[:, -1]
     assert got == ref.tolist()
+
+
+def test_null_pointers_and_a_null_instance_are_errors_not_crashes(slave):
+    """Calls straight into the binary (no FMPy wrapper) with NULL where an array or the instance
+    belongs: each returns fmi2Error (3), or fmi2OK for an empty request."""
+    lib = ctypes.CDLL(str(Path(slave.unzipdir) / "binaries" / "linux64" / "mphub_car.so"))
+    c = slave.fmu.component
+    P, N = ctypes.c_void_p, None
+    calls = {"fmi2GetReal": (P, P, ctypes.c_size_t, P), "fmi2SetReal": (P, P, ctypes.c_size_t, P),
+             "fmi2DoStep": (P, ctypes.c_double, ctypes.c_double, ctypes.c_int), "fmi2GetFMUstate": (P, P),
+             "fmi2SetFMUstate": (P, P), "fmi2SerializedFMUstateSize": (P, P, P),
+             "fmi2DeSerializeFMUstate": (P, P, ctypes.c_size_t, P), "fmi2SetDebugLogging": (P, ctypes.c_int,
+                                                                                             ctypes.c_size_t, P)}
+    for name, argtypes in calls.items():
+        getattr(lib, name).argtypes = argtypes
+        getattr(lib, name).restype = ctypes.c_int
+    assert lib.fmi2GetReal(c, N, 3, N) == 3 and lib.fmi2SetReal(c, N, 2, N) == 3
+    assert lib.fmi2GetReal(c, N, 0, N) == 0                  # nothing asked, nothing wrong
+    assert lib.fmi2GetReal(N, N, 0, N) == 3 and lib.fmi2DoStep(N, 0.0, DT, 1) == 3
+    assert lib.fmi2GetFMUstate(c, N) == 3 and lib.fmi2SetFMUstate(c, N) == 3
+    assert lib.fmi2SerializedFMUstateSize(c, N, N) == 3
+    assert lib.fmi2DeSerializeFMUstate(c, N, 10, N) == 3
+    assert lib.fmi2SetDebugLogging(c, 1, 2, N) == 3
+    lib.fmi2Instantiate.restype = P
+    lib.fmi2Instantiate.argtypes = (P, ctypes.c_int, P, P, P, ctypes.c_int, ctypes.c_int)
+    assert lib.fmi2Instantiate(b"x", 1, slave.md.guid.encode(), N, N, 0, 0) is None
+    assert lib.fmi2Instantiate(b"x", 0, slave.md.guid.encode(), N, ctypes.byref(slave.callbacks), 0, 0) is None
+    lib.fmi2FreeInstance.argtypes = (P,)
+    lib.fmi2FreeInstance(N)
+    assert "co-simulation only" in slave.messages[-1][1]
