@@ -24,6 +24,7 @@ SUBCOMMANDS = {
     "codegen": ("mphub_sym.cli.codegen", "generate C sources, header and example for the registry Functions"),
     "bench": ("mphub_sym.cli.bench", "benchmark the stepping paths (numpy, SX VM, compiled C)"),
     "handling": ("mphub_sym.cli.handling", "handling analysis: trim, grip limit, ISO 4138 diagram, root locus, ISO 7401 step steer"),
+    "fmu": ("mphub_sym.cli.fmu", "build an FMI 2.0 co-simulation FMU of the car (or the car on the viaduct)"),
 }
 
 
