@@ -1,5 +1,5 @@
-"""Independent numpy references for the modal bridge: a Hermite-cubic beam FEM and Frýba's
-closed-form moving-force solution.
+"""Independent numpy references for the modal bridge: a Hermite-cubic beam FEM, Frýba's
+closed-form moving-force solution and the closed-form static modal series.
 
 References
 ----------
@@ -13,7 +13,8 @@ import scipy.linalg
 
 from .params import BridgeParams
 
-__all__ = ["fem_simply_supported_frequencies", "fryba_modal_response", "fryba_midspan_deflection"]
+__all__ = ["fem_simply_supported_frequencies", "fryba_modal_response", "fryba_midspan_deflection",
+           "fryba_dynamic_amplification", "static_midspan_deflection_series", "static_midspan_moment_series"]
 
 
 def _hermite_element(EI: float, mbar: float, le: float) -> tuple[np.ndarray, np.ndarray]:
@@ -73,7 +74,7 @@ def fryba_modal_response(n: int, P: float, v: float, pb: BridgeParams, t: np.nda
     t_exit = pb.L / v
     q, _ = forced(np.minimum(t, t_exit))
     q_exit, qd_exit = forced(np.array(t_exit))
-    tau = t - t_exit
+    tau = np.maximum(t - t_exit, 0.0)   # the free vibration is only used after the exit
     C, D = q_exit, (qd_exit + zeta * w * q_exit) / wd
     free = np.exp(-zeta * w * tau) * (C * np.cos(wd * tau) + D * np.sin(wd * tau))
     return np.where(t <= t_exit, q, free)
@@ -82,3 +83,29 @@ def fryba_modal_response(n: int, P: float, v: float, pb: BridgeParams, t: np.nda
 def fryba_midspan_deflection(P: float, v: float, pb: BridgeParams, t: np.ndarray, n_modes: int) -> np.ndarray:
     """Mid-span deflection (m, positive down) of Frýba's series truncated at ``n_modes``."""
     return sum(fryba_modal_response(n, P, v, pb, t) * np.sin(n * np.pi / 2) for n in range(1, n_modes + 1))
+
+
+def fryba_dynamic_amplification(P: float, v: float, pb: BridgeParams, n_modes: int = 6, tail: float = 0.5,
+                                n_samples: int = 200_001) -> float:
+    """Dynamic amplification of one crossing by Frýba's series: the largest ``|w_mid|`` over the
+    crossing and ``tail`` crossing times after it (sampled at ``n_samples`` instants) over the
+    exact static ``P L^3 / 48 EI``."""
+    t = np.linspace(0.0, pb.L / v * (1 + tail), n_samples)
+    return float(np.abs(fryba_midspan_deflection(P, v, pb, t, n_modes)).max() / (P * pb.L ** 3 / (48.0 * pb.EI)))
+
+
+def static_midspan_deflection_series(P: float, pb: BridgeParams, n_modes: int) -> float:
+    """Mid-span deflection (m) of the modal series truncated at ``n_modes`` under a static mid-span
+    load P: each mode's static response ``q_n = P sin(n pi/2) / (mbar L/2 w_n^2)`` gives
+    ``w = (2 P L^3 / (pi^4 EI)) sum_n sin^2(n pi/2) / n^4``, which tends to ``P L^3 / 48 EI``
+    (``sum over odd n of n^-4 = pi^4 / 96``)."""
+    n = np.arange(1, n_modes + 1)
+    return float(2 * P * pb.L ** 3 / (np.pi ** 4 * pb.EI) * np.sum(np.sin(n * np.pi / 2) ** 2 / n ** 4))
+
+
+def static_midspan_moment_series(P: float, pb: BridgeParams, n_modes: int) -> float:
+    """Mid-span sagging moment (N m) of the static modal series truncated at ``n_modes`` under a
+    mid-span load P: ``M = (2 P L / pi^2) sum_n sin^2(n pi/2) / n^2``, which tends to ``P L / 4``
+    (``sum over odd n of n^-2 = pi^2 / 8``)."""
+    n = np.arange(1, n_modes + 1)
+    return float(2 * P * pb.L / np.pi ** 2 * np.sum(np.sin(n * np.pi / 2) ** 2 / n ** 2))

@@ -29,7 +29,7 @@ __all__ = [
     "STATE_NAMES", "STATE_UNITS", "INPUT_NAMES", "INPUT_UNITS", "OCP_INPUT_NAMES", "OCP_INPUT_UNITS",
     "WHEELS", "N_LOAD_ITER", "WheelForces",
     "slip_angles", "static_axle_loads", "wheel_loads", "lateral_forces", "demo_longitudinal_forces",
-    "ocp_longitudinal_forces", "body_accelerations", "yaw_moment", "newton_euler",
+    "ocp_longitudinal_forces", "body_accelerations", "yaw_moment", "steer_track_yaw_moment", "newton_euler",
     "double_track", "double_track_rhs", "double_track_ocp_rhs", "check_vector",
 ]
 
@@ -165,14 +165,36 @@ def body_accelerations(Fx, Fy, delta, F_drag, p):
     return ax, ay
 
 
-def yaw_moment(Fx, Fy, delta, p):
+def yaw_moment(Fx, Fy, delta, p, steer_track_term: bool = False):
     """Yaw moment about the CoG in N m:
     ``a (Fy_front cos d + Fx_front sin d) - b Fy_rear + (track_f/2)(Fx_FR - Fx_FL) cos d
-    + (track_r/2)(Fx_RR - Fx_RL)``."""
+    + (track_r/2)(Fx_RR - Fx_RL)``.
+
+    The exact moment of the four wheel forces (each ``r x F`` at the wheel's position
+    ``(a, +-track_f/2)``, ``(-b, +-track_r/2)``, the front forces turned by ``d``) has one more term,
+    :func:`steer_track_yaw_moment` ``(track_f/2)(Fy_FL - Fy_FR) sin d``: the lateral forces of the
+    steered front wheels pulled apart by the track. Like the seed application's model, this one
+    leaves it out by default (``steer_track_term=False``, the expression every generated artefact
+    and the stored racing line were made with); ``steer_track_term=True`` adds it. It is not
+    small where the front wheels are steered far with unequal loads: measured (``docs/
+    verification.md``) at most 3.3 % of the largest yaw moment over the default lap's states
+    (530 N m; adding it changes the 8 m lap by -0.04 s), 9 % over the example manoeuvre
+    (``examples/cornering_braking.py``, in its handbrake turn at 0.2 rad; 0.7 % before it) and
+    23 % over the benchmark's demanding programme (a 0.5 rad handbrake turn).
+    """
     c, s = ca.cos(delta), ca.sin(delta)
     fxf, fyf, fyr = Fx[0] + Fx[1], Fy[0] + Fy[1], Fy[2] + Fy[3]
-    return (p.a * (fyf * c + fxf * s) - p.b * fyr
-            + 0.5 * p.track_f * (Fx[1] - Fx[0]) * c + 0.5 * p.track_r * (Fx[3] - Fx[2]))
+    Mz = (p.a * (fyf * c + fxf * s) - p.b * fyr
+          + 0.5 * p.track_f * (Fx[1] - Fx[0]) * c + 0.5 * p.track_r * (Fx[3] - Fx[2]))
+    if steer_track_term:
+        Mz = Mz + steer_track_yaw_moment(Fy, delta, p)
+    return Mz
+
+
+def steer_track_yaw_moment(Fy, delta, p):
+    """The yaw moment (N m) of the steered front wheels' lateral forces across the front track,
+    ``(track_f/2)(Fy_FL - Fy_FR) sin d``, which :func:`yaw_moment` leaves out by default."""
+    return 0.5 * p.track_f * (Fy[0] - Fy[1]) * ca.sin(delta)
 
 
 def newton_euler(x, ax, ay, Mz, p):

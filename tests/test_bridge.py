@@ -14,9 +14,10 @@ from mphub_sym.bridge_reference import fem_simply_supported_frequencies, fryba_m
 PB = ms.seed_bridge()
 
 
-def test_static_midspan_deflection_matches_PL3_48EI():
-    row, = verify.check_static_midspan_deflection()
-    assert row.passed and row.value < 1e-3
+def test_static_midspan_deflection_matches_the_truncated_series_and_PL3_48EI():
+    series, truncation = verify.check_static_midspan_deflection()
+    assert series.passed and series.value <= 1e-13, series
+    assert truncation.passed and truncation.value < 1e-3, truncation
 
 
 def test_first_frequency_is_2_60_Hz_and_modes_match_hermite_fem():
@@ -33,20 +34,18 @@ def test_fem_reference_converges_to_the_analytic_frequency():
 
 def test_moving_load_crossing_matches_fryba_closed_form():
     row, = verify.check_fryba_crossings(alphas=(0.05, 0.2, 0.5))
-    assert row.passed and row.value < 1e-6
+    assert row.passed and row.value < 1e-9
 
 
-def test_slow_crossing_has_dynamic_amplification_one():
-    assert verify.dynamic_amplification(0.5) == pytest.approx(1.0, abs=0.01)
+def test_dynamic_amplification_at_0_5_and_60_mps_matches_fryba():
+    slow, fast = verify.check_dynamic_amplification()
+    assert slow.passed, slow       # 0.99928 both: the 6-mode static truncation, quasi-static
+    assert fast.passed, fast       # model 1.35089, Frýba 1.35097 (250 Hz samples miss the peak)
 
 
-def test_dynamic_amplification_exceeds_one_at_speed():
-    assert verify.dynamic_amplification(60.0) > 1.02
-
-
-def test_midspan_bending_moment_tends_to_PL_over_4():
-    row, = verify.check_bending_moment()
-    assert row.passed
+def test_midspan_bending_moment_matches_the_truncated_series_and_tends_to_PL_over_4():
+    for row in verify.check_bending_moment():
+        assert row.passed, row
 
 
 def test_load_off_the_span_applies_no_force_and_spans_are_independent():
@@ -83,11 +82,17 @@ def test_mphub_verify_passes_every_row_and_prints_json():
     assert out.returncode == 0, out.stdout + out.stderr
     rows = json.loads(out.stdout)
     assert len(rows) >= 20 and all(r["passed"] for r in rows)
-    assert {"check", "reference", "value", "tolerance", "passed"} <= set(rows[0])
+    assert {"check", "reference", "value", "tolerance", "sense", "passed"} <= set(rows[0])
+    # every row's verdict is its value against its tolerance in its sense (no row passes by fiat)
+    for r in rows:
+        assert r["passed"] == (r["value"] <= r["tolerance"] if r["sense"] == "<=" else r["value"] >= r["tolerance"]), r
 
 
 def test_mphub_verify_exits_nonzero_when_a_row_fails(monkeypatch, capsys):
-    failing = lambda: [verify.Row.error("deliberately failing", "reference", 1.0, 0.5)]
+    failing = lambda: [verify.Row.error("deliberately failing", "reference", 1.0, 0.5),
+                       verify.Row.at_least("effect too small", "bound", 0.4, 0.5)]
+    assert [r.passed for r in failing()] == [False, False]
+    assert verify.Row.at_least("effect", "bound", 0.6, 0.5).passed
     monkeypatch.setattr(verify, "CHECKS", [failing])
     from mphub_sym.cli import verify as verify_command
     assert verify_command.run(type("Args", (), {"json": False})()) == 1

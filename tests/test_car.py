@@ -17,7 +17,7 @@ def _assert_rows(rows):
         assert row.passed, row
 
 
-def test_static_wheel_loads_are_mg_over_4():
+def test_static_wheel_loads_are_m_g_b_over_2L_front_and_m_g_a_over_2L_rear():
     _assert_rows(verify.check_static_wheel_loads())
 
 
@@ -62,23 +62,22 @@ def test_car_rhs_jacobians_match_central_finite_differences():
 
 
 def test_rk4_error_is_fourth_order():
-    assert verify.rk4_observed_order() == pytest.approx(4.0, abs=0.2)
+    _assert_rows(verify.check_rk4_order())      # 4.058 measured, |order - 4| <= 0.1
 
 
-def test_low_speed_turn_settles_at_ackermann_radius():
+def test_low_speed_turn_settles_at_the_parallel_steer_ackermann_angle():
     _assert_rows(verify.check_ackermann())
 
 
-def test_turn_radius_grows_monotonically_with_front_share_of_lateral_transfer():
-    R = verify.radius_vs_front_share()
-    assert R[0] < R[1] < R[2]
+def test_turn_radius_grows_with_front_share_of_lateral_transfer_by_at_least_1_3_m_a_step():
+    _assert_rows(verify.check_front_share_trend())
 
 
-def test_bicycle_steady_steer_matches_L_over_R_plus_K_ay():
+def test_bicycle_steady_steer_of_under_and_oversteering_cars_matches_atan_L_over_R_plus_K_ay():
     _assert_rows(verify.check_bicycle_understeer())
 
 
-def test_double_track_approaches_bicycle_without_load_sensitivity_and_cog_height():
+def test_double_track_approaches_bicycle_with_the_square_of_the_track_width():
     _assert_rows(verify.check_double_track_approaches_bicycle())
 
 
