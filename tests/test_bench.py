@@ -6,6 +6,7 @@ equations (1e-10), or its timing says nothing about the generated C.
 from __future__ import annotations
 
 import json
+import os
 
 import numpy as np
 import pytest
@@ -50,19 +51,65 @@ def test_numpy_reference_rollout_follows_the_sx_model_through_the_demanding_prog
     assert np.abs(X_np - X_vm).max() <= 1e-10
 
 
-def test_bench_rows_have_the_fields_and_the_exact_paths_agree_with_the_vm(c_cache):
+class _Clock:
+    """A stand-in for ``time`` in ``codegen.bench``: ``perf_counter`` advances by the next of
+    ``durations`` (s) on every second call, so each timed call of ``_median_time`` lasts exactly
+    that long."""
+
+    def __init__(self, durations):
+        self.durations = list(durations)
+        self.now = 0.0
+        self.calls = 0
+
+    def perf_counter(self):
+        if self.calls % 2:
+            self.now += self.durations[(self.calls // 2) % len(self.durations)]
+        self.calls += 1
+        return self.now
+
+
+def test_median_time_reports_the_median_and_the_best_of_its_repeats(monkeypatch):
+    monkeypatch.setattr(bench, "time", _Clock([3.0, 1.0, 2.0, 7.0, 5.0]))
+    assert bench._median_time(lambda: None, 5) == (3.0, 1.0, 5)
+
+
+def test_bench_rows_time_per_step_steps_per_s_and_ratios_follow_from_the_timings(c_cache, monkeypatch):
+    """Every timed call lasts 1 s on a scripted clock, so each row's figures are known in advance:
+    ns_per_step = 1e9 / (steps it timed), steps_per_s = steps, ratio_to_numpy = steps / numpy's
+    steps (400 rollout steps, 64 batch cars, 4 single steps)."""
+    monkeypatch.setattr(bench, "time", _Clock([1.0]))
     rows = bench.measure(repeats=1, n_steps=400, numpy_steps=4, n_cars=64, cache=c_cache)
-    paths = [r["path"] for r in rows]
-    assert paths[:4] == ["numpy", "sx_vm", "c_step", "c_rollout"]
-    assert "c_batch" in paths and "c_batch_vector" in paths and "c_rollout_vector" in paths
+    steps = {"numpy": 4, "sx_vm": 4, "c_step": 4, "c_rollout": 400, "c_rollout_vector": 400, "c_batch": 64,
+             "c_batch_vector": 64}
+    repeats = {"numpy": 3, "c_batch": 5, "c_batch_vector": 5}
+    assert [r["path"] for r in rows][:4] == ["numpy", "sx_vm", "c_step", "c_rollout"]
+    assert {r["path"] for r in rows} == set(steps)
+    for r in rows:
+        n = steps[r["path"]]
+        assert r["ns_per_step"] == pytest.approx(1e9 / n, rel=1e-12), r
+        assert r["best_ns_per_step"] == pytest.approx(1e9 / n, rel=1e-12), r
+        assert r["steps_per_s"] == pytest.approx(n, rel=1e-12), r
+        assert r["ratio_to_numpy"] == pytest.approx(n / 4, rel=1e-12), r
+        assert r["ratio_to_sx_vm"] == pytest.approx(n / 4, rel=1e-12), r
+        assert r["repeats"] == repeats.get(r["path"], 1), r
+    assert {r["threads"] for r in rows if r["path"] == "c_batch"} == {1, os.cpu_count() or 1}
+
+
+def test_bench_sx_vm_path_steps_exactly_as_the_vm_and_the_compiled_paths_agree_with_it(c_cache):
+    """The sx_vm row reports 0 difference by construction (it is the reference); what it times,
+    stepping through ``Function.buffer``, must then give the VM's own rollout bit for bit."""
+    x0, U = bench.demanding_inputs(300)
+    f, p = ms.car_step(), ms.seed_car().vector()
+    X_buffer = bench._sx_vm_rollout(f, x0, U, p)
+    X_vm = np.array(f.mapaccum(len(U))(x0, U.T, p)).T
+    assert np.array_equal(X_buffer, X_vm)
+    rows = bench.measure(repeats=1, n_steps=400, numpy_steps=4, n_cars=64, cache=c_cache)
+    by = {(r["path"], r["threads"]): r for r in rows}
+    assert by[("numpy", 1)]["max_abs_vs_sx_vm"] <= 1e-10
     for r in rows:
         for key in ("path", "ns_per_step", "steps_per_s", "ratio_to_numpy", "ratio_to_sx_vm", "max_abs_vs_sx_vm"):
             assert key in r
-        assert r["ns_per_step"] > 0 and np.isclose(r["steps_per_s"] * r["ns_per_step"], 1e9)
-    by = {(r["path"], r["threads"]): r for r in rows}
-    assert by[("numpy", 1)]["ratio_to_numpy"] == 1.0 and by[("sx_vm", 1)]["ratio_to_sx_vm"] == 1.0
-    assert by[("numpy", 1)]["max_abs_vs_sx_vm"] <= 1e-10
-    for r in rows:
+        assert 0 < r["best_ns_per_step"] <= r["ns_per_step"]
         if r["path"] in ("c_step", "c_rollout", "c_batch"):
             assert r["max_abs_vs_sx_vm"] == 0.0      # exact IEEE: bit-identical to the VM
         if r["path"] in ("c_batch_vector", "c_rollout_vector"):
