@@ -115,10 +115,10 @@ def check_load_transfer(p: CarParams | None = None, n: int = 200, seed: int = 1)
         err_long = max(err_long, _rel(Fz[2] + Fz[3] - rear_static, p.m * ax * p.h / L))
         err_lat_f = max(err_lat_f, _rel(Fz[1] - Fz[0], 2 * p.tllt_f * p.m * ay * p.h / p.track_f))
         err_lat_r = max(err_lat_r, _rel(Fz[3] - Fz[2], 2 * (1 - p.tllt_f) * p.m * ay * p.h / p.track_r))
-    # round-off of differences of loads of ~3000 N: measured 3e-16 (sum) and up to 2e-13 (the
-    # transfers, relative to a small transfer); tolerance 1e-11, margin about 50
+    # round-off: measured 4.3e-16 for the sum (tolerance 1e-14, margin 23) and up to 1.7e-13 for the
+    # transfers, differences of loads of ~3000 N relative to a small transfer (tolerance 1e-11, margin 60)
     return [
-        Row.error("sum of wheel loads", "m g + F_down", err_sum, 1e-11),
+        Row.error("sum of wheel loads", "m g + F_down", err_sum, 1e-14),
         Row.error("longitudinal load transfer", "m ax h / L", err_long, 1e-11),
         Row.error("front lateral load transfer", "2 share m ay h / track_f", err_lat_f, 1e-11),
         Row.error("rear lateral load transfer", "2 (1-share) m ay h / track_r", err_lat_r, 1e-11),

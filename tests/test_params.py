@@ -79,3 +79,13 @@ def test_car_from_toml_overrides_and_rejects_unknown_keys(tmp_path):
     assert ms.car_by_name("seed") == ms.seed_car()
     with pytest.raises(ValueError, match="unknown car"):
         ms.car_by_name("formula-e")
+
+
+def test_v_min_at_or_above_v_max_is_refused_on_construction_and_in_raw_vectors():
+    with pytest.raises(ValueError, match=r"v_min = 90 m/s must be below v_max = 90 m/s"):
+        ms.seed_car().replace(v_min=90.0)
+    P = np.column_stack([ms.seed_car().vector(), ms.seed_car().replace(v_max=5.0).vector()])
+    P[CarParams.names().index("v_min"), 1] = 6.0
+    with pytest.raises(ValueError, match="v_min"):
+        CarParams.check_vectors(P)
+    CarParams.check_vectors(P[:, :1])
