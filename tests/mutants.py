@@ -270,7 +270,7 @@ def main(argv=None) -> int:
             per_file.setdefault(short(f).split("::")[0], []).append(f)
         counts = ", ".join(f"{name} {len(tests)}" for name, tests in per_file.items())
         first = f"; `{short(failed[0]).split('::')[1]}`" if failed else ""
-        print(f"| {m.name} | `{m.path}` | {outcome} | {counts}{first} |")
+        print(f"| {m.name.replace('|', chr(92) + '|')} | `{m.path}` | {outcome} | {counts}{first} |")
     survived = [m.name for m, outcome, _ in results if outcome != "killed"]
     print(f"\n{len(results) - len(survived)} of {len(results)} mutants killed" +
           (f"; not killed: {'; '.join(survived)}" if survived else ""))

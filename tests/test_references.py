@@ -336,10 +336,11 @@ def yaw_term_cases() -> dict:
 
 def test_omitted_steer_track_yaw_term_has_its_documented_size():
     """docs/verification.md: largest |term| / largest |Mz| 9.2 % (example), 22.8 % (demanding
-    programme), 3.3 % (default lap)."""
+    programme), 3.3 % (default lap). A re-recorded tests/data/racing_line_default.json changes the
+    last: measure it again (``python3 tests/test_references.py``) and update the documentation."""
     ratios = {name: r["ratio"] for name, r in yaw_term_cases().items()}
     assert ratios == pytest.approx({"example manoeuvre": 0.0923, "demanding programme": 0.2277,
-                                    "default lap": 0.0328}, abs=5e-4)
+                                    "default lap": 0.0328}, abs=5e-4), "the documented sizes have changed"
 
 
 if __name__ == "__main__":
