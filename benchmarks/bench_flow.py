@@ -16,13 +16,11 @@ from pathlib import Path
 
 BENCH_PAGE = Path(__file__).resolve().parents[1] / "codegen" / "web" / "static" / "flow_bench.html"
 CHROMIUM = "/usr/bin/chromium"
-CHROMIUM_ARGS = ["--no-sandbox", "--disable-gpu", "--disable-background-networking",
-                 "--disable-component-update", "--disable-sync", "--no-first-run"]
 
 
-def run_page(page, nx, ny, steps, speed, beta):
+def run_page(page, nx, ny, steps, speed, beta, v_max):
     """Load the bench page for one grid and return its solver and panel results (dicts)."""
-    url = f"{BENCH_PAGE.as_uri()}?nx={nx}&ny={ny}&steps={steps}&speed={speed}&beta={beta}"
+    url = f"{BENCH_PAGE.as_uri()}?vmax={v_max}&nx={nx}&ny={ny}&steps={steps}&speed={speed}&beta={beta}"
     page.goto(url)
     page.wait_for_function("window.benchFrames !== undefined", timeout=120_000)
     return page.evaluate("window.benchResult"), page.evaluate("window.benchFrames")
@@ -33,18 +31,22 @@ def main(argv=None) -> int:
     parser.add_argument("--sizes", default="128x64,256x128", help="comma-separated NXxNY grids")
     parser.add_argument("--steps", type=int, default=300, help="timed solver steps per run")
     parser.add_argument("--repeats", type=int, default=3, help="page loads per grid (median of medians)")
-    parser.add_argument("--speed", type=float, default=90.0, help="car speed in m/s")
+    parser.add_argument("--speed", type=float, default=None, help="car speed in m/s (default: the seed car's v_max)")
     parser.add_argument("--beta", type=float, default=0.1, help="side-slip angle in rad")
     args = parser.parse_args(argv)
     from playwright.sync_api import sync_playwright
 
+    from codegen.web import CHROMIUM_ARGS
+    from mphub_sym.flow_reference import V_MAX_MPS
+    speed = V_MAX_MPS if args.speed is None else args.speed
+
     with sync_playwright() as p:
-        browser = p.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS)
+        browser = p.chromium.launch(executable_path=CHROMIUM, args=list(CHROMIUM_ARGS))
         page = browser.new_page()
         print(f"{'grid':>9} {'ms/step':>8} {'p90':>6} {'cycles':>6} {'max div/U':>10} {'panel ms/frame':>14} {'fps':>5}")
         for size in args.sizes.split(","):
             nx, ny = (int(s) for s in size.lower().split("x"))
-            runs = [run_page(page, nx, ny, args.steps, args.speed, args.beta) for _ in range(args.repeats)]
+            runs = [run_page(page, nx, ny, args.steps, speed, args.beta, V_MAX_MPS) for _ in range(args.repeats)]
             med = statistics.median(r["msPerStepMedian"] for r, _ in runs)
             p90 = statistics.median(r["msPerStepP90"] for r, _ in runs)
             cyc = statistics.median(r["cyclesMedian"] for r, _ in runs)

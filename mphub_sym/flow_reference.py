@@ -35,14 +35,17 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .params import seed_car
+
 __all__ = [
     "Body", "FlowSolver", "car_body", "cylinder_body", "lattice_inflow", "numerical_viscosity",
     "effective_reynolds_number", "strouhal_number", "drag_coefficient", "V_MAX_MPS", "U_LAT_MAX",
     "CELL_M",
 ]
 
-#: Demo's highest car speed in m/s (``seed_car().v_max``), mapped to :data:`U_LAT_MAX`.
-V_MAX_MPS = 90.0
+#: Demo's highest car speed in m/s, mapped to :data:`U_LAT_MAX`: the seed car's ``v_max`` (the
+#: browser panel takes the built car's ``v_max`` from ``data.js``; neither types the number).
+V_MAX_MPS = seed_car().v_max
 #: Lattice inflow speed (cells per step) at :data:`V_MAX_MPS`.
 U_LAT_MAX = 0.8
 #: Panel cell size in metres (the car body is 4.6 m x 2.0 m = 23 x 10 cells).

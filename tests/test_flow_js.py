@@ -2,8 +2,10 @@
 in headless Chromium.
 
 Reference: mphub_sym.flow_reference on identical inputs (grid, body, inflow, steps); agreement to
-1e-10 after 200 steps in double precision. In Chromium: the panel's step cost at 128 x 64 cells
-(target <= 4 ms) and its flowStats hook.
+1e-10 after 200 steps in double precision. In Chromium: the panel's hooks and its divergence; the
+step cost at 128 x 64 cells (<= 4 ms) is a ``perf`` test (``benchmarks/bench_flow.py`` reports it).
+The speed that maps to the top lattice inflow is the car's ``v_max`` (``flow_reference.V_MAX_MPS``),
+passed to flow.js, which has none of its own.
 """
 from __future__ import annotations
 
@@ -14,6 +16,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from codegen.web import CHROMIUM_ARGS
 from mphub_sym import flow_reference as fr
 
 STATIC = Path(__file__).resolve().parents[1] / "codegen" / "web" / "static"
@@ -21,8 +24,6 @@ FLOW_JS = STATIC / "flow.js"
 BENCH_PAGE = STATIC / "flow_bench.html"
 NODE = "/usr/bin/node"
 CHROMIUM = "/usr/bin/chromium"
-CHROMIUM_ARGS = ["--no-sandbox", "--disable-gpu", "--disable-background-networking",
-                 "--disable-component-update", "--disable-sync", "--no-first-run"]
 STEPS = 200
 
 RUNNER = r"""
@@ -89,43 +90,61 @@ def test_js_rejects_bad_grid_with_a_clear_error():
     assert out.startswith("RangeError") and "divisible by 4" in out
 
 
-@pytest.mark.browser
-def test_chromium_panel_steps_128x64_within_4ms_and_reports_flow_stats():
+def bench_page(page, steps: int = 200) -> dict:
+    """Load flow_bench.html (the panel's solver timed step by step, then the live panel for 60
+    frames) and return its results (``benchResult`` with ``benchFrames`` as ``frames``)."""
+    page.goto(f"{BENCH_PAGE.as_uri()}?vmax={fr.V_MAX_MPS}&nx=128&ny=64&warmup=60&steps={steps}&beta=0.1&frames=60")
+    page.wait_for_function("window.benchFrames !== undefined", timeout=60_000)
+    return dict(page.evaluate("window.benchResult"), frames=page.evaluate("window.benchFrames"))
+
+
+@pytest.fixture(scope="module")
+def chromium_page():
     from playwright.sync_api import sync_playwright
 
     with sync_playwright() as p:
-        browser = p.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS)
+        browser = p.chromium.launch(executable_path=CHROMIUM, args=list(CHROMIUM_ARGS))
         try:
             page = browser.new_page()
             errors = []
             page.on("pageerror", lambda e: errors.append(str(e)))
-            # the machine is shared: take the fastest of up to three page loads' medians (the usual
-            # minimum-of-repeats benchmark), each a median over 200 steps
-            medians = []
-            for _ in range(3):
-                page.goto(f"{BENCH_PAGE.as_uri()}?nx=128&ny=64&warmup=60&steps=200&speed=90&beta=0.1&frames=60")
-                page.wait_for_function("window.benchFrames !== undefined", timeout=60_000)
-                bench = page.evaluate("window.benchResult")
-                medians.append(bench["msPerStepMedian"])
-                if medians[-1] <= 4.0:
-                    break
-            frames = page.evaluate("window.benchFrames")
-            label = page.evaluate("window.flowPanel.label()")
-            api = page.evaluate("[typeof window.MphubFlow.createSolver, typeof window.MphubFlow.createPanel]")
+            yield page, errors
         finally:
             browser.close()
+
+
+@pytest.mark.browser
+def test_chromium_panel_reports_flow_stats_label_and_a_divergence_free_field(chromium_page):
+    page, errors = chromium_page
+    bench = bench_page(page, steps=60)
+    label = page.evaluate("window.flowPanel.label()")
+    api = page.evaluate("[typeof window.MphubFlow.createSolver, typeof window.MphubFlow.createPanel]")
     assert not errors
     assert api == ["function", "function"]
     assert bench["nx"] >= 128 and bench["ny"] >= 64
-    assert min(medians) <= 4.0, medians
     assert bench["worstRelativeDivergence"] < 1e-8
-    stats = frames["stats"]
+    stats = bench["frames"]["stats"]
     assert {"nx", "ny", "msPerStep", "maxDivergence", "velocityScale"} <= set(stats)
     assert stats["nx"] == 128 and stats["ny"] == 64
     assert stats["msPerStep"] > 0
-    assert stats["velocityScale"] == pytest.approx(fr.U_LAT_MAX)
+    assert stats["velocityScale"] == pytest.approx(fr.U_LAT_MAX)       # speed = v_max: the top inflow
     assert stats["maxDivergence"] < 1e-8 * stats["velocityScale"]
     assert label.startswith("2D, model Reynolds number Re = ") and label.endswith(", qualitative")
+
+
+@pytest.mark.browser
+@pytest.mark.perf
+def test_perf_chromium_panel_steps_128x64_within_4ms(chromium_page):
+    """The fastest of up to three page loads' medians (each over 200 steps): the usual
+    minimum-of-repeats benchmark on a shared machine."""
+    page, errors = chromium_page
+    medians = []
+    for _ in range(3):
+        medians.append(bench_page(page)["msPerStepMedian"])
+        if medians[-1] <= 4.0:
+            break
+    assert not errors
+    assert min(medians) <= 4.0, medians
 
 
 def test_panel_update_steps_in_real_time_within_its_frame_cap():
@@ -133,7 +152,7 @@ def test_panel_update_steps_in_real_time_within_its_frame_cap():
     two a frame (given time), inflow mapped from the speed, bad input refused."""
     script = r"""
 const F = require(process.argv[1]);
-const p = F.createPanel(null, { budgetMs: 1000 });  // no time limit: the step cap decides
+const p = F.createPanel(null, { budgetMs: 1000, vMaxMps: Number(process.argv[2]) });  // no time limit: the step cap decides
 const out = {};
 out.first = p.update(90, 0.1, 1 / 60);
 out.statsAfterOne = p.stats();
@@ -144,12 +163,12 @@ try { p.update(NaN, 0, 0.016); out.nan = 'accepted'; } catch (e) { out.nan = e.n
 p.draw();
 process.stdout.write(JSON.stringify(out));
 """
-    res = json.loads(subprocess.run([NODE, "-e", script, str(FLOW_JS)], capture_output=True, text=True,
-                                    check=True, timeout=60).stdout)
+    res = json.loads(subprocess.run([NODE, "-e", script, str(FLOW_JS), str(fr.V_MAX_MPS)], capture_output=True,
+                                    text=True, check=True, timeout=60).stdout)
     assert res["first"] == 1
     stats = res["statsAfterOne"]
     assert stats["steps"] == 1 and stats["nx"] == 128 and stats["ny"] == 64
-    assert stats["velocityScale"] == pytest.approx(fr.lattice_inflow(90.0))
+    assert stats["velocityScale"] == pytest.approx(fr.lattice_inflow(90.0))   # 90 m/s: the seed car's v_max
     assert stats["maxDivergence"] < 1e-8 * stats["velocityScale"]
     assert res["capped"] == 2
     assert res["idle"] == 0

@@ -11,7 +11,9 @@
   ``window.mphubPhysics`` (pages from ``file://`` cannot load ES modules), and ``physics.mjs``, the
   ES-module variant with the same generated body (for node);
 * ``racing_line.json`` and ``racing_line.js`` (``window.MPHUB_RACING_LINE``, the same data);
-* ``data.js`` (``window.MPHUB_DATA``: parameter vectors on tarmac and on grass, bridge data);
+* ``data.js`` (``window.MPHUB_DATA``: parameter vectors on tarmac and on grass, bridge data, the
+  driver-input layer's steer limit from the car (:func:`steer_limit_table`), the tyres' peak slip
+  angles, the optimiser's edge margin, the flow panel's ``v_max``);
 * ``crosscheck.js`` (``window.MPHUB_CROSSCHECK``: inputs and CasADi outputs the page re-checks).
 
 The racing line arrives as data (the lap-time optimiser's JSON). Tracks and racing lines are read
@@ -27,12 +29,15 @@ from pathlib import Path
 import numpy as np
 
 from mphub_sym import CarParams, DT, registry, seed_bridge, seed_car
+from mphub_sym.aero import downforce
+from mphub_sym.car import static_axle_loads
+from mphub_sym.tyre import magic_formula_shape, peak_force, peak_slip_angle
 
 from .. import js
 from .crosscheck import crosscheck_data
 
-__all__ = ["build", "load_racing_line", "read_track_csv", "STATIC_DIR", "RACING_LINE_SCHEMA",
-           "GRASS_MU_FACTOR", "BARRIER_OFFSET_M", "CHROMIUM_ARGS"]
+__all__ = ["build", "load_racing_line", "read_track_csv", "steer_limit_table", "STATIC_DIR", "RACING_LINE_SCHEMA",
+           "GRASS_MU_FACTOR", "BARRIER_OFFSET_M", "CHROMIUM_ARGS", "STEER_MARGIN"]
 
 STATIC_DIR = Path(__file__).resolve().parent / "static"
 RACING_LINE_SCHEMA = "mphub.racing_line/1"   # ocp.racing_line.SCHEMA
@@ -44,6 +49,10 @@ CHROMIUM_ARGS = ("--no-sandbox", "--disable-gpu", "--disable-quic", "--disable-b
                  "--disable-component-update", "--disable-sync", "--no-first-run")
 """Headless Chromium's arguments for the demo (screenshots, tests): no sandbox (root in CI), no
 GPU, and none of the background connections that a machine without a network refuses."""
+STEER_MARGIN = 0.1
+"""Share of the peak slip angle that the keyboard's steer limit keeps in reserve
+(:func:`steer_limit_table`): at 90 % of its peak slip the seed car's tyre gives 99.9 % of its peak
+force, and it is still on the rising branch of its curve."""
 STATIC_FILES = ("index.html", "app.js", "sim.js", "style.css")
 OPTIONAL_STATIC_FILES = ("flow.js",)
 
@@ -77,6 +86,62 @@ def _car_of(line: dict | None) -> CarParams:
     return CarParams.from_vector([float("inf") if v is None else v for v in cp])
 
 
+def _slip_for_utilisation(u: float, B: float, C: float, E: float, alpha_peak: float) -> float:
+    """The slip angle (rad) on the Magic Formula's rising branch where ``Fy / D = u`` (0 <= u <= 1),
+    by bisection on ``[0, alpha_peak]``."""
+    lo, hi = 0.0, alpha_peak
+    for _ in range(100):
+        mid = 0.5 * (lo + hi)
+        if float(magic_formula_shape(mid, B, C, E)) < u:
+            lo = mid
+        else:
+            hi = mid
+    return 0.5 * (lo + hi)
+
+
+def steer_limit_table(car: CarParams, v_mps=None, margin: float = STEER_MARGIN) -> dict:
+    """The keyboard's steer limit against speed, from the car's parameters.
+
+    Steady cornering of the bicycle model at the grip limit at speed ``v``, with the tyres kept at
+    ``1 - margin`` of their peak slip angle (``mphub_sym.tyre.peak_slip_angle``): each axle's peak
+    force ``D`` (``mphub_sym.tyre.peak_force`` of half its static load plus its share of the
+    downforce ``mphub_sym.aero.downforce``, per wheel; the lateral load transfer is left out) times
+    the Magic Formula's utilisation ``u*`` at that slip bounds its lateral force, ``m a b / L`` in
+    front and ``m a a / L`` at the rear. The limit lateral acceleration is
+    ``a_lat = min(u*_f D_f L / (m b), u*_r D_r L / (m a))``; each axle's slip angle is the one on
+    the rising branch of its curve at its utilisation there, and the steer of that corner,
+    ``delta = L a_lat / v^2 + alpha_f - alpha_r`` (kinematic steer plus the slip-angle
+    difference), capped at ``delta_max``, is the limit.
+
+    Returns ``{"v_mps", "delta_rad", "a_lat_mps2", "alpha_f_rad", "alpha_r_rad"}`` (lists of one
+    length; ``a_lat_mps2`` is the limit lateral acceleration with the tyres at their peak).
+    """
+    if v_mps is None:
+        v_mps = np.arange(0.0, car.v_max + 20.0 + 1e-9, 0.5)
+    if not 0 <= margin < 1:
+        raise ValueError(f"steer margin {margin!r} must lie in [0, 1)")
+    L = car.L
+    tyres = ((car.B_f, car.C_f, car.E_f), (car.B_r, car.C_r, car.E_r))
+    alpha_peak = [peak_slip_angle(*t) for t in tyres]
+    u_star = [float(magic_formula_shape((1 - margin) * a, *t)) for a, t in zip(alpha_peak, tyres)]
+    front_static, rear_static = static_axle_loads(car)
+    rows = {"v_mps": [], "delta_rad": [], "a_lat_mps2": [], "alpha_f_rad": [], "alpha_r_rad": []}
+    for v in np.asarray(v_mps, float):
+        down = float(downforce(v, 0.0, car.rho, car.Cl, car.A))
+        D_f = 2 * float(peak_force(0.5 * (front_static + car.aero_balance * down), car.mu, car.k_load, car.Fz0))
+        D_r = 2 * float(peak_force(0.5 * (rear_static + (1 - car.aero_balance) * down), car.mu, car.k_load, car.Fz0))
+        a_lat = min(u_star[0] * D_f * L / (car.m * car.b), u_star[1] * D_r * L / (car.m * car.a))
+        alpha_f = _slip_for_utilisation(car.m * a_lat * car.b / (L * D_f), *tyres[0], alpha_peak[0])
+        alpha_r = _slip_for_utilisation(car.m * a_lat * car.a / (L * D_r), *tyres[1], alpha_peak[1])
+        delta = L * a_lat / max(v * v, 1e-12) + alpha_f - alpha_r
+        rows["v_mps"].append(float(v))
+        rows["delta_rad"].append(float(min(car.delta_max, delta)))
+        rows["a_lat_mps2"].append(float(min(D_f * L / (car.m * car.b), D_r * L / (car.m * car.a))))
+        rows["alpha_f_rad"].append(float(alpha_f))
+        rows["alpha_r_rad"].append(float(alpha_r))
+    return rows
+
+
 def _js_array(v) -> str:
     return "[" + ", ".join(js.js_number(x) for x in np.asarray(v, float).ravel()) + "]"
 
@@ -89,6 +154,7 @@ def _physics_functions() -> dict:
 
 
 def _data_js(car: CarParams, line_info: dict) -> str:
+    """``data.js``: what the page needs of the car, the track's surfaces, the bridge and the line."""
     pb = seed_bridge()
     grass = car.replace(mu=car.mu * GRASS_MU_FACTOR)
     diag = registry.car_diagnostics()
@@ -114,6 +180,10 @@ def _data_js(car: CarParams, line_info: dict) -> str:
         "barrier_offset_m": js.js_number(BARRIER_OFFSET_M),
         "car_length_m": js.js_number(car.a + car.b + 1.6),
         "car_width_m": js.js_number(max(car.track_f, car.track_r) + 0.3),
+        "steer_limit": json.dumps(steer_limit_table(car)),
+        "peak_slip_rad": _js_array([peak_slip_angle(car.B_f, car.C_f, car.E_f), peak_slip_angle(car.B_r, car.C_r, car.E_r)]),
+        "edge_margin_m": js.js_number(0.5 * car.width),
+        "v_max_mps": js.js_number(car.v_max),
         "line_stale": "true" if line_info["stale"] else "false",
         "line_note": json.dumps(line_info["note"]),
     }

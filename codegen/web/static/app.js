@@ -7,8 +7,15 @@
   const $ = (id) => document.getElementById(id);
   const params = new URLSearchParams(location.search);
   const speedFactor = Math.max(0.1, Math.min(64, parseFloat(params.get('speed') || '1') || 1));
+  // ?stepped=1 (tests): the simulation runs only the time granted by window.mphub.run(seconds),
+  // at the usual pace per frame, so a scripted driver's reaction time does not depend on the
+  // machine's frame rate.
+  const stepped = params.get('stepped') === '1';
+  let granted = 0;
+  const waiting = [];     // resolvers of run() promises
   const G = 9.81;
   const DEG = 180 / Math.PI;
+  const fixed = S.fixed;     // toFixed without negative zeros
 
   // ------------------------------------------------------------ cross-check (JS vs CasADi)
   function scaledError(a, ref) {
@@ -60,8 +67,18 @@
   // ------------------------------------------------------------ canvases and the cached track layer
   const view = $('view'), ctx = view.getContext('2d');
   let W = 0, H = 0;
-  function resize() { W = view.width = window.innerWidth; H = view.height = window.innerHeight; }
+  // The right column keeps its size when the window is tall enough and scales down to fit its
+  // height otherwise; the caption and the controls stay left of it.
+  const side = $('side');
+  function layout() {
+    side.style.setProperty('--side-scale', '1');
+    const natural = side.offsetHeight, fit = Math.min(1, (H - 20) / Math.max(natural, 1));
+    side.style.setProperty('--side-scale', fit.toFixed(4));
+    document.body.style.setProperty('--side-width', Math.ceil(side.offsetWidth * fit + 20) + 'px');
+  }
+  function resize() { W = view.width = window.innerWidth; H = view.height = window.innerHeight; layout(); }
   window.addEventListener('resize', resize); resize();
+  if (typeof ResizeObserver === 'function') new ResizeObserver(layout).observe(side);
 
   let layer = null;      // {canvas, lineCanvas, x0, y1, scale}
   function bbox(track, margin) {
@@ -80,6 +97,10 @@
       const [px, py] = toPx(ex, ey);
       if (k === i0) g.moveTo(px, py); else g.lineTo(px, py);
     }
+  }
+  function polyPath(g, pts, toPx) {      // a closed sub-path through [x, y] points (m)
+    pts.forEach((q, k) => { const [px, py] = toPx(q[0], q[1]); if (k) g.lineTo(px, py); else g.moveTo(px, py); });
+    g.closePath();
   }
   function ribbon(g, track, extraL, extraR, toPx, i0, i1) {
     // Quads between the left and right offsets of segments i0..i1 (one path, nonzero fill).
@@ -108,8 +129,12 @@
     const toPx = (x, y) => [(x - bb.x0) * scale, (bb.y1 - y) * scale];
     const n = track.centre.n;
     g.fillStyle = '#2c5426'; g.fillRect(0, 0, cw, ch);
-    // run-off grass up to the barriers
-    g.beginPath(); ribbon(g, track, D.barrier_offset_m, D.barrier_offset_m, toPx, 0, n); g.fillStyle = '#4f8a3c'; g.fill();
+    // outlines at the barriers, the edges and the edge lines (smoothed, without the loops an
+    // offset curve makes inside tight corners)
+    const barrierL = track.outline(1, D.barrier_offset_m), barrierR = track.outline(-1, D.barrier_offset_m);
+    const edgeL = track.outline(1, 0), edgeR = track.outline(-1, 0);
+    // run-off grass up to the barriers: the ring between the two barrier outlines
+    g.beginPath(); polyPath(g, barrierL, toPx); polyPath(g, barrierR, toPx); g.fillStyle = '#4f8a3c'; g.fill('evenodd');
     // a lake under the viaduct (inside the layer, which ends 60 m beyond the centre line)
     const vr = viaductRange(track);
     if (vr) {
@@ -121,13 +146,13 @@
     }
     // barriers
     g.lineJoin = 'round'; g.setLineDash([]);
-    for (const side of [1, -1]) {
-      g.beginPath(); edgePath(g, track, side, D.barrier_offset_m, toPx, 0, n); g.closePath();
+    for (const outline of [barrierL, barrierR]) {
+      g.beginPath(); polyPath(g, outline, toPx);
       g.strokeStyle = '#c8c8c8'; g.lineWidth = Math.max(2, 1.0 * scale); g.stroke();
       g.setLineDash([2 * scale, 2 * scale]); g.strokeStyle = '#d23'; g.lineWidth = Math.max(1, 0.5 * scale); g.stroke(); g.setLineDash([]);
     }
-    // asphalt
-    g.beginPath(); ribbon(g, track, 0, 0, toPx, 0, n); g.fillStyle = '#55575c'; g.fill();
+    // asphalt: the ring between the two edges
+    g.beginPath(); polyPath(g, edgeL, toPx); polyPath(g, edgeR, toPx); g.fillStyle = '#55575c'; g.fill('evenodd');
     // kerbs on the corners: red/white stripes on both edges
     for (let i = 0; i < n; i++) {
       if (Math.abs(track.kappa[i]) < 1 / 160) continue;
@@ -141,7 +166,7 @@
     }
     // edge lines
     g.strokeStyle = '#eee'; g.lineWidth = Math.max(1, 0.25 * scale);
-    for (const side of [1, -1]) { g.beginPath(); edgePath(g, track, side, -0.3, toPx, 0, n); g.closePath(); g.stroke(); }
+    for (const side of [1, -1]) { g.beginPath(); polyPath(g, track.outline(side, -0.3), toPx); g.stroke(); }
     // viaduct: concrete deck, railings, piers at the supports
     if (vr) {
       g.beginPath(); ribbon(g, track, 1.2, 1.2, toPx, vr.i0, vr.i1); g.fillStyle = '#8d8f93'; g.fill();
@@ -177,7 +202,7 @@
     layer = {canvas: cv, image: null, lineCanvas: null, x0: bb.x0, y1: bb.y1, scale, w: cw, h: ch, toPx};
     mountLayer();
     imageOfLayer(layer);
-    buildMinimap();
+    buildMinimap(sim.track);
   }
   // The driven line (shown with T) on its own layer, drawn the first time it is needed.
   function buildLineLayer() {
@@ -206,8 +231,7 @@
     return {s, toPx: (x, y) => [ox + (x - bb.x0) * s, oy + (bb.y1 - y) * s],
             toWorld: (px, py) => [bb.x0 + (px - ox) / s, bb.y1 - (py - oy) / s]};
   }
-  function buildMinimap() {
-    const track = sim.track;
+  function buildMinimap(track) {
     miniCache = document.createElement('canvas'); miniCache.width = mini.width; miniCache.height = mini.height;
     const g = miniCache.getContext('2d');
     miniTf = fitTransform(track, mini.width, mini.height, 10);
@@ -225,6 +249,7 @@
   function drawMinimap() {
     mctx.clearRect(0, 0, mini.width, mini.height);
     mctx.drawImage(miniCache, 0, 0);
+    if (editor.active) return;
     const [x, y] = miniTf.toPx(sim.x[0], sim.x[1]);
     mctx.fillStyle = '#f33'; mctx.beginPath(); mctx.arc(x, y, 4, 0, 2 * Math.PI); mctx.fill();
   }
@@ -315,14 +340,14 @@
   const br = $('bridge'), bctx = br.getContext('2d');
   let wPeak = 0;
   function drawBridge() {
-    const w = br.width, h = br.height, n = D.n_spans, pad = 8, spanPx = (w - 2 * pad) / n, base = 36;
+    const w = br.width, h = br.height, n = D.n_spans, pad = 8, spanPx = (w - 2 * pad) / n, base = 40;
     const resp = P.bridge_response(sim.z, sim.pb), np = D.n_points;
     const Mref = (D.weight_N) * D.span_m / 4;
     let wmax = 0; for (let i = 0; i < resp.w.length; i++) wmax = Math.max(wmax, Math.abs(resp.w[i]));
     wPeak = Math.max(wPeak * 0.995, wmax, D.weight_N * D.static_midspan_per_N);
-    const k = 40 / wPeak;   // px per m: the peak deflection is drawn 40 px deep
+    const depth = 36, k = depth / wPeak;   // px per m: the peak deflection is drawn `depth` px deep
     bctx.clearRect(0, 0, w, h);
-    bctx.fillStyle = '#2d6aa3'; bctx.fillRect(0, base + 52, w, h - base - 52);
+    bctx.fillStyle = '#2d6aa3'; bctx.fillRect(0, base + 50, w, h - base - 50);
     for (let sp = 0; sp < n; sp++) {
       const xa = pad + sp * spanPx;
       bctx.fillStyle = '#444'; bctx.fillRect(xa - 3, base + 4, 6, h - base);
@@ -339,91 +364,173 @@
       }
     }
     bctx.fillStyle = '#444'; bctx.fillRect(w - pad - 3, base + 4, 6, h - base);
-    if (sim.onBridge) {
+    if (sim.onBridge) {   // the load: a marker above the deck, below the scale label
       const xl = pad + sim.sBridge / D.span_m * spanPx;
-      bctx.fillStyle = '#ff4'; bctx.beginPath(); bctx.moveTo(xl, base - 16); bctx.lineTo(xl - 5, base - 26); bctx.lineTo(xl + 5, base - 26); bctx.fill();
+      bctx.fillStyle = '#ff4'; bctx.beginPath(); bctx.moveTo(xl, base - 6); bctx.lineTo(xl - 5, base - 16); bctx.lineTo(xl + 5, base - 16); bctx.fill();
     }
-    bctx.fillStyle = '#ccc';
-    bctx.fillText('deflection × ' + (k / 1).toExponential(1) + ' (drawn)', pad, 12);
-    $('bridge-text').textContent = `f1 = ${D.f1_hz.toFixed(2)} Hz · DAF live ${sim.onBridge ? sim.daf.toFixed(3) : '–'} · peak ${(sim.crossing || sim.dafPeak) ? (sim.crossing ? sim.crossing.peak : sim.dafPeak).toFixed(3) : '–'}` +
-      ` · ${sim.onBridge ? 'load at ' + sim.sBridge.toFixed(0) + ' m' : 'load off the viaduct'} · w_mid max ${(1000 * Math.max(...resp.w_mid.map(Math.abs))).toFixed(3)} mm`;
+    // the drawing's scale: a bar `depth` px long and the deflection it stands for
+    bctx.fillStyle = '#ccc'; bctx.font = '10px sans-serif';
+    bctx.fillRect(w - pad - 2, 2, 2, depth * 0.25);
+    bctx.textAlign = 'right';
+    bctx.fillText(`deflection scale: ${fixed(depth * 0.25, 0)} px = ${fixed(1000 * wPeak * 0.25, 3)} mm`, w - pad - 6, 10);
+    bctx.textAlign = 'left';
   }
 
-  // ------------------------------------------------------------ aero flow panel (flow.js, issue 6)
+  // ------------------------------------------------------------ aero flow panel (flow.js)
   // 30 solver steps a second (the panel's default is 60) keeps its share of the frame near 1.5 ms
   // so the page holds 60 fps on a 2-core machine; update/draw still run every frame.
-  const FLOW_OPTIONS = {stepsPerSecond: 30, budgetMs: 4.0};
+  const FLOW_OPTIONS = {stepsPerSecond: 30, budgetMs: 4.0, vMaxMps: D.v_max_mps};
   let flowPanel = null;
   if (window.MphubFlow && typeof window.MphubFlow.createPanel === 'function') {
     try { flowPanel = window.MphubFlow.createPanel($('flow'), FLOW_OPTIONS); } catch (e) { console.warn('flow panel:', e.message); flowPanel = null; }
   }
-  if (!flowPanel) $('flow-text').textContent = 'flow panel not available';
+  if (flowPanel) {
+    flowPanel.drawScale($('flow-scale'));
+    $('flow-scale-lo').textContent = '0';
+    $('flow-scale-mid').textContent = `air speed / car speed`;
+    $('flow-scale-hi').textContent = fixed(flowPanel.scaleMax(), 1);
+  } else $('flow-text').textContent = 'flow panel not available';
   function drawAero(dtFrame) {
-    const v = sim.speed(), beta = Math.atan2(sim.x[4], Math.max(Math.abs(sim.x[3]), 0.5));
-    if (flowPanel) { flowPanel.update(v, beta, dtFrame); flowPanel.draw(); }
+    // in the car's frame the air comes from the front, or from behind when reversing
+    const v = sim.speed(), reversing = sim.x[3] < 0;
+    const beta = Math.atan2(sim.x[4], Math.max(Math.abs(sim.x[3]), 0.5)) * (reversing ? -1 : 1);
+    if (flowPanel) { flowPanel.update(v, beta, dtFrame); flowPanel.draw(reversing); }
+  }
+
+  // ------------------------------------------------------------ numbers on the page
+  // Every number shown in a frame comes from one read of the simulation's state (readouts), and
+  // the captions quote the very strings of the panels beside them.
+  function fmtLap(t) {
+    if (t === null || t === undefined || !isFinite(t)) return '–';
+    const m = Math.floor(t / 60), sec = (t - 60 * m).toFixed(3);
+    return m ? `${m} min ${sec.padStart(6, '0')} s` : `${sec} s`;
+  }
+  function readouts() {
+    const d = sim.diag, v = sim.speed(), rpm = sim.rpm(), beta = sim.sideSlip();
+    const grip = Math.max(...d.grip), tarmacOrGrass = sim.onTrack ? 'on track' : `grass μ ${fixed(D.grass_mu, 2)}`;
+    const bridge = P.bridge_midspan(sim.z, sim.pb).w_mid;
+    const dafPeak = sim.crossing ? sim.crossing.peak : (sim.dafPeaks.length ? sim.dafPeak : null);
+    const span = sim.onBridge ? Math.min(D.n_spans - 1, Math.floor(sim.sBridge / D.span_m)) : -1;
+    const pedalThr = sim.mode === 'auto' ? Math.max(0, sim.u[1] * Math.sign(sim.x[3] || 1)) : sim.input.throttle;
+    const pedalBrk = sim.mode === 'auto' ? Math.max(0, -sim.u[1] * Math.sign(sim.x[3] || 1)) : sim.input.brake;
+    const engineBraking = sim.mode !== 'auto' && !sim.input.throttle && !sim.input.brake && sim.u[1] < 0;
+    return {
+      speed: fixed(3.6 * v, 0), gear: sim.gear < 0 ? 'R' : String(sim.gear), rpm: fixed(rpm, 0), rpmShare: rpm / S.GEARBOX.rpmLimit,
+      pedalThr, pedalBrk: engineBraking ? -sim.u[1] : Math.max(pedalBrk, sim.u[2]), engineBraking,
+      steer: fixed(sim.u[0] * DEG, 1) + '°',
+      assistDeg: fixed((sim.u[0] - sim.steerDriver) * DEG, 1) + '°',
+      assist: sim.mode === 'auto' ? 'auto' : (sim.assist ? `on ${fixed((sim.u[0] - sim.steerDriver) * DEG, 1)}°` : 'off'),
+      yaw: fixed(sim.x[5] * DEG, 1) + '°/s', beta: fixed(beta * DEG, 1) + '°',
+      af: fixed(0.5 * (d.alpha[0] + d.alpha[1]) * DEG, 2) + '°', ar: fixed(0.5 * (d.alpha[2] + d.alpha[3]) * DEG, 2) + '°',
+      ax: fixed(d.ax[0] / G, 2) + ' g', ay: fixed(d.ay[0] / G, 2) + ' g',
+      // the handbrake's locked wheels slide a little past the friction circle (see docs/demo.md)
+      grip: fixed(100 * Math.min(1, grip), 0) + ' %', surface: sim.onBridge ? 'viaduct' : tarmacOrGrass,
+      loads: d.Fz.map((f, i) => f / D.static_wheel_loads_N[i]),
+      frontShare: fixed(100 * (d.Fz[0] + d.Fz[1]) / (d.Fz[0] + d.Fz[1] + d.Fz[2] + d.Fz[3]), 0),
+      drag: fixed(Math.abs(d.drag[0]), 0), down: fixed(d.downforce[0], 0),
+      thrShare: fixed(100 * Math.max(0, sim.u[1]), 0),
+      f1: fixed(D.f1_hz, 2), span, ratio: fixed(sim.daf, 2), dafPeak: dafPeak === null ? '–' : fixed(dafPeak, 2),
+      wMidMm: fixed(1000 * Math.max(...Array.from(bridge, Math.abs)), 3),
+      raw: {ax: d.ax[0], ay: d.ay[0], v, thr: sim.u[1], assistDeg: (sim.u[0] - sim.steerDriver) * DEG},
+    };
   }
 
   // ------------------------------------------------------------ HUD
-  function fmtLap(t) { if (t === null || t === undefined || !isFinite(t)) return '–'; const m = Math.floor(t / 60); return (m ? m + ':' : '') + (t - 60 * m).toFixed(3).padStart(m ? 6 : 5, '0'); }
+  function setText(id, text) { const el = $(id); if (el.textContent !== text) el.textContent = text; }
   function setBar(id, f) { $(id).style.width = (100 * Math.max(0, Math.min(1, f))).toFixed(1) + '%'; }
-  function drawHud() {
-    const d = sim.diag, v = sim.speed();
-    $('hud-speed').textContent = (3.6 * v).toFixed(0);
-    $('hud-gear').textContent = sim.gear < 0 ? 'R' : String(sim.gear);
-    const rpm = sim.rpm();
-    $('hud-rpm').textContent = rpm.toFixed(0); setBar('bar-rpm', rpm / S.GEARBOX.rpmLimit);
-    $('bar-rpm').style.background = rpm > 7600 ? '#e44' : '#6cf';
-    setBar('bar-thr', Math.max(0, sim.u[1] * Math.sign(sim.x[3] || 1)));
-    setBar('bar-brk', Math.max(0, -sim.u[1] * Math.sign(sim.x[3] || 1), sim.u[2]));
-    $('hud-steer').textContent = (sim.u[0] * DEG).toFixed(1) + '°';
-    $('hud-yaw').textContent = (sim.x[5] * DEG).toFixed(1) + '°/s';
-    $('hud-af').textContent = (0.5 * (d.alpha[0] + d.alpha[1]) * DEG).toFixed(2) + '°';
-    $('hud-ar').textContent = (0.5 * (d.alpha[2] + d.alpha[3]) * DEG).toFixed(2) + '°';
-    $('hud-ax').textContent = (d.ax[0] / G).toFixed(2) + ' g';
-    $('hud-ay').textContent = (d.ay[0] / G).toFixed(2) + ' g';
-    $('hud-grip').textContent = (100 * Math.max(...d.grip)).toFixed(0) + ' %';
-    $('hud-surface').textContent = sim.onBridge ? 'viaduct' : (sim.onTrack ? 'on track' : 'GRASS (μ ' + D.grass_mu.toFixed(2) + ')');
+  function lapNote() {
+    const lim = sim.lapLimits.length ? sim.lapLimits[sim.lapLimits.length - 1] : null;
+    const step = sim.line.stepM;
+    let text = sim.optimalLap ? `optimiser: the lap-time problem on its ${fixed(step, 2)} m grid, car centre ` +
+      `${fixed(D.edge_margin_m, 1)} m inside the edges, tyres within peak slip.` : '';
+    if (lim && sim.optimalLap) {
+      text += ` Last lap: up to ${fixed(Math.max(0, lim.beyondMarginM), 2)} m past that margin, ` +
+        `slip up to ${fixed(Math.max(0, lim.slipOverRad) * DEG, 1)}° past the peak.`;
+    }
+    return text;
+  }
+  function drawHud(r) {
+    setText('hud-speed', r.speed);
+    setText('hud-gear', r.gear);
+    $('gear-box').classList.toggle('refused', sim.gearLimited);
+    setText('gear-cue', sim.gearCue);
+    setText('hud-rpm', r.rpm); setBar('bar-rpm', r.rpmShare);
+    $('bar-rpm').style.background = r.rpmShare > S.GEARBOX.rpmAutoUp / S.GEARBOX.rpmLimit ? '#e44' : '#6cf';
+    setBar('bar-thr', r.pedalThr); setBar('bar-brk', r.pedalBrk);
+    $('bar-brk').className = r.engineBraking ? 'eb' : 'r';
+    setText('hud-steer', r.steer); setText('hud-assist', r.assist);
+    setText('hud-yaw', r.yaw); setText('hud-beta', r.beta);
+    setText('hud-af', r.af); setText('hud-ar', r.ar);
+    setText('hud-ax', r.ax); setText('hud-ay', r.ay);
+    setText('hud-grip', r.grip); setText('hud-surface', r.surface);
     for (let i = 0; i < 4; i++) {
-      const f = d.Fz[i] / D.static_wheel_loads_N[i], el = $('load-' + i);
+      const f = r.loads[i], el = $('load-' + i);
       el.style.height = Math.min(100, 50 * f).toFixed(0) + '%';
       const red = Math.max(0, Math.min(1, (f - 1) / 0.8));
       el.style.background = `rgb(${Math.round(80 + 175 * red)},${Math.round(200 - 140 * red)},70)`;
-      $('load-t' + i).textContent = ['FL', 'FR', 'RL', 'RR'][i] + ' ' + (100 * f).toFixed(0);
+      setText('load-t' + i, ['FL', 'FR', 'RL', 'RR'][i] + ' ' + fixed(100 * f, 0));
     }
-    $('aero-drag').textContent = d.drag[0].toFixed(0);
-    $('aero-down').textContent = d.downforce[0].toFixed(0);
-    $('mode').textContent = sim.mode === 'auto' ? 'SELF-DRIVING' : 'YOU DRIVE';
-    $('speedx').textContent = speedFactor !== 1 ? '× ' + speedFactor : '';
-    const cur = sim.t - sim.lapStart;
-    $('lap-cur').textContent = fmtLap(cur);
-    $('lap-last').textContent = fmtLap(sim.lapTimes.length ? sim.lapTimes[sim.lapTimes.length - 1] : null);
-    $('lap-best').textContent = fmtLap(sim.lapTimes.length ? Math.min(...sim.lapTimes) : null);
-    $('lap-opt').textContent = fmtLap(sim.optimalLap);
-    $('lap-n').textContent = String(sim.lap);
+    setText('aero-drag', r.drag); setText('aero-down', r.down);
+    setText('bridge-title', sim.track.viaduct ? `viaduct: ${D.n_spans} × ${fixed(D.span_m, 0)} m spans, coloured by bending moment`
+      : 'viaduct: none on this track (too short for it)');
+    setText('bridge-text', `f1 = ${r.f1} Hz · ` + (r.span >= 0
+      ? `load on span ${r.span + 1}, its mid-span deflection ${r.ratio} × static`
+      : 'load off the viaduct') + ` · DAF ${sim.crossing ? 'this crossing' : 'last crossing'} ${r.dafPeak} · mid-span w max ${r.wMidMm} mm`);
+    setText('mode', sim.mode === 'auto' ? 'SELF-DRIVING' : 'YOU DRIVE');
+    setText('speedx', speedFactor !== 1 ? '× ' + speedFactor : '');
+    setText('lap-cur', sim.lapStart === null ? 'out lap' : fmtLap(sim.t - sim.lapStart));
+    setText('lap-last', fmtLap(sim.lapTimes.length ? sim.lapTimes[sim.lapTimes.length - 1] : null));
+    setText('lap-best', fmtLap(sim.lapTimes.length ? Math.min(...sim.lapTimes) : null));
+    setText('lap-opt', fmtLap(sim.optimalLap));
+    setText('lap-n', String(sim.lap));
+    setText('lap-note', lapNote());
     const st = $('stale');
-    st.hidden = !sim.lineStale; st.textContent = sim.lineStale ? 'Racing line out of date: following the centre line' + (serverMode ? ' (edit → save & re-solve)' : ' (run mphub demo --serve to re-solve)') : '';
-    $('perf').textContent = `${perf.fps.toFixed(0)} fps · physics ${perf.physicsMs.toFixed(2)} ms/frame · JS vs CasADi ${crosscheck.pass ? 'OK' : 'FAIL'} (${crosscheck.maxError.toExponential(1)})`;
-    caption();
+    st.hidden = !sim.lineStale;
+    setText('stale', sim.lineStale ? 'Racing line out of date: following the centre line' + (serverMode ? ' (edit → save & re-solve)' : ' (run mphub demo --serve to re-solve)') : '');
+    setText('perf', `${fixed(perf.fps, 0)} fps · physics ${fixed(perf.physicsMs, 2)} ms/frame · JS vs CasADi ${crosscheck.pass ? 'OK' : 'FAIL'} (${crosscheck.maxError.toExponential(1)})`);
+    setText('caption', caption(r));
   }
-  let captionText = '', captionUntil = 0;
-  function caption() {
-    if (sim.t < captionUntil && sim.t > captionUntil - 2) return;   // hold a caption 1.5 s (a reset restarts)
-    const d = sim.diag, ax = d.ax[0], ay = d.ay[0], v = sim.speed();
-    let text = '';
-    if (sim.onBridge) text = `Viaduct: the car's weight plus ${d.downforce[0].toFixed(0)} N of downforce is a moving load; each 40 m span rings at f1 = ${D.f1_hz.toFixed(2)} Hz, the loaded one deflects up to ${(sim.crossing ? sim.crossing.peak : sim.daf).toFixed(2)} × its static deflection (DAF).`;
-    else if (!sim.onTrack) text = `Grass: peak friction drops from μ ${D.tarmac_mu} to ${D.grass_mu.toFixed(2)}, the same generated physics runs with a different parameter vector.`;
-    else if (ax < -6) text = `Braking on the rear tyres only: load transfers to the front (${(100 * (d.Fz[0] + d.Fz[1]) / (d.Fz[0] + d.Fz[1] + d.Fz[2] + d.Fz[3])).toFixed(0)} % front), the rear friction ellipse sets the limit.`;
-    else if (Math.abs(ay) > 9) text = `Cornering at ${(Math.abs(ay) / G).toFixed(2)} g: lateral load transfer loads the outer wheels; load-sensitive Magic-Formula tyres at ${(0.5 * Math.abs(d.alpha[2] + d.alpha[3]) * DEG).toFixed(1)}° rear slip.`;
-    else if (v > 45) text = `Aero: downforce ${d.downforce[0].toFixed(0)} N and drag ${d.drag[0].toFixed(0)} N grow with v²; downforce adds grip at speed.`;
-    else if (ax > 3) text = 'Accelerating: throttle uses the rear friction-ellipse headroom left by the cornering force.';
-    if (sim.mode === 'auto' && !sim.lineStale && !text) text = 'Self-driving the optimiser\'s racing line at its optimal speed (press any drive key to take over).';
-    if (text !== captionText) { captionText = text; $('caption').textContent = text; captionUntil = sim.t + 1.5; }
+
+  // A caption explains what the car does now, quoting the numbers of the panels. Its topic is
+  // the first (in this order) whose condition holds; a topic already shown stays while a
+  // looser condition holds (hysteresis instead of holding old numbers).
+  const TOPICS = [
+    {name: 'viaduct', on: (r) => sim.onBridge, stay: (r) => sim.onBridge,
+     text: (r) => `Viaduct: the car's weight plus ${r.down} N of downforce is a moving load on span ${r.span + 1}; each 40 m span rings at f1 = ${r.f1} Hz; the peak mid-span deflection of this crossing is ${r.dafPeak} × the static one (DAF).`},
+    {name: 'grass', on: (r) => !sim.onTrack, stay: (r) => !sim.onTrack,
+     text: (r) => `Grass: peak friction drops from μ ${fixed(D.tarmac_mu, 2)} to ${fixed(D.grass_mu, 2)}; the same generated physics runs with another parameter vector.`},
+    {name: 'assist', on: (r) => sim.mode !== 'auto' && sim.assist && Math.abs(r.raw.assistDeg) > 1.0,
+     stay: (r) => sim.mode !== 'auto' && sim.assist && Math.abs(r.raw.assistDeg) > 0.3,
+     text: (r) => `Driver assist: the hands counter-steer (steer ${r.steer}, of it assist ${r.assistDeg}) against a yaw rate of ${r.yaw} and a side-slip of ${r.beta}; H turns it off.`},
+    {name: 'braking', on: (r) => r.raw.ax < -6 && r.raw.thr < 0, stay: (r) => r.raw.ax < -4 && r.raw.thr < 0,
+     text: (r) => `Braking on the rear tyres only: a_x ${r.ax}, ${r.frontShare} % of the load on the front axle; the rear friction ellipse sets the limit.`},
+    {name: 'cornering', on: (r) => Math.abs(r.raw.ay) > 9, stay: (r) => Math.abs(r.raw.ay) > 7,
+     text: (r) => `Cornering: a_y ${r.ay}; lateral load transfer loads the outer wheels; the load-sensitive Magic-Formula rear tyres slip ${r.ar}.`},
+    {name: 'aero', on: (r) => r.raw.v > 45, stay: (r) => r.raw.v > 42,
+     text: (r) => `Aero: downforce ${r.down} N and drag ${r.drag} N grow with v²; downforce adds grip at speed.`},
+    {name: 'accelerating', on: (r) => r.raw.ax > 3 && r.raw.thr > 0, stay: (r) => r.raw.ax > 2 && r.raw.thr > 0,
+     text: (r) => `Accelerating: a_x ${r.ax}, the throttle asks for ${r.thrShare} % of the rear tyres' friction-ellipse headroom left by the cornering force.`},
+    {name: 'self-driving', on: (r) => sim.mode === 'auto' && !sim.lineStale, stay: (r) => false,
+     text: (r) => 'Self-driving the optimiser\'s racing line (press any drive key to take over, ? for help).'},
+  ];
+  let topic = null;
+  function caption(r) {
+    const t = TOPICS.find((c) => (c === topic ? c.stay(r) || c.on(r) : c.on(r))) || null;
+    topic = t;
+    return t ? t.text(r) : '';
   }
 
   // ------------------------------------------------------------ input
   const keys = new Set();
   const DRIVE_KEYS = new Set(['ArrowLeft', 'ArrowRight', 'ArrowUp', 'ArrowDown', 'KeyA', 'KeyD', 'KeyW', 'KeyS', 'Space', 'KeyC', 'KeyV', 'KeyE']);
-  function takeOver() { if (sim.mode === 'auto') { sim.mode = 'manual'; sim.steer = sim.u[0]; } }
+  function takeOver() {
+    if (sim.mode !== 'auto') return;
+    sim.mode = 'manual';
+    const limit = sim.steerLimit(sim.speed());
+    sim.steerDriver = Math.max(-limit, Math.min(limit, sim.u[0])); sim.steer = sim.u[0];
+  }
+  const help = $('help');
+  function toggleHelp(show) { help.hidden = show === undefined ? !help.hidden : !show; }
   function updateDriverInput() {
     const left = keys.has('ArrowLeft') || keys.has('KeyA'), right = keys.has('ArrowRight') || keys.has('KeyD');
     sim.input.steer = (left ? 1 : 0) - (right ? 1 : 0);
@@ -433,6 +540,8 @@
   }
   window.addEventListener('keydown', (ev) => {
     if (editor.active) { if (ev.code === 'Escape') editor.cancel(); return; }
+    if (ev.key === '?') { toggleHelp(); ev.preventDefault(); return; }
+    if (ev.code === 'Escape') { toggleHelp(false); return; }
     if (DRIVE_KEYS.has(ev.code)) { takeOver(); ev.preventDefault(); }
     if (ev.repeat) { keys.add(ev.code); updateDriverInput(); return; }
     keys.add(ev.code);
@@ -441,6 +550,7 @@
       case 'KeyV': sim.shift(-1); break;
       case 'KeyE': sim.reverse(); break;
       case 'KeyT': showVectors = !showVectors; break;
+      case 'KeyH': sim.assist = !sim.assist; break;
       case 'KeyR': sim.reset(sim.mode); trail.length = 0; break;
       case 'Enter': sim.reset('auto'); break;
       case 'KeyK': editor.open(); break;
@@ -451,6 +561,7 @@
   window.addEventListener('blur', () => { keys.clear(); updateDriverInput(); });
   $('btn-auto').addEventListener('click', () => sim.reset('auto'));
   $('btn-edit').addEventListener('click', () => editor.open());
+  $('btn-help').addEventListener('click', () => toggleHelp());
 
   // ------------------------------------------------------------ track editor
   const editor = {
@@ -460,7 +571,7 @@
       const c = sim.track.centre, step = Math.max(1, Math.round(c.n / 36));
       this.pts = [];
       for (let i = 0; i < c.n; i += step) this.pts.push([c.x[i], c.y[i], sim.track.wr[i], sim.track.wl[i]]);
-      this.tf = fitTransform(sim.track, W - 380, H - 60, 40);
+      this.tf = fitTransform(sim.track, W - side.offsetWidth * Number(side.style.getPropertyValue('--side-scale') || 1) - 40, H - 60, 40);
       $('editor').hidden = false; $('ed-solve').hidden = !serverMode; $('ed-status').textContent = '';
       view.hidden = false; document.body.classList.add('editing');
       this.rebuild();
@@ -489,6 +600,7 @@
       const spec = this.spline();
       try { this.track = new S.Track(spec, sim.track.viaduct); this.error = ''; } catch (e) { this.error = e.message; }
       this.spec = spec; this.draw();
+      if (this.track) { buildMinimap(this.track); drawMinimap(); }
     },
     draw() {
       const tf = this.tf;
@@ -576,13 +688,17 @@
     const dtFrame = Math.min(0.1, (ts - last) / 1000); last = ts;
     if (!editor.active) {
       const t0 = performance.now();
-      sim.advance(dtFrame * speedFactor, Math.ceil(0.1 * speedFactor / sim.dt));
+      let dtSim = dtFrame * speedFactor;
+      if (stepped) { dtSim = Math.min(dtSim, granted); granted -= dtSim; }
+      sim.advance(dtSim, Math.ceil(0.1 * speedFactor / sim.dt));
       sim.refreshDiag();
       const ms = performance.now() - t0;
       perf.physicsMs = perf.physicsMs ? 0.95 * perf.physicsMs + 0.05 * ms : ms;
       const t1 = performance.now(); drawView(); const t2 = performance.now(); drawMinimap(); drawGG(); const t3 = performance.now();
       drawAero(dtFrame); const t4 = performance.now();
-      if (ts - hudAt > 95) { drawHud(); drawBridge(); hudAt = ts; }
+      drawHud(readouts());                       // every number of the frame from one state
+      if (ts - hudAt > 95) { drawBridge(); hudAt = ts; }
+      if (stepped && granted <= 0 && waiting.length) { const st = window.mphub.state(); waiting.splice(0).forEach((done) => done(st)); }
       const t5 = performance.now();
       prof.view += t2 - t1; prof.small += t3 - t2; prof.aero += t4 - t3; prof.hud += t5 - t4; prof.n++;
     }
@@ -594,15 +710,23 @@
 
   const crosscheck = runCrosscheck();
   buildLayer();
-  drawHud(); drawBridge();
+  drawHud(readouts()); drawBridge();
   requestAnimationFrame(frame);
 
   window.mphub = {
     sim, crosscheck, editor, speedFactor, prof,
+    // ?stepped=1: grant `seconds` of simulated time; resolves with the state once they have run
+    run(seconds) { granted += seconds; return new Promise((done) => waiting.push(done)); },
     flowStats: () => (flowPanel ? flowPanel.stats() : null),
     state() {
       return {t: sim.t, x: sim.x[0], y: sim.x[1], psi: sim.x[2], vx: sim.x[3], vy: sim.x[4], r: sim.x[5],
               u: Array.from(sim.u), lap: sim.lap, lapTimes: sim.lapTimes.slice(), lapsOnTrack: sim.lapsOnTrack.slice(),
+              lapLimits: sim.lapLimits.map((l) => Object.assign({}, l)), lapRunning: sim.lapStart !== null,
+              beta: sim.sideSlip(), assist: sim.assist, gearLimited: sim.gearLimited, gearCue: sim.gearCue, gearRefusals: sim.gearRefusals,
+              airFrom: sim.x[3] < 0 ? 'behind' : 'front',
+              steerDriver: sim.steerDriver, steerLimit: sim.steerLimit(sim.speed()), rpmPeak: sim.rpmPeak,
+              input: Object.assign({}, sim.input), help: !help.hidden, caption: $('caption').textContent,
+              pending: granted,
               optimalLap: sim.optimalLap, auto: sim.mode === 'auto', onTrack: sim.onTrack, onBridge: sim.onBridge,
               daf: sim.daf, dafPeak: sim.dafPeak, dafPeaks: sim.dafPeaks.slice(), gear: sim.gear, rpm: sim.rpm(),
               fps: perf.fps, physicsMsPerFrame: perf.physicsMs, lineStale: sim.lineStale, steps: sim.steps,

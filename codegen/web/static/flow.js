@@ -10,7 +10,8 @@
  * follow the numpy reference, so the two agree to round-off on identical inputs.
  *
  * Lattice units: cell size 1, time in steps. Speed map: uLat = uLatMax * min(speed, vMax) / vMax
- * (0.8 cells/step at 90 m/s), cell 0.2 m, the car 4.6 m x 2.0 m = 23 x 10 cells.
+ * (0.8 cells/step at the car's v_max, which the page passes from data.js: the one definition is the
+ * car's parameters), cell 0.2 m, the car 4.6 m x 2.0 m = 23 x 10 cells.
  *
  * Classic script: defines window.MphubFlow = { createSolver, createPanel, ... } in a browser and
  * module.exports in node.
@@ -18,9 +19,9 @@
 (function (root) {
   'use strict';
 
-  var V_MAX_MPS = 90.0;
   var U_LAT_MAX = 0.8;
   var CELL_M = 0.2;
+  var SPEED_SCALE = 1.6;   /* speed colours: |u| / inflow speed from 0 to SPEED_SCALE */
   var COARSEST_CELLS = 128;
 
   function requireNumber(name, value, lo, loOpen) {
@@ -31,9 +32,9 @@
   }
 
   function latticeInflow(speedMps, vMaxMps, uLatMax) {
-    vMaxMps = vMaxMps === undefined ? V_MAX_MPS : vMaxMps;
     uLatMax = uLatMax === undefined ? U_LAT_MAX : uLatMax;
     requireNumber('speed_mps', speedMps, 0, false);
+    requireNumber('vMaxMps (the car\'s v_max)', vMaxMps, 0, true);
     return uLatMax * Math.min(speedMps, vMaxMps) / vMaxMps;
   }
 
@@ -477,7 +478,7 @@
   function createPanel(canvas, options) {
     var o = options || {};
     var nx = o.nx === undefined ? 128 : o.nx, ny = o.ny === undefined ? 64 : o.ny;
-    var vMax = o.vMaxMps === undefined ? V_MAX_MPS : o.vMaxMps;
+    var vMax = requireNumber('options.vMaxMps (the car\'s v_max, from data.js)', o.vMaxMps, 0, true);
     var uLatMax = o.uLatMax === undefined ? U_LAT_MAX : o.uLatMax;
     var stepsPerSecond = o.stepsPerSecond === undefined ? 60 : o.stepsPerSecond;
     var budgetMs = o.budgetMs === undefined ? 5.0 : o.budgetMs;
@@ -542,7 +543,20 @@
         var re = panel.reynolds();
         return '2D, model Reynolds number Re = ' + (isFinite(re) ? String(Math.round(re)) : '\u221e') + ', qualitative';
       },
-      draw: function () {
+      /* The speed colour scale's top: |u| / inflow speed at the hottest colour. */
+      scaleMax: function () { return SPEED_SCALE; },
+      /* The colour scale as a horizontal strip on its own canvas (speed mode: 0 .. scaleMax()). */
+      drawScale: function (scaleCanvas) {
+        var c = scaleCanvas && scaleCanvas.getContext ? scaleCanvas.getContext('2d') : null, x;
+        if (!c) return;
+        for (x = 0; x < scaleCanvas.width; x++) {
+          var ci = colourIndex(x / (scaleCanvas.width - 1));
+          c.fillStyle = 'rgb(' + COLOURS[ci] + ',' + COLOURS[ci + 1] + ',' + COLOURS[ci + 2] + ')';
+          c.fillRect(x, 0, 1, scaleCanvas.height);
+        }
+      },
+      /* Draw the field; mirrored (air from the right) when the car reverses. */
+      draw: function (mirrored) {
         if (!ctx || !img) return;
         var data = img.data, u = solver.u, v = solver.v, dye = solver.dye, chi = solver.chiC;
         var scale = Math.max(solver.uIn, 1e-6), nyv = ny + 1, i, j;
@@ -551,7 +565,7 @@
             var k = i * ny + j, val;
             if (mode === 'speed') {
               var uc = 0.5 * (u[k] + u[k + ny]), vc = 0.5 * (v[i * nyv + j] + v[i * nyv + j + 1]);
-              val = Math.sqrt(uc * uc + vc * vc) / (1.6 * scale);
+              val = Math.sqrt(uc * uc + vc * vc) / (SPEED_SCALE * scale);
             } else {
               var ii = Math.min(Math.max(i, 1), nx - 1), jj = Math.min(Math.max(j, 1), ny - 1);
               var w = (v[ii * nyv + jj] - v[(ii - 1) * nyv + jj]) - (u[ii * ny + jj] - u[ii * ny + jj - 1]);
@@ -568,7 +582,9 @@
         offCtx.putImageData(img, 0, 0);
         ctx.save();
         ctx.imageSmoothingEnabled = true;
+        if (mirrored) { ctx.save(); ctx.translate(canvas.width, 0); ctx.scale(-1, 1); }
         ctx.drawImage(off, 0, 0, canvas.width, canvas.height);
+        if (mirrored) ctx.restore();
         var fs = Math.max(10, Math.round(canvas.height / 16));
         ctx.font = fs + 'px sans-serif';
         ctx.fillStyle = 'rgba(0,0,0,0.55)';
@@ -576,7 +592,7 @@
         ctx.fillRect(0, 0, ctx.measureText(label).width + 12, fs + 8);
         ctx.fillStyle = '#fff';
         ctx.fillText(label, 6, fs + 1);
-        var legend = (mode === 'speed' ? 'speed' : 'vorticity') + ', car frame, air \u2192';
+        var legend = (mode === 'speed' ? 'air speed' : 'vorticity') + ', car frame, air ' + (mirrored ? '\u2190' : '\u2192');
         ctx.fillStyle = 'rgba(0,0,0,0.55)';
         ctx.fillRect(0, canvas.height - fs - 8, ctx.measureText(legend).width + 12, fs + 8);
         ctx.fillStyle = '#fff';
@@ -592,7 +608,7 @@
     frontalWidth: frontalWidth, latticeInflow: latticeInflow, numericalViscosity: numericalViscosity,
     effectiveReynoldsNumber: effectiveReynoldsNumber,
     internals: { smooth: smooth, residual: residual, restrictTo: restrictTo, prolongAdd: prolongAdd, sample: sample },
-    V_MAX_MPS: V_MAX_MPS, U_LAT_MAX: U_LAT_MAX, CELL_M: CELL_M
+    U_LAT_MAX: U_LAT_MAX, CELL_M: CELL_M, SPEED_SCALE: SPEED_SCALE
   };
   if (typeof module !== 'undefined' && module.exports) module.exports = api;
   if (typeof window !== 'undefined') window.MphubFlow = api;
