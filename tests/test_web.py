@@ -588,11 +588,13 @@ def test_drive_key_hands_over_and_gears_handbrake_reverse_reset_work(browser, si
 def test_caption_numbers_equal_the_panels_in_the_same_frame(browser, site):
     """Sampled frame by frame (each sample is one synchronous read between two frames): the aero
     and viaduct captions quote the aero panel's downforce and drag and the bridge panel's DAF, the
-    cornering caption the HUD's lateral acceleration and rear slip."""
+    cornering caption the HUD's lateral acceleration and rear slip, the braking caption the HUD's
+    longitudinal acceleration and the wheel-load panel."""
     sample = """(() => { const t = (id) => document.getElementById(id).textContent;
       return {caption: t('caption'), drag: t('aero-drag'), down: t('aero-down'), bridge: t('bridge-text'),
-              ay: t('hud-ay'), ar: t('hud-ar'), t: window.mphub.state().t}; })()"""
-    seen = {"Aero": 0, "Viaduct": 0, "Cornering": 0}
+              ay: t('hud-ay'), ar: t('hud-ar'), ax: t('hud-ax'), loads: [0, 1, 2, 3].map((i) => t('load-t' + i)),
+              t: window.mphub.state().t}; })()"""
+    seen = {"Aero": 0, "Viaduct": 0, "Cornering": 0, "Braking": 0}
     with Page(browser, site, "?speed=2") as p:
         last_t = -1.0
         while min(seen.values()) < 5:
@@ -612,6 +614,11 @@ def test_caption_numbers_equal_the_panels_in_the_same_frame(browser, site):
             elif cap.startswith("Cornering:"):
                 assert f"a_y {s['ay']};" in cap and f"slip {s['ar']}." in cap, s
                 seen["Cornering"] += 1
+            elif cap.startswith("Braking"):
+                assert f"a_x {s['ax']};" in cap, s
+                for label in s["loads"]:                             # e.g. "FL 152" on the panel
+                    assert f"{label} %" in cap, s
+                seen["Braking"] += 1
         assert p.problems == []
 
 
@@ -633,6 +640,20 @@ def test_no_panel_is_cut_off_or_overlaps_another_at_1024x640_and_1400x900(browse
                         overlap = min(a["r"], b["r"]) - max(a["l"], b["l"]) > 0.5 and min(a["b"], b["b"]) - max(a["t"], b["t"]) > 0.5
                         assert not overlap, (w, h, a, b)
                 assert p.problems == []
+
+
+def test_hud_keeps_its_size_on_grass(browser, site):
+    """The surface readout on grass ("grass μ 0.59") fits its cell: the HUD does not reflow."""
+    box = "(() => { const r = document.getElementById('hud').getBoundingClientRect(); return [r.width, r.height]; })()"
+    with Page(browser, site, "?stepped=1", viewport={"width": 1024, "height": 640}) as p:
+        p.run(0.1)
+        p.wait("document.getElementById('hud-surface').textContent === 'on track'", 5)
+        before = p.page.evaluate(box)
+        p.page.evaluate("window.mphub.sim.onTrack = false")            # held: no step runs
+        p.wait("document.getElementById('hud-surface').textContent.startsWith('grass')", 5)
+        assert p.page.inner_text("#hud-surface") == "grass μ 0.59"
+        assert p.page.evaluate(box) == before
+        assert p.problems == []
 
 
 def test_numbers_have_no_negative_zeros_and_the_export_writes_none(site, tmp_path):

@@ -426,7 +426,7 @@
       // the handbrake's locked wheels slide a little past the friction circle (see docs/demo.md)
       grip: fixed(100 * Math.min(1, grip), 0) + ' %', surface: sim.onBridge ? 'viaduct' : tarmacOrGrass,
       loads: d.Fz.map((f, i) => f / D.static_wheel_loads_N[i]),
-      frontShare: fixed(100 * (d.Fz[0] + d.Fz[1]) / (d.Fz[0] + d.Fz[1] + d.Fz[2] + d.Fz[3]), 0),
+      loadPct: d.Fz.map((f, i) => fixed(100 * f / D.static_wheel_loads_N[i], 0)),
       drag: fixed(Math.abs(d.drag[0]), 0), down: fixed(d.downforce[0], 0),
       thrShare: fixed(100 * Math.max(0, sim.u[1]), 0),
       f1: fixed(D.f1_hz, 2), span, ratio: fixed(sim.daf, 2), dafPeak: dafPeak === null ? '–' : fixed(dafPeak, 2),
@@ -468,7 +468,7 @@
       el.style.height = Math.min(100, 50 * f).toFixed(0) + '%';
       const red = Math.max(0, Math.min(1, (f - 1) / 0.8));
       el.style.background = `rgb(${Math.round(80 + 175 * red)},${Math.round(200 - 140 * red)},70)`;
-      setText('load-t' + i, ['FL', 'FR', 'RL', 'RR'][i] + ' ' + fixed(100 * f, 0));
+      setText('load-t' + i, ['FL', 'FR', 'RL', 'RR'][i] + ' ' + r.loadPct[i]);
     }
     setText('aero-drag', r.drag); setText('aero-down', r.down);
     setText('bridge-title', sim.track.viaduct ? `viaduct: ${D.n_spans} × ${fixed(D.span_m, 0)} m spans, coloured by bending moment`
@@ -503,7 +503,7 @@
      stay: (r) => sim.mode !== 'auto' && sim.assist && Math.abs(r.raw.assistDeg) > 0.3,
      text: (r) => `Driver assist: the hands counter-steer (steer ${r.steer}, of it assist ${r.assistDeg}) against a yaw rate of ${r.yaw} and a side-slip of ${r.beta}; H turns it off.`},
     {name: 'braking', on: (r) => r.raw.ax < -6 && r.raw.thr < 0, stay: (r) => r.raw.ax < -4 && r.raw.thr < 0,
-     text: (r) => `Braking on the rear tyres only: a_x ${r.ax}, ${r.frontShare} % of the load on the front axle; the rear friction ellipse sets the limit.`},
+     text: (r) => `Braking on the rear tyres only: a_x ${r.ax}; the load moves forward (FL ${r.loadPct[0]} %, FR ${r.loadPct[1]} %, RL ${r.loadPct[2]} %, RR ${r.loadPct[3]} % of static) and the rear friction ellipse sets the limit.`},
     {name: 'cornering', on: (r) => Math.abs(r.raw.ay) > 9, stay: (r) => Math.abs(r.raw.ay) > 7,
      text: (r) => `Cornering: a_y ${r.ay}; lateral load transfer loads the outer wheels; the load-sensitive Magic-Formula rear tyres slip ${r.ar}.`},
     {name: 'aero', on: (r) => r.raw.v > 45, stay: (r) => r.raw.v > 42,
