@@ -64,6 +64,10 @@ def main(argv=None) -> int:
     except UsageError as exc:
         print(f"{name}: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
+    except BrokenPipeError:   # the reader of standard output stopped reading: not an error of ours
+        from .rules import quiet_stdout
+        quiet_stdout()
+        return 0
     except KeyboardInterrupt:
         print(f"\n{name}: aborted; nothing was written (earlier results are unchanged)", file=sys.stderr)
         return EXIT_INTERRUPTED

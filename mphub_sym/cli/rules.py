@@ -54,8 +54,19 @@ class Parser(argparse.ArgumentParser):
 
 
 def say(msg: str) -> None:
-    """A progress or result line on standard output."""
-    print(msg, flush=True)
+    """A progress or result line on standard output. If the reader has gone (``mphub ... | head``),
+    the rest of the output is dropped and the work goes on."""
+    try:
+        print(msg, flush=True)
+    except BrokenPipeError:
+        quiet_stdout()
+
+
+def quiet_stdout() -> None:
+    """Send the rest of standard output to /dev/null (its reader closed the pipe)."""
+    import os
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    os.dup2(devnull, sys.stdout.fileno())
 
 
 def warn(msg: str) -> None:
