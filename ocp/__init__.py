@@ -8,6 +8,7 @@ Public API::
     result = ocp.solve_lap(track, seed_car(), step_m=3.0)
     print(result.status, result.lap_time_s)
     ocp.write_outputs(result, "out/")                # racing_line.csv/.json, summary.json, plots
+    table = ocp.sweep("study.toml")                  # a setup sweep on Dask (docs/sweep.md)
 
 The names are loaded on first use, so that the data modules (``ocp.track``, ``ocp.racing_line``,
 ``ocp.circuits``) can be imported without the solver.
@@ -17,6 +18,7 @@ from __future__ import annotations
 import importlib
 
 from .default_track import default_track   # the function (same name as its module)
+from .sweep import sweep                   # the function (same name as its light module)
 
 _NAMES = {
     "LapResult": "lap", "solve_lap": "lap", "check_lap_inputs": "lap", "STEP_RANGE_M": "lap",
@@ -30,9 +32,10 @@ _NAMES = {
     "RadauCollocation": "transcription",
     "write_outputs": "output",
     "interval_defects": "checks", "resimulate": "checks",
+    "SweepSpec": "sweep_spec", "SweepSpecError": "sweep_spec",
 }
 
-__all__ = sorted([*_NAMES, "default_track"])
+__all__ = sorted([*_NAMES, "default_track", "sweep"])
 
 
 def __getattr__(name: str):

@@ -1,0 +1,191 @@
+"""``mphub sweep``: a setup sweep (many laps) on Dask distributed, resumable.
+
+The sweep comes from a TOML file (``mphub sweep study.toml``) or from options (``--track``,
+``--car``, ``--step``, ``--vary NAME=LO:HI:N`` / ``NAME=V1,V2``, ``--samples N``); every point is
+checked before anything is submitted. The points run on a LocalCluster started for the run (one
+worker process per core) or on an existing cluster (``--scheduler tcp://HOST:PORT``). Each point's
+folder in ``--out`` is written as a whole when it is solved and is the checkpoint: a re-run skips
+finished points. Exit status 0 every point converged, 1 some did not, 2 bad input, 3 the scheduler
+was lost (re-run to continue), 130 interrupted (re-run to continue).
+"""
+from __future__ import annotations
+
+import argparse
+import re
+import time
+
+from .rules import (EXIT_INTERNAL, EXIT_INTERRUPTED, EXIT_NOT_CONVERGED, EXIT_OK, Interrupts,
+                    UsageError, input_file, integer, output_folder, real, say, warn)
+
+__all__ = ["add_arguments", "run", "spec_of_args"]
+
+_SCHEDULER = re.compile(r"^(tcp|tls)://(\[[0-9a-fA-F:]+\]|[^:/\s]+):(\d+)$")
+_SPEC_OPTIONS = ("track", "car", "step", "vary", "samples", "seed", "max_iter")
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Options of ``mphub sweep``."""
+    from ocp.lap import STEP_RANGE_M
+    parser.add_argument("spec", nargs="?", default=None, metavar="SWEEP.toml",
+                        help="sweep file (car, tracks, step_m, [vary], sampling, samples, seed); "
+                             "or give the sweep with the options below")
+    parser.add_argument("--track", action="append", default=None, metavar="NAME|PATH",
+                        help="a circuit (mphub tracks), 'default' or a track CSV; repeat for several")
+    parser.add_argument("--car", default=None, help="base car: seed (default), tum-racecar or a .toml file")
+    lo, hi = STEP_RANGE_M
+    parser.add_argument("--step", type=real("--step", lo, hi, unit="m",
+                                            why="longer intervals cut corners, shorter ones only cost time"),
+                        default=None,
+                        help=f"collocation step in m, {lo:g} to {hi:g} (default 3)")
+    parser.add_argument("--vary", action="append", default=None, metavar="NAME=LO:HI:N|NAME=V1,V2",
+                        help="a car field to vary: N values from LO to HI, or a list; repeat for several "
+                             "(a grid of every combination)")
+    parser.add_argument("--samples", type=integer("--samples", 1, 1_000_000), default=None,
+                        help="Latin-hypercube sampling: this many points (ranges are then LO:HI)")
+    parser.add_argument("--seed", type=integer("--seed", 0, 2 ** 32 - 1), default=None,
+                        help="random seed of the Latin-hypercube sampling (default 0)")
+    parser.add_argument("--max-iter", type=integer("--max-iter", 0, 100_000), default=None,
+                        help="IPOPT iteration limit of each point (default 3000)")
+    parser.add_argument("--out", default="sweep_out", help="output folder (default sweep_out); re-running "
+                        "continues the sweep in it")
+    parser.add_argument("--scheduler", default=None, metavar="tcp://HOST:PORT",
+                        help="run on an existing Dask cluster (dask scheduler / dask worker) instead of a "
+                             "LocalCluster")
+    parser.add_argument("--workers", type=integer("--workers", 1, 1024), default=None,
+                        help="worker processes of the LocalCluster (default: one per core)")
+    parser.add_argument("--dashboard", default=None, metavar="HOST:PORT",
+                        help="address of the LocalCluster's dashboard (default 127.0.0.1:8787; :0 any free port)")
+    parser.add_argument("--retry-failed", action="store_true",
+                        help="solve again the finished points that did not converge")
+    parser.add_argument("--no-plots", action="store_true", help="skip the plots")
+    parser.add_argument("--quiet", action="store_true", help="no line per point")
+
+
+def spec_of_args(args):
+    """The :class:`~ocp.sweep_spec.SweepSpec` of the sweep file or of the options."""
+    from ocp.sweep_spec import SweepSpec, read_spec_file, vary_from_text
+    given = [f"--{o.replace('_', '-')}" for o in _SPEC_OPTIONS if getattr(args, o) is not None]
+    if args.spec is not None:
+        if given:
+            raise UsageError(f"{', '.join(given)} given with the sweep file {args.spec}: give the sweep either "
+                             f"in the file or with options, not both")
+        input_file(args.spec, "SWEEP.toml")
+        return read_spec_file(args.spec)
+    if not args.track:
+        raise UsageError("no sweep: give a sweep file, or at least --track (and --vary NAME=LO:HI:N)")
+    vary = {}
+    for text in args.vary or ():
+        name, value = vary_from_text(text)
+        if name in vary:
+            raise UsageError(f"--vary {name} is given twice")
+        vary[name] = value
+    kw = {k: v for k, v in (("car", args.car), ("step_m", args.step), ("samples", args.samples),
+                            ("seed", args.seed), ("max_iter", args.max_iter)) if v is not None}
+    return SweepSpec(tracks=tuple(args.track), vary=vary, sampling="lhs" if args.samples is not None else "grid",
+                     **kw)
+
+
+def _connect(address: str):
+    m = _SCHEDULER.match(address.strip())
+    if not m or not (0 < int(m.group(3)) < 65536):
+        raise UsageError(f"--scheduler {address!r}: give the scheduler's address as tcp://HOST:PORT")
+    from distributed import Client
+    try:
+        return Client(address.strip(), timeout=10)
+    except (OSError, TimeoutError) as exc:
+        raise UsageError(f"--scheduler {address}: cannot reach a Dask scheduler there ({exc})") from None
+
+
+def _fmt_s(seconds) -> str:
+    if seconds is None:
+        return "-"
+    seconds = int(round(seconds))
+    return f"{seconds // 60} min {seconds % 60:02d} s" if seconds >= 60 else f"{seconds} s"
+
+
+def _printer(quiet: bool, names):
+    def progress(ev: dict) -> None:
+        if ev["event"] == "start":
+            where = (f"a LocalCluster of {ev['workers']} workers, dashboard {ev['dashboard']}"
+                     + _dashboard_note() if ev["dashboard"] else f"the cluster at {ev['scheduler']} ({ev['workers']} workers)")
+            say(f"mphub sweep: {ev['total']} points, {ev['skipped']} finished before, {ev['to_solve']} to solve"
+                + (f" on {where}" if ev["to_solve"] else ""))
+            if ev["to_solve"] and not ev["dashboard"] and ev["workers"] == 0:
+                warn("mphub sweep: the scheduler has no workers yet; the points wait for them (start some with "
+                     "dask worker)")
+        elif ev["event"] == "point" and not quiet:
+            r = ev["row"]
+            values = " ".join(f"{n}={r[n]:g}" for n in names)
+            lap = f"lap {r['lap_time_s']:.3f} s" if r["lap_time_s"] == r["lap_time_s"] else "no lap"
+            it = f"{r['iterations']} it ({r['warm_start']})" if r["warm_start"] else ""
+            say(f"[{ev['done']:>{len(str(ev['total']))}}/{ev['total']}] {r['track']} {values}: {lap}  {r['status']}  "
+                f"{it}  on {r['worker'] or '-'}  | running {ev['running']}, failed {ev['failed']}, "
+                f"ETA {_fmt_s(ev['eta_s'])}")
+    return progress
+
+
+def _dashboard_note() -> str:
+    import importlib.util
+    return "" if importlib.util.find_spec("bokeh") else " (its live pages need bokeh>=3.1: pip install bokeh)"
+
+
+def _report(outcome, t0: float) -> None:
+    from ocp.sweep_store import median_iterations
+    med = median_iterations(outcome.table)
+    fmt = lambda v: "-" if v is None else f"{v:g}"
+    ratio = f" ({med['warm'] / med['cold']:.0%} of cold)" if med["cold"] and med["warm"] is not None else ""
+    say(f"solved {outcome.solved}, skipped {outcome.skipped} finished before, not converged {outcome.failed}, "
+        f"pending {outcome.pending}; median iterations cold {fmt(med['cold'])}, warm {fmt(med['warm'])}{ratio}; "
+        f"wall {time.perf_counter() - t0:.1f} s")
+    say("wrote sweep.csv, sweep.json, summary.json, points/" + ("" if outcome.state != "finished" else ", plots/")
+        + f" to {outcome.out}")
+
+
+def run(args) -> int:
+    """Check everything, run the sweep, report; see the module docstring for the exit status."""
+    t0 = time.perf_counter()
+    from ocp.sweep_spec import SweepSpecError, plan as make_plan
+    try:
+        plan = make_plan(spec_of_args(args))
+    except SweepSpecError as exc:
+        raise UsageError(str(exc)) from None
+    out = output_folder(args.out)
+    from mphub_sym.atomic import ResultFolderError
+    from ocp.sweep_store import check_sweep_folder
+    try:
+        check_sweep_folder(out)
+    except ResultFolderError as exc:
+        raise UsageError(str(exc)) from None
+    if args.scheduler is not None and (args.workers is not None or args.dashboard is not None):
+        raise UsageError("--workers and --dashboard are for the LocalCluster; with --scheduler the cluster has its own")
+    client = _connect(args.scheduler) if args.scheduler is not None else None
+    from ocp.sweep_run import SchedulerLostError, run_sweep
+    try:
+        with Interrupts("sweep", "cancelling the running points; the finished ones stay in the folder") as stop:
+            outcome = run_sweep(plan, out, client, workers=args.workers,
+                                dashboard_address=args.dashboard or "127.0.0.1:8787",
+                                retry_failed=args.retry_failed, progress=_printer(args.quiet, plan.names),
+                                should_stop=stop, plots=not args.no_plots)
+    except SchedulerLostError as exc:
+        warn(f"mphub sweep: {exc}")
+        return EXIT_INTERNAL
+    except KeyboardInterrupt:
+        warn(f"\nmphub sweep: aborted; the finished points are in {out} and a re-run continues")
+        return EXIT_INTERRUPTED
+    finally:
+        if client is not None:
+            _quiet_close(client)
+    _report(outcome, t0)
+    if outcome.state == "interrupted":
+        warn(f"mphub sweep: interrupted; {outcome.pending} points are not solved yet: re-run the same sweep to continue")
+        return EXIT_INTERRUPTED
+    return EXIT_NOT_CONVERGED if outcome.failed else EXIT_OK
+
+
+def _quiet_close(client) -> None:
+    import logging
+    logging.getLogger("distributed.client").setLevel(logging.CRITICAL)   # a lost scheduler: said already
+    try:
+        client.close(timeout=5)
+    except Exception:   # the scheduler is gone
+        pass

@@ -1,0 +1,319 @@
+"""Setup sweeps on Dask distributed (real clusters on 127.0.0.1, no mocks): the spec's checks and
+points, warm-start order, results against separate ``mphub lap`` runs, the compile-once lock,
+a killed worker, interrupt and resume, an external scheduler with separately started workers, and
+a lost scheduler."""
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import ocp
+from mphub_sym.cli import main as mphub_main
+from ocp.racing_line import load_racing_line
+from ocp.sweep_spec import SweepSpec, SweepSpecError, latin_hypercube, plan, warm_start_tree
+
+distributed = pytest.importorskip("distributed")
+
+TRACK = "rounded_rectangle"     # 315 m: a cold lap in about 0.3 s at 5 m
+STEP = 5.0
+LAP_TOL_S = 1e-6
+DEADLINE_S = 120.0
+
+
+def _wait_for(condition, what: str, timeout: float = DEADLINE_S, every: float = 0.02):
+    """Poll ``condition`` until it returns a true value (returned) or fail after ``timeout``."""
+    t_end = time.monotonic() + timeout
+    while time.monotonic() < t_end:
+        value = condition()
+        if value:
+            return value
+        time.sleep(every)
+    pytest.fail(f"timed out after {timeout:g} s waiting for {what}")
+
+
+def _env(**extra) -> dict:
+    repo = str(Path(__file__).resolve().parents[1])
+    path = os.environ.get("PYTHONPATH")
+    return {**os.environ, "PYTHONPATH": repo + (os.pathsep + path if path else ""), **extra}
+
+
+@pytest.fixture(scope="module")
+def client():
+    """A LocalCluster of 2 worker processes, one thread each (the default layout on 2 cores)."""
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                  dashboard_address="127.0.0.1:0") as cluster, distributed.Client(cluster) as c:
+        yield c
+
+
+def _finished_folders(out: Path) -> list[Path]:
+    return sorted(p.parent for p in (out / "points").glob("*/*/summary.json"))
+
+
+# ----------------------------------------------------------------------------- spec and points
+def test_grid_has_every_combination_of_the_listed_and_ranged_values():
+    p = plan(SweepSpec(tracks=(TRACK,), step_m=STEP, vary={"m": "1200:1400:3", "Cl": [0.8, 1.2]}))
+    got = sorted((pt.values["m"], pt.values["Cl"]) for pt in p.points)
+    assert got == [(1200.0, 0.8), (1200.0, 1.2), (1300.0, 0.8), (1300.0, 1.2), (1400.0, 0.8), (1400.0, 1.2)]
+    for pt in p.points:   # each point's car is the base car with its values, nothing else
+        assert pt.car.m == pt.values["m"] and pt.car.Cl == pt.values["Cl"] and pt.car.mu == 1.3
+    assert len({pt.key for pt in p.points}) == 6 and len({pt.folder for pt in p.points}) == 6
+
+
+def test_latin_hypercube_puts_one_sample_in_every_stratum_of_every_parameter():
+    n = 11
+    u = latin_hypercube(n, 3, seed=7)
+    for j in range(3):
+        assert sorted(np.floor(u[:, j] * n).astype(int)) == list(range(n))
+    assert np.array_equal(u, latin_hypercube(n, 3, seed=7))
+    assert not np.array_equal(u, latin_hypercube(n, 3, seed=8))
+    # through the spec: 8 masses in [1200, 1600), one in each 50 kg stratum
+    p = plan(SweepSpec(tracks=(TRACK,), step_m=STEP, vary={"m": "1200:1600"}, sampling="lhs", samples=8, seed=3))
+    m = np.array([pt.values["m"] for pt in p.points])
+    assert sorted(((m - 1200) // 50).astype(int)) == list(range(8))
+
+
+def test_warm_start_tree_on_a_grid_steps_to_adjacent_points_from_the_centre():
+    i, j = np.meshgrid(np.arange(5), np.arange(5), indexing="ij")
+    coords = np.column_stack([i.ravel(), j.ravel()]).astype(float)
+    parent, depth = warm_start_tree(coords)
+    root = int(np.flatnonzero(parent < 0)[0])
+    assert list(coords[root]) == [2.0, 2.0] and (parent < 0).sum() == 1
+    for k in range(25):
+        # depth = Chebyshev distance to the centre: the shallowest tree of adjacent hops
+        assert depth[k] == max(abs(coords[k, 0] - 2), abs(coords[k, 1] - 2))
+        if k != root:
+            assert np.abs(coords[k] - coords[parent[k]]).max() == 1.0
+            assert depth[parent[k]] == depth[k] - 1
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["--vary", "mass=1200:1500:7"], "unknown car parameter 'mass'"),
+    (["--vary", "m=-100:1500:7"], "CarParams.m = -100.0 kg is outside the physical range"),
+    (["--vary", "mu=0.9,1.1", "--vary", "k_load=0.5,1.5"], "CarParams.k_load = 1.5"),
+    (["--vary", "m=1500:1200:4"], "empty range"),
+    (["--vary", "m=1200:1500:0"], "empty range"),
+    (["--vary", "width=2,12"], "not wider than the car"),
+    (["--vary", "m=1200:1500"], "needs the number of values"),
+    (["--samples", "4", "--vary", "m=1200:1500:4"], "a range is LO:HI"),
+])
+def test_bad_specs_are_refused_before_anything_is_written(tmp_path, capsys, argv, message):
+    out = tmp_path / "out"
+    assert mphub_main(["sweep", "--track", TRACK, "--out", str(out), *argv]) == 2
+    err = capsys.readouterr().err
+    assert message in err and err.count("\n") == 1
+    assert not out.exists()
+
+
+def test_bad_sweep_file_names_the_file_and_line(tmp_path, capsys):
+    f = tmp_path / "study.toml"
+    f.write_text('tracks = ["rounded_rectangle"]\nstep_m = 5.0\n\n[vary]\nCl = [1.0]\nm = "1500:1200:3"\n')
+    assert mphub_main(["sweep", str(f), "--out", str(tmp_path / "out")]) == 2
+    assert f"{f.resolve()}:6: m = '1500:1200:3' is an empty range" in capsys.readouterr().err
+    f.write_text('tracks = ["rounded_rectangle"]\nstpe_m = 5.0\n')
+    with pytest.raises(SweepSpecError, match=r"study.toml:2: unknown key 'stpe_m' \(did you mean step_m\?\)"):
+        ocp.sweep(str(f), out=tmp_path / "out")
+    assert not (tmp_path / "out").exists()
+
+
+# ----------------------------------------------------------------------------- solving
+def test_2x2_grid_on_a_local_cluster_matches_separate_mphub_lap_runs(client, tmp_path):
+    out = tmp_path / "sweep"
+    spec = {"car": "seed", "tracks": [TRACK], "step_m": STEP, "vary": {"m": [1250.0, 1350.0], "Cl": [0.9, 1.1]}}
+    df = ocp.sweep(spec, client, out=out)
+    assert len(df) == 4 and list(df.columns[:8]) == ["m", "Cl", "track", "lap_time_s", "status", "iterations",
+                                                     "solve_s", "worker"]
+    assert df["converged"].all() and set(df["worker"]) <= set(client.scheduler_info()["workers"])
+    cold_iterations = []
+    for row in df.itertuples():
+        car = tmp_path / f"car_{row.Index}.toml"
+        car.write_text(f'base = "seed"\nm = {row.m!r}\nCl = {row.Cl!r}\n')
+        lap_out = tmp_path / f"lap_{row.Index}"
+        assert mphub_main(["lap", "--track", TRACK, "--car", str(car), "--step", str(STEP), "--out", str(lap_out),
+                           "--quiet", "--no-plots"]) == 0
+        lap = json.loads((lap_out / "summary.json").read_text())
+        cold_iterations.append(lap["iterations"])
+        assert abs(row.lap_time_s - lap["lap_time_s"]) <= LAP_TOL_S, (row, lap["lap_time_s"])
+        folder = out / row.folder
+        assert load_racing_line(folder / "racing_line.json")["lap_time_s"] == pytest.approx(row.lap_time_s, abs=1e-12)
+        summary = json.loads((folder / "summary.json").read_text())
+        assert summary["converged"] and summary["sweep_point"]["values"] == {"m": row.m, "Cl": row.Cl}
+        assert (folder / "warm_start.npz").is_file()
+    # warm starts from solved neighbours (primal-dual on the same grid) against cold solves
+    warm = df[df["warm_start"] == "primal-dual"]
+    assert len(warm) == 3 and (df["warm_start"] == "cold").sum() == 1
+    assert np.median(warm["iterations"]) <= 0.4 * np.median(cold_iterations)
+    # the files of the sweep
+    import pandas as pd
+    csv = pd.read_csv(out / "sweep.csv")
+    assert list(csv.columns) == list(df.columns) and np.allclose(csv["lap_time_s"], df["lap_time_s"], atol=1e-8)
+    manifest = json.loads((out / "sweep.json").read_text())
+    assert manifest["spec"]["vary"] == {"m": {"values": [1250.0, 1350.0]}, "Cl": {"values": [0.9, 1.1]}}
+    assert len(manifest["points"]) == 4
+    assert json.loads((out / "summary.json").read_text())["state"] == "finished"
+    assert {p.name for p in (out / "plots").iterdir()} == {"lap_time_vs_m.png", "lap_time_vs_Cl.png",
+                                                           f"heatmap_{TRACK}.png", f"delta_{TRACK}.png"}
+    # a re-run finds every point finished and solves none
+    again = ocp.sweep(spec, client, out=out, plots=False)
+    assert again.attrs["sweep"]["solved"] == 0 and again.attrs["sweep"]["skipped"] == 4
+
+
+def test_interval_library_is_compiled_once_per_machine_not_per_point(tmp_path):
+    cache = tmp_path / "cache"
+    old = os.environ.get("MPHUB_CACHE_DIR")
+    os.environ["MPHUB_CACHE_DIR"] = str(cache)   # the workers start with it
+    try:
+        with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                      dashboard_address="127.0.0.1:0") as cluster, distributed.Client(cluster) as c:
+            spec = {"tracks": [TRACK, "handling_track"], "step_m": STEP, "vary": {"Cl": [0.9, 1.0, 1.1]}}
+            df = ocp.sweep(spec, c, out=tmp_path / "out", plots=False)
+    finally:
+        if old is None:
+            os.environ.pop("MPHUB_CACHE_DIR")
+        else:
+            os.environ["MPHUB_CACHE_DIR"] = old
+    assert df["converged"].all() and len(df) == 6
+    assert df["compiled"].sum() == 1                      # two tracks start at once: one compiles
+    assert len(list((cache / "ocp").glob("lap_interval-*.so"))) == 1
+
+
+def test_unconverged_points_are_recorded_and_retried_on_request(client, tmp_path, capsys):
+    out = tmp_path / "out"
+    argv = ["sweep", "--track", TRACK, "--step", str(STEP), "--vary", "Cl=0.9,1.1", "--max-iter", "3",
+            "--out", str(out), "--no-plots"]
+    assert mphub_main(argv + ["--workers", "1", "--dashboard", "127.0.0.1:0"]) == 1
+    df = ocp.sweep({"tracks": [TRACK], "step_m": STEP, "vary": {"Cl": [0.9, 1.1]}, "max_iter": 3}, client,
+                   out=out, plots=False)
+    assert df.attrs["sweep"]["solved"] == 0 and set(df["status"]) == {"Maximum_Iterations_Exceeded"}
+    for folder in _finished_folders(out):
+        assert not json.loads((folder / "summary.json").read_text())["converged"]
+    df = ocp.sweep({"tracks": [TRACK], "step_m": STEP, "vary": {"Cl": [0.9, 1.1]}, "max_iter": 3}, client,
+                   out=out, plots=False, retry_failed=True)
+    assert df.attrs["sweep"]["solved"] == 2
+
+
+# ----------------------------------------------------------------------------- faults
+def test_killed_worker_has_its_point_run_again_on_another_worker(tmp_path):
+    spec = {"tracks": ["handling_track"], "step_m": STEP, "vary": {"Cl": [0.9, 1.0, 1.1]}}
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                  dashboard_address="127.0.0.1:0") as cluster, distributed.Client(cluster) as c:
+        result = {}
+        runner = threading.Thread(target=lambda: result.update(df=ocp.sweep(spec, c, out=tmp_path / "out",
+                                                                            plots=False)))
+        runner.start()
+        busy = _wait_for(lambda: {w: ks for w, ks in c.processing().items() if ks}, "a point to start")
+        victim, keys = next(iter(busy.items()))
+        index = int(next(iter(keys)).split("-")[2])     # mphub-sweep-<index>-...
+        pid = c.run(os.getpid, workers=[victim])[victim]
+        os.kill(pid, signal.SIGKILL)
+        runner.join(timeout=DEADLINE_S)
+        assert not runner.is_alive()
+    df = result["df"]
+    assert df["converged"].all() and len(df) == 3
+    assert df.loc[index, "worker"] != victim
+
+
+def _run_cli(args, **kw):
+    return subprocess.Popen([sys.executable, "-m", "mphub_sym.cli", "sweep", *args], env=_env(), text=True,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, **kw)
+
+
+def test_interrupted_sweep_continues_without_solving_finished_points_again(client, tmp_path):
+    out = tmp_path / "out"
+    args = ["--track", TRACK, "--step", STEP, "--vary", "m=1250:1350:3", "--vary", "Cl=0.9,1.1", "--out", out]
+    args = [str(a) for a in args]
+    proc = _run_cli(args + ["--workers", "1", "--dashboard", "127.0.0.1:0", "--no-plots"])
+    try:
+        _wait_for(lambda: len(_finished_folders(out)) >= 2, "two finished points", every=0.005)
+        proc.send_signal(signal.SIGINT)
+        stdout, stderr = proc.communicate(timeout=DEADLINE_S)
+    finally:
+        proc.kill()
+    assert proc.returncode == 130, stdout + stderr
+    finished = {p: ((p / "summary.json").read_bytes(), (p / "summary.json").stat().st_ino)
+                for p in _finished_folders(out)}
+    assert 2 <= len(finished) < 6
+    for folder in finished:      # every finished point is complete (written as a whole)
+        load_racing_line(folder / "racing_line.json")
+        assert (folder / "warm_start.npz").is_file()
+    assert not list(out.rglob(".*mphub-*"))    # no staging folder left behind
+    df = ocp.sweep({"tracks": [TRACK], "step_m": STEP, "vary": {"m": "1250:1350:3", "Cl": [0.9, 1.1]}}, client,
+                   out=out, plots=False)
+    assert df["converged"].all()
+    assert df.attrs["sweep"] == {**df.attrs["sweep"], "solved": 6 - len(finished), "skipped": len(finished)}
+    for folder, (data, inode) in finished.items():
+        assert (folder / "summary.json").read_bytes() == data and (folder / "summary.json").stat().st_ino == inode
+    # a point solved now whose neighbour was solved before started from that neighbour's files
+    earlier = {str(p.relative_to(out)) for p in finished}
+    resumed = df[~df["folder"].isin(earlier) & df["warm_from"].isin(earlier)]
+    assert len(resumed) >= 1 and (resumed["warm_start"] == "primal-dual").all()
+
+
+def _start(module: str, *args) -> subprocess.Popen:
+    return subprocess.Popen([sys.executable, "-m", module, *args], env=_env(), stdout=subprocess.DEVNULL,
+                            stderr=subprocess.DEVNULL)
+
+
+@pytest.fixture
+def external_cluster(tmp_path):
+    """A scheduler and two workers, each started as its own process on 127.0.0.1; the scheduler
+    stops by itself after 120 s idle, the workers 30 s after losing it."""
+    info = tmp_path / "scheduler.json"
+    procs = [_start("distributed.cli.dask_scheduler", "--host", "127.0.0.1", "--port", "0", "--no-dashboard",
+                    "--scheduler-file", str(info), "--idle-timeout", "120s")]
+    try:
+        address = _wait_for(lambda: info.exists() and json.loads(info.read_text() or "{}").get("address"),
+                            "the scheduler's address")
+        for _ in range(2):
+            procs.append(_start("distributed.cli.dask_worker", address, "--nthreads", "1", "--nworkers", "1",
+                                "--no-dashboard", "--host", "127.0.0.1", "--death-timeout", "30"))
+        with distributed.Client(address, timeout=30) as c:
+            c.wait_for_workers(2, timeout=DEADLINE_S)
+            workers = set(c.scheduler_info()["workers"])
+        yield address, workers, procs
+    finally:
+        for p in procs:
+            p.kill()
+            p.wait(timeout=30)
+
+
+def test_sweep_on_a_scheduler_and_two_workers_started_as_separate_processes(external_cluster, tmp_path, capsys):
+    address, workers, _ = external_cluster
+    out = tmp_path / "out"
+    rc = mphub_main(["sweep", "--scheduler", address, "--track", TRACK, "--track", "handling_track",
+                     "--step", str(STEP), "--vary", "Cl=0.9,1.1", "--out", str(out), "--no-plots"])
+    assert rc == 0, capsys.readouterr().err
+    import pandas as pd
+    df = pd.read_csv(out / "sweep.csv")
+    assert len(df) == 4 and df["converged"].all() and set(df["worker"]) <= workers
+    assert f"the cluster at {address} (2 workers)" in capsys.readouterr().out
+
+
+def test_lost_scheduler_ends_the_run_with_a_message_and_a_folder_that_resumes(external_cluster, client, tmp_path):
+    address, _, procs = external_cluster
+    out = tmp_path / "out"
+    args = ["--scheduler", address, "--track", "handling_track", "--step", str(STEP), "--vary", "Cl=0.8:1.2:5",
+            "--out", str(out), "--no-plots"]
+    proc = _run_cli(args)
+    try:
+        _wait_for(lambda: len(_finished_folders(out)) >= 1, "a finished point", every=0.005)
+        procs[0].kill()                           # the scheduler
+        stdout, stderr = proc.communicate(timeout=DEADLINE_S)
+    finally:
+        proc.kill()
+    assert proc.returncode == 3, stdout + stderr
+    assert "lost the connection to the Dask scheduler" in stderr and "re-run the same sweep" in stderr
+    done = len(_finished_folders(out))
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["state"] == "scheduler lost" and summary["finished"] == done
+    df = ocp.sweep({"tracks": ["handling_track"], "step_m": STEP, "vary": {"Cl": "0.8:1.2:5"}}, client, out=out,
+                   plots=False)
+    assert df["converged"].all() and df.attrs["sweep"]["skipped"] == done and df.attrs["sweep"]["solved"] == 5 - done
