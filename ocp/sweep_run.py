@@ -238,8 +238,8 @@ def run_sweep(plan, out, client=None, *, workers: int | None = None, dashboard_a
     out = store.check_sweep_folder(out)
     run = _Run(plan, out, None, progress, retry_failed)
     out.mkdir(parents=True, exist_ok=True)
-    store.write_manifest(out, plan)
     _write_tables(run, "running")
+    store.write_manifest(out, plan)
     cluster, dashboard = None, None
     state = "finished"
     try:
@@ -290,7 +290,8 @@ def _close(client, cluster) -> None:
 
 def _write_tables(run: _Run, state: str):
     df = store.table(run.plan, run.rows)
-    store.write_table(run.out, df)
+    # the summary first: it marks the folder as a sweep's (check_result_folder) from the first moment
     store.write_summary(run.out, run.plan, df, state, {"solved_this_run": run.solved, "skipped_this_run": run.skipped})
+    store.write_table(run.out, df)
     return df
 

@@ -1,0 +1,131 @@
+"""Setup-sweep benchmark: laps per minute of a 16-point grid, a serial loop against Dask
+LocalClusters of 1 and 2 worker processes (same run, ratios printed), IPOPT iterations cold and
+warm-started, peak memory per worker.
+
+    python3 benchmarks/bench_sweep.py                        # handling_track, 3 m, m x Cl 4 x 4
+    python3 benchmarks/bench_sweep.py --track Spa --step 5 --repeat 1
+    python3 benchmarks/bench_sweep.py --json bench_sweep.json
+
+Every configuration solves the same 16 points in the same warm-start order (the sweep's tree:
+each point from a solved neighbour, primal-dual on the same grid). The serial loop calls the
+worker's task (``ocp.sweep_worker.solve_point``) in this process and writes each point's folder
+as the sweep does; the clusters run ``ocp.sweep`` into a fresh folder after their workers have
+imported the solver (cluster start-up is reported apart). A cold pass (every point from the
+quasi-steady initial guess) first fills the compile cache and gives the cold iterations.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import resource
+import statistics
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+SPEC = {"car": "seed", "tracks": ["handling_track"], "step_m": 3.0,
+        "vary": {"m": "1200:1500:4", "Cl": "0.8:1.4:4"}}
+
+
+def _peak_rss_gb() -> float:
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024 ** 2
+
+
+def _tasks(plan, warm_of):
+    from ocp.sweep_worker import PointTask
+    for p in sorted(plan.points, key=lambda q: (q.depth, q.index)):
+        yield p, PointTask(index=p.index, key=p.key, folder=p.folder, values=p.values, track=plan.tracks[p.track],
+                           car_vector=p.car.vector(), car_name=plan.car_label, car_source=plan.car_source,
+                           step_m=float(plan.spec.step_m), max_iter=int(plan.spec.max_iter),
+                           warm=warm_of(p))
+
+
+def serial(plan, warm: bool) -> dict:
+    """The points one after the other in this process (warm: from the parent's result)."""
+    from ocp import sweep_store as store
+    from ocp.racing_line import RacingLine
+    from ocp.sweep_worker import WarmStart, solve_point
+    solved = {}
+    with tempfile.TemporaryDirectory(prefix="bench-sweep-") as tmp:
+        out = Path(tmp)
+        t0 = time.perf_counter()
+        for p, task in _tasks(plan, lambda p: solved.get(p.parent) if warm else None):
+            res = solve_point(task)
+            store.write_point(out, p, res)
+            if res["success"]:
+                solved[p.index] = WarmStart(RacingLine.from_json(res["racing_line"]), res["nlp"], p.folder)
+            solved.setdefault(("it", res["warm_start"]), []).append(res["iterations"])
+            solved.setdefault("ok", []).append(res["success"])
+        wall = time.perf_counter() - t0
+    return {"wall_s": wall, "laps_per_min": len(plan.points) / wall * 60, "converged": sum(solved["ok"]),
+            "iterations": {k[1]: v for k, v in solved.items() if isinstance(k, tuple)}}
+
+
+def on_cluster(spec, workers: int) -> dict:
+    """``ocp.sweep`` on a LocalCluster of ``workers`` processes (started and warmed up first)."""
+    import importlib
+
+    import ocp
+    from distributed import Client, LocalCluster
+    t0 = time.perf_counter()
+    with LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                      dashboard_address="127.0.0.1:0") as cluster, Client(cluster) as client:
+        client.run(importlib.import_module, "ocp.lap")
+        start = time.perf_counter() - t0
+        with tempfile.TemporaryDirectory(prefix="bench-sweep-") as tmp:
+            t1 = time.perf_counter()
+            df = ocp.sweep(spec, client, out=Path(tmp) / "out", plots=False)
+            wall = time.perf_counter() - t1
+        rss = client.run(_peak_rss_gb)
+    return {"wall_s": wall, "start_s": start, "laps_per_min": len(df) / wall * 60, "converged": int(df["converged"].sum()),
+            "iterations": {k: df.loc[df["warm_start"] == k, "iterations"].astype(int).tolist()
+                           for k in ("cold", "primal-dual")},
+            "peak_rss_gb_per_worker": sorted(rss.values()), "workers_used": int(df["worker"].nunique())}
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--track", default=SPEC["tracks"][0])
+    ap.add_argument("--step", type=float, default=SPEC["step_m"])
+    ap.add_argument("--repeat", type=int, default=3, help="runs of each warm configuration (medians printed)")
+    ap.add_argument("--json", default=None, help="also write the figures to this JSON file")
+    args = ap.parse_args()
+    import ocp
+    from ocp.sweep_spec import plan as make_plan
+    spec = {**SPEC, "tracks": [args.track], "step_m": args.step}
+    plan = make_plan(ocp.sweep_spec.spec_from_dict(spec))
+    n = len(plan.points)
+    print(f"{n} points on {args.track} at {args.step:g} m: {', '.join(f'{k} {v}' for k, v in spec['vary'].items())}")
+    cold = serial(plan, warm=False)
+    print(f"cold serial pass (fills the compile cache): {cold['wall_s']:.1f} s, median iterations "
+          f"{statistics.median(cold['iterations']['cold']):g}")
+    runs = {"serial": [], "cluster_1": [], "cluster_2": []}
+    for _ in range(args.repeat):
+        runs["serial"].append(serial(plan, warm=True))
+        runs["cluster_1"].append(on_cluster(spec, 1))
+        runs["cluster_2"].append(on_cluster(spec, 2))
+    med = {k: statistics.median(r["laps_per_min"] for r in v) for k, v in runs.items()}
+    warm_it = [i for r in runs["cluster_2"] for i in r["iterations"]["primal-dual"]]
+    cold_it = cold["iterations"]["cold"]
+    rss = max(g for r in runs["cluster_2"] for g in r["peak_rss_gb_per_worker"])
+    print(f"{'run':<26}{'laps/min (median)':>18}{'ratio to serial':>17}{'converged':>11}")
+    for k, label in (("serial", "serial loop, warm"), ("cluster_1", "LocalCluster, 1 worker"),
+                     ("cluster_2", "LocalCluster, 2 workers")):
+        conv = min(r["converged"] for r in runs[k])
+        print(f"{label:<26}{med[k]:>18.1f}{med[k] / med['serial']:>17.2f}{conv:>8}/{n}")
+    print(f"cold serial pass: {n / cold['wall_s'] * 60:.1f} laps/min")
+    print(f"cluster start-up (workers importing the solver): median "
+          f"{statistics.median(r['start_s'] for r in runs['cluster_2']):.1f} s for 2 workers (not in laps/min)")
+    ratio = statistics.median(warm_it) / statistics.median(cold_it)
+    print(f"IPOPT iterations: cold median {statistics.median(cold_it):g} (all {n} points cold), warm-started median "
+          f"{statistics.median(warm_it):g} ({ratio:.0%} of cold)")
+    print(f"peak memory per worker (2 workers): {rss:.2f} GB; this process (serial loops): {_peak_rss_gb():.2f} GB")
+    if args.json:
+        Path(args.json).write_text(json.dumps({"spec": spec, "cold": cold, "runs": runs, "median_laps_per_min": med,
+                                               "iterations_ratio": ratio}, indent=2))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
