@@ -9,8 +9,9 @@ warm-started, peak memory per worker.
 Every configuration solves the same 16 points in the same warm-start order (the sweep's tree:
 each point from a solved neighbour, primal-dual on the same grid). The serial loop calls the
 worker's task (``ocp.sweep_worker.solve_point``) in this process and writes each point's folder
-as the sweep does; the clusters run ``ocp.sweep`` into a fresh folder after their workers have
-imported the solver (cluster start-up is reported apart). A cold pass (every point from the
+as the sweep does; the clusters run ``ocp.sweep`` into a fresh folder after each worker has made
+a zero-iteration solve (imports, model Functions, the compiled library loaded: what this process
+has done in the cold pass); the cluster start-up and that warm-up are reported apart. A cold pass (every point from the
 quasi-steady initial guess) first fills the compile cache and gives the cold iterations.
 """
 from __future__ import annotations
@@ -62,23 +63,31 @@ def serial(plan, warm: bool) -> dict:
             "iterations": {k[1]: v for k, v in solved.items() if isinstance(k, tuple)}}
 
 
-def on_cluster(spec, workers: int) -> dict:
-    """``ocp.sweep`` on a LocalCluster of ``workers`` processes (started and warmed up first)."""
-    import importlib
+def warm_up(track, step_m: float) -> float:
+    """A zero-iteration solve: imports the solver, builds the model Functions and loads the
+    compiled library in this process (what a fresh worker's first point pays); returns its s."""
+    t0 = time.perf_counter()
+    import ocp
+    from mphub_sym import seed_car
+    ocp.solve_lap(track, seed_car(), step_m=step_m, max_iter=0)
+    return time.perf_counter() - t0
 
+
+def on_cluster(spec, plan, workers: int) -> dict:
+    """``ocp.sweep`` on a LocalCluster of ``workers`` processes (started and warmed up first)."""
     import ocp
     from distributed import Client, LocalCluster
     t0 = time.perf_counter()
     with LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
                       dashboard_address="127.0.0.1:0") as cluster, Client(cluster) as client:
-        client.run(importlib.import_module, "ocp.lap")
         start = time.perf_counter() - t0
+        first = client.run(warm_up, next(iter(plan.tracks.values())), float(plan.spec.step_m))
         with tempfile.TemporaryDirectory(prefix="bench-sweep-") as tmp:
             t1 = time.perf_counter()
             df = ocp.sweep(spec, client, out=Path(tmp) / "out", plots=False)
             wall = time.perf_counter() - t1
         rss = client.run(_peak_rss_gb)
-    return {"wall_s": wall, "start_s": start, "laps_per_min": len(df) / wall * 60, "converged": int(df["converged"].sum()),
+    return {"wall_s": wall, "start_s": start, "warm_up_s": max(first.values()), "laps_per_min": len(df) / wall * 60, "converged": int(df["converged"].sum()),
             "iterations": {k: df.loc[df["warm_start"] == k, "iterations"].astype(int).tolist()
                            for k in ("cold", "primal-dual")},
             "peak_rss_gb_per_worker": sorted(rss.values()), "workers_used": int(df["worker"].nunique())}
@@ -88,7 +97,8 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--track", default=SPEC["tracks"][0])
     ap.add_argument("--step", type=float, default=SPEC["step_m"])
-    ap.add_argument("--repeat", type=int, default=3, help="runs of each warm configuration (medians printed)")
+    ap.add_argument("--repeat", type=int, default=3,
+                    help="runs of each warm configuration, in rotated order (medians printed)")
     ap.add_argument("--json", default=None, help="also write the figures to this JSON file")
     args = ap.parse_args()
     import ocp
@@ -100,11 +110,13 @@ def main() -> int:
     cold = serial(plan, warm=False)
     print(f"cold serial pass (fills the compile cache): {cold['wall_s']:.1f} s, median iterations "
           f"{statistics.median(cold['iterations']['cold']):g}")
-    runs = {"serial": [], "cluster_1": [], "cluster_2": []}
-    for _ in range(args.repeat):
-        runs["serial"].append(serial(plan, warm=True))
-        runs["cluster_1"].append(on_cluster(spec, 1))
-        runs["cluster_2"].append(on_cluster(spec, 2))
+    configs = {"serial": lambda: serial(plan, warm=True), "cluster_1": lambda: on_cluster(spec, plan, 1),
+               "cluster_2": lambda: on_cluster(spec, plan, 2)}
+    runs = {k: [] for k in configs}
+    order = list(configs)
+    for r in range(args.repeat):   # rotated order: a drifting machine load hits every configuration alike
+        for k in order[r % 3:] + order[:r % 3]:
+            runs[k].append(configs[k]())
     med = {k: statistics.median(r["laps_per_min"] for r in v) for k, v in runs.items()}
     warm_it = [i for r in runs["cluster_2"] for i in r["iterations"]["primal-dual"]]
     cold_it = cold["iterations"]["cold"]
@@ -115,8 +127,9 @@ def main() -> int:
         conv = min(r["converged"] for r in runs[k])
         print(f"{label:<26}{med[k]:>18.1f}{med[k] / med['serial']:>17.2f}{conv:>8}/{n}")
     print(f"cold serial pass: {n / cold['wall_s'] * 60:.1f} laps/min")
-    print(f"cluster start-up (workers importing the solver): median "
-          f"{statistics.median(r['start_s'] for r in runs['cluster_2']):.1f} s for 2 workers (not in laps/min)")
+    print(f"not in laps/min: cluster start-up median {statistics.median(r['start_s'] for r in runs['cluster_2']):.1f} s "
+          f"(2 workers), then a fresh worker's warm-up (imports, model Functions, library load) median "
+          f"{statistics.median(r['warm_up_s'] for r in runs['cluster_2']):.1f} s")
     ratio = statistics.median(warm_it) / statistics.median(cold_it)
     print(f"IPOPT iterations: cold median {statistics.median(cold_it):g} (all {n} points cold), warm-started median "
           f"{statistics.median(warm_it):g} ({ratio:.0%} of cold)")

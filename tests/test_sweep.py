@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -190,6 +191,10 @@ def test_unconverged_points_are_recorded_and_retried_on_request(client, tmp_path
     argv = ["sweep", "--track", TRACK, "--step", str(STEP), "--vary", "Cl=0.9,1.1", "--max-iter", "3",
             "--out", str(out), "--no-plots"]
     assert mphub_main(argv + ["--workers", "1", "--dashboard", "127.0.0.1:0"]) == 1
+    printed = capsys.readouterr().out   # the progress: dashboard, done / total, running, failed, ETA
+    assert re.search(r"on a LocalCluster of 1 worker, dashboard http://127\.0\.0\.1:\d+/status", printed)
+    assert re.search(r"\[2/2\] rounded_rectangle Cl=\S+: lap [\d.]+ s  Maximum_Iterations_Exceeded  3 it .*"
+                     r"\| running \d, failed 2, ETA \d+ s", printed), printed
     df = ocp.sweep({"tracks": [TRACK], "step_m": STEP, "vary": {"Cl": [0.9, 1.1]}, "max_iter": 3}, client,
                    out=out, plots=False)
     assert df.attrs["sweep"]["solved"] == 0 and set(df["status"]) == {"Maximum_Iterations_Exceeded"}

@@ -106,8 +106,9 @@ def _fmt_s(seconds) -> str:
 def _printer(quiet: bool, names):
     def progress(ev: dict) -> None:
         if ev["event"] == "start":
-            where = (f"a LocalCluster of {ev['workers']} workers, dashboard {ev['dashboard']}"
-                     + _dashboard_note() if ev["dashboard"] else f"the cluster at {ev['scheduler']} ({ev['workers']} workers)")
+            workers = f"{ev['workers']} worker{'' if ev['workers'] == 1 else 's'}"
+            where = (f"a LocalCluster of {workers}, dashboard {ev['dashboard']}" + _dashboard_note()
+                     if ev["dashboard"] else f"the cluster at {ev['scheduler']} ({workers})")
             say(f"mphub sweep: {ev['total']} points, {ev['skipped']} finished before, {ev['to_solve']} to solve"
                 + (f" on {where}" if ev["to_solve"] else ""))
             if ev["to_solve"] and not ev["dashboard"] and ev["workers"] == 0:
