@@ -75,11 +75,12 @@ def _delta(plt, out: Path, rows, track: str, path: Path) -> None:
 
 
 def write_plots(out: Path, plan, df) -> Path:
-    """Write ``OUT/plots/`` as a whole from the sweep's table (converged points only)."""
+    """Write ``OUT/plots/`` as a whole from the sweep's table (converged points only: with none,
+    the folder is empty)."""
     plt = _pyplot()
     conv = df[df["converged"]]
     with StagingFolder(Path(out) / "plots") as staging:
-        for name in plan.names:
+        for name in plan.names if len(conv) else ():
             _vs_parameter(plt, conv, name, staging.path / f"lap_time_vs_{_slug(name)}.png")
         for track, rows in conv.groupby("track", sort=False):
             if len(plan.names) == 2 and plan.spec.sampling == "grid":

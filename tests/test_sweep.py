@@ -206,6 +206,28 @@ def test_unconverged_points_are_recorded_and_retried_on_request(client, tmp_path
 
 
 # ----------------------------------------------------------------------------- faults
+def test_a_point_that_fails_is_recorded_with_its_status_and_the_sweep_goes_on(tmp_path):
+    """No C compiler (CC=false) and an empty compile cache: every solve raises CodegenError."""
+    env = {"MPHUB_CACHE_DIR": str(tmp_path / "cache"), "CC": "false"}
+    old = {k: os.environ.get(k) for k in env}
+    os.environ.update(env)   # the workers start with it
+    try:
+        with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=True,
+                                      dashboard_address="127.0.0.1:0") as cluster, distributed.Client(cluster) as c:
+            df = ocp.sweep({"tracks": [TRACK], "step_m": STEP, "vary": {"Cl": [0.9, 1.0, 1.1]}}, c,
+                           out=tmp_path / "out")
+    finally:
+        for k, v in old.items():
+            os.environ.pop(k) if v is None else os.environ.__setitem__(k, v)
+    assert list(df["status"]) == ["error"] * 3 and not df["converged"].any()
+    assert (df["warm_start"] == "cold").all()    # no converged neighbour to start from
+    for folder in _finished_folders(tmp_path / "out"):
+        summary = json.loads((folder / "summary.json").read_text())
+        assert summary["schema"] == "mphub.sweep_point_error/1"
+        assert summary["error"].startswith("CompilerNotFoundError: C compiler 'false'")
+    assert json.loads((tmp_path / "out" / "summary.json").read_text())["not_converged"] == 3
+
+
 def test_killed_worker_has_its_point_run_again_on_another_worker(tmp_path):
     spec = {"tracks": ["handling_track"], "step_m": STEP, "vary": {"Cl": [0.9, 1.0, 1.1]}}
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
