@@ -25,6 +25,7 @@ SUBCOMMANDS = {
     "bench": ("mphub_sym.cli.bench", "benchmark the stepping paths (numpy, SX VM, compiled C)"),
     "handling": ("mphub_sym.cli.handling", "handling analysis: trim, grip limit, ISO 4138 diagram, root locus, ISO 7401 step steer"),
     "fmu": ("mphub_sym.cli.fmu", "build an FMI 2.0 co-simulation FMU of the car (or the car on the viaduct)"),
+    "sweep": ("mphub_sym.cli.sweep", "solve a setup sweep (many laps) on Dask distributed, resumable"),
 }
 
 
