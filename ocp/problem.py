@@ -12,6 +12,11 @@ controls). Constraints: the body model (registry ``car_ocp_forces``) in the s-do
 ellipse of every wheel ``Fx^2 + Fy^2 <= D(Fz)^2`` with ``D = mphub_sym.tyre.ellipse_radius``, the power
 limit ``F_drive vx <= P_max``, force, steering and speed limits, actuator rate limits, and the track
 limits keeping the car's half ``width`` from each edge. Infinite limits are left out.
+
+Every number of the problem (the car's parameters, its power, force and rate limits included, the
+track's curvature, the step) is an NLP parameter or a bound; what decides which constraint rows
+exist is named by :class:`LapStructure`, and problems of the same structure share one compiled
+interval library (:mod:`ocp.compiled`).
 """
 from __future__ import annotations
 
@@ -26,8 +31,8 @@ from mphub_sym.tyre import ellipse_radius, peak_slip_angle
 
 from .track import Track, validate_track
 
-__all__ = ["STATE_NAMES", "CONTROL_NAMES", "LOAD_TRANSFER_MODES", "LapProblem",
-           "time_per_distance", "body_state", "lap_model"]
+__all__ = ["STATE_NAMES", "CONTROL_NAMES", "LOAD_TRANSFER_MODES", "LapProblem", "LapStructure",
+           "time_per_distance", "body_state", "lap_model", "COS_FLOOR", "D_FLOOR_N"]
 
 STATE_NAMES = ("vx", "vy", "r", "n", "xi")
 CONTROL_NAMES = ("delta", "F_drive", "F_brake")
@@ -35,15 +40,26 @@ LOAD_TRANSFER_MODES = ("exact", "fixed_point")
 HEADROOM_EPS = 1e-4
 """Smoothing of the normalised friction-ellipse headroom ``sqrt(1 + eps - (Fy/D)^2)``: keeps its
 derivative finite at the Magic Formula's peak, allowing ``|Fx|/D`` up to 1 % of the peak there."""
+COS_FLOOR = 0.1
+"""Floor of ``cos(xi + beta)`` in :func:`time_per_distance`: only ``xi`` is bounded (to +-pi/2),
+so an iterate with side-slip could point the velocity across or against the centre line, where
+``dt/ds`` would be infinite or negative (a lap that gains time by going backwards). Beyond
+``|xi + beta| = acos(0.1) = 84 deg`` the model keeps ``dt/ds = (1 - n kappa) / (0.1 v)``; a
+racing line is far from it (the tests check that the floor is inactive on solved laps)."""
+D_FLOOR_N = 1.0
+"""Floor (N) of the friction-ellipse radius ``D`` in the normalised ellipse terms ``Fx / D``,
+``Fy / D``: a lifted wheel (``Fz = 0``, e.g. ``a_lt = [0, 40]`` m/s^2) has ``D = 0``. With the floor
+its ellipse admits at most about 1 N of force instead of giving NaN."""
 
 
 def time_per_distance(n, xi, vx, vy, kappa):
     """Time-to-distance factor ``dt/ds = (1 - n kappa) / (v cos(xi + beta))`` in s/m, with speed
     ``v = sqrt(vx^2 + vy^2)`` and side-slip ``beta = atan2(vy, vx)`` (the one place the s-domain
-    change of variables is written)."""
+    change of variables is written). ``cos(xi + beta)`` is floored at :data:`COS_FLOOR`, so the
+    factor stays positive and finite for any iterate."""
     v = ca.sqrt(vx * vx + vy * vy)
     beta = ca.atan2(vy, vx)
-    return (1 - n * kappa) / (v * ca.cos(xi + beta))
+    return (1 - n * kappa) / (v * ca.fmax(ca.cos(xi + beta), COS_FLOOR))
 
 
 def body_state(z):
@@ -66,7 +82,8 @@ def lap_model(load_transfer: str = "exact") -> ca.Function:
     ``"fixed_point"`` ignores ``a_lt`` and closes the loop as the explicit model does
     (the registry's ``car_ocp_diagnostics``, the core's 4-iteration fixed point).
 
-    ``D`` is the friction ellipse's radius ``mphub_sym.tyre.ellipse_radius`` with the car's
+    ``D`` is the friction ellipse's radius ``mphub_sym.tyre.ellipse_radius`` (floored at
+    :data:`D_FLOOR_N`, so a lifted wheel gives finite terms) with the car's
     ``ellipse_load_sensitivity``: 1 (the default) the tyre's peak force ``mu_eff(Fz) Fz``, 0 the
     load-insensitive ``mu_eff(0) Fz`` of TUM's optimiser (``tum_racecar()``: its ellipse is
     ``mu Fz`` while its Magic Formula peaks at ``mu Fz (1 - 0.1 Fz / 3000)``).
@@ -90,8 +107,8 @@ def lap_model(load_transfer: str = "exact") -> ca.Function:
     dz = ca.vertcat(sf * xdot[3], sf * xdot[4], sf * xdot[5],
                     sf * (vx * ca.sin(xi) + vy * ca.cos(xi)),
                     sf * r - kappa)
-    D = ellipse_radius(Fz, p.mu, p.k_load, p.Fz0, p.ellipse_load_sensitivity)
-    grip2 = (Fx * Fx + Fy * Fy) / (D * D + 1e-6)
+    D = ca.fmax(ellipse_radius(Fz, p.mu, p.k_load, p.Fz0, p.ellipse_load_sensitivity), D_FLOOR_N)
+    grip2 = (Fx * Fx + Fy * Fy) / (D * D)
     fx = Fx / D
     fy = Fy / D
     headroom = ca.sqrt(1 + HEADROOM_EPS - fy * fy)
@@ -100,6 +117,43 @@ def lap_model(load_transfer: str = "exact") -> ca.Function:
                         ca.vertcat(out["ax"], out["ay"])],
                        ["z", "u", "a_lt", "kappa", "p"],
                        ["dz_ds", "dt_ds", "grip2", "fx", "headroom", "alpha", "lt_residual", "a"], {"cse": True})
+
+
+@dataclass(frozen=True)
+class LapStructure:
+    """The structural choices of the lap-time NLP: which constraint rows exist.
+
+    Everything else is a number that the NLP takes as a parameter or a bound, so two problems of
+    the same structure share one interval Function (and one compiled library) whatever their
+    values. A limit that is infinite has no row (no inequality in the KKT system, which costs MUMPS
+    time); its sensitivity is zero.
+
+    Parameters
+    ----------
+    load_transfer : ``"exact"`` or ``"fixed_point"`` (see :class:`LapProblem`).
+    slip_limit : peak-slip rows ``|alpha| <= alpha_peak`` for every wheel.
+    front_fx : the front wheels carry a longitudinal force (front drive, front brakes or rolling
+        resistance), so they have friction-ellipse rows; without it the Magic Formula alone keeps
+        their ``|Fy| <= D``.
+    power_limit : a row ``F_drive vx / P_max <= 1`` at every collocation point (``P_max`` finite).
+    rate_limits : which of the ``delta``, ``F_drive``, ``F_brake`` rate limits are finite (two rows
+        each per interval).
+    """
+
+    load_transfer: str = "exact"
+    slip_limit: bool = True
+    front_fx: bool = False
+    power_limit: bool = False
+    rate_limits: tuple = (False, False, False)
+
+    @classmethod
+    def of(cls, car: CarParams, load_transfer: str = "exact", slip_limit: bool = True) -> "LapStructure":
+        """The structure of the lap-time problem of ``car``."""
+        return cls(load_transfer=load_transfer, slip_limit=bool(slip_limit),
+                   front_fx=bool(car.drive_split_f > 0 or car.brake_split_f > 0 or car.c_roll > 0),
+                   power_limit=bool(np.isfinite(car.P_max)),
+                   rate_limits=tuple(bool(np.isfinite(r)) for r in
+                                     (car.delta_rate_max, car.F_drive_rate_max, car.F_brake_rate_max)))
 
 
 @dataclass(frozen=True, eq=False)
@@ -127,6 +181,11 @@ class LapProblem:
         validate_track(self.track, min_width_m=self.car.width)
         if self.slip_limit:
             self.peak_slip_angles()
+
+    @property
+    def structure(self) -> LapStructure:
+        """Which constraint rows the problem has (:class:`LapStructure`)."""
+        return LapStructure.of(self.car, self.load_transfer, self.slip_limit)
 
     def n_bounds(self, s) -> tuple[np.ndarray, np.ndarray]:
         """Track limits on the lateral offset at arc lengths ``s``: the car's centre stays half its

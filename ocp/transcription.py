@@ -18,12 +18,22 @@ import numpy as np
 
 from mphub_sym.aero import drag_force
 
-from .problem import CONTROL_NAMES, STATE_NAMES, LapProblem, lap_model
+from mphub_sym.params import CarParams, ParamView
+
+from .problem import CONTROL_NAMES, STATE_NAMES, LapProblem, LapStructure, lap_model
 from . import assembly, compiled
 
-__all__ = ["RadauCollocation", "NLPSolution", "collocation_matrices"]
+__all__ = ["RadauCollocation", "NLPSolution", "collocation_matrices", "STATE_SCALES", "CONTROL_SCALES",
+           "ACCEL_SCALES"]
 
 _WHEELS = ("FL", "FR", "RL", "RR")
+STATE_SCALES = np.array([50.0, 2.0, 1.0, 5.0, 0.2])
+"""Scale (SI per unit) of ``[vx, vy, r, n, xi]``: m/s, m/s, rad/s, m, rad."""
+CONTROL_SCALES = np.array([0.2, 12e3, 12e3])
+"""Scale of ``[delta, F_drive, F_brake]``: rad, N (about a car's weight), N. The control
+regularisation acts on the scaled changes, so these also set its weights in SI units."""
+ACCEL_SCALES = np.array([9.81, 9.81])
+"""Scale of the load-transfer accelerations ``[ax, ay]`` (m/s^2)."""
 
 
 def collocation_matrices(degree: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -81,6 +91,14 @@ class NLPSolution:
     lam_g: np.ndarray | None = None
     stopped: bool = False
     """Whether ``should_stop`` ended the solve (an interrupt, a time limit, a client gone)."""
+    par: np.ndarray | None = None
+    """The NLP's parameter vector (see :meth:`RadauCollocation.parameter_vector`)."""
+    bounds: dict | None = None
+    """``lbx``, ``ubx`` (scaled variables), ``lbg``, ``ubg`` of the NLP, as arrays."""
+    degree: int = 2
+    regularisation: tuple = (0.03, 1e-3, 1e-3)
+    """The transcription's collocation degree and control regularisation (to rebuild its
+    interval Functions, e.g. for :func:`ocp.sensitivities`)."""
 
 
 class _Progress(ca.Callback):
@@ -180,29 +198,33 @@ class RadauCollocation:
 
     # --- scaling ----------------------------------------------------------------------------
     @staticmethod
-    def scales(problem: LapProblem) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Scale factors of states, controls and load-transfer accelerations (SI per unit)."""
-        c = problem.car
-        v_ref = min(c.v_max, 50.0)
-        F_ref = c.m * c.g
-        return (np.array([v_ref, 2.0, 1.0, 5.0, 0.2]), np.array([0.2, F_ref, F_ref]),
-                np.array([c.g, c.g]))
+    def scales(problem: LapProblem | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Scale factors (SI per unit) of the states ``[vx, vy, r, n, xi]``, the controls and the
+        load-transfer accelerations: :data:`STATE_SCALES`, :data:`CONTROL_SCALES`,
+        :data:`ACCEL_SCALES`. They are constants of the transcription, the same for every car, so
+        that the compiled interval library and a same-grid warm start (primal and dual point) do
+        not depend on the car's values (``problem`` is accepted and ignored)."""
+        return STATE_SCALES.copy(), CONTROL_SCALES.copy(), ACCEL_SCALES.copy()
 
     # --- construction -----------------------------------------------------------------------
     def _interval(self, problem: LapProblem):
         """One interval's objective, constraints and time as an SX Function ``(v, q)`` of its
         scaled local variables ``v = [zk, zc, uk, ak, zn, un]`` (this node's state, interior
         collocation states, control and load-transfer accelerations, the next node's state and
-        control) and its parameters ``q = [kappa (d), h, car parameters, peak slip angles]``."""
+        control) and its parameters ``q = [kappa (d), h, car parameters, peak slip angles]``.
+
+        Only the problem's :class:`~ocp.problem.LapStructure` shapes it: every value, the power and
+        rate limits included, enters through ``q``."""
+        return self.interval_function(problem.structure)
+
+    def interval_function(self, structure: LapStructure):
+        """:meth:`_interval` for a structure: ``(Function, lbg, ubg, row names)``."""
         d = self.degree
         tau, C, B = collocation_matrices(d)
-        Sz, Su, Sa = self.scales(problem)
-        exact = problem.load_transfer == "exact"
-        model = lap_model(problem.load_transfer)
-        car = problem.car
-        rates = problem.rate_limits()
-        npar = car.size()
-        front_fx = car.drive_split_f > 0 or car.brake_split_f > 0 or car.c_roll > 0
+        Sz, Su, Sa = self.scales()
+        exact = structure.load_transfer == "exact"
+        model = lap_model(structure.load_transfer)
+        npar = CarParams.size()
 
         na = 2 * d if exact else 0
         v = ca.SX.sym("v", 5 * d + 3 + na + 8)  # [zk, zc, uk, ak, zn, un]
@@ -211,6 +233,8 @@ class RadauCollocation:
         uk, ak = v[5 * d:5 * d + 3], v[5 * d + 3:5 * d + 3 + na]
         zn, un = v[5 * d + 3 + na:5 * d + 8 + na], v[5 * d + 8 + na:]
         kap, h, p, alpha_peak = q[0:d], q[d], q[d + 1:d + 1 + npar], q[d + 1 + npar:]
+        car = ParamView(CarParams, p)
+        rates = (car.delta_rate_max, car.F_drive_rate_max, car.F_brake_rate_max)
 
         pts = [zk] + [zc[5 * i:5 * i + 5] for i in range(d - 1)] + [zn]
         u = uk * Su
@@ -234,29 +258,34 @@ class RadauCollocation:
             if exact:
                 for i, nm in enumerate(("ax", "ay")):
                     add(out["lt_residual"][i] / Sa[i], 0.0, 0.0, f"load transfer {nm} (point {j})")
-            for i, wname in enumerate(_WHEELS if problem.slip_limit else ()):
+            for i, wname in enumerate(_WHEELS if structure.slip_limit else ()):
                 add(out["alpha"][i] / alpha_peak[0 if i < 2 else 1], -1.0, 1.0, f"peak slip {wname} (point {j})")
             for i, wname in enumerate(_WHEELS):
-                if i < 2 and not front_fx:
+                if i < 2 and not structure.front_fx:
                     continue  # no front Fx: the Magic Formula alone keeps |Fy| <= D
                 add(out["fx"][i] - out["headroom"][i], -np.inf, 0.0, f"friction ellipse {wname} drive (point {j})")
                 add(out["fx"][i] + out["headroom"][i], 0.0, np.inf, f"friction ellipse {wname} brake (point {j})")
-            if np.isfinite(car.P_max):
+            if structure.power_limit:
                 add(u[1] * zj[0] / car.P_max, -np.inf, 1.0, f"power (point {j})")
             dt = dt + h * B[j] * out["dt_ds"]
         du = un - uk
         for i, nm in enumerate(CONTROL_NAMES):
-            if np.isfinite(rates[i]):
+            if structure.rate_limits[i]:
                 lim = rates[i] / Su[i] * dt
                 add(du[i] - lim, -np.inf, 0.0, f"rate {nm} (up)")
                 add(du[i] + lim, 0.0, np.inf, f"rate {nm} (down)")
-        # drive and brake at once only waste: a small penalty on their product removes that
-        # degenerate direction (both act on the same wheels for a rear-braked car)
-        reg = np.asarray(self.regularisation, dtype=float) * np.ones(3)
-        obj = dt + (sum(reg[i] * du[i] ** 2 for i in range(3)) + reg[1] * uk[1] * uk[2]) / h
+        obj = dt + self.regularisation_term(uk, du, h)
         f = ca.Function("lap_interval", [v, q], [obj, ca.vertcat(*g), dt], ["v", "q"], ["obj", "g", "dt"],
                         {"cse": True})
         return f, np.array(lbg, dtype=float), np.array(ubg, dtype=float), names
+
+    def regularisation_term(self, uk, du, h):
+        """The interval's control regularisation (s): ``sum_i r_i du_i^2 / h`` on the scaled
+        control changes ``du`` (to the next interval), plus ``r_1 F_drive F_brake / h`` on the
+        scaled forces ``uk``: driving and braking at once only waste, and the product removes that
+        degenerate direction (both act on the same wheels for a rear-braked car)."""
+        reg = np.asarray(self.regularisation, dtype=float) * np.ones(3)
+        return (sum(reg[i] * du[i] ** 2 for i in range(3)) + reg[1] * uk[1] * uk[2]) / h
 
     def grid(self, problem: LapProblem):
         """Node arc lengths ``s`` (N), step ``h`` (m) and the collocation points' arc lengths
@@ -265,36 +294,46 @@ class RadauCollocation:
         tau, _, _ = collocation_matrices(self.degree)
         return s, h, s[None, :] + tau[1:, None] * h
 
-    def build(self, problem: LapProblem, progress=None) -> dict:
-        """The NLP: symbolic variables, parameters, bounds and the helper Functions."""
-        t0 = time.perf_counter()
+    def local_index(self, problem: LapProblem, N: int) -> np.ndarray:
+        """``(nv, N)`` positions in the NLP's variable vector of each interval's local variables:
+        column ``k`` of ``W`` (``nw x N``, column-major in ``w``), then the next node's state and
+        control."""
         d = self.degree
-        exact = problem.load_transfer == "exact"
-        s, h, s_pts = self.grid(problem)
-        N = s.size
-        f_int, lbg1, ubg1, names = self._interval(problem)
-        na = 2 * d if exact else 0
-        nw = 5 + 5 * (d - 1) + 3 + na
-        # interval k's local variables: column k of W (nw x N, column-major in w), then the
-        # next node's state and control
+        nw = self.node_size(problem)
         node = np.arange(N)
         nxt = (node + 1) % N
-        index = np.vstack([np.arange(nw)[:, None] + nw * node[None, :],
-                           np.arange(5)[:, None] + nw * nxt[None, :],
-                           np.arange(5 * d, 5 * d + 3)[:, None] + nw * nxt[None, :]])
-        npar = problem.car.size() + 2
+        return np.vstack([np.arange(nw)[:, None] + nw * node[None, :],
+                          np.arange(5)[:, None] + nw * nxt[None, :],
+                          np.arange(5 * d, 5 * d + 3)[:, None] + nw * nxt[None, :]])
 
-        def interval_parameters(par):
-            K = ca.reshape(par[0:d * N], d, N)
-            return ca.vertcat(K, ca.repmat(par[d * N], 1, N), ca.repmat(par[d * N + 1:], 1, N))
+    def node_size(self, problem: LapProblem) -> int:
+        """Variables per node: states at the node and interior points, control, accelerations."""
+        d = self.degree
+        return 5 * d + 3 + (2 * d if problem.load_transfer == "exact" else 0)
 
-        funs = assembly.interval_functions(f_int)
-        if self.compile:
-            funs = compiled.compiled_interval_functions(funs, progress)
-        nlp = assembly.assemble(funs, index, nw * N, interval_parameters, d * N + 1 + npar)
+    def parameter_vector(self, problem: LapProblem, s, h) -> np.ndarray:
+        """The NLP's parameter vector ``[kappa (d x N, column-major), h, car vector, peak slip
+        angles (front, rear)]``; :meth:`interval_parameters` spreads it over the intervals."""
+        kap = np.tile(problem.track.interval_curvature(s, h)[None, :], (self.degree, 1))
+        return np.concatenate([kap.ravel(order="F"), [h], problem.car.vector(), problem.peak_slip_angles()])
 
-        # bounds on the scaled variables
-        Sz, Su, Sa = self.scales(problem)
+    def interval_parameters(self, par, N: int):
+        """``(nq, N)`` interval parameters ``q_k = [kappa_k (d), h, car, alpha_peak]`` from the NLP
+        parameter vector (an MX, or a numpy vector)."""
+        d = self.degree
+        if isinstance(par, np.ndarray):
+            return np.vstack([par[0:d * N].reshape((d, N), order="F"), np.tile(par[d * N:, None], (1, N))])
+        K = ca.reshape(par[0:d * N], d, N)
+        return ca.vertcat(K, ca.repmat(par[d * N], 1, N), ca.repmat(par[d * N + 1:], 1, N))
+
+    def variable_bounds(self, problem: LapProblem, s, s_pts) -> tuple[np.ndarray, np.ndarray]:
+        """Bounds ``(lbw, ubw)`` of the scaled variables, each ``(nw, N)``: speed, heading and
+        track limits on the states at every collocation point, force and steering limits on the
+        controls, +-10 (scaled) on the load-transfer accelerations."""
+        d = self.degree
+        N = s.size
+        nw = self.node_size(problem)
+        Sz, Su, Sa = self.scales()
         zlo, zhi = problem.state_bounds()
         ulo, uhi = problem.control_bounds()
         lbw = np.zeros((nw, N))
@@ -309,16 +348,34 @@ class RadauCollocation:
             ubw[5 * j:5 * j + 5] = hi / Sz[:, None]
         lbw[5 * d:5 * d + 3] = (ulo / Su)[:, None]
         ubw[5 * d:5 * d + 3] = (uhi / Su)[:, None]
-        if exact:
+        if problem.load_transfer == "exact":
             lbw[5 * d + 3:] = -10.0
             ubw[5 * d + 3:] = 10.0
-        kap = np.tile(problem.track.interval_curvature(s, h)[None, :], (d, 1))
-        par_val = np.concatenate([kap.ravel(order="F"), [h], problem.car.vector(), problem.peak_slip_angles()])
+        return lbw, ubw
+
+    def build(self, problem: LapProblem, progress=None) -> dict:
+        """The NLP: symbolic variables, parameters, bounds and the helper Functions."""
+        t0 = time.perf_counter()
+        d = self.degree
+        s, h, s_pts = self.grid(problem)
+        N = s.size
+        f_int, lbg1, ubg1, names = self._interval(problem)
+        nw = self.node_size(problem)
+        index = self.local_index(problem, N)
+        npar = CarParams.size() + 2
+        funs = assembly.interval_functions(f_int)
+        if self.compile:
+            funs = compiled.compiled_interval_functions(funs, progress)
+        nlp = assembly.assemble(funs, index, nw * N, lambda par: self.interval_parameters(par, N),
+                                d * N + 1 + npar)
+        lbw, ubw = self.variable_bounds(problem, s, s_pts)
+        par_val = self.parameter_vector(problem, s, h)
         lbg = np.tile(lbg1, N)
         ubg = np.tile(ubg1, N)
         return {"nlp": nlp.nlp, "derivatives": nlp.options(), "dt_fun": nlp.dt, "g_fun": nlp.g, "lbx": lbw.ravel(order="F"),
                 "ubx": ubw.ravel(order="F"), "lbg": lbg, "ubg": ubg, "p": par_val, "names": names,
-                "s": s, "h": h, "s_pts": s_pts, "N": N, "nw": nw, "build_s": time.perf_counter() - t0}
+                "s": s, "h": h, "s_pts": s_pts, "N": N, "nw": nw, "index": index, "funs": funs,
+                "build_s": time.perf_counter() - t0}
 
     # --- initial guess ----------------------------------------------------------------------
     def initial_guess(self, problem: LapProblem, nlp: dict, warm_start=None) -> np.ndarray:
@@ -470,7 +527,10 @@ class RadauCollocation:
         return NLPSolution(z=z, zc=zc, u=u, a_lt=a_lt, dt=dt, s=nlp["s"], h=nlp["h"],
                            tau=collocation_matrices(d)[0], status=status, success=success,
                            iterations=iterations, solve_s=solve_s, build_s=build_s,
-                           objective=float(dt.sum()), max_violation=max_v, violations=worst[:8], w=w)
+                           objective=float(dt.sum()), max_violation=max_v, violations=worst[:8], w=w,
+                           par=np.asarray(nlp["p"], dtype=float).copy(),
+                           bounds={k: np.asarray(nlp[k], dtype=float).copy() for k in ("lbx", "ubx", "lbg", "ubg")},
+                           degree=d, regularisation=tuple(self.regularisation))
 
 
 def speed_profile_guess(problem: LapProblem, s) -> np.ndarray:
