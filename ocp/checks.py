@@ -3,6 +3,13 @@
 * :func:`interval_defects`: integrate the registry's car in the s-domain (explicit fixed-point
   load transfer, RK4 at a fine step) from each node with that interval's optimal controls, and
   compare with the next node.
+* :func:`time_domain_defects`: the same from an independent model path: the registry's
+  time-domain ``car_ocp_rhs`` in global coordinates over each interval's time (neither
+  :func:`~ocp.problem.lap_model` nor ``time_per_distance``), against the next node's position,
+  heading and velocities.
+* :func:`geometric_lap_time`: the line's length over its speed, from its positions alone.
+* :func:`limit_report`: every limit of the car and the track on the solution, including the
+  track edges between collocation points (the collocation polynomial, densely).
 * :func:`resimulate`: drive a whole lap with the 250 Hz RK4 stepper and a tracking controller fed
   by the optimal controls (feed-forward) plus feedback on the lateral offset, relative heading and
   speed; report the lap time and how far the car strays from the line.
@@ -15,13 +22,15 @@ import casadi as ca
 import numpy as np
 
 from mphub_sym import car_diagnostics, car_step
-from mphub_sym.registry import car_ocp_step
+from mphub_sym.registry import car_ocp_diagnostics, car_ocp_forces, car_ocp_rhs, car_ocp_step
+from mphub_sym.tyre import ellipse_radius
 from mphub_sym.integrate import DT, rk4
 from mphub_sym.params import CarParams
 
 from .problem import STATE_NAMES, lap_model
 
-__all__ = ["interval_defects", "resimulate", "Resimulation", "demo_rear_headroom"]
+__all__ = ["interval_defects", "time_domain_defects", "geometric_lap_time", "limit_report", "resimulate",
+           "Resimulation", "demo_rear_headroom"]
 
 
 def interval_defects(result, substeps: int = 16) -> dict:
@@ -62,6 +71,143 @@ def interval_defects(result, substeps: int = 16) -> dict:
     return {"max": {nm: float(defect[i].max()) for i, nm in enumerate(STATE_NAMES)},
             "argmax_s_m": {nm: float(line.s_m[k[i]]) for i, nm in enumerate(STATE_NAMES)},
             "relative": float((defect / span[:, None]).max())}
+
+
+def _global_states(result) -> np.ndarray:
+    """``(6, N)`` registry states ``[X, Y, psi, vx, vy, r]`` of the line's nodes."""
+    line = result.racing_line
+    return np.vstack([line.x_m, line.y_m, line.psi_rad, line.vx_mps, line.vy_mps, line.r_radps])
+
+
+def time_domain_defects(result, substeps: int = 16) -> dict:
+    """Mismatch between each node and the registry's time-domain car driven from the previous one.
+
+    From each node's global state (position from the track and ``n``, heading ``psi + xi``,
+    velocities) the registry's ``car_ocp_rhs`` (lap-time inputs, fixed-point load transfer, time
+    as independent variable) is integrated with RK4 in ``substeps`` steps over the interval's time
+    ``dt_k`` with the interval's controls, and compared with the next node. This path shares the
+    body model with the transcription but none of its s-domain relations (``lap_model``,
+    ``time_per_distance``, the curvilinear kinematics, the time quadrature), so an error there
+    shows as a position or heading defect.
+
+    Returns ``{"position_max_m", "position_rms_m", "along_max_m", "across_max_m", "psi_max_rad",
+    "vx_max_mps", "vy_max_mps", "r_max_radps", "argmax_s_m"}`` (``along``/``across``: the position
+    defect split along and across the car's heading at the next node).
+    """
+    line = result.racing_line
+    N = line.s_m.size
+    m = int(substeps)
+    x = ca.SX.sym("x", 6)
+    u = ca.SX.sym("u", 3)
+    p = ca.SX.sym("p", CarParams.size())
+    T = ca.SX.sym("T")
+    rhs = car_ocp_rhs()
+    xe = x
+    for _ in range(m):
+        xe = rk4(lambda t, z: rhs(z, u, p), 0, xe, T / m)
+    flow = ca.Function("time_flow", [x, u, p, T], [xe]).map(N)
+    X = _global_states(result)
+    U = np.vstack([line.delta_rad, line.F_drive_N, line.F_brake_N])
+    Xe = np.array(flow(X, U, np.tile(result.car.vector()[:, None], (1, N)), result.nlp.dt[None, :]))
+    Xn = np.roll(X, -1, axis=1)
+    d = Xe - Xn
+    d[2] = np.mod(d[2] + np.pi, 2 * np.pi) - np.pi
+    pos = np.hypot(d[0], d[1])
+    c, s = np.cos(Xn[2]), np.sin(Xn[2])
+    along, across = d[0] * c + d[1] * s, -d[0] * s + d[1] * c
+    return {"position_max_m": float(pos.max()), "position_rms_m": float(np.sqrt(np.mean(pos ** 2))),
+            "along_max_m": float(np.abs(along).max()), "across_max_m": float(np.abs(across).max()),
+            "psi_max_rad": float(np.abs(d[2]).max()), "vx_max_mps": float(np.abs(d[3]).max()),
+            "vy_max_mps": float(np.abs(d[4]).max()), "r_max_radps": float(np.abs(d[5]).max()),
+            "argmax_s_m": float(line.s_m[int(pos.argmax())])}
+
+
+def geometric_lap_time(line) -> float:
+    """The lap time of a racing line from its positions and speeds alone (s): the sum over the
+    closed polygon of the nodes of ``arc / mean speed``, each chord ``c`` lengthened to the arc
+    ``c (1 + (c kappa)^2 / 24)`` of the line's curvature ``kappa`` (mean of the two nodes), with
+    the speed ``sqrt(vx^2 + vy^2)`` averaged over the two nodes. It does not use the
+    transcription's ``dt/ds``; at 8 m it matches the solved lap to about 1e-4."""
+    x, y = np.append(line.x_m, line.x_m[0]), np.append(line.y_m, line.y_m[0])
+    v = np.hypot(line.vx_mps, line.vy_mps)
+    v = np.append(v, v[0])
+    k = np.append(line.kappa_radpm, line.kappa_radpm[0])
+    chord = np.hypot(np.diff(x), np.diff(y))
+    arc = chord * (1 + (chord * 0.5 * (k[:-1] + k[1:])) ** 2 / 24)
+    return float(np.sum(arc / (0.5 * (v[:-1] + v[1:]))))
+
+
+def _collocation_states(result) -> tuple[np.ndarray, np.ndarray]:
+    """States at every collocation point ``tau_1..tau_d`` of every interval, ``(5, N, d)``, and
+    the points' arc lengths ``(N, d)``."""
+    sol = result.nlp
+    zn = np.roll(sol.z, -1, axis=1)
+    Z = np.concatenate([sol.zc, zn[:, :, None]], axis=2)
+    S = sol.s[:, None] + sol.tau[None, 1:] * sol.h
+    return Z, S
+
+
+def limit_report(result, samples: int = 8) -> dict:
+    """Every limit on a solved lap, as the largest ratio of use to limit (1 = on the limit).
+
+    ``power`` ``F_drive vx / P_max`` at every collocation point (the interval's force, the point's
+    speed); ``F_drive``, ``F_brake`` over their limits; ``delta`` over ``delta_max``; the rates
+    ``|u_k+1 - u_k| / (rate dt_k)`` of steering, drive and brake force; ``v_max`` ``vx / v_max``
+    and ``v_min`` ``v_min / vx``; ``ellipse`` the largest ``sqrt(Fx^2 + Fy^2) / D`` of any wheel at
+    any collocation point, from the registry's ``car_ocp_forces`` with the solution's load-transfer
+    accelerations and ``D = ellipse_radius`` (the problem allows ``1 + 1e-4``: the headroom's
+    smoothing); ``cos_min`` the smallest ``cos(xi + beta)`` (compare :data:`~ocp.problem.COS_FLOOR`).
+    An infinite limit gives 0.
+
+    ``edge_margin_m``: the smallest distance between the car's side (half its ``width`` from its
+    centre) and a track edge, evaluating the collocation polynomial of ``n`` at ``samples`` points
+    per interval (the track limits are imposed at the collocation points only), negative if the
+    car crosses an edge; ``edge_margin_s_m`` where.
+    """
+    car, tr, sol = result.car, result.track, result.nlp
+    Z, S = _collocation_states(result)
+    N, d = S.shape
+    u = sol.u
+    F_drive, F_brake = u[1][:, None], u[2][:, None]
+    vx = Z[0]
+    ratio = lambda use, lim: float(np.max(use) / lim) if np.isfinite(lim) else 0.0
+    out = {"power": ratio(F_drive * vx, car.P_max),
+           "F_drive": ratio(u[1], car.F_drive_max), "F_brake": ratio(u[2], car.F_brake_max),
+           "delta": ratio(np.abs(u[0]), car.delta_max),
+           "v_max": float(max(vx.max(), sol.z[0].max()) / car.v_max),
+           "v_min": float(car.v_min / min(vx.min(), sol.z[0].min()))}
+    du = np.abs(np.roll(u, -1, axis=1) - u)
+    for i, (name, lim) in enumerate((("delta_rate", car.delta_rate_max), ("F_drive_rate", car.F_drive_rate_max),
+                                     ("F_brake_rate", car.F_brake_rate_max))):
+        out[name] = float(np.max(du[i] / (lim * sol.dt))) if np.isfinite(lim) else 0.0
+    beta = np.arctan2(Z[1], Z[0])
+    out["cos_min"] = float(np.cos(Z[4] + beta).min())
+    # friction ellipse from the registry's forces (not lap_model's normalised terms)
+    x6 = np.vstack([np.zeros((3, N * d)), Z[0:3].reshape(3, -1)])
+    U = np.repeat(u, d, axis=1)
+    P = np.tile(car.vector()[:, None], (1, N * d))
+    if sol.a_lt is None:   # fixed-point load transfer
+        f = car_ocp_diagnostics().map(N * d)(x=x6, u=U, p=P)
+    else:
+        f = car_ocp_forces().map(N * d)(x=x6, u=U, a_lt=sol.a_lt.reshape(2, -1), p=P)
+    Fz, Fx, Fy = (np.array(f[k]) for k in ("Fz", "Fx", "Fy"))
+    D = np.array(ellipse_radius(ca.DM(Fz), car.mu, car.k_load, car.Fz0, car.ellipse_load_sensitivity))
+    out["ellipse"] = float(np.max(np.hypot(Fx, Fy) / np.maximum(D, 1e-9)))
+    # track edges along the collocation polynomial of n
+    tau = sol.tau
+    pts_n = np.concatenate([sol.z[3][:, None], Z[3]], axis=1)     # (N, d + 1): n at tau_0..tau_d
+    t = np.linspace(0, 1, samples + 1)
+    basis = np.array([[np.prod([(ti - tau[m]) / (tau[r] - tau[m]) for m in range(d + 1) if m != r])
+                       for r in range(d + 1)] for ti in t])     # (samples + 1, d + 1)
+    n_dense = pts_n @ basis.T                                     # (N, samples + 1)
+    s_dense = sol.s[:, None] + t[None, :] * sol.h
+    e = tr.at(np.mod(s_dense.ravel(), tr.length))
+    nd = n_dense.ravel()
+    margin = np.minimum(e["w_left"] - nd, e["w_right"] + nd) - 0.5 * car.width
+    k = int(np.argmin(margin))
+    out["edge_margin_m"] = float(margin[k])
+    out["edge_margin_s_m"] = float(np.mod(s_dense.ravel()[k], tr.length))
+    return out
 
 
 def demo_rear_headroom() -> ca.Function:
@@ -123,6 +269,8 @@ def resimulate(result, k_xi: float = 1.0, k_n: float = 1.5, k_r: float = 0.05, k
 
     Controller: ``delta = delta_ref - k_xi (xi - xi_ref) - atan(k_n (n - n_ref) / vx)
     - k_r (r - r_ref)``; longitudinal force ``F = F_drive_ref - F_brake_ref + m k_v (vx_ref - vx)``
+    (the feed-forward ``delta_ref``, ``F_drive_ref``, ``F_brake_ref`` held over each interval, as
+    in the transcription; the state references interpolated linearly)
     on the rear wheels, converted to the demo's ``thr = F / H`` with the rear headroom ``H``
     (:func:`demo_rear_headroom`), clipped to [-1, 1]. References are interpolated at the car's
     projection on the centre line.
@@ -155,6 +303,12 @@ def resimulate(result, k_xi: float = 1.0, k_n: float = 1.5, k_r: float = 0.05, k
         return np.interp(s, s_ext, closed[key])
 
     F_net = line.F_drive_N - line.F_brake_N
+
+    def held(v, s):
+        # the transcription's controls are constant over each interval [s_k, s_k+1): held, not
+        # interpolated (interpolating them shifts the feed-forward by half an interval)
+        k = np.searchsorted(line.s_m, s, side="right") - 1
+        return v[k % v.size]
     x = np.array([line.x_m[0], line.y_m[0], line.psi_rad[0], line.vx_mps[0], line.vy_mps[0], line.r_radps[0]])
     ts, ss, ns, vs = [], [], [], []
     s_prev, travelled, thr, t = 0.0, 0.0, 0.0, 0.0
@@ -186,10 +340,10 @@ def resimulate(result, k_xi: float = 1.0, k_n: float = 1.5, k_r: float = 0.05, k
         max_err = max(max_err, abs(err))
         min_margin = min(min_margin, tr.w_left[j] - n - car.width / 2, tr.w_right[j] + n - car.width / 2)
         vx = x[3]
-        delta = (ref(line.delta_rad, s) - k_xi * (xi - ref(line.xi_rad, s))
+        delta = (held(line.delta_rad, s) - k_xi * (xi - ref(line.xi_rad, s))
                  - np.arctan(k_n * err / max(vx, 1.0)) - k_r * (x[5] - ref(line.r_radps, s)))
         delta = float(np.clip(delta, -car.delta_max, car.delta_max))
-        F = ref(F_net, s) + car.m * k_v * (ref(line.vx_mps, s) - vx)
+        F = held(F_net, s) + car.m * k_v * (ref(line.vx_mps, s) - vx)
         ts.append(t), ss.append(travelled), ns.append(n), vs.append(vx)
         xn, thr = step(x, delta, F, thr, pvec)
         x, thr = np.array(xn).ravel(), float(thr)

@@ -1,4 +1,6 @@
-"""The minimum-lap-time problem (issue 4): regression, feasibility, limits, failure report."""
+"""The minimum-lap-time problem: regression laps, the model against independent paths (the
+registry's time-domain car, the line's geometry), every limit on a solved tum-racecar lap,
+re-simulation, failure report."""
 from __future__ import annotations
 
 import json
@@ -9,19 +11,44 @@ import pytest
 import ocp
 from mphub_sym import seed_car
 from mphub_sym.cli import main as mphub_main
-from ocp.checks import interval_defects, resimulate
+from mphub_sym import tum_racecar
+from ocp.checks import geometric_lap_time, interval_defects, limit_report, resimulate, time_domain_defects
+from ocp.problem import COS_FLOOR, D_FLOOR_N, HEADROOM_EPS
 from ocp.racing_line import JSON_LINE_FIELDS, OPTIONAL_LINE_FIELDS
 
 STEP_M = 8.0
-REFERENCE_LAP_S = 60.138
-"""Seed car on the default circuit, Radau-2 collocation at 8 m, exact load transfer (recorded
-2026-12-13 with CasADi 3.8.2 / IPOPT 3.14 / MUMPS); recorded after the change to interval-mean curvature."""
-REGRESSION_TOL = 2e-3
+REFERENCE_LAP_S = 60.126454
+"""Seed car on the default circuit, Radau-2 collocation at 8 m, exact load transfer, virtual
+machine (recorded 2026-12-15, CasADi 3.8.2, IPOPT 3.14.19, MUMPS 5.8.2)."""
+LIMITED_STEP_M = 3.0
+LIMITED_LAP_S = 68.592520
+"""tum-racecar with limits that bind (:func:`limited_tum_racecar`) on the default circuit at 3 m,
+compiled (recorded 2026-12-15, same versions)."""
+REGRESSION_REL = 1e-5
+"""The regression laps are the converged optimum to IPOPT's tolerance 1e-6: they may change only
+with the model (``mphub_sym``'s relations, ``ocp.problem``), the transcription (degree, step,
+scaling, regularisation, curvature) or IPOPT's options, and each such change re-records them in
+the same commit, saying why. A drift above 1e-5 without one is a bug: the side-slip term of
+``dn/ds`` scaled by 0.9 moves the seed lap by 1.7e-3, ``1 - n kappa`` by 0.9 in ``dt/ds`` 1.0e-3."""
+
+
+def limited_tum_racecar():
+    """tum-racecar with a 50 m/s speed limit and slower steering (0.25 rad/s), drive (30 kN/s)
+    and brake (80 kN/s) force rates, so that on the default circuit the power, drive-force,
+    speed and all three rate limits bind somewhere (a check of a limit that never binds cannot
+    fail)."""
+    return tum_racecar().replace(v_max=50.0, delta_rate_max=0.25, F_drive_rate_max=30e3, F_brake_rate_max=80e3)
 
 
 @pytest.fixture(scope="module")
 def lap():
     return ocp.solve_lap(ocp.default_track(), seed_car(), step_m=STEP_M, compile=False)
+
+
+@pytest.fixture(scope="module")
+def limited_lap():
+    return ocp.solve_lap(ocp.default_track(), limited_tum_racecar(), step_m=LIMITED_STEP_M,
+                         car_name="tum-racecar, limited")
 
 
 def test_time_per_distance_is_one_over_speed_on_the_centre_line():
@@ -33,11 +60,54 @@ def test_time_per_distance_is_one_over_speed_on_the_centre_line():
     assert float(ocp.time_per_distance(0.0, -b, 30.0, 2.0, 0.0)) == pytest.approx(1 / np.hypot(30.0, 2.0))
 
 
+def test_time_per_distance_stays_positive_when_the_velocity_points_across_the_line():
+    # xi = 1.2 rad with beta = atan2(8, 10) = 0.675 rad: cos(1.875) = -0.30, floored at 0.1
+    v = np.hypot(10.0, 8.0)
+    got = float(ocp.time_per_distance(1.0, 1.2, 10.0, 8.0, 0.02))
+    assert got == pytest.approx((1 - 0.02) / (v * COS_FLOOR), rel=1e-12)
+    assert got > 0
+
+
+def test_a_lifted_wheel_gives_finite_ellipse_terms():
+    """a_lt = [0, 40] m/s^2 (4 g to the left) unloads both left wheels completely: Fz = 0, the
+    ellipse radius 0; with the floor the normalised terms are Fx / 1 N, finite."""
+    model = ocp.lap_model("exact")
+    car = tum_racecar()                     # front brakes and rolling resistance: Fx on every wheel
+    z, u = [30.0, 0.0, 0.0, 0.0, 0.0], [0.02, 0.0, 3000.0]
+    out = model(z=z, u=u, a_lt=[0.0, 40.0], kappa=0.0, p=car.vector())
+    forces = ocp.problem.car_ocp_forces()(x=ocp.problem.body_state(z), u=u, a_lt=[0.0, 40.0], p=car.vector())
+    Fz, Fx = np.array(forces["Fz"]).ravel(), np.array(forces["Fx"]).ravel()
+    assert Fz[0] == 0 and Fz[2] == 0                       # FL and RL lifted
+    for name in ("dz_ds", "dt_ds", "grip2", "fx", "headroom", "alpha", "lt_residual", "a"):
+        assert np.all(np.isfinite(np.array(out[name]))), name
+    # front-left: brake share 0.6 / 2 of 3000 N, no rolling resistance without load
+    assert float(out["fx"][0]) == pytest.approx(-0.3 * 3000.0 / D_FLOOR_N)
+    assert float(out["fx"][0]) == pytest.approx(Fx[0] / D_FLOOR_N)
+
+
 def test_small_track_lap_time_regression(lap):
     assert lap.success, lap.status
-    assert lap.lap_time_s == pytest.approx(REFERENCE_LAP_S, rel=REGRESSION_TOL)
-    c = seed_car()
-    assert lap.lap_time_s > lap.track.length / c.v_max
+    assert lap.lap_time_s == pytest.approx(REFERENCE_LAP_S, rel=REGRESSION_REL)
+
+
+def test_lap_time_equals_the_lines_length_over_its_speed(lap, limited_lap):
+    """The reported lap (the sum of the transcription's dt/ds quadrature) against the line's own
+    geometry: arc lengths between the nodes over the mean speed (measured 1.0e-4 and 1.6e-5)."""
+    for result, tol in ((lap, 3e-4), (limited_lap, 1e-4)):
+        assert geometric_lap_time(result.racing_line) == pytest.approx(result.lap_time_s, rel=tol)
+
+
+def test_registry_time_domain_car_reproduces_each_next_node(lap, limited_lap):
+    """The registry's car_ocp_rhs in the time domain (global X, Y, psi; none of the s-domain
+    relations) driven over each interval's time with its controls lands on the next node.
+    Measured at 8 m: 4.4 cm largest, 1.1 cm rms position defect (the side-slip term of dn/ds
+    scaled by 0.9: 16 and 6.8 cm); at 3 m (tum-racecar): 2.4 mm and 0.6 mm."""
+    d = time_domain_defects(lap)
+    assert d["position_max_m"] < 0.06 and d["position_rms_m"] < 0.02
+    assert d["psi_max_rad"] < 0.02
+    d = time_domain_defects(limited_lap)
+    assert d["position_max_m"] < 0.004 and d["position_rms_m"] < 0.001
+    assert d["psi_max_rad"] < 0.001 and d["vx_max_mps"] < 0.001
 
 
 def test_line_stays_inside_the_limits(lap):
@@ -63,17 +133,41 @@ def test_integrating_the_model_over_each_interval_reproduces_the_next_node(lap):
 
 
 def test_250hz_car_step_with_tracking_controller_lands_near_the_optimal_lap_time(lap):
+    """The demo's stepper with the line's controls held per interval plus feedback. Measured at
+    8 m: +0.018 % lap time, 0.27 m largest distance from the line, 0.19 m over an edge at worst
+    (the line touches the edges at the apexes, so the tracking error shows as a negative margin;
+    the 8 m line itself is not an exact trajectory: see the time-domain defects)."""
     sim = resimulate(lap)
     assert sim.lap_time_s is not None, "the simulated car did not finish the lap"
-    assert sim.lap_time_s == pytest.approx(lap.lap_time_s, rel=0.01)
-    assert sim.max_offset_error_m < 1.5
-    assert sim.min_edge_margin_m > -lap.car.width / 2          # the car's centre stays on the track
+    assert sim.lap_time_s == pytest.approx(lap.lap_time_s, rel=5e-4)
+    assert sim.max_offset_error_m < 0.35
+    assert sim.min_edge_margin_m > -0.25
 
 
 def test_250hz_lap_time_layer_step_drives_the_line_too(lap):
-    sim = resimulate(lap, layer="ocp")                        # registry car_ocp_step, forces as inputs
-    assert sim.lap_time_s == pytest.approx(lap.lap_time_s, rel=0.01)
-    assert sim.max_offset_error_m < 1.5
+    """Registry car_ocp_step, forces as inputs (measured +0.044 %, 0.22 m, margin -0.08 m)."""
+    sim = resimulate(lap, layer="ocp")
+    assert sim.lap_time_s == pytest.approx(lap.lap_time_s, rel=1e-3)
+    assert sim.max_offset_error_m < 0.3
+    assert sim.min_edge_margin_m > -0.12
+
+
+def test_tum_racecar_lap_keeps_every_limit_where_it_binds(limited_lap):
+    """Power F_drive vx <= P_max at every collocation point, the force, speed and rate limits,
+    the friction ellipse (registry forces, D = ellipse_radius), the floor of cos(xi + beta) far
+    away, and the track edges along the collocation polynomial (margin >= -1 cm; measured
+    -0.44 cm at 3 m, -2.4 cm at 8 m)."""
+    res = limited_lap
+    assert res.success, res.status
+    assert res.lap_time_s == pytest.approx(LIMITED_LAP_S, rel=REGRESSION_REL)
+    rep = limit_report(res)
+    for name in ("power", "F_drive", "v_max", "delta_rate", "F_drive_rate", "F_brake_rate"):
+        assert 0.999 <= rep[name] <= 1 + 1e-6, (name, rep[name])        # binds, and is kept
+    for name in ("F_brake", "delta", "v_min"):
+        assert rep[name] <= 1 + 1e-6, (name, rep[name])
+    assert rep["ellipse"] <= np.sqrt(1 + HEADROOM_EPS) + 1e-6
+    assert rep["cos_min"] > 0.9 > COS_FLOOR
+    assert rep["edge_margin_m"] >= -0.01, rep
 
 
 def test_warm_start_from_the_solution_converges_in_few_iterations(lap):

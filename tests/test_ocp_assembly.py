@@ -74,6 +74,34 @@ def test_compiled_interval_library_matches_the_sx_functions(tmp_path, monkeypatc
     assert list((tmp_path / "ocp").glob("lap_interval-*.so")) == libs
 
 
+def test_one_compiled_library_serves_another_power_limit(tmp_path, monkeypatch):
+    """P_max is an NLP parameter: a lower power limit reuses the library compiled for the first
+    (same C source, no compile), and its lap equals the virtual machine's lap of that car, with
+    the power limit binding at the new value."""
+    from ocp.checks import limit_report
+    monkeypatch.setenv("MPHUB_CACHE_DIR", str(tmp_path))
+    track = ocp.default_track()
+    base, lower = tum_racecar(), tum_racecar().replace(P_max=150e3)
+    method = RadauCollocation(step_m=STEP_M)
+    src = [compiled.interval_source(assembly.interval_functions(method._interval(LapProblem(track, c))[0]))
+           for c in (base, lower)]
+    assert src[0] == src[1], "no car value may be baked into the interval functions"
+    stages = []
+    fast = ocp.solve_lap(track, base, step_m=20.0, progress=lambda e: stages.append(e.get("stage", "")))
+    assert any(s.startswith("compiled the interval functions") for s in stages)
+    libs = sorted((tmp_path / "ocp").glob("lap_interval-*.so"))
+    assert len(libs) == 1
+    stages.clear()
+    slow = ocp.solve_lap(track, lower, step_m=20.0, progress=lambda e: stages.append(e.get("stage", "")))
+    assert not any(s.startswith("compiled") for s in stages), "a new P_max compiled again"
+    assert sorted((tmp_path / "ocp").glob("lap_interval-*.so")) == libs
+    ref = ocp.solve_lap(track, lower, step_m=20.0, compile=False)
+    assert fast.success and slow.success and ref.success
+    assert slow.lap_time_s == pytest.approx(ref.lap_time_s, rel=1e-8)
+    assert slow.lap_time_s > fast.lap_time_s + 0.5
+    assert limit_report(slow)["power"] == pytest.approx(1.0, abs=1e-6)
+
+
 def test_interval_functions_refuse_mx():
     v, q = ca.MX.sym("v", 2), ca.MX.sym("q")
     with pytest.raises(TypeError, match="SX"):
