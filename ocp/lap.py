@@ -91,6 +91,7 @@ class LapResult:
     nlp: NLPSolution = field(repr=False)
     stopped: bool = False
     car_source: str | None = None
+    slip_limit: bool = True
 
     def summary(self) -> dict:
         """The figures of ``summary.json`` (plain Python numbers)."""
@@ -177,4 +178,5 @@ def solve_lap(track: Track, car: CarParams, step_m: float = 3.0, warm_start=None
                      max_violation=sol.max_violation, track=track, car=car,
                      car_name=car_name or _car_name(car), step_m=float(sol.h), n_intervals=int(sol.s.size),
                      solve_s=sol.solve_s, build_s=sol.build_s, wall_s=time.perf_counter() - t0,
-                     load_transfer=load_transfer, nlp=sol, stopped=sol.stopped, car_source=car_source)
+                     load_transfer=load_transfer, nlp=sol, stopped=sol.stopped, car_source=car_source,
+                     slip_limit=bool(slip_limit))

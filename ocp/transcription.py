@@ -99,6 +99,17 @@ class NLPSolution:
     regularisation: tuple = (0.03, 1e-3, 1e-3)
     """The transcription's collocation degree and control regularisation (to rebuild its
     interval Functions, e.g. for :func:`ocp.sensitivities`)."""
+    lam_p: np.ndarray | None = None
+    """IPOPT's (CasADi's) parameter multipliers ``-d(f + lam_g' g)/dp`` at the solution, from
+    CasADi's own derivative of the whole NLP (not the interval assembly)."""
+    live: dict | None = field(default=None, repr=False, compare=False)
+    """This process's interval Functions of the solve (compiled or not) and their layout, reused
+    by :func:`ocp.sensitivities`; not pickled (a pickled solution rebuilds them)."""
+
+    def __getstate__(self):
+        state = dict(self.__dict__)
+        state["live"] = None
+        return state
 
 
 class _Progress(ca.Callback):
@@ -294,10 +305,10 @@ class RadauCollocation:
         tau, _, _ = collocation_matrices(self.degree)
         return s, h, s[None, :] + tau[1:, None] * h
 
-    def local_index(self, problem: LapProblem, N: int) -> np.ndarray:
+    def local_index(self, problem, N: int) -> np.ndarray:
         """``(nv, N)`` positions in the NLP's variable vector of each interval's local variables:
         column ``k`` of ``W`` (``nw x N``, column-major in ``w``), then the next node's state and
-        control."""
+        control (``problem``: a :class:`~ocp.problem.LapProblem` or its ``load_transfer``)."""
         d = self.degree
         nw = self.node_size(problem)
         node = np.arange(N)
@@ -306,10 +317,12 @@ class RadauCollocation:
                           np.arange(5)[:, None] + nw * nxt[None, :],
                           np.arange(5 * d, 5 * d + 3)[:, None] + nw * nxt[None, :]])
 
-    def node_size(self, problem: LapProblem) -> int:
-        """Variables per node: states at the node and interior points, control, accelerations."""
+    def node_size(self, problem) -> int:
+        """Variables per node: states at the node and interior points, control, accelerations
+        (``problem``: a :class:`~ocp.problem.LapProblem` or its ``load_transfer``)."""
         d = self.degree
-        return 5 * d + 3 + (2 * d if problem.load_transfer == "exact" else 0)
+        load_transfer = getattr(problem, "load_transfer", problem)
+        return 5 * d + 3 + (2 * d if load_transfer == "exact" else 0)
 
     def parameter_vector(self, problem: LapProblem, s, h) -> np.ndarray:
         """The NLP's parameter vector ``[kappa (d x N, column-major), h, car vector, peak slip
@@ -476,6 +489,7 @@ class RadauCollocation:
         success = bool(stats.get("success", False))
         w = np.array(sol["x"]).ravel()
         lam = (np.array(sol["lam_x"]).ravel(), np.array(sol["lam_g"]).ravel())
+        lam_p = np.array(sol["lam_p"]).ravel()
         if not success and cb.best is not None:
             # the best iterate: IPOPT's last one unless an earlier one was less infeasible (or the
             # last is not finite)
@@ -486,9 +500,12 @@ class RadauCollocation:
             if cb.best_inf < inf_last:
                 w = cb.best
                 lam = (None, None)  # no multipliers of that iterate: warm starts use the primal only
+                lam_p = None
         out = self._unpack(problem, nlp, w, status, success, int(stats.get("iter_count", cb.iteration)),
                            solve_s, build_s)
         out.lam_x, out.lam_g = lam
+        out.lam_p = lam_p
+        out.live = {"funs": nlp["funs"], "index": nlp["index"], "names": nlp["names"]}
         out.stopped = cb.stopped
         return out
 

@@ -23,6 +23,7 @@ SUBCOMMANDS = {
     "car": ("mphub_sym.cli.car", "print a car's parameters as a commented TOML file to edit"),
     "codegen": ("mphub_sym.cli.codegen", "generate C sources, header and example for the registry Functions"),
     "bench": ("mphub_sym.cli.bench", "benchmark the stepping paths (numpy, SX VM, compiled C)"),
+    "compare": ("mphub_sym.cli.compare", "compare racing lines of one track: time delta, speed, offset, where the time goes"),
 }
 
 

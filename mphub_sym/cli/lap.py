@@ -57,6 +57,19 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--no-compile", action="store_true",
                         help="evaluate the NLP in CasADi's virtual machine instead of compiled C")
     parser.add_argument("--quiet", action="store_true", help="no per-iteration progress")
+    parser.add_argument("--sensitivities", nargs="?", const="", default=None, metavar="MAP_PARAM",
+                        type=_car_parameter,
+                        help="also write the lap time's derivatives to every car parameter (sensitivities.json, "
+                             ".csv, plots) and print the top 10; MAP_PARAM names the parameter of the track map "
+                             "(default: the top-ranked one)")
+
+
+def _car_parameter(text: str) -> str:
+    """``--sensitivities`` argument: a car parameter's name (or empty: the top-ranked one)."""
+    from mphub_sym.params import CarParams
+    if text and text not in CarParams.names():
+        raise argparse.ArgumentTypeError(f"unknown car parameter {text!r} (mphub car --show seed lists them)")
+    return text
 
 
 def load_track_arg(args):
@@ -164,7 +177,14 @@ def run(args) -> int:
         extra = {"interval_defects": defects}
         if result.stopped:
             extra["stopped_by"] = "Ctrl-C (interrupted by the user)"
-        paths = ocp.write_outputs(result, inp.out, plots=not args.no_plots, extra_summary=extra)
+        if args.sensitivities is not None:
+            from ocp.sensitivities import report_lines, write_outputs_with_sensitivities
+            paths, sens = write_outputs_with_sensitivities(result, inp.out, plots=not args.no_plots, extra_summary=extra,
+                                                           map_parameter=args.sensitivities or None)
+            for line in report_lines(sens) if sens is not None else ["no sensitivities: no multipliers"]:
+                say(line)
+        else:
+            paths = ocp.write_outputs(result, inp.out, plots=not args.no_plots, extra_summary=extra)
     where = next(iter(paths.values())).parent
     wall = time.perf_counter() - t0
     say(f"lap time {result.lap_time_s:.3f} s  status {result.status}  iterations {result.iterations}  "
