@@ -2,28 +2,29 @@
 
     python3 benchmarks/bench_lap.py                       # berlin_2018, tum-racecar, 3 m
     python3 benchmarks/bench_lap.py --refine              # berlin at 5, 3 and 2 m
-    python3 benchmarks/bench_lap.py --all                 # every circuit in ../shared/tracks, cold
-    python3 benchmarks/bench_lap.py --track default --car seed
+    python3 benchmarks/bench_lap.py --all                 # every shipped circuit, cold
+    python3 benchmarks/bench_lap.py --track default --car seed --repeat 3
 
 Each solve runs in its own process, so the wall time (and the process's CPU time, which a loaded
 machine does not inflate) includes Python start-up, imports, building
 (and, on a cache miss, compiling) the NLP, and the peak RSS is that solve's alone. The compiled
 interval functions are cached per model structure, whatever the grid (see ``ocp.compiled``);
-``--fresh-cache`` uses an empty cache folder to time a first run. Reference (TUM's own optimiser on berlin_2018, 3 m, same machine type): 85.86 s
-lap, 537 iterations, 180 s in IPOPT, 249 s wall, 1.73 GB.
+``--fresh-cache`` uses an empty cache folder to time a first run; ``--repeat K`` runs every solve
+K times and prints the medians (a shared machine is noisy). Tracks are the shipped circuits by
+name (their manifests carry the loading options) or CSV files. Reference (TUM's own optimiser on
+berlin_2018, 3 m, same machine type): 85.86 s lap, 537 iterations, 180 s in IPOPT, 249 s wall,
+1.73 GB.
 """
 from __future__ import annotations
 
 import argparse
 import json
 import os
+import statistics
 import subprocess
 import sys
 import tempfile
 from pathlib import Path
-
-TRACKS = Path(__file__).resolve().parents[1] / ".." / "shared" / "tracks"
-BERLIN = TRACKS / "gtro" / "berlin_2018.csv"
 
 
 def _single(track: str, car: str, step: float, repair: bool) -> None:
@@ -32,7 +33,8 @@ def _single(track: str, car: str, step: float, repair: bool) -> None:
     t0 = time.perf_counter()
     import ocp
     from mphub_sym.params import car_by_name
-    tr = ocp.load_track(track, allow_crossings=repair, clip_inner_width=repair)
+    # None keeps a shipped circuit's manifest options; --repair forces them on (CSV files)
+    tr = ocp.load_track(track, allow_crossings=repair or None, clip_inner_width=repair or None)
     res = ocp.solve_lap(tr, car_by_name(car), step_m=step, car_name=car)
     wall = time.perf_counter() - t0
     usage = resource.getrusage(resource.RUSAGE_SELF)
@@ -45,47 +47,57 @@ def _single(track: str, car: str, step: float, repair: bool) -> None:
                       "s_per_iteration": res.solve_s / max(res.iterations, 1)}))
 
 
-def run(track: str, car: str, step: float, repair: bool, env: dict) -> dict:
-    out = subprocess.run([sys.executable, __file__, "--single", track, car, str(step), str(int(repair))],
-                         capture_output=True,
-                         text=True, env=env, check=False)
-    lines = [ln for ln in out.stdout.splitlines() if ln.startswith("{")]
-    if out.returncode != 0 or not lines:
-        return {"track": Path(track).stem, "car": car, "step_m": step, "status": "crashed",
-                "error": out.stderr[-500:]}
-    return json.loads(lines[-1])
+def run(track: str, car: str, step: float, repair: bool, env: dict, repeat: int = 1) -> dict:
+    """One solve in a fresh process (``repeat`` times: the medians of the timings)."""
+    rows = []
+    for _ in range(max(1, repeat)):
+        out = subprocess.run([sys.executable, __file__, "--single", track, car, str(step), str(int(repair))],
+                             capture_output=True, text=True, env=env, check=False)
+        lines = [ln for ln in out.stdout.splitlines() if ln.startswith("{")]
+        if out.returncode != 0 or not lines:
+            return {"track": Path(track).stem, "car": car, "step_m": step, "status": "crashed",
+                    "error": out.stderr[-500:]}
+        rows.append(json.loads(lines[-1]))
+    row = dict(rows[0])
+    for key in ("solve_s", "build_s", "wall_s", "cpu_s", "peak_rss_gb", "s_per_iteration"):
+        row[key] = statistics.median(r[key] for r in rows)
+    row["repeats"] = len(rows)
+    row["solve_s_all"] = [r["solve_s"] for r in rows]
+    return row
 
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--single", nargs=4, metavar=("TRACK", "CAR", "STEP", "REPAIR"), help=argparse.SUPPRESS)
-    ap.add_argument("--track", default=str(BERLIN), help="track CSV or 'default'")
+    ap.add_argument("--track", default="berlin_2018", help="a shipped circuit (mphub tracks), 'default' or a CSV")
     ap.add_argument("--car", default="tum-racecar",
                     help="seed, tum-racecar or a .toml file (e.g. base = \"tum-racecar\" with "
                          "ellipse_load_sensitivity = 1 for the model's own friction-ellipse radius)")
     ap.add_argument("--step", type=float, nargs="+", default=[3.0])
     ap.add_argument("--refine", action="store_true", help="steps 5, 3 and 2 m")
-    ap.add_argument("--all", action="store_true", help="every circuit in ../shared/tracks")
+    ap.add_argument("--all", action="store_true", help="every shipped circuit")
     ap.add_argument("--repair", action="store_true",
-                    help="load tracks with allow_crossings (Suzuka's overpass) and clip_inner_width "
-                         "(surveyed hairpins tighter than their inner half-width); --all implies it")
+                    help="load CSV tracks with allow_crossings and clip_inner_width (shipped circuits "
+                         "carry their own options in their manifests)")
     ap.add_argument("--only", nargs="+", default=None, help="with --all: only these track names")
     ap.add_argument("--fresh-cache", action="store_true", help="time first runs (empty compile cache)")
     ap.add_argument("--json", default=None, help="also write the rows to this JSON file")
+    ap.add_argument("--repeat", type=int, default=1, help="solves per row (medians of the timings)")
     args = ap.parse_args()
     if args.single:
         _single(args.single[0], args.single[1], float(args.single[2]), args.single[3] == "1")
         return 0
-    if not TRACKS.is_dir():
-        print(f"reference tracks not found at {TRACKS}", file=sys.stderr)
-        return 2
     env = dict(os.environ)
     if args.fresh_cache:
         env["MPHUB_CACHE_DIR"] = tempfile.mkdtemp(prefix="mphub-bench-cache-")
-    tracks = sorted(str(p) for p in TRACKS.glob("*/*.csv")) if args.all else [args.track]
+    if args.all:
+        from ocp.circuits import circuits
+        tracks = list(circuits())
+    else:
+        tracks = [args.track]
     if args.only:
         tracks = [t for t in tracks if Path(t).stem in args.only]
-    repair = args.repair or args.all
+    repair = args.repair
     steps = [5.0, 3.0, 2.0] if args.refine else args.step
     rows = []
     print(f"car {args.car}, track repair: {repair}")
@@ -93,7 +105,7 @@ def main() -> int:
           f"{'wall s':>7s} {'CPU s':>7s} {'RSS GB':>7s}  status", flush=True)
     for tr in tracks:
         for st in steps:
-            r = run(tr, args.car, st, repair, env)
+            r = run(tr, args.car, st, repair, env, args.repeat)
             rows.append(r)
             if r["status"] == "crashed":
                 print(f"{r['track']:22s} {st:5.1f}  crashed: {r['error'][-200:]}", flush=True)

@@ -111,17 +111,21 @@ def _runs(kind: np.ndarray, s: np.ndarray, length: float, min_length: float) -> 
         kind[np.arange(a, a + ((e - a) % n)) % n] = kind[(a - 1) % n]
 
 
-def corner_spans(s, kappa, length: float, curvature: float = CORNER_CURVATURE,
-                 min_length: float = MIN_SEGMENT_M) -> list[tuple[float, float]]:
-    """``(s_start, s_end)`` (m) of each corner of a closed lap, where ``|kappa| > curvature``
-    (runs shorter than ``min_length`` merged into their neighbour). A corner across the start
-    line has ``s_end < s_start``."""
-    s = np.asarray(s, dtype=float)
+def corner_spans(track) -> list[tuple[float, float]]:
+    """``(s_start, s_end)`` (m) of each corner of a track's centre line, by the definition that
+    ``mphub tracks`` counts (:func:`ocp.circuits.count_corners`): a stretch tighter than
+    ``CORNER_RADIUS_M`` whose curvature keeps one sign and that turns by at least
+    ``CORNER_TURN_RAD``. A corner across the start line has ``s_end < s_start``."""
+    from .circuits import CORNER_RADIUS_M, CORNER_TURN_RAD
+    k = np.asarray(track.curvature, dtype=float)
+    s = np.asarray(track.s, dtype=float)
+    ds = track.length / k.size
+    sign = (np.sign(k) * (np.abs(k) > 1.0 / CORNER_RADIUS_M)).astype(int)
     out = []
-    for k, idx in _runs(np.abs(np.asarray(kappa)) > curvature, s, length, min_length):
-        if k:
+    for kind, idx in _runs(sign, s, track.length, 0.0):
+        if kind and abs(k[idx].sum() * ds) >= CORNER_TURN_RAD:
             nxt = (idx[-1] + 1) % s.size
-            out.append((float(s[idx[0]]), float(s[nxt]) if nxt else float(length)))
+            out.append((float(s[idx[0]]), float(s[nxt]) if nxt else float(track.length)))
     return out
 
 

@@ -120,10 +120,10 @@ def plot_all(result, out_dir) -> dict[str, Path]:
 
 
 def _corner_marks(ax, track) -> None:
-    """Shade the track's corners (centre-line curvature, :func:`ocp.compare.corner_spans`) and
-    label them T1, T2, ... at the top of the axes."""
+    """Shade the track's corners (:func:`ocp.compare.corner_spans`, the corners ``mphub tracks``
+    counts) and label them T1, T2, ... at the top of the axes."""
     from .compare import corner_spans
-    spans = corner_spans(track.s, track.curvature, track.length)
+    spans = corner_spans(track)
     for i, (a, b) in enumerate(spans, 1):
         parts = [(a, b)] if b > a else [(a, track.length), (0.0, b)]
         for lo, hi in parts:

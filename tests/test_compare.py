@@ -1,0 +1,116 @@
+"""Comparison of racing lines (ocp.compare, mphub compare) against closed forms of constant-speed
+laps, and on the outputs of two TOML cars."""
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+import ocp
+from mphub_sym.cli import main as mphub_main
+from ocp.compare import TrackMismatch, compare_lines, load_line_record
+from ocp.racing_line import SCHEMA
+
+TRACK = "rounded_rectangle"
+
+
+def constant_speed_line(track, v: float, n_nodes: int, car: str) -> dict:
+    """A ``mphub.racing_line/1`` document of a lap on the centre line at constant speed ``v``."""
+    s = np.arange(n_nodes) * track.length / n_nodes
+    d = track.at(s)
+    z = np.zeros_like(s)
+    line = {"s_m": s, "t_s": s / v, "x_m": d["x"], "y_m": d["y"], "psi_rad": d["heading"],
+            "kappa_radpm": d["curvature"], "vx_mps": z + v, "vy_mps": z, "r_radps": v * d["curvature"],
+            "ax_mps2": z, "ay_mps2": v * v * d["curvature"], "n_m": z, "xi_rad": z, "delta_rad": z,
+            "F_drive_N": z, "F_brake_N": z}
+    return {"schema": SCHEMA, "lap_time_s": track.length / v, "status": "synthetic", "car": car, "car_params": {},
+            "track": {"name": track.name, "x_m": d["x"].tolist(), "y_m": d["y"].tolist(),
+                      "w_tr_right_m": d["w_right"].tolist(), "w_tr_left_m": d["w_left"].tolist()},
+            "viaduct": None, "line": {k: np.asarray(v_).tolist() for k, v_ in line.items()}}
+
+
+def _write(tmp_path, name, doc):
+    path = tmp_path / f"{name}.json"
+    path.write_text(json.dumps(doc))
+    return path
+
+
+def test_constant_speed_laps_give_the_closed_form_delta_and_segment_times(tmp_path):
+    """A at 20 m/s on 100 nodes, B at 25 m/s on 77 nodes: the delta is s/25 - s/20 and every
+    segment of A takes its length over the speed."""
+    tr = ocp.load_track(TRACK)
+    a = load_line_record(_write(tmp_path, "a", constant_speed_line(tr, 20.0, 100, "A")))
+    b = load_line_record(_write(tmp_path, "b", constant_speed_line(tr, 25.0, 77, "B")))
+    cmp = compare_lines([a, b])
+    s = cmp.s_m
+    assert cmp.delta_s["B"] == pytest.approx(s / 25.0 - s / 20.0, abs=1e-9)
+    assert cmp.speed_mps["B"] == pytest.approx(np.full(s.size, 25.0))
+    kinds = {seg["kind"] for seg in cmp.segments}
+    assert kinds == {"corner", "straight"}          # constant speed: no braking zone
+    for seg in cmp.segments:
+        length = (seg["s_end_m"] - seg["s_start_m"]) % cmp.length_m
+        assert seg["time_s"]["A"] == pytest.approx(length / 20.0, rel=1e-9)
+        assert seg["time_s"]["B"] == pytest.approx(length / 25.0, rel=1e-9)
+    for lb, v in (("A", 20.0), ("B", 25.0)):
+        assert sum(t[lb] for t in cmp.totals.values()) == pytest.approx(tr.length / v, rel=1e-9)
+    lengths = [(seg["s_end_m"] - seg["s_start_m"]) % cmp.length_m for seg in cmp.segments]
+    assert sum(lengths) == pytest.approx(cmp.length_m, rel=1e-12)
+
+
+def test_lines_of_different_tracks_are_refused_naming_the_files(tmp_path, capsys):
+    a = _write(tmp_path, "a", constant_speed_line(ocp.load_track(TRACK), 20.0, 100, "A"))
+    b = _write(tmp_path, "b", constant_speed_line(ocp.load_track("handling_track"), 20.0, 100, "B"))
+    with pytest.raises(TrackMismatch, match="compare lines of one track"):
+        compare_lines([load_line_record(a), load_line_record(b)])
+    code = mphub_main(["compare", str(a), str(b), "--out", str(tmp_path / "out")])
+    err = capsys.readouterr().err
+    assert code == 2
+    assert str(a) in err and str(b) in err and "one track" in err
+    assert not (tmp_path / "out").exists()
+
+
+def test_a_track_of_the_same_length_elsewhere_is_refused(tmp_path):
+    """Same length, same shape, 10 m to the side: not the same track."""
+    tr = ocp.load_track(TRACK)
+    doc = constant_speed_line(tr, 20.0, 100, "B")
+    doc["track"]["x_m"] = (np.array(doc["track"]["x_m"]) + 10.0).tolist()
+    a = load_line_record(_write(tmp_path, "a", constant_speed_line(tr, 20.0, 100, "A")))
+    with pytest.raises(TrackMismatch, match="m apart"):
+        compare_lines([a, load_line_record(_write(tmp_path, "b", doc))])
+
+
+def test_compare_on_the_outputs_of_two_toml_cars(tmp_path, capsys):
+    grippy = tmp_path / "grippy.toml"
+    grippy.write_text('base = "tum-racecar"\nmu = 1.0\n')
+    plain = tmp_path / "plain.toml"
+    plain.write_text('base = "tum-racecar"\n')
+    for car in (plain, grippy):
+        assert mphub_main(["lap", "--track", TRACK, "--car", str(car), "--step", "8", "--quiet", "--no-plots",
+                           "--out", str(tmp_path / car.stem)]) == 0
+    capsys.readouterr()
+    out = tmp_path / "cmp"
+    code = mphub_main(["compare", str(tmp_path / "plain"), str(tmp_path / "grippy" / "racing_line.json"),
+                       "--out", str(out)])
+    text = capsys.readouterr().out
+    assert code == 0
+    doc = json.loads((out / "compare.json").read_text())
+    assert doc["schema"] == "mphub.compare/1" and doc["reference"] == "plain"
+    laps = {ln["label"]: ln["lap_time_s"] for ln in doc["lines"]}
+    assert laps["grippy"] < laps["plain"]
+    delta = np.array(doc["delta_t_s"]["grippy"])
+    assert delta[0] == 0 and delta[-1] < 0
+    # the segments partition the lap: their times add up to each lap time
+    for lb, lap in laps.items():
+        assert sum(t[lb] for t in doc["totals"].values()) == pytest.approx(lap, rel=1e-9)
+    for name in ("compare_delta.png", "compare_speed.png", "compare_offset.png", "summary.json"):
+        assert (out / name).is_file()
+    assert "where the time goes" in text and "braking" in text
+
+
+def test_corner_spans_are_the_corners_mphub_tracks_counts():
+    from ocp.circuits import circuits, count_corners
+    from ocp.compare import corner_spans
+    for name in ("default", *list(circuits())[:6]):
+        track = ocp.load_track(name)
+        assert len(corner_spans(track)) == count_corners(track), name
