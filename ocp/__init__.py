@@ -8,6 +8,7 @@ Public API::
     result = ocp.solve_lap(track, seed_car(), step_m=3.0)
     print(result.status, result.lap_time_s)
     ocp.write_outputs(result, "out/")                # racing_line.csv/.json, summary.json, plots
+    sens = ocp.sensitivities(result)                 # dT/dp of every car parameter, per interval
 
 The names are loaded on first use, so that the data modules (``ocp.track``, ``ocp.racing_line``,
 ``ocp.circuits``) can be imported without the solver.
@@ -30,6 +31,8 @@ _NAMES = {
     "RadauCollocation": "transcription",
     "write_outputs": "output",
     "interval_defects": "checks", "resimulate": "checks",
+    "sensitivities": "sensitivities", "Sensitivities": "sensitivities",
+    "compare_lines": "compare",
 }
 
 __all__ = sorted([*_NAMES, "default_track"])

@@ -20,10 +20,10 @@ the KKT system at the solution (the interior-point form: each inequality and bou
 ``dR*/dp = -d/dp [y_w' grad_w L + y_lam' g] + sum_i y_bound,i db_i/dp``. Both terms split over
 the intervals, so every interval has its share of ``dT*/dp``; the shares add up to the total.
 
-The claim needs a converged, regular optimum: :func:`sensitivities` reports the KKT residual,
-the inertia of the KKT matrix (second-order sufficiency with independent active constraints) and
-the weakly active constraints, and marks the result unreliable instead of presenting it as fact
-when one of them fails.
+The claim needs a converged, regular optimum: :func:`sensitivities` reports the KKT residual
+(recomputed from the solution), the constraint violation, the residual of the KKT solve (a singular
+matrix: dependent active constraints) and the weakly active constraints, and marks the result
+unreliable instead of presenting it as fact when the solve did not converge or one of them fails.
 """
 from __future__ import annotations
 
@@ -31,7 +31,9 @@ import csv
 import io
 import json
 import math
+import sys
 import time
+import types
 from dataclasses import dataclass, field
 from functools import lru_cache
 
@@ -328,8 +330,6 @@ def sensitivities(result, params=None) -> Sensitivities:
     y = y + lu.solve(rhs - K @ y)          # one step of iterative refinement
     kkt_solve_res = float(np.abs(K @ y - rhs).max() / max(1.0, np.abs(rhs).max()))
     timings["kkt_solve_s"] = time.perf_counter() - t1
-    # inertia: the LU's diagonal signs do not give it; count it from an LDL-free test instead:
-    # K must be nonsingular and y finite
     y_w = y[:n_w]
     y_lam = np.zeros(lam_g.size)
     y_lam[keep_g] = y[n_w:n_w + Jk.shape[0]]
@@ -423,7 +423,6 @@ def sensitivities(result, params=None) -> Sensitivities:
         s_m=sol.s.copy(), dJ_dp=shares_J[sel].sum(axis=1), regularisation=shares_R[sel].sum(axis=1),
         zero_reason=zero_reason, notes=_notes(structure, names), kkt=kkt, warnings=warnings, reliable=reliable, track=result.track.name,
         car=result.car_name, timings=timings)
-    out._lam_p_total = lam_p_total[sel] if lam_p_total is not None else None
     out.cost_s = time.perf_counter() - t0
     return out
 
@@ -512,3 +511,15 @@ def write_outputs_with_sensitivities(result, out_dir, plots: bool = True, extra_
             written.update(write_sensitivity_files(sens, result, staging.path, plots, map_parameter))
         staging.commit()
     return {name: target / p.name for name, p in written.items()}, sens
+
+
+class _CallableModule(types.ModuleType):
+    """``ocp.sensitivities`` is both this module and the function: once the module is imported
+    (``from ocp.sensitivities import ...``) the package attribute is the module, so the module
+    calls :func:`sensitivities`."""
+
+    def __call__(self, result, params=None) -> Sensitivities:
+        return sensitivities(result, params)
+
+
+sys.modules[__name__].__class__ = _CallableModule
