@@ -29,9 +29,12 @@ __all__ = ["RadauCollocation", "NLPSolution", "collocation_matrices", "STATE_SCA
 _WHEELS = ("FL", "FR", "RL", "RR")
 STATE_SCALES = np.array([50.0, 2.0, 1.0, 5.0, 0.2])
 """Scale (SI per unit) of ``[vx, vy, r, n, xi]``: m/s, m/s, rad/s, m, rad."""
-CONTROL_SCALES = np.array([0.2, 12e3, 12e3])
-"""Scale of ``[delta, F_drive, F_brake]``: rad, N (about a car's weight), N. The control
-regularisation acts on the scaled changes, so these also set its weights in SI units."""
+CONTROL_SCALES = np.array([0.2, 11772.0, 11772.0])
+"""Scale of ``[delta, F_drive, F_brake]``: rad, N, N. The forces' scale is tum-racecar's weight
+(1200 kg x 9.81 m/s^2, the scale it had when the scales were derived from the car). The control
+regularisation acts on the scaled changes, so these also set its weights in SI units; IPOPT's path
+is sensitive to them (Catalunya with tum-racecar: 45 iterations at 11,772 N, 436 at 12,000 N, the
+same lap)."""
 ACCEL_SCALES = np.array([9.81, 9.81])
 """Scale of the load-transfer accelerations ``[ax, ay]`` (m/s^2)."""
 

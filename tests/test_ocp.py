@@ -17,11 +17,11 @@ from ocp.problem import COS_FLOOR, D_FLOOR_N, HEADROOM_EPS
 from ocp.racing_line import JSON_LINE_FIELDS, OPTIONAL_LINE_FIELDS
 
 STEP_M = 8.0
-REFERENCE_LAP_S = 60.126454
+REFERENCE_LAP_S = 60.125051
 """Seed car on the default circuit, Radau-2 collocation at 8 m, exact load transfer, virtual
 machine (recorded 2026-12-15, CasADi 3.8.2, IPOPT 3.14.19, MUMPS 5.8.2)."""
 LIMITED_STEP_M = 3.0
-LIMITED_LAP_S = 68.592520
+LIMITED_LAP_S = 68.593147
 """tum-racecar with limits that bind (:func:`limited_tum_racecar`) on the default circuit at 3 m,
 compiled (recorded 2026-12-15, same versions)."""
 REGRESSION_REL = 1e-5
@@ -33,11 +33,12 @@ the same commit, saying why. A drift above 1e-5 without one is a bug: the side-s
 
 
 def limited_tum_racecar():
-    """tum-racecar with a 50 m/s speed limit and slower steering (0.25 rad/s), drive (30 kN/s)
-    and brake (80 kN/s) force rates, so that on the default circuit the power, drive-force,
-    speed and all three rate limits bind somewhere (a check of a limit that never binds cannot
-    fail)."""
-    return tum_racecar().replace(v_max=50.0, delta_rate_max=0.25, F_drive_rate_max=30e3, F_brake_rate_max=80e3)
+    """tum-racecar with a 50 m/s speed limit, 10 kN of brake force and slower steering
+    (0.25 rad/s), drive (30 kN/s) and brake (80 kN/s) force rates, so that on the default circuit
+    the power, both force limits, the speed limit and all three rate limits bind somewhere (a check
+    of a limit that never binds cannot fail)."""
+    return tum_racecar().replace(v_max=50.0, F_brake_max=10e3, delta_rate_max=0.25, F_drive_rate_max=30e3,
+                                 F_brake_rate_max=80e3)
 
 
 @pytest.fixture(scope="module")
@@ -134,9 +135,10 @@ def test_integrating_the_model_over_each_interval_reproduces_the_next_node(lap):
 
 def test_250hz_car_step_with_tracking_controller_lands_near_the_optimal_lap_time(lap):
     """The demo's stepper with the line's controls held per interval plus feedback. Measured at
-    8 m: +0.018 % lap time, 0.27 m largest distance from the line, 0.19 m over an edge at worst
-    (the line touches the edges at the apexes, so the tracking error shows as a negative margin;
-    the 8 m line itself is not an exact trajectory: see the time-domain defects)."""
+    8 m: +0.021 % lap time, 0.29 m largest distance from the line, 0.22 m over an edge at worst:
+    the demo layer splits the rear force by each wheel's headroom (a yaw moment of up to 1.6 kN m
+    that the lap-time layer's equal split did not plan) and the line touches the edges at the
+    apexes, so the tracking error shows as a negative margin (docs/lap-time.md)."""
     sim = resimulate(lap)
     assert sim.lap_time_s is not None, "the simulated car did not finish the lap"
     assert sim.lap_time_s == pytest.approx(lap.lap_time_s, rel=5e-4)
@@ -145,7 +147,8 @@ def test_250hz_car_step_with_tracking_controller_lands_near_the_optimal_lap_time
 
 
 def test_250hz_lap_time_layer_step_drives_the_line_too(lap):
-    """Registry car_ocp_step, forces as inputs (measured +0.044 %, 0.22 m, margin -0.08 m)."""
+    """Registry car_ocp_step, forces as inputs (measured +0.047 %, 0.22 m, margin -0.08 m; what
+    remains is the 8 m discretisation: at 3 m 3.6 cm and -1.1 cm)."""
     sim = resimulate(lap, layer="ocp")
     assert sim.lap_time_s == pytest.approx(lap.lap_time_s, rel=1e-3)
     assert sim.max_offset_error_m < 0.3
@@ -161,9 +164,9 @@ def test_tum_racecar_lap_keeps_every_limit_where_it_binds(limited_lap):
     assert res.success, res.status
     assert res.lap_time_s == pytest.approx(LIMITED_LAP_S, rel=REGRESSION_REL)
     rep = limit_report(res)
-    for name in ("power", "F_drive", "v_max", "delta_rate", "F_drive_rate", "F_brake_rate"):
+    for name in ("power", "F_drive", "F_brake", "v_max", "delta_rate", "F_drive_rate", "F_brake_rate"):
         assert 0.999 <= rep[name] <= 1 + 1e-6, (name, rep[name])        # binds, and is kept
-    for name in ("F_brake", "delta", "v_min"):
+    for name in ("delta", "v_min"):
         assert rep[name] <= 1 + 1e-6, (name, rep[name])
     assert rep["ellipse"] <= np.sqrt(1 + HEADROOM_EPS) + 1e-6
     assert rep["cos_min"] > 0.9 > COS_FLOOR
