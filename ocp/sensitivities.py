@@ -161,7 +161,8 @@ class Sensitivities:
                 "kkt": self.kkt}
 
     def to_json(self) -> str:
-        return json.dumps(self.as_json(), indent=1)
+        from .output import _finite              # non-finite numbers as null (JSON has none)
+        return json.dumps(_finite(self.as_json()), indent=1)
 
     def to_csv(self) -> str:
         """One row per parameter, ranked: name, unit, value, dT_dp, dT_per_percent_s, regularisation
@@ -260,7 +261,6 @@ def sensitivities(result, params=None) -> Sensitivities:
         index = method.local_index(result.load_transfer, N)
     w, lam_x, lam_g = sol.w, sol.lam_x, sol.lam_g
     lbx, ubx, lbg, ubg = (sol.bounds[k] for k in ("lbx", "ubx", "lbg", "ubg"))
-    nv = index.shape[0]
     n_w = w.size
     V = w[index]
     Q = method.interval_parameters(sol.par, N)
@@ -325,10 +325,18 @@ def sensitivities(result, params=None) -> Sensitivities:
     timings["assemble_s"] = time.perf_counter() - t1
     t1 = time.perf_counter()
     rhs = np.concatenate([grad_R, np.zeros(A.shape[0])])
-    lu = spla.splu(K, permc_spec="COLAMD", options={"SymmetricMode": False})
-    y = lu.solve(rhs)
-    y = y + lu.solve(rhs - K @ y)          # one step of iterative refinement
-    kkt_solve_res = float(np.abs(K @ y - rhs).max() / max(1.0, np.abs(rhs).max()))
+    try:
+        lu = spla.splu(K, permc_spec="COLAMD", options={"SymmetricMode": False})
+        y = lu.solve(rhs)
+        scale = max(1.0, np.abs(rhs).max())
+        kkt_solve_res = float(np.abs(K @ y - rhs).max() / scale)
+        if kkt_solve_res > 1e-12:              # one step of iterative refinement where it helps
+            y = y + lu.solve(rhs - K @ y)
+            kkt_solve_res = float(np.abs(K @ y - rhs).max() / scale)
+    except RuntimeError:                       # exactly singular: dependent active constraints
+        y, kkt_solve_res = np.full(K.shape[0], np.nan), float("inf")
+    if not np.all(np.isfinite(y)):
+        y = np.zeros(K.shape[0])               # the regularisation part left out (warned below)
     timings["kkt_solve_s"] = time.perf_counter() - t1
     y_w = y[:n_w]
     y_lam = np.zeros(lam_g.size)
@@ -398,9 +406,10 @@ def sensitivities(result, params=None) -> Sensitivities:
         warnings.append(f"KKT stationarity residual {kkt_res:.1e} above {KKT_RESIDUAL_LIMIT:g}: not at an optimum")
     if viol > 1e-5:
         warnings.append(f"constraint violation {viol:.1e}: not at a feasible point")
-    if not np.all(np.isfinite(y)) or kkt_solve_res > 1e-6:
+    if not kkt_solve_res <= 1e-6:
         warnings.append(f"the KKT matrix is singular or ill-conditioned (solve residual {kkt_solve_res:.1e}): "
-                        "the active constraints may be dependent, the regularisation part is doubtful")
+                        "the active constraints may be dependent (the multipliers not unique), and the "
+                        "regularisation part is doubtful or left out")
     n_weak = int(weak_g.sum() + weak_x.sum())
     kinds = {}
     if n_weak:

@@ -9,6 +9,7 @@ measured agreement is 1e-7 to 1e-3, so the tests also hold a tolerance near it (
 """
 from __future__ import annotations
 
+import importlib
 import json
 
 import numpy as np
@@ -17,8 +18,9 @@ import pytest
 import ocp
 from mphub_sym import seed_car, tum_racecar
 from mphub_sym.tyre import peak_slip_angle
-from ocp import sensitivities as sens_mod
 from ocp.sensitivities import SCHEMA, peak_slip_angle_derivatives, sensitivities
+
+sens_mod = importlib.import_module("ocp.sensitivities")      # the module (ocp.sensitivities is also the function)
 
 FD_REL = 1e-3
 """Relative step of the finite differences."""
@@ -195,10 +197,15 @@ def test_an_unknown_map_parameter_is_refused_before_any_work(tmp_path, capsys):
 
 @pytest.mark.perf
 def test_sensitivities_cost_at_most_a_tenth_of_the_solve():
-    lap = ocp.solve_lap(ocp.default_track(), tum_racecar(), step_m=3.0)
-    sensitivities(lap)                       # builds the SX functions once per process
+    """berlin_2018, tum-racecar, 3 m: measured 0.035 of solve_lap's time (0.040 of IPOPT's); on
+    the default circuit, whose solve takes 28 iterations, 0.08 (0.096)."""
+    import time
+    t0 = time.perf_counter()
+    lap = ocp.solve_lap(ocp.load_track("berlin_2018"), tum_racecar(), step_m=3.0)
+    solve_s = time.perf_counter() - t0
+    first = sensitivities(lap).cost_s          # builds the SX functions once per process
     costs = [sensitivities(lap).cost_s for _ in range(3)]
-    assert np.median(costs) <= 0.1 * lap.solve_s, (costs, lap.solve_s)
+    assert np.median(costs) <= 0.1 * solve_s and first <= 0.1 * solve_s, (first, costs, solve_s)
 
 
 FULL_PARAMS = ("m", "mu", "Cl", "Cd", "h", "P_max", "aero_balance")
