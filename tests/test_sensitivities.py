@@ -5,7 +5,7 @@ solution, IPOPT tolerance 1e-9) at ``p (1 +- 1e-3)`` and ``(T+ - T-) / (2 dp)`` 
 of the reported lap time (one-sided, second order, for a value at its upper limit, e.g.
 tum-racecar's ``C = 2.5``). The acceptance is 2 % or 1e-3 s per +1 %, whichever is larger; the
 measured agreement is 1e-7 to 1e-3, so the tests also hold a tolerance near it (2e-3 relative or
-1e-6 s per +1 %), which a dropped regularisation term (errors up to 7 %) fails.
+1e-6 s per +1 %), which a dropped regularisation term (errors up to 4 %) fails.
 """
 from __future__ import annotations
 
@@ -110,7 +110,8 @@ def test_a_dropped_multiplier_term_fails_the_finite_difference_check(short_lap, 
 
 def test_the_regularisation_part_is_needed(short_lap, short_fd):
     """The derivative of the regularised objective (without the adjoint correction) is off by
-    up to 7 % on this lap: it fails the tight tolerance, the corrected one passes it."""
+    up to 4 % on this lap (C_r; P_max 1.8 %): it fails the tight tolerance, the corrected one
+    passes it."""
     sens = sensitivities(short_lap)
     assert compare_with_fd(sens, short_fd, TIGHT_REL, TIGHT_PER_PERCENT_S, values=sens.dJ_dp) != []
 
