@@ -9,6 +9,7 @@ Public API::
     print(result.status, result.lap_time_s)
     ocp.write_outputs(result, "out/")                # racing_line.csv/.json, summary.json, plots
     table = ocp.sweep("study.toml")                  # a setup sweep on Dask (docs/sweep.md)
+    sens = ocp.sensitivities(result)                 # dT/dp of every car parameter, per interval
 
 The names are loaded on first use, so that the data modules (``ocp.track``, ``ocp.racing_line``,
 ``ocp.circuits``) can be imported without the solver.
@@ -33,6 +34,8 @@ _NAMES = {
     "write_outputs": "output",
     "interval_defects": "checks", "resimulate": "checks",
     "SweepSpec": "sweep_spec", "SweepSpecError": "sweep_spec",
+    "sensitivities": "sensitivities", "Sensitivities": "sensitivities",
+    "compare_lines": "compare",
 }
 
 __all__ = sorted([*_NAMES, "default_track", "sweep"])

@@ -26,6 +26,7 @@ SUBCOMMANDS = {
     "handling": ("mphub_sym.cli.handling", "handling analysis: trim, grip limit, ISO 4138 diagram, root locus, ISO 7401 step steer"),
     "fmu": ("mphub_sym.cli.fmu", "build an FMI 2.0 co-simulation FMU of the car (or the car on the viaduct)"),
     "sweep": ("mphub_sym.cli.sweep", "solve a setup sweep (many laps) on Dask distributed, resumable"),
+    "compare": ("mphub_sym.cli.compare", "compare racing lines of one track: time delta, speed, offset, where the time goes"),
 }
 
 
