@@ -506,13 +506,13 @@ def write_outputs_with_sensitivities(result, out_dir, plots: bool = True, extra_
     ``sensitivities_reliable`` and the KKT measures."""
     from mphub_sym.atomic import StagingFolder, check_result_folder
 
-    from .output import result_target, write_lap_files
+    from .output import LAP_SUMMARY_SCHEMA, result_target, write_lap_files
     sens = sensitivities(result) if result.nlp.lam_g is not None else None
     extra = dict(extra_summary or {})
     if sens is not None:
         extra["sensitivities"] = {"reliable": sens.reliable, "warnings": sens.warnings, "kkt": sens.kkt,
                                   "cost_s": sens.cost_s}
-    out = check_result_folder(out_dir, "output folder")
+    out = check_result_folder(out_dir, "output folder", kinds=(LAP_SUMMARY_SCHEMA, "legacy"))
     target = result_target(out, bool(result.success))
     with StagingFolder(target) as staging:
         written = write_lap_files(result, staging.path, plots=plots, extra_summary=extra)

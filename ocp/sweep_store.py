@@ -42,13 +42,7 @@ WARM_FILE = "warm_start.npz"
 def check_sweep_folder(out) -> Path:
     """The output folder (``check_result_folder``), refused if it holds a result of another kind
     (a ``mphub lap`` folder): a sweep continues only its own folder."""
-    path = check_result_folder(out, "--out")
-    summary = read_summary(path) if path.is_dir() else None
-    if summary is not None and summary.get("schema") != SWEEP_SCHEMA:
-        from mphub_sym.atomic import ResultFolderError
-        raise ResultFolderError(f"--out {out} holds a result of another kind ({summary.get('schema', 'a lap')}); "
-                                f"a sweep needs a new folder or one of an earlier sweep")
-    return path
+    return check_result_folder(out, "--out", kinds=(SWEEP_SCHEMA,))
 
 
 def finished_point(out: Path, point) -> dict | None:

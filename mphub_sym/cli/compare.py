@@ -60,7 +60,7 @@ def run(args) -> int:
         raise UsageError("name at least two racing_line.json files to compare")
     if args.labels is not None and len(args.labels) != len(args.lines):
         raise UsageError(f"--labels: {len(args.labels)} labels for {len(args.lines)} lines")
-    out = output_folder(args.out)
+    out = output_folder(args.out, kinds=("mphub.compare_summary/1",))
     records = []
     for text in args.lines:
         path = _line_file(text)

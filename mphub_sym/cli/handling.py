@@ -127,7 +127,7 @@ def handling_inputs(args) -> HandlingInputs:
     import numpy as np
 
     from .lap import load_car_arg
-    out = output_folder(args.out)
+    out = output_folder(args.out, kinds=("mphub.handling_summary/1",))
     car, label, source = load_car_arg(args.car)
     _check_speed_range(args, car)
     ay = 4.0 if args.ay is None and args.turn_radius is None else (
