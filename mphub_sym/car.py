@@ -269,12 +269,14 @@ def double_track(x, delta, longitudinal, p, n_iter: int = N_LOAD_ITER, accel=Non
                        lt_residual_ax=ax - ax_lt, lt_residual_ay=ay - ay_lt)
 
 
-def demo_forces(x, u, p, n_iter: int = N_LOAD_ITER) -> WheelForces:
-    """``double_track`` with the demo actuator layer ``u = [delta, thr, hb]``."""
+def demo_forces(x, u, p, n_iter: int = N_LOAD_ITER, accel=None) -> WheelForces:
+    """``double_track`` with the demo actuator layer ``u = [delta, thr, hb]`` (``accel``: see
+    :func:`double_track`)."""
     check_vector(x, 6, "car state x = [X, Y, psi, vx, vy, r]")
     check_vector(u, 3, "car input u = [delta, thr, hb]")
     vx, thr, hb = x[3], u[1], u[2]
-    return double_track(x, u[0], lambda s, D, Fz: demo_longitudinal_forces(s, D, vx, thr, hb, p), p, n_iter)
+    return double_track(x, u[0], lambda s, D, Fz: demo_longitudinal_forces(s, D, vx, thr, hb, p), p, n_iter,
+                        accel)
 
 
 def ocp_forces(x, u, p, n_iter: int = N_LOAD_ITER, accel=None) -> WheelForces:

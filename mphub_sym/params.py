@@ -326,7 +326,7 @@ CAR_NAMES = tuple(_CAR_SETS)
 """The named cars."""
 
 
-def _key_line(text: str, key: str) -> int | None:
+def toml_key_line(text: str, key: str) -> int | None:
     """The line (1-based) where ``key = ...`` or ``[key]`` is written in a TOML text, if found."""
     import re
     pat = re.compile(rf"""^\s*(\[\s*{re.escape(key)}\s*\]|(["']?){re.escape(key)}\2\s*=)""")
@@ -369,7 +369,7 @@ def load_car_toml(path) -> CarParams:
         raise ValueError(f"{path}: not valid TOML: {exc}") from None
 
     def where(key: str) -> str:
-        line = _key_line(text, key)
+        line = toml_key_line(text, key)
         return f"{path}:{line}" if line else str(path)
 
     tables = [k for k, v in data.items() if isinstance(v, dict)]

@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["DATA_DIR", "Circuit", "circuits", "find_circuit", "count_corners", "CORNER_RADIUS_M",
+__all__ = ["DATA_DIR", "Circuit", "circuits", "find_circuit", "corner_spans", "count_corners", "CORNER_RADIUS_M",
            "CORNER_TURN_RAD"]
 
 DATA_DIR = Path(__file__).resolve().parent / "track_data"
@@ -90,29 +90,27 @@ def suggestion(name: str) -> str:
     return f" (did you mean {' or '.join(real)}?)" if real else ""
 
 
-def count_corners(track, radius_m: float = CORNER_RADIUS_M, turn_rad: float = CORNER_TURN_RAD) -> int:
-    """Number of corners of a closed track: maximal stretches of its centre line whose radius is
-    below ``radius_m`` and whose curvature keeps one sign, that turn by at least ``turn_rad``
-    (a chicane counts as two corners, a slight kink as none)."""
+def corner_spans(track, radius_m: float = CORNER_RADIUS_M,
+                 turn_rad: float = CORNER_TURN_RAD) -> list[tuple[float, float]]:
+    """``(s_start, s_end)`` (m) of each corner of a closed track's centre line: a maximal stretch
+    tighter than ``radius_m`` whose curvature keeps one sign and that turns by at least
+    ``turn_rad`` (a chicane is two corners, a slight kink none). A corner across the start line
+    has ``s_end < s_start``."""
     k = np.asarray(track.curvature, dtype=float)
-    ds = track.length / k.size
-    tight = np.abs(k) > 1.0 / radius_m
-    sign = np.sign(k) * tight
-    if not tight.any():
-        return 0
-    # start the scan where the track is not in a corner, so no corner is split by the wrap-around
-    start = int(np.flatnonzero(~tight)[0]) if (~tight).any() else 0
-    sign = np.roll(sign, -start)
-    kk = np.roll(k, -start)
-    count, i, n = 0, 0, sign.size
-    while i < n:
-        if sign[i] == 0:
-            i += 1
-            continue
-        j = i
-        while j < n and sign[j] == sign[i]:
-            j += 1
-        if abs(kk[i:j].sum() * ds) >= turn_rad:
-            count += 1
-        i = j
-    return count
+    s = np.asarray(track.s, dtype=float)
+    n, ds = k.size, track.length / k.size
+    sign = (np.sign(k) * (np.abs(k) > 1.0 / radius_m)).astype(int)
+    starts = np.flatnonzero(sign != np.roll(sign, 1))
+    if starts.size == 0:     # one kind all round the lap (a circle)
+        return [(0.0, float(track.length))] if sign[0] and abs(k.sum() * ds) >= turn_rad else []
+    out = []
+    for a, e in zip(starts, np.roll(starts, -1)):
+        idx = np.arange(a, a + (e - a) % n) % n
+        if sign[a] and abs(k[idx].sum() * ds) >= turn_rad:
+            out.append((float(s[a]), float(s[e]) if e else float(track.length)))
+    return out
+
+
+def count_corners(track, radius_m: float = CORNER_RADIUS_M, turn_rad: float = CORNER_TURN_RAD) -> int:
+    """Number of corners of a closed track (:func:`corner_spans`)."""
+    return len(corner_spans(track, radius_m, turn_rad))

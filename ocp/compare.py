@@ -15,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .circuits import corner_spans  # noqa: F401  (the corners mphub tracks counts; re-exported here)
 from .racing_line import RacingLine, load_racing_line
 
 __all__ = ["LineRecord", "Comparison", "compare_lines", "load_line_record", "corner_spans", "segments",
@@ -109,24 +110,6 @@ def _runs(kind: np.ndarray, s: np.ndarray, length: float, min_length: float) -> 
             return [(int(kind[a]), np.arange(a, a + ((e - a) % n)) % n) for a, e in zip(starts, ends)]
         a, e = starts[i], ends[i]
         kind[np.arange(a, a + ((e - a) % n)) % n] = kind[(a - 1) % n]
-
-
-def corner_spans(track) -> list[tuple[float, float]]:
-    """``(s_start, s_end)`` (m) of each corner of a track's centre line, by the definition that
-    ``mphub tracks`` counts (:func:`ocp.circuits.count_corners`): a stretch tighter than
-    ``CORNER_RADIUS_M`` whose curvature keeps one sign and that turns by at least
-    ``CORNER_TURN_RAD``. A corner across the start line has ``s_end < s_start``."""
-    from .circuits import CORNER_RADIUS_M, CORNER_TURN_RAD
-    k = np.asarray(track.curvature, dtype=float)
-    s = np.asarray(track.s, dtype=float)
-    ds = track.length / k.size
-    sign = (np.sign(k) * (np.abs(k) > 1.0 / CORNER_RADIUS_M)).astype(int)
-    out = []
-    for kind, idx in _runs(sign, s, track.length, 0.0):
-        if kind and abs(k[idx].sum() * ds) >= CORNER_TURN_RAD:
-            nxt = (idx[-1] + 1) % s.size
-            out.append((float(s[idx[0]]), float(s[nxt]) if nxt else float(track.length)))
-    return out
 
 
 SEGMENT_KINDS = ("straight", "braking", "corner")

@@ -92,18 +92,22 @@ def result_target(out_dir, converged: bool) -> Path:
     return out if converged else out / UNCONVERGED
 
 
-def write_outputs(result, out_dir, plots: bool = True, extra_summary: dict | None = None) -> dict[str, Path]:
+def write_outputs(result, out_dir, plots: bool = True, extra_summary: dict | None = None,
+                  extra_files=None) -> dict[str, Path]:
     """Write ``racing_line.csv``, ``racing_line.json``, ``summary.json`` (with ``extra_summary``
     merged in) and (``plots``) the PNG plots as one set.
 
     A converged result replaces ``out_dir`` as a whole; one that did not converge is written to
     ``out_dir/unconverged/`` (see the module docstring). ``out_dir`` is checked first
     (``mphub_sym.atomic.check_result_folder``: a file, an unwritable place or a folder of other
-    files raise ``ResultFolderError``). Returns the written paths by name.
+    files raise ``ResultFolderError``). ``extra_files(folder) -> {name: path}``, when given, writes
+    further files into the same set (e.g. ``ocp.sensitivities``). Returns the written paths by name.
     """
     out = check_result_folder(out_dir, "output folder", kinds=(LAP_SUMMARY_SCHEMA, "legacy"))
     target = result_target(out, bool(result.success))
     with StagingFolder(target) as staging:
         written = write_lap_files(result, staging.path, plots=plots, extra_summary=extra_summary)
+        if extra_files is not None:
+            written.update(extra_files(staging.path))
         staging.commit()
     return {name: target / p.name for name, p in written.items()}

@@ -120,9 +120,9 @@ def plot_all(result, out_dir) -> dict[str, Path]:
 
 
 def _corner_marks(ax, track) -> None:
-    """Shade the track's corners (:func:`ocp.compare.corner_spans`, the corners ``mphub tracks``
+    """Shade the track's corners (:func:`ocp.circuits.corner_spans`, the corners ``mphub tracks``
     counts) and label them T1, T2, ... at the top of the axes."""
-    from .compare import corner_spans
+    from .circuits import corner_spans
     spans = corner_spans(track)
     for i, (a, b) in enumerate(spans, 1):
         parts = [(a, b)] if b > a else [(a, track.length), (0.0, b)]

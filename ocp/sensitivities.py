@@ -504,22 +504,14 @@ def write_outputs_with_sensitivities(result, out_dir, plots: bool = True, extra_
     same staging folder and rename). Returns ``(paths, sensitivities)``; the sensitivities are
     None (and not written) when the result carries no multipliers. The summary gains
     ``sensitivities_reliable`` and the KKT measures."""
-    from mphub_sym.atomic import StagingFolder, check_result_folder
-
-    from .output import LAP_SUMMARY_SCHEMA, result_target, write_lap_files
+    from .output import write_outputs
     sens = sensitivities(result) if result.nlp.lam_g is not None else None
     extra = dict(extra_summary or {})
     if sens is not None:
         extra["sensitivities"] = {"reliable": sens.reliable, "warnings": sens.warnings, "kkt": sens.kkt,
                                   "cost_s": sens.cost_s}
-    out = check_result_folder(out_dir, "output folder", kinds=(LAP_SUMMARY_SCHEMA, "legacy"))
-    target = result_target(out, bool(result.success))
-    with StagingFolder(target) as staging:
-        written = write_lap_files(result, staging.path, plots=plots, extra_summary=extra)
-        if sens is not None:
-            written.update(write_sensitivity_files(sens, result, staging.path, plots, map_parameter))
-        staging.commit()
-    return {name: target / p.name for name, p in written.items()}, sens
+    files = (lambda folder: write_sensitivity_files(sens, result, folder, plots, map_parameter)) if sens else None
+    return write_outputs(result, out_dir, plots=plots, extra_summary=extra, extra_files=files), sens
 
 
 class _CallableModule(types.ModuleType):

@@ -108,12 +108,12 @@ class SweepSpec:
         if self.source is None:
             return {"tracks": "--track", "car": "--car", "step_m": "--step", "samples": "--samples",
                     "seed": "--seed", "max_iter": "--max-iter"}.get(key, f"--vary {key}" if key in self.vary else key)
-        from mphub_sym.params import _key_line   # the car files' line finder: one for every TOML input
+        from mphub_sym.params import toml_key_line   # the car files' line finder: one for every TOML input
         try:
             text = Path(self.source).read_text(encoding="utf-8-sig")
         except OSError:
             return self.source
-        line = _key_line(text, key)
+        line = toml_key_line(text, key)
         return f"{self.source}:{line}" if line else self.source
 
     def as_json(self) -> dict:

@@ -336,7 +336,7 @@ def test_lost_scheduler_ends_the_run_with_a_message_and_a_folder_that_resumes(ex
         stdout, stderr = proc.communicate(timeout=DEADLINE_S)
     finally:
         proc.kill()
-    assert proc.returncode == 3, stdout + stderr
+    assert proc.returncode == 1, stdout + stderr
     assert "lost the connection to the Dask scheduler" in stderr and "re-run the same sweep" in stderr
     done = len(_finished_folders(out))
     summary = json.loads((out / "summary.json").read_text())

@@ -5,8 +5,8 @@ The sweep comes from a TOML file (``mphub sweep study.toml``) or from options (`
 checked before anything is submitted. The points run on a LocalCluster started for the run (one
 worker process per core) or on an existing cluster (``--scheduler tcp://HOST:PORT``). Each point's
 folder in ``--out`` is written as a whole when it is solved and is the checkpoint: a re-run skips
-finished points. Exit status 0 every point converged, 1 some did not, 2 bad input, 3 the scheduler
-was lost (re-run to continue), 130 interrupted (re-run to continue).
+finished points. Exit status 0 every point converged, 1 some did not or the scheduler was lost
+(re-run to continue), 2 bad input, 130 interrupted (re-run to continue).
 """
 from __future__ import annotations
 
@@ -14,7 +14,7 @@ import argparse
 import re
 import time
 
-from .rules import (EXIT_INTERNAL, EXIT_INTERRUPTED, EXIT_NOT_CONVERGED, EXIT_OK, Interrupts,
+from .rules import (EXIT_INTERRUPTED, EXIT_NOT_CONVERGED, EXIT_OK, Interrupts,
                     UsageError, input_file, integer, output_folder, real, say, warn)
 
 __all__ = ["add_arguments", "run", "spec_of_args"]
@@ -167,9 +167,9 @@ def run(args) -> int:
                                 dashboard_address=args.dashboard or "127.0.0.1:8787",
                                 retry_failed=args.retry_failed, progress=_printer(args.quiet, plan.names),
                                 should_stop=stop, plots=not args.no_plots)
-    except SchedulerLostError as exc:
+    except SchedulerLostError as exc:   # not finished, like a point that did not converge: a re-run goes on
         warn(f"mphub sweep: {exc}")
-        return EXIT_INTERNAL
+        return EXIT_NOT_CONVERGED
     except KeyboardInterrupt:
         warn(f"\nmphub sweep: aborted; the finished points are in {out} and a re-run continues")
         return EXIT_INTERRUPTED

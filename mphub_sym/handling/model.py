@@ -30,7 +30,7 @@ import casadi as ca
 from .. import registry
 from ..aero import downforce, downforce_split
 from ..bicycle import axle_slip_angles, bicycle_axle_forces
-from ..car import WHEELS, demo_longitudinal_forces, double_track, newton_euler, static_axle_loads
+from ..car import WHEELS, demo_forces, newton_euler, static_axle_loads
 from ..params import CarParams
 
 __all__ = ["MODELS", "Model", "car_model", "W_NAMES", "BODY_STATES", "BODY_INPUTS"]
@@ -81,9 +81,7 @@ def _state_of_body(xb):
 
 def _demo_forces_exact(x, u, a, p):
     """The double-track car's forces under the demo layer, load transfer set by ``a = [ax, ay]``."""
-    vx, thr, hb = x[3], u[1], u[2]
-    return double_track(x, u[0], lambda s, D, Fz: demo_longitudinal_forces(s, D, vx, thr, hb, p), p,
-                        accel=(a[0], a[1]))
+    return demo_forces(x, u, p, accel=(a[0], a[1]))
 
 
 def _double_track_body(xb, u, a, p):
