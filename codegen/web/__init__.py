@@ -192,14 +192,17 @@ def _data_js(car: CarParams, line_info: dict) -> str:
 
 
 def _default_viaduct(track: dict) -> dict | None:
-    """A viaduct 10 % into a track without a solved line, or None when the lap is shorter than
-    twice the viaduct (the demo then runs without one)."""
-    x, y = np.asarray(track["x_m"]), np.asarray(track["y_m"])
-    length = float(np.sum(np.hypot(np.diff(x, append=x[0]), np.diff(y, append=y[0]))))
-    span = seed_bridge().L
-    if length < 2 * registry.N_SPANS * span:
+    """Where the viaduct stands on a track without a solved line: on its straightest stretch, as
+    the optimiser's line places it (``ocp.output.viaduct_of`` on the track fitted as the optimiser
+    fits it), or None when the lap is shorter than twice the viaduct (the demo runs without one)."""
+    from ocp.output import viaduct_of
+    from ocp.track import TrackError, track_from_points
+    try:
+        fitted = track_from_points(track["x_m"], track["y_m"], track["w_tr_right_m"], track["w_tr_left_m"],
+                                   allow_crossings=True, clip_inner_width=True)
+    except TrackError:
         return None
-    return {"s_start_m": 0.1 * length, "n_spans": registry.N_SPANS, "span_m": span}
+    return viaduct_of(fitted)
 
 
 def _distance_to_loop(px, py, x, y):
