@@ -28,6 +28,7 @@ from pathlib import Path
 
 __all__ = ["CodegenError", "CompilerNotFoundError", "CompileError", "CacheError", "BuildOptions",
            "cache_dir", "compiler_command", "build_key", "key_symbol", "compile_cached", "load_library", "check_trusted",
+           "make_private_folder",
            "run_compiler",
            "IEEE_FLAGS", "WARNING_FLAGS"]
 
@@ -185,11 +186,21 @@ def check_trusted(path: Path, what: str = "cache folder") -> None:
                          "its code (set MPHUB_CACHE_DIR to a folder of your own)")
 
 
+def make_private_folder(folder: Path) -> None:
+    """Create ``folder`` and any missing parent, each readable by its owner only (mode 0700)."""
+    missing = []
+    p = Path(folder)
+    while not p.exists():
+        missing.append(p)
+        p = p.parent
+    for q in reversed(missing):
+        q.mkdir(mode=0o700, exist_ok=True)
+        os.chmod(q, 0o700)   # whatever the umask
+
+
 def _ensure_writable(folder: Path) -> None:
     try:
-        if not folder.exists():
-            folder.parent.mkdir(parents=True, exist_ok=True)
-            folder.mkdir(mode=0o700, exist_ok=True)
+        make_private_folder(folder)
         check_trusted(folder)
         probe = tempfile.NamedTemporaryFile(dir=folder, prefix=".probe.", delete=True)
         probe.close()

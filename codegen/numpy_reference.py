@@ -1,6 +1,6 @@
 """A straightforward numpy implementation of the double-track car, the benchmark's baseline.
 
-This is the one deliberate copy of the equations outside ``mphub_sym`` (issue 3 asks for it): the
+This is the one deliberate copy of the equations outside ``mphub_sym``: the
 benchmark needs a plain numpy implementation, stepped in a Python loop, to say what generated C
 buys. It follows ``mphub_sym.car`` relation by relation (slip angles, wheel loads with load
 transfer, load-sensitive peak force, Magic Formula, the demo's friction-ellipse throttle and

@@ -268,7 +268,7 @@ BridgeParams.__doc__ += "\n" + field_table(BridgeParams)
 
 
 def seed_car() -> CarParams:
-    """The reference car of the Multiphysics Hub (issue 2's figures).
+    """The reference car of the Multiphysics Hub (its seed application's figures).
 
     Source: the Multiphysics Hub seed application (a 1,300 kg road-racing car, rear-wheel drive,
     Pacejka B = 10, C = 1.9, E = 0.97, mu = 1.3 with 10 % load sensitivity, aero Cd = 0.9,
@@ -316,7 +316,7 @@ def tum_racecar() -> CarParams:
 
 
 def seed_bridge() -> BridgeParams:
-    """The reference viaduct span (issue 2's figures): L = 40 m, EI = 8.4e10 N m^2,
+    """The reference viaduct span of the Multiphysics Hub's seed application: L = 40 m, EI = 8.4e10 N m^2,
     mbar = 12,000 kg/m, zeta = 2 %; first frequency about 2.60 Hz."""
     return BridgeParams(L=40.0, EI=8.4e10, mbar=12000.0, zeta=0.02)
 

@@ -66,6 +66,7 @@ def find(key: str) -> dict | None:
 
 def store(key: str, doc: dict) -> Path:
     """Keep the converged line ``doc`` under ``key``; returns its path."""
+    from codegen.c_build import make_private_folder
     folder = cache_folder()
-    folder.mkdir(parents=True, exist_ok=True, mode=0o700)
+    make_private_folder(folder)
     return atomic_write_text(folder / f"{key}.json", json.dumps(doc))

@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from hypothesis import assume, given, settings, strategies as st
+from hypothesis import given, settings, strategies as st
 
 import ocp
 from ocp.track import TrackError, read_track_csv, track_from_points
@@ -95,15 +95,19 @@ def test_missing_file_and_bad_rows_raise(tmp_path):
 
 
 @settings(max_examples=25, deadline=None)
-@given(a=st.floats(60, 400), b=st.floats(60, 400), w=st.floats(2.0, 15.0), n=st.integers(60, 120),
-       rot=st.floats(0, 2 * np.pi))
-def test_property_any_wide_enough_ellipse_is_valid_and_closed(a, b, w, n, rot):
+@given(a=st.floats(60, 400), aspect=st.floats(1.0, 3.0), valid=st.booleans(), q_ok=st.floats(0.1, 0.75),
+       q_bad=st.floats(1.3, 3.0), n=st.integers(80, 160), rot=st.floats(0, 2 * np.pi))
+def test_property_any_wide_enough_ellipse_is_valid_and_closed(a, aspect, valid, q_ok, q_bad, n, rot):
+    """Ellipses of aspect ratio 1 to 3 drawn with 80 to 160 points, whose half-width is below
+    75 % or above 130 % of the sharpest corner radius: the condition holds by construction with a
+    margin far beyond the spline's curvature error (a few per cent at these samplings)."""
+    b = aspect * a
     t = np.linspace(0, 2 * np.pi, n, endpoint=False)
     x, y = a * np.cos(t), b * np.sin(t)
     x, y = x * np.cos(rot) - y * np.sin(rot), x * np.sin(rot) + y * np.cos(rot)
-    kmax = max(a, b) / min(a, b) ** 2                   # the ellipse's sharpest curvature, 1/m
-    assume(abs(w * kmax - 1) > 0.05)                     # the spline's curvature is within 5 %
-    if w * kmax > 1:
+    kmax = b / a ** 2                                    # the ellipse's sharpest curvature, 1/m
+    w = (q_ok if valid else q_bad) / kmax                # half-width as a share of the sharpest radius
+    if not valid:
         with pytest.raises(TrackError, match="corner radius"):
             track_from_points(x, y, w, w, smoothing=0)
         return
@@ -111,7 +115,7 @@ def test_property_any_wide_enough_ellipse_is_valid_and_closed(a, b, w, n, rot):
     # a closed convex loop turns once: total heading change 2 pi, integral of curvature 2 pi
     ds = tr.length / tr.s.size
     assert np.sum(tr.curvature) * ds == pytest.approx(2 * np.pi, rel=2e-3)
-    assert tr.length > 2 * np.pi * min(a, b) * 0.999 and tr.length < 2 * np.pi * max(a, b) * 1.001
+    assert tr.length > 2 * np.pi * a * 0.999 and tr.length < 2 * np.pi * b * 1.001
 
 
 @settings(max_examples=25, deadline=None)

@@ -113,10 +113,16 @@ def test_a_magic_formula_without_a_peak_is_refused_by_the_lap_problem():
 SOURCE = "double mphub_trust_probe(double x) { return 2.0 * x; }\n"
 
 
-def test_a_new_cache_folder_is_private(tmp_path):
+def test_a_new_cache_folder_is_private(tmp_path, monkeypatch):
     folder = tmp_path / "fresh" / "cache"
     path, _, built = c_build.compile_cached(SOURCE, "probe", c_build.BuildOptions(openmp=False), folder=folder)
     assert built and stat.S_IMODE(folder.stat().st_mode) == 0o700
+    assert stat.S_IMODE((tmp_path / "fresh").stat().st_mode) == 0o700       # the parents it made too
+    from ocp import line_cache
+    monkeypatch.setenv("MPHUB_CACHE_DIR", str(tmp_path / "user-cache"))
+    line_cache.store("k" * 64, {"schema": "x"})
+    for p in (tmp_path / "user-cache", tmp_path / "user-cache" / "lines"):
+        assert stat.S_IMODE(p.stat().st_mode) == 0o700, p
     assert not stat.S_IMODE(path.stat().st_mode) & 0o022
 
 
