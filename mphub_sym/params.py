@@ -336,6 +336,32 @@ def toml_key_line(text: str, key: str) -> int | None:
     return None
 
 
+def read_toml_file(path, what: str) -> tuple[dict, str]:
+    """``(data, text)`` of a TOML file (UTF-8, a BOM allowed); ``ValueError`` naming the file (and
+    the line of a syntax error) for a folder, a missing file, bytes that are not UTF-8 or invalid
+    TOML. ``what`` names the kind of file in the messages (``"car file"``)."""
+    try:
+        import tomllib
+    except ModuleNotFoundError:  # Python 3.10
+        import tomli as tomllib
+    from pathlib import Path
+    path = Path(path)
+    if path.is_dir():
+        raise ValueError(f"{what} {path} is a directory, not a TOML file")
+    if not path.exists():
+        raise ValueError(f"{what} {path}: no such file")
+    try:
+        text = path.read_bytes().decode("utf-8-sig")
+    except UnicodeDecodeError:
+        raise ValueError(f"{path}: not UTF-8 text (a {what} is TOML)") from None
+    except OSError as exc:
+        raise ValueError(f"{what} {path} cannot be read: {exc.strerror}") from None
+    try:
+        return tomllib.loads(text), text
+    except tomllib.TOMLDecodeError as exc:
+        raise ValueError(f"{path}: not valid TOML: {exc}") from None
+
+
 def load_car_toml(path) -> CarParams:
     """Read a car from a TOML file.
 
@@ -345,28 +371,11 @@ def load_car_toml(path) -> CarParams:
     ``ValueError`` naming the file, the line and the key (``mphub car --show seed`` prints a
     complete file to start from).
     """
-    try:
-        import tomllib
-    except ModuleNotFoundError:  # Python 3.10
-        import tomli as tomllib
     import difflib
     from pathlib import Path
 
     path = Path(path)
-    if path.is_dir():
-        raise ValueError(f"car file {path} is a directory, not a TOML file")
-    if not path.exists():
-        raise ValueError(f"car file {path}: no such file")
-    try:
-        text = path.read_bytes().decode("utf-8-sig")
-    except UnicodeDecodeError:
-        raise ValueError(f"{path}: not UTF-8 text (a car file is TOML)") from None
-    except OSError as exc:
-        raise ValueError(f"car file {path} cannot be read: {exc.strerror}") from None
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise ValueError(f"{path}: not valid TOML: {exc}") from None
+    data, text = read_toml_file(path, "car file")
 
     def where(key: str) -> str:
         line = toml_key_line(text, key)

@@ -235,21 +235,12 @@ def read_spec_file(path) -> SweepSpec:
     """A :class:`SweepSpec` from a TOML sweep file (keys :data:`SPEC_KEYS`, the varied parameters
     in a ``[vary]`` table); every error names the file and line. Relative car and track paths are
     relative to the file's folder."""
-    try:
-        import tomllib
-    except ModuleNotFoundError:  # Python 3.10
-        import tomli as tomllib
+    from mphub_sym.params import read_toml_file
     path = Path(path)
     try:
-        text = path.read_bytes().decode("utf-8-sig")
-    except UnicodeDecodeError:
-        raise SweepSpecError(f"{path}: not UTF-8 text (a sweep file is TOML)") from None
-    except OSError as exc:
-        raise SweepSpecError(f"sweep file {path} cannot be read: {exc.strerror}") from None
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise SweepSpecError(f"{path}: not valid TOML: {exc}") from None
+        data, _ = read_toml_file(path, "sweep file")
+    except ValueError as exc:
+        raise SweepSpecError(str(exc)) from None
     return spec_from_dict(data, source=str(path.resolve()))
 
 
