@@ -176,7 +176,6 @@ def test_missing_content_length_and_a_body_shorter_than_announced(served):
     head = (f"POST /solve HTTP/1.1\r\nHost: {served.host}\r\nOrigin: {served.origin}\r\n"
             f"{TOKEN_HEADER}: {served.server.token}\r\n")
     assert served.raw((head + "\r\n").encode()).startswith(b"HTTP/1.0 411")
-    t0 = time.monotonic()
     reply = served.raw((head + "Content-Length: 5000\r\n\r\n").encode() + b"1,2,3,4\n")   # then waits
     assert reply.startswith(b"HTTP/1.0 408") and time.monotonic() - t0 < 10
     # the server still answers afterwards (no thread left blocked)
@@ -184,8 +183,14 @@ def test_missing_content_length_and_a_body_shorter_than_announced(served):
 
 
 def test_oversize_body_is_refused_before_it_is_read(served):
-    status, text = served.post(b"0" * (MAX_BODY + 10))
-    assert status == 413 and str(MAX_BODY) in text
+    # The header declares more than the limit and no body follows: a server that read the body
+    # would answer 408 after its body timeout, one that trusts the header answers 413 at once.
+    # (Sending the body as well races the server's close against the client's send: a reset.)
+    head = (f"POST /solve HTTP/1.1\r\nHost: {served.host}\r\nOrigin: {served.origin}\r\n"
+            f"{TOKEN_HEADER}: {served.server.token}\r\nContent-Type: text/csv\r\n"
+            f"Content-Length: {MAX_BODY + 10}\r\n\r\n").encode()
+    reply = served.raw(head).decode("utf-8", "replace")
+    assert reply.split(" ", 2)[1] == "413" and str(MAX_BODY) in reply, reply[:200]
     assert not (served.folder / "edited_track.csv").exists()
 
 

@@ -261,7 +261,7 @@ def test_lap_counter_is_0_after_reset_and_counts_one_per_completed_lap_on_defaul
             p.wait(f"window.mphub.state().t < {t_before}", 5)
             st = p.state()
             assert st["lap"] == 0 and st["lapTimes"] == []
-            assert p.page.inner_text("#lap-n") == "0"
+            p.wait("document.getElementById('lap-n').textContent === '0'", 2)   # the next HUD frame
             assert p.problems == []
 
 
@@ -577,7 +577,7 @@ def test_drive_key_hands_over_and_gears_handbrake_reverse_reset_work(browser, si
         assert p.state()["gear"] == -1
         kb.press("h")
         p.wait("window.mphub.state().assist === false", 2)
-        assert p.page.inner_text("#hud-assist") == "off"
+        p.wait("document.getElementById('hud-assist').textContent === 'off'", 2)   # next HUD frame
         kb.press("Enter")
         p.wait("window.mphub.state().auto && window.mphub.state().vx > 5", 3)
         assert p.problems == []
