@@ -154,6 +154,16 @@ def test_a_post_that_is_not_from_the_page_itself_is_refused_and_changes_nothing(
     assert (served.folder / "racing_line.json").read_bytes() == before
 
 
+def test_a_refused_post_with_a_large_body_still_gets_its_reply(served):
+    """A body within the limit but larger than the socket buffers, refused on its headers: the
+    server reads and drops it before closing, so the client reads a 403, not a connection reset.
+    (Without that, about 1 in 100 such requests here ended in a reset: 300 tries catch it.)"""
+    for _ in range(300):
+        status, text = served.post(b"0" * (MAX_BODY - 1000), token="forged-token")
+        assert status == 403 and TOKEN_HEADER in text
+    assert served.results == []
+
+
 def test_wrong_host_and_other_paths_are_refused(served):
     assert served.post(b"1,2,3,4\n", host="evil.example")[0] == 403
     assert served.post(b"1,2,3,4\n", path="/foo/solve")[0] == 404
@@ -176,6 +186,7 @@ def test_missing_content_length_and_a_body_shorter_than_announced(served):
     head = (f"POST /solve HTTP/1.1\r\nHost: {served.host}\r\nOrigin: {served.origin}\r\n"
             f"{TOKEN_HEADER}: {served.server.token}\r\n")
     assert served.raw((head + "\r\n").encode()).startswith(b"HTTP/1.0 411")
+    t0 = time.monotonic()
     reply = served.raw((head + "Content-Length: 5000\r\n\r\n").encode() + b"1,2,3,4\n")   # then waits
     assert reply.startswith(b"HTTP/1.0 408") and time.monotonic() - t0 < 10
     # the server still answers afterwards (no thread left blocked)

@@ -11,7 +11,8 @@ A local development server that no other web page can drive:
   and a custom header makes the browser ask first (a CORS preflight that this server never allows);
 * ``Content-Length`` is required, a whole number, at most :data:`MAX_BODY` bytes (413 beyond);
   the body is read with a timeout; a body that is not UTF-8 or not a track is refused with 400
-  and a message that names no server path;
+  and a message that names no server path; a request refused on its headers has its body (within
+  the limit) read and dropped first, so closing the connection does not reset it under the reply;
 * one solve at a time (409 while one runs), with a time limit, stopped as soon as its client
   disconnects, so the lock is always released; a solve that does not converge leaves the served
   demo as it was (422); a converged one replaces it as a whole (``mphub_sym.atomic``);
@@ -171,6 +172,7 @@ class _Handler(http.server.SimpleHTTPRequestHandler):
         n = int(length)
         if n > MAX_BODY:
             raise _Reply(413, f"refused: the body is {n} bytes, more than {MAX_BODY} allowed")
+        self._body_read = True   # read once: no second wait after a timeout
         try:
             data = self.rfile.read(n)
         except (TimeoutError, socket.timeout):
@@ -181,6 +183,18 @@ class _Handler(http.server.SimpleHTTPRequestHandler):
             return data.decode("utf-8")
         except UnicodeDecodeError:
             raise _Reply(400, "could not read the edited track: it is not UTF-8 text") from None
+
+    def _drain_refused_body(self) -> None:
+        """Read (and drop) the body of a POST refused before its body was read, when it is within
+        the limit, so that closing the connection does not reset it under the client's reply."""
+        length = (self.headers.get("Content-Length") or "").strip()
+        if getattr(self, "_body_read", False) or not re.fullmatch(r"[0-9]{1,12}", length):
+            return
+        if int(length) <= MAX_BODY:
+            try:
+                self.rfile.read(int(length))
+            except (OSError, TimeoutError, socket.timeout):
+                pass
 
     def _client_gone(self) -> bool:
         try:
@@ -221,6 +235,7 @@ class _Handler(http.server.SimpleHTTPRequestHandler):
                 raise _Reply(message[0], message[1])
             self._send(200, json.dumps(doc).encode(), "application/json")
         except _Reply as r:
+            self._drain_refused_body()
             self._text(r.code, str(r))
         except (BrokenPipeError, ConnectionResetError, TimeoutError, socket.timeout):
             self.close_connection = True
