@@ -5,11 +5,11 @@ gives a positive lateral force.
 """
 from __future__ import annotations
 
-import math
+from functools import lru_cache
 
 import casadi as ca
 
-__all__ = ["peak_slip_angle", "mu_effective", "peak_force", "ellipse_radius", "magic_formula", "magic_formula_shape", "friction_ellipse_headroom",
+__all__ = ["peak_slip_condition", "peak_slip_angle", "peak_slip_angle_derivatives", "mu_effective", "peak_force", "ellipse_radius", "magic_formula", "magic_formula_shape", "friction_ellipse_headroom",
            "headroom_fraction"]
 
 
@@ -74,6 +74,12 @@ def headroom_fraction(utilisation):
     return ca.sqrt(ca.fmax(0, 1 - utilisation * utilisation))
 
 
+def peak_slip_condition(x, C, E):
+    """Zero at the Magic Formula's peak: ``x - E (x - atan x) - tan(pi/(2C))`` with ``x = B alpha``
+    (where ``C atan(x - E (x - atan x)) = pi/2``); negative before the peak for ``E <= 1``."""
+    return x - E * (x - ca.atan(x)) - ca.tan(ca.pi / (2 * C))
+
+
 def peak_slip_angle(B: float, C: float, E: float) -> float:
     """Slip angle (rad) at which the Magic Formula peaks, ``alpha* = x*/B`` (numeric, floats only).
 
@@ -86,28 +92,45 @@ def peak_slip_angle(B: float, C: float, E: float) -> float:
     ``sin(C pi/2) D``), or ``E = 1`` with ``tan(pi/(2C)) >= pi/2`` (``phi`` stays below ``pi/2``).
     """
     B, C, E = float(B), float(C), float(E)
-    if not (B > 0 and math.isfinite(B)):
+    if not 0 < B < float("inf"):
         raise ValueError(f"stiffness factor B = {B:g} must be positive")
     if C <= 1:
         raise ValueError(f"shape factor C = {C:g} <= 1: the Magic Formula rises monotonically towards "
                          f"sin(C pi/2) D and has no peak slip angle")
     if E > 1:
         raise ValueError(f"curvature factor E = {E:g} > 1 is outside the Magic Formula's range")
-    target = math.tan(math.pi / (2 * C))
-    phi = lambda x: x - E * (x - math.atan(x))
     hi = 1.0
-    while phi(hi) < target:
+    while peak_slip_condition(hi, C, E) < 0:
         hi *= 2
         if hi > 1e9:
             raise ValueError(f"the Magic Formula with C = {C:g}, E = {E:g} has no peak: "
-                             f"x - E (x - atan x) never reaches tan(pi/(2C)) = {target:.4g}")
+                             f"x - E (x - atan x) never reaches tan(pi/(2C)) = {-peak_slip_condition(0.0, C, E):.4g}")
     lo = 0.0
     for _ in range(200):
         mid = 0.5 * (lo + hi)
         if mid in (lo, hi):
             break
-        if phi(mid) < target:
+        if peak_slip_condition(mid, C, E) < 0:
             lo = mid
         else:
             hi = mid
     return 0.5 * (lo + hi) / B
+
+
+@lru_cache(maxsize=1)
+def _peak_slip_partials() -> ca.Function:
+    """``(x, [B, C, E]) -> (dR/dx, dR/dtheta, dalpha/dx, dalpha/dtheta)`` of
+    ``R = peak_slip_condition`` and ``alpha = x / B`` by CasADi's AD."""
+    x, th = ca.SX.sym("x"), ca.SX.sym("theta", 3)
+    R, alpha = peak_slip_condition(x, th[1], th[2]), x / th[0]
+    return ca.Function("peak_slip_partials", [x, th],
+                       [ca.jacobian(R, x), ca.jacobian(R, th), ca.jacobian(alpha, x), ca.jacobian(alpha, th)])
+
+
+def peak_slip_angle_derivatives(B: float, C: float, E: float) -> tuple[float, float, float]:
+    """``(d alpha*/dB, d alpha*/dC, d alpha*/dE)`` of :func:`peak_slip_angle`, by the implicit
+    function theorem on :func:`peak_slip_condition` (``dx*/dtheta = -R_theta / R_x``) with the
+    partial derivatives from AD."""
+    x = peak_slip_angle(B, C, E) * B
+    R_x, R_th, a_x, a_th = _peak_slip_partials()(x, [B, C, E])
+    return tuple(float(v) for v in ca.vec(a_th - a_x * R_th / R_x).full().ravel())

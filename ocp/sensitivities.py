@@ -30,7 +30,6 @@ from __future__ import annotations
 import csv
 import io
 import json
-import math
 import sys
 import time
 import types
@@ -43,11 +42,12 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 from mphub_sym.params import CarParams
+from mphub_sym.tyre import peak_slip_angle_derivatives
 
 from .problem import LapStructure
 from .transcription import RadauCollocation
 
-__all__ = ["Sensitivities", "sensitivities", "peak_slip_angle_derivatives", "SCHEMA", "BOUND_PARAMETERS",
+__all__ = ["Sensitivities", "sensitivities", "SCHEMA", "BOUND_PARAMETERS",
            "KKT_RESIDUAL_LIMIT"]
 
 SCHEMA = "mphub.sensitivities/1"
@@ -62,19 +62,6 @@ multiplier below this (s per scaled unit): strict complementarity fails there, a
 set (so the solution's derivative, though not the envelope value) is ambiguous."""
 WEAK_DISTANCE = 1e-6
 _DEAD = 1e-300
-
-
-def peak_slip_angle_derivatives(B: float, C: float, E: float) -> np.ndarray:
-    """``[d alpha*/dB, d alpha*/dC, d alpha*/dE]`` of the Magic Formula's peak slip angle
-    ``alpha* = x*/B`` with ``phi(x*) = x* - E (x* - atan x*) = tan(pi/(2C))`` (implicit function
-    theorem: ``phi'(x) = 1 - E x^2/(1 + x^2)``)."""
-    from mphub_sym.tyre import peak_slip_angle
-    alpha = peak_slip_angle(B, C, E)
-    x = alpha * B
-    dphi = 1 - E * x * x / (1 + x * x)
-    dx_dC = -(math.pi / (2 * C * C)) / math.cos(math.pi / (2 * C)) ** 2 / dphi
-    dx_dE = (x - math.atan(x)) / dphi
-    return np.array([-alpha / B, dx_dC / B, dx_dE / B])
 
 
 def _interval_lagrangian(obj, g, lam):

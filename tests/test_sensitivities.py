@@ -17,8 +17,8 @@ import pytest
 
 import ocp
 from mphub_sym import seed_car, tum_racecar
-from mphub_sym.tyre import peak_slip_angle
-from ocp.sensitivities import SCHEMA, peak_slip_angle_derivatives, sensitivities
+from mphub_sym.tyre import peak_slip_angle, peak_slip_angle_derivatives
+from ocp.sensitivities import SCHEMA, sensitivities
 
 sens_mod = importlib.import_module("ocp.sensitivities")      # the module (ocp.sensitivities is also the function)
 
