@@ -9,11 +9,14 @@ It is a data module: it imports neither the solver nor CasADi.
 from __future__ import annotations
 
 import csv
+import io
 import json
 from dataclasses import dataclass, fields
 from pathlib import Path
 
 import numpy as np
+
+from mphub_sym.atomic import atomic_write_text
 
 __all__ = ["RacingLine", "SCHEMA", "JSON_LINE_FIELDS", "OPTIONAL_LINE_FIELDS", "TRACK_FIELDS", "RacingLineError", "load_racing_line",
            "line_curvature"]
@@ -145,15 +148,15 @@ class RacingLine:
         return {f.name: getattr(self, f.name) for f in fields(self) if f.name != "lap_time_s"}
 
     def to_csv(self, path) -> Path:
-        """Write every per-node array as a column (header line starts with ``#``)."""
-        path = Path(path)
+        """Write every per-node array as a column (header line starts with ``#``), as a whole
+        (a temporary file renamed over ``path``)."""
         cols = self.arrays()
-        with open(path, "w", newline="") as fh:
-            fh.write("# " + ",".join(cols) + "\n")
-            w = csv.writer(fh)
-            for row in zip(*cols.values()):
-                w.writerow([f"{v:.9g}" for v in row])
-        return path
+        fh = io.StringIO(newline="")
+        fh.write("# " + ",".join(cols) + "\n")
+        w = csv.writer(fh)
+        for row in zip(*cols.values()):
+            w.writerow([f"{v:.9g}" for v in row])
+        return atomic_write_text(path, fh.getvalue())
 
     def json_line(self) -> dict[str, list]:
         """The ``line`` object of ``racing_line.json``."""

@@ -18,6 +18,8 @@ from pathlib import Path
 import numpy as np
 from scipy.interpolate import splev, splprep
 
+from mphub_sym.atomic import atomic_write_text
+
 __all__ = ["Track", "TrackError", "track_from_points", "load_track", "load_track_file", "read_track_csv",
            "DEFAULT_SMOOTHING", "MAX_COORDINATE_M", "MAX_LAP_M"]
 
@@ -143,19 +145,16 @@ class Track:
     def to_csv(self, path, step_m: float | None = None) -> Path:
         """Write ``# x_m,y_m,w_tr_right_m,w_tr_left_m`` (closed loop, no repeated end point).
 
-        ``step_m`` resamples (default: the stored samples)."""
-        path = Path(path)
+        ``step_m`` resamples (default: the stored samples). Written as a whole (a temporary file
+        renamed over ``path``)."""
         if step_m is None:
             x, y, wr, wl = self.x, self.y, self.w_right, self.w_left
         else:
             s, _ = self.nodes(step_m)
             d = self.at(s)
             x, y, wr, wl = d["x"], d["y"], d["w_right"], d["w_left"]
-        with open(path, "w", newline="") as fh:
-            fh.write("# x_m,y_m,w_tr_right_m,w_tr_left_m\n")
-            for row in zip(x, y, wr, wl):
-                fh.write(",".join(f"{v:.6f}" for v in row) + "\n")
-        return path
+        rows = (",".join(f"{v:.6f}" for v in row) for row in zip(x, y, wr, wl))
+        return atomic_write_text(path, "# x_m,y_m,w_tr_right_m,w_tr_left_m\n" + "".join(r + "\n" for r in rows))
 
 
 def _wrap(a):

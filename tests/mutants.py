@@ -61,7 +61,7 @@ MUTANTS = [
     Mutant("load sensitivity: k_load slope x 1.1", "mphub_sym/tyre.py",
            "(mu * k_load / Fz0) * Fz)", "(mu * 1.1 * k_load / Fz0) * Fz)", CAR_TESTS),
     Mutant("peak slip angle: tan(pi/(2C)) -> tan(pi/(2.04C))", "mphub_sym/tyre.py",
-           "target = math.tan(math.pi / (2 * C))", "target = math.tan(math.pi / (2.04 * C))",
+           "ca.tan(ca.pi / (2 * C))", "ca.tan(ca.pi / (2.04 * C))",
            CAR_TESTS + OCP_TESTS[:1]),
     Mutant("demo friction-ellipse headroom: 1 - s^2 -> 1 - 0.9 s^2", "mphub_sym/tyre.py",
            "return ca.sqrt(ca.fmax(0, 1 - utilisation * utilisation))",

@@ -1,6 +1,9 @@
 """Track construction and validation (issue 4: tracks)."""
 from __future__ import annotations
 
+import copy
+from dataclasses import fields
+
 import numpy as np
 import pytest
 from hypothesis import given, settings, strategies as st
@@ -42,6 +45,36 @@ def test_csv_round_trip_with_and_without_repeated_end_point(tmp_path):
     rows = np.column_stack([np.append(x, x[0]), np.append(y, y[0]), np.append(wr, wr[0]), np.append(wl, wl[0])])
     closed.write_text("# x_m;y_m;w_tr_right_m;w_tr_left_m\n" + "\n".join(";".join(map(str, r)) for r in rows))
     assert ocp.load_track(closed, smoothing=0).length == pytest.approx(again.length, rel=1e-6)
+
+
+class _FailsToFormat(float):
+    """A number whose formatting fails: a write interrupted half-way through."""
+
+    def __format__(self, spec):
+        raise KeyboardInterrupt
+
+
+def _a_racing_line():
+    from ocp.racing_line import RacingLine
+    return RacingLine(**{f.name: np.linspace(0.0, 4.0, 5) for f in fields(RacingLine) if f.name != "lap_time_s"},
+                      lap_time_s=4.0)
+
+
+@pytest.mark.parametrize("make, column", [(ocp.default_track, "x"), (_a_racing_line, "x_m")],
+                         ids=["Track.to_csv", "RacingLine.to_csv"])
+def test_an_interrupted_csv_export_leaves_the_earlier_file_whole(tmp_path, make, column):
+    path = tmp_path / "out.csv"
+    good = make()
+    good.to_csv(path)
+    before = path.read_bytes()
+    x = getattr(good, column).astype(object)
+    x[len(x) // 2] = _FailsToFormat(x[len(x) // 2])
+    broken = copy.copy(good)
+    object.__setattr__(broken, column, x)
+    with pytest.raises(KeyboardInterrupt):
+        broken.to_csv(path)
+    assert path.read_bytes() == before
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["out.csv"]      # no temporary left
 
 
 def test_three_column_csv_splits_the_total_width_evenly(tmp_path):
