@@ -246,6 +246,31 @@ def test_self_driving_two_laps_on_track_within_2_percent_of_optimiser_with_viadu
         assert p.problems == []
 
 
+def test_viaduct_daf_of_sim_js_is_casadis_viaduct_outputs_on_the_same_inputs(site, tmp_path):
+    """sim.js driving itself across the viaduct (node): the DAF it records on a span (every fifth step)
+    is the generated ``viaduct_outputs`` (codegen.fmu), equal to CasADi's on the same state, viaduct
+    state and parameters, and above 1 somewhere on the crossing."""
+    from codegen.fmu import viaduct_outputs
+    data = data_js(site)
+    out = run_sim_js(site, r"""
+const sim = new S.Sim(window.mphubPhysics, MPHUB_DATA, MPHUB_RACING_LINE, {});
+const rows = [];
+for (let k = 0; k < 60000 && rows.length < 150; k++) {
+  sim.step();
+  if (sim.onBridge && sim.steps % 5 === 0) rows.push({x: Array.from(sim.x), s: sim.sBridge, z: Array.from(sim.z),
+                                                       tarmac: sim.pGrassIf() === sim.pCar, daf: sim.daf});
+}
+out(rows);
+""", tmp_path)
+    assert len(out) == 150
+    f, pb = viaduct_outputs(), np.array(data["bridge_params"], dtype=float)
+    for row in out:
+        p = np.array(data["car_params"] if row["tarmac"] else data["grass_params"], dtype=float)
+        ref = float(f(np.array(row["x"]), row["s"], np.array(row["z"]), p, pb)[1])
+        assert row["daf"] == pytest.approx(ref, rel=1e-12, abs=1e-15), row
+    assert max(row["daf"] for row in out) > 1.0
+
+
 def test_lap_counter_is_0_after_reset_and_counts_one_per_completed_lap_on_default_and_exported_track(browser, site, stale_site):
     for demo in (site, stale_site):
         with Page(browser, demo, "?speed=16") as p:

@@ -6,7 +6,8 @@
 * the hand-written app (``static/``: ``index.html``, ``app.js``, ``sim.js``, ``style.css`` and
   the aero panel's ``flow.js`` when present);
 * ``physics.js``: the registry Functions (``coupled_step``, ``car_step``, ``car_diagnostics``,
-  ``bridge_step``, ``bridge_response`` and its 3-point variant ``bridge_midspan``) emitted by
+  ``bridge_step``, ``bridge_response`` and its 3-point variant ``bridge_midspan``) and the
+  viaduct's DAF and load (``codegen.fmu.viaduct_outputs``) emitted by
   ``codegen.js`` as a classic script defining
   ``window.mphubPhysics`` (pages from ``file://`` cannot load ES modules), and ``physics.mjs``, the
   ES-module variant with the same generated body (for node);
@@ -34,6 +35,7 @@ from mphub_sym.car import static_axle_loads
 from mphub_sym.tyre import magic_formula_shape, peak_force, peak_slip_angle
 
 from .. import js
+from ..fmu.layout import viaduct_outputs
 from .crosscheck import crosscheck_data
 
 __all__ = ["build", "load_racing_line", "read_track_csv", "steer_limit_table", "STATIC_DIR", "RACING_LINE_SCHEMA",
@@ -150,7 +152,8 @@ def _physics_functions() -> dict:
     bridge_mid = registry.bridge_response(n_points=3)
     return {"coupled_step": registry.coupled_step(), "car_step": registry.car_step(),
             "car_diagnostics": registry.car_diagnostics(), "bridge_step": registry.bridge_step(),
-            "bridge_response": registry.bridge_response(), "bridge_midspan": bridge_mid}
+            "bridge_response": registry.bridge_response(), "bridge_midspan": bridge_mid,
+            "viaduct_outputs": viaduct_outputs()}
 
 
 def _data_js(car: CarParams, line_info: dict) -> str:

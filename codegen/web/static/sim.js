@@ -2,7 +2,7 @@
 // page can load it from file:// and node can load it with require().
 //
 // The physics is NOT here: every physical relation is a generated function of physics.js
-// (coupled_step, car_diagnostics, bridge_midspan). This file only holds the game layer: track
+// (coupled_step, car_diagnostics, viaduct_outputs). This file only holds the game layer: track
 // geometry lookups, the driver-input layer (steering, driver assist, pedals, gearbox, engine
 // braking), the tracking controller that drives the racing line, lap timing and the bridge's
 // dynamic amplification factor bookkeeping. Whatever this layer does, it only chooses the input
@@ -454,7 +454,7 @@
       if (this.log) this.record(x0, p);
       this.t += this.dt; this.steps++;
       this.afterStep();
-      this.noteSlip(this.P.car_diagnostics(this.x, this.u, this.pGrassIf()));
+      this.noteSlip(this.refreshDiag());
     }
 
     // Step log for tests: state, input, the driver's own steer and the next state of each step.
@@ -480,7 +480,7 @@
       this.sBridge = tr.viaductPosition(pr.s);
       const span = this.data.span_m, nSpans = this.data.n_spans;
       this.onBridge = this.sBridge >= 0 && this.sBridge <= span * nSpans;
-      if (this.onBridge || this.crossing) { this.refreshDiag(); this.trackDaf(span, nSpans); }
+      if (this.onBridge || this.crossing) this.trackDaf(span, nSpans);
       this.rpmPeak = Math.max(this.rpmPeak, this.rpm());
       if (this.gearCueUntil >= 0 && this.t > this.gearCueUntil) { this.gearLimited = false; this.gearCue = ''; this.gearCueUntil = -1; }
       this.lapTiming(pr.s);
@@ -505,13 +505,14 @@
       this.events.push({t: this.t, type: 'barrier'});
     }
 
+    // The DAF of the span under the car: the generated viaduct_outputs (its mid-span deflection
+    // over the static one under the car's weight plus downforce); the rest is the crossing's record.
     trackDaf(span, nSpans) {
-      const wmid = this.P.bridge_midspan(this.z, this.pb).w_mid;
-      this.wMid = wmid;
-      const load = this.data.weight_N + this.diag.downforce[0];
+      const o = this.P.viaduct_outputs(this.x, this.sBridge, this.z, this.pGrassIf(), this.pb);
+      this.wMid = o.w_mid;
       const k = Math.floor(this.sBridge / span);
       if (this.onBridge && k >= 0 && k < nSpans) {
-        this.daf = wmid[k] / (load * this.data.static_midspan_per_N);
+        this.daf = o.daf[0];
         if (!this.crossing) this.crossing = {peak: 0, left: null};
         this.crossing.peak = Math.max(this.crossing.peak, this.daf);
         this.crossing.left = null;
