@@ -496,7 +496,7 @@
   // looser condition holds (hysteresis instead of holding old numbers).
   const TOPICS = [
     {name: 'viaduct', on: (r) => sim.onBridge, stay: (r) => sim.onBridge,
-     text: (r) => `Viaduct: the car's weight plus ${r.down} N of downforce is a moving load on span ${r.span + 1}; each 40 m span rings at f1 = ${r.f1} Hz; the peak mid-span deflection of this crossing is ${r.dafPeak} × the static one (DAF).`},
+     text: (r) => `Viaduct: the car's weight plus ${r.down} N of downforce is a moving load on span ${r.span + 1}; each ${fixed(D.span_m, 0)} m span rings at f1 = ${r.f1} Hz; the peak mid-span deflection of this crossing is ${r.dafPeak} × the static one (DAF).`},
     {name: 'grass', on: (r) => !sim.onTrack, stay: (r) => !sim.onTrack,
      text: (r) => `Grass: peak friction drops from μ ${fixed(D.tarmac_mu, 2)} to ${fixed(D.grass_mu, 2)}; the same generated physics runs with another parameter vector.`},
     {name: 'assist', on: (r) => sim.mode !== 'auto' && sim.assist && Math.abs(r.raw.assistDeg) > 1.0,
