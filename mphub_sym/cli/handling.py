@@ -11,9 +11,10 @@ limit), 130 interrupted.
 from __future__ import annotations
 
 import argparse
-import math
 import time
 from dataclasses import dataclass
+
+import numpy as np
 
 from .rules import EXIT_OK, Interrupts, UsageError, integer, output_folder, real, say, warn
 
@@ -124,8 +125,6 @@ def _check_turn(args, car, ay: float) -> None:
 
 def handling_inputs(args) -> HandlingInputs:
     """Check every input of ``mphub handling`` before any work; :class:`UsageError` on the first."""
-    import numpy as np
-
     from .lap import load_car_arg
     out = output_folder(args.out, kinds=("mphub.handling_summary/1",))
     car, label, source = load_car_arg(args.car)
@@ -175,7 +174,7 @@ def run(args) -> int:
     say(handling.summary_table(report))
     say(f"wrote handling.json, summary.json, CSVs{'' if args.no_plots else ' and plots'} to {inp.out} "
         f"({time.perf_counter() - t0:.1f} s)")
-    if not math.isfinite(report.step.final_error) or abs(report.step.final_error) > 1e-3:
+    if not np.isfinite(report.step.final_error) or abs(report.step.final_error) > 1e-3:
         warn(f"mphub handling: the step steer's final yaw rate differs from the trim's by "
              f"{report.step.final_error:.2g} after {report.step.duration:g} s (a longer --duration settles it)")
     return EXIT_OK

@@ -19,11 +19,12 @@
 from __future__ import annotations
 
 import argparse
-import math
 import signal
 import sys
 import threading
 from pathlib import Path
+
+import numpy as np   # loaded already by the mphub_sym package
 
 __all__ = ["UsageError", "Parser", "EXIT_OK", "EXIT_NOT_CONVERGED", "EXIT_BAD_INPUT", "EXIT_INTERNAL",
            "EXIT_INTERRUPTED", "real", "integer", "port", "output_folder", "input_file", "Interrupts",
@@ -82,7 +83,7 @@ def _number(text: str, what: str) -> float:
         value = float(text)
     except (TypeError, ValueError):
         raise argparse.ArgumentTypeError(f"must be a number, got {text!r}") from None
-    if math.isnan(value):
+    if np.isnan(value):
         raise argparse.ArgumentTypeError(f"must be a number, got {text!r}")
     return value
 
@@ -97,7 +98,7 @@ def real(what: str, lo: float | None = None, hi: float | None = None, *, lo_open
 
     def parse(text: str) -> float:
         value = _number(text, what)
-        if math.isinf(value):
+        if np.isinf(value):
             raise argparse.ArgumentTypeError(f"must be finite, got {text!r}")
         below = value <= lo if (lo is not None and lo_open) else (lo is not None and value < lo)
         if below or (hi is not None and value > hi):
