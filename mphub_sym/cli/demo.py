@@ -29,6 +29,12 @@ __all__ = ["add_arguments", "run", "racing_line_for", "write_demo", "screenshot"
 
 CHROMIUM = "/usr/bin/chromium"
 DEMO_SUMMARY_SCHEMA = "mphub.demo_summary/1"
+_CONVERGED = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
+
+
+def _converged(doc: dict) -> bool:
+    """Whether the racing line ``doc`` is a converged solve (by its IPOPT status)."""
+    return doc.get("status") in _CONVERGED
 
 
 def add_arguments(parser) -> None:
@@ -91,9 +97,8 @@ def write_demo(folder: Path, doc: dict, step_m: float) -> Path:
     from mphub_sym.atomic import atomic_write_text
     index = web.build(folder, doc)
     ocp.RacingLine.from_json(doc).to_csv(folder / "racing_line.csv")
-    converged = doc.get("status") in ("Solve_Succeeded", "Solved_To_Acceptable_Level")
     atomic_write_text(folder / "summary.json", json.dumps({
-        "schema": DEMO_SUMMARY_SCHEMA, "converged": converged, "status": doc.get("status"),
+        "schema": DEMO_SUMMARY_SCHEMA, "converged": _converged(doc), "status": doc.get("status"),
         "lap_time_s": doc.get("lap_time_s"), "track": doc["track"].get("name"), "car": doc.get("car"),
         "step_m": step_m, "viaduct": doc.get("viaduct")}, indent=2))
     return index
@@ -104,8 +109,7 @@ def publish_demo(out: Path, doc: dict, step_m: float) -> Path:
     Returns the published ``index.html``."""
     from mphub_sym.atomic import StagingFolder
     from ocp.output import result_target
-    converged = doc.get("status") in ("Solve_Succeeded", "Solved_To_Acceptable_Level")
-    target = result_target(out, converged)
+    target = result_target(out, _converged(doc))
     with StagingFolder(target) as staging:
         write_demo(staging.path, doc, step_m)
         staging.commit()
@@ -170,7 +174,7 @@ def _server_solver(out: Path, step_m: float, quiet: bool):
         doc, result = racing_line_for(track, car, step_m, should_stop=should_stop, progress=lap_progress(quiet, 25))
         if result is not None and result.stopped:
             return None, (503, "the solve was stopped (its client left or it ran out of time); the demo keeps its line")
-        if doc.get("status") not in ("Solve_Succeeded", "Solved_To_Acceptable_Level"):
+        if not _converged(doc):
             return None, (422, f"the lap on the edited track did not converge ({doc.get('status')}); "
                                f"the served demo keeps its line")
         publish_demo(out, doc, step_m)
