@@ -27,7 +27,7 @@ import tempfile
 from pathlib import Path
 
 __all__ = ["ResultFolderError", "atomic_write_bytes", "atomic_write_text", "StagingFolder",
-           "publish_folder", "check_result_folder", "read_summary", "SUMMARY"]
+           "publish_folder", "check_result_folder", "check_can_create", "read_summary", "SUMMARY"]
 
 SUMMARY = "summary.json"
 """The file that marks a folder as a result folder of this project (its ``schema`` names the kind)."""
@@ -210,16 +210,23 @@ def check_result_folder(path, what: str = "--out", kinds: tuple[str, ...] | None
             if kinds is not None and kind not in kinds:
                 raise ResultFolderError(f"{what} {text} holds another kind of result ({kind}); choose a "
                                         f"new or empty folder")
-        parent = p.parent
-    else:
-        parent = p.parent
-        while not parent.exists():
-            parent = parent.parent
-        if not parent.is_dir():
-            raise ResultFolderError(f"{what} {text}: {parent} is not a folder")
+    check_can_create(p, what, text)
+    return p
+
+
+def check_can_create(path, what: str, text: str | None = None) -> None:
+    """Refuse with :class:`ResultFolderError` a ``path`` that cannot be created or replaced: its
+    nearest existing parent is not a folder, or no file can be created in it (missing parents are
+    fine: they are made when the result is written). ``what`` and ``text`` (default ``path``)
+    name it in the message."""
+    text = os.fspath(path) if text is None else text
+    parent = Path(path).parent
+    while not parent.exists():
+        parent = parent.parent
+    if not parent.is_dir():
+        raise ResultFolderError(f"{what} {text}: {parent} is not a folder")
     if not os.access(parent, os.W_OK | os.X_OK) or not _can_create_in(parent):
         raise ResultFolderError(f"{what} {text} cannot be written: no permission to create files in {parent}")
-    return p
 
 
 def _can_create_in(folder: Path) -> bool:

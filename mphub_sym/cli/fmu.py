@@ -52,16 +52,11 @@ def output_file(text: str, option: str = "--out", suffix: str = ".fmu") -> Path:
     if p.exists() and not p.is_file():
         raise UsageError(f"{option} {text} is not a regular file")
     p = p.resolve()
-    parent = p.parent
-    while not parent.exists():
-        parent = parent.parent
-    if not parent.is_dir():
-        raise UsageError(f"{option} {text}: {parent} is not a folder")
-    from mphub_sym.atomic import check_result_folder, ResultFolderError
-    try:   # the same writability probe as a result folder's (a real file creation, not os.access)
-        check_result_folder(parent / f".mphub-fmu-probe-{os.getpid()}", option)
-    except ResultFolderError:
-        raise UsageError(f"{option} {text} cannot be written: no permission to create files in {parent}") from None
+    from mphub_sym.atomic import ResultFolderError, check_can_create
+    try:   # the same check as a result folder's (a real file creation, not os.access)
+        check_can_create(p, option, text)
+    except ResultFolderError as exc:
+        raise UsageError(str(exc)) from None
     return p
 
 
