@@ -41,6 +41,11 @@ def _folder(text: str) -> Path:
     p = Path(text).expanduser()
     if p.exists() and not p.is_dir():
         raise UsageError(f"--out {text} is a file, not a folder")
+    from mphub_sym.atomic import ResultFolderError, check_can_create
+    try:   # the files are created inside --out (or inside the folders made for it)
+        check_can_create(p / "file", "--out", text)
+    except ResultFolderError as exc:
+        raise UsageError(str(exc)) from None
     return p
 
 

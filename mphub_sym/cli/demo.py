@@ -129,6 +129,11 @@ def _check_screenshot(png: str, chromium: str) -> Path:
         raise UsageError(f"--screenshot {png} is a directory; name a .png file")
     if not p.parent.is_dir():
         raise UsageError(f"--screenshot {png}: the folder {p.parent} does not exist")
+    from mphub_sym.atomic import ResultFolderError, check_can_create
+    try:
+        check_can_create(p, "--screenshot", png)
+    except ResultFolderError as exc:
+        raise UsageError(str(exc)) from None
     return p
 
 
