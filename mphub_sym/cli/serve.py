@@ -44,6 +44,8 @@ SOLVE_TIMEOUT_S = 300.0
 BODY_TIMEOUT_S = 10.0
 """Longest wait for the rest of a request (s)."""
 TOKEN_HEADER = "X-Mphub-Token"
+_LENGTH = re.compile(r"[0-9]{1,12}")
+"""An accepted ``Content-Length`` value (surrounding blanks stripped)."""
 
 
 class DemoServer(http.server.ThreadingHTTPServer):
@@ -167,7 +169,7 @@ class _Handler(http.server.SimpleHTTPRequestHandler):
         length = self.headers.get("Content-Length")
         if length is None:
             raise _Reply(411, "refused: Content-Length is required")
-        if not re.fullmatch(r"[0-9]{1,12}", length.strip()):
+        if not _LENGTH.fullmatch(length.strip()):
             raise _Reply(400, "refused: Content-Length must be a whole number of bytes")
         n = int(length)
         if n > MAX_BODY:
@@ -188,7 +190,7 @@ class _Handler(http.server.SimpleHTTPRequestHandler):
         """Read (and drop) the body of a POST refused before its body was read, when it is within
         the limit, so that closing the connection does not reset it under the client's reply."""
         length = (self.headers.get("Content-Length") or "").strip()
-        if getattr(self, "_body_read", False) or not re.fullmatch(r"[0-9]{1,12}", length):
+        if getattr(self, "_body_read", False) or not _LENGTH.fullmatch(length):
             return
         if int(length) <= MAX_BODY:
             try:
