@@ -26,6 +26,8 @@ from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
 
+from mphub_sym.atomic import atomic_write_bytes
+
 __all__ = ["CodegenError", "CompilerNotFoundError", "CompileError", "CacheError", "BuildOptions",
            "cache_dir", "compiler_command", "build_key", "key_symbol", "compile_cached", "load_library", "check_trusted",
            "make_private_folder",
@@ -156,17 +158,6 @@ def _file_digest(path: Path) -> str:
     return hashlib.sha256(path.read_bytes()).hexdigest()
 
 
-def _atomic_write(folder: Path, final: Path, data: bytes) -> None:
-    fd, tmp = tempfile.mkstemp(dir=folder, prefix=final.name + ".", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(data)
-        os.replace(tmp, final)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-
-
 def _untrusted(path: Path) -> str | None:
     """Why ``path`` (a cache folder or file) must not be trusted, or None."""
     st = path.stat()
@@ -226,7 +217,7 @@ def _compile(source: str, name: str, folder: Path, key: str, compiler: list[str]
              library: Path) -> None:
     _ensure_writable(folder)
     source_path = folder / f"{name}-{key[:16]}.c"
-    _atomic_write(folder, source_path, source.encode())
+    atomic_write_bytes(source_path, source.encode())
     fd, tmp = tempfile.mkstemp(dir=folder, prefix=library.name + ".", suffix=".tmp")
     os.close(fd)
     try:
@@ -238,7 +229,7 @@ def _compile(source: str, name: str, folder: Path, key: str, compiler: list[str]
     finally:
         Path(tmp).unlink(missing_ok=True)
         Path(tmp + ".o").unlink(missing_ok=True)
-    _atomic_write(folder, library.with_suffix(".sha256"), digest.encode())
+    atomic_write_bytes(library.with_suffix(".sha256"), digest.encode())
 
 
 def _is_intact(library: Path) -> bool:
