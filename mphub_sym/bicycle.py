@@ -17,7 +17,7 @@ from .car import (body_accelerations, check_vector, demo_longitudinal_forces, la
                   newton_euler, wheel_loads, yaw_moment)
 from .tyre import peak_force
 
-__all__ = ["bicycle_rhs", "axle_slip_angles", "bicycle_axle_forces", "bicycle_wheel_forces"]
+__all__ = ["bicycle_rhs", "axle_slip_angles", "bicycle_wheel_loads", "bicycle_axle_forces", "bicycle_wheel_forces"]
 
 
 def axle_slip_angles(vx, vy, r, delta, p):
@@ -26,16 +26,23 @@ def axle_slip_angles(vx, vy, r, delta, p):
     return delta - ca.atan2(vy + p.a * r, v), -ca.atan2(vy - p.b * r, v)
 
 
+def bicycle_wheel_loads(vx, vy, p):
+    """Wheel loads ``[FL, FR, RL, RR]`` in N of the bicycle: the double-track car's
+    :func:`~mphub_sym.car.wheel_loads` without transfer, ``wheel_loads(0, 0, F_down)`` (half of
+    each axle's static load plus its downforce share on each wheel)."""
+    return wheel_loads(0, 0, downforce(vx, vy, p.rho, p.Cl, p.A), p)
+
+
 def bicycle_wheel_forces(x, u, p):
     """Per-wheel ``(Fx, Fy, F_drag)`` of the bicycle (wheels ``[FL, FR, RL, RR]``, left and right
     alike) under ``[delta, thr, hb]``: the demo actuator layer of :mod:`mphub_sym.car` at the
-    axle slip angles and the loads without transfer ``wheel_loads(0, 0, F_down)``."""
+    axle slip angles and the loads without transfer (:func:`bicycle_wheel_loads`)."""
     check_vector(x, 6, "bicycle state x = [X, Y, psi, vx, vy, r]")
     check_vector(u, 3, "bicycle input u = [delta, thr, hb]")
     vx, vy, r = x[3], x[4], x[5]
     delta, thr, hb = u[0], u[1], u[2]
     alpha_f, alpha_r = axle_slip_angles(vx, vy, r, delta, p)
-    Fz = wheel_loads(0, 0, downforce(vx, vy, p.rho, p.Cl, p.A), p)
+    Fz = bicycle_wheel_loads(vx, vy, p)
     D = [peak_force(Fz[i], p.mu, p.k_load, p.Fz0) for i in range(4)]
     utilisation = lateral_utilisation([alpha_f, alpha_f, alpha_r, alpha_r], p)
     Fx, Fy = demo_longitudinal_forces(utilisation, D, vx, thr, hb, p)

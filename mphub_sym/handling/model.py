@@ -28,9 +28,8 @@ from functools import lru_cache
 import casadi as ca
 
 from .. import registry
-from ..aero import downforce, downforce_split
-from ..bicycle import axle_slip_angles, bicycle_axle_forces
-from ..car import WHEELS, demo_forces, newton_euler, static_axle_loads
+from ..bicycle import axle_slip_angles, bicycle_axle_forces, bicycle_wheel_loads
+from ..car import WHEELS, demo_forces, newton_euler
 from ..params import CarParams
 
 __all__ = ["MODELS", "Model", "car_model", "W_NAMES", "BODY_STATES", "BODY_INPUTS"]
@@ -117,10 +116,9 @@ def _double_track_model() -> Model:
 
 
 def _bicycle_axle_loads(x, p):
-    """Front and rear axle loads in N: static plus the downforce's share (the bicycle's loads)."""
-    front, rear = static_axle_loads(p)
-    aero_f, aero_r = downforce_split(downforce(x[3], x[4], p.rho, p.Cl, p.A), p.aero_balance)
-    return front + aero_f, rear + aero_r
+    """Front and rear axle loads in N: the sums of the bicycle's own wheel loads."""
+    Fz = bicycle_wheel_loads(x[3], x[4], p)
+    return Fz[0] + Fz[1], Fz[2] + Fz[3]
 
 
 @lru_cache(maxsize=None)
