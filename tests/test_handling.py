@@ -284,6 +284,17 @@ def test_a_point_beyond_the_grip_limit_is_refused_naming_the_largest_lateral_acc
     assert h.trim(SEED, 20.0, radius=1.001 * lim.radius).residual < 1e-10
 
 
+@pytest.mark.parametrize("speed", [0.0, -5.0, 0.5, math.nan, math.inf, True, "20"])
+def test_linear_figures_and_speed_sweep_refuse_a_speed_below_min_speed_like_trim(speed):
+    """A bad speed is a ValueError naming the speed, not a BeyondGripLimit about the throttle."""
+    with pytest.raises(ValueError, match="speed must be") as exc:
+        h.linear_figures(SEED, speed)
+    assert not isinstance(exc.value, h.BeyondGripLimit)
+    if isinstance(speed, float) and math.isfinite(speed):
+        with pytest.raises(ValueError, match="speed must be"):
+            h.speed_sweep(SEED, [speed, 30.0])
+
+
 def test_grip_limit_is_where_the_throttle_to_hold_the_speed_reaches_1():
     """The seed car's limit at 20 m/s is set by the demo layer's throttle (a share of the rear
     friction-ellipse headroom): approaching it, 1 - thr shrinks in proportion to the distance."""

@@ -28,7 +28,7 @@ from scipy.optimize import brentq
 
 from ..params import CarParams
 from .model import BODY_INPUTS, BODY_STATES, car_model
-from .trim import Trim, _check_car, _make_trim, _straight
+from .trim import Trim, _check_car, _check_speed, _make_trim, _straight
 
 __all__ = ["Linearisation", "LinearFigures", "SpeedSweep", "linearise", "linear_figures", "speed_sweep"]
 
@@ -165,7 +165,7 @@ def _figures_of(lin: Linearisation, car: CarParams) -> LinearFigures:
 def linear_figures(car: CarParams, speed: float, *, model: str = "double-track") -> LinearFigures:
     """The linear figures of ``car`` at straight running at ``speed`` (m/s)."""
     _check_car(car)
-    t = _make_trim(model, _straight(model, float(speed), car), car)
+    t = _make_trim(model, _straight(model, _check_speed(speed), car), car)
     return _figures_of(linearise(car, t), car)
 
 
