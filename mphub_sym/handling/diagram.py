@@ -18,7 +18,8 @@ import numpy as np
 from ..params import CarParams
 from .linear import linearise
 from .model import car_model
-from .trim import MIN_SPEED, GripLimit, Trim, TrimError, _continue, _make_trim, _straight, _vector, radius_limit
+from .trim import (MIN_SPEED, GripLimit, Trim, TrimError, _continue, _free, _make_trim, _straight, _vector,
+                   radius_limit)
 
 __all__ = ["HandlingDiagram", "handling_diagram", "handling_diagrams", "understeer_gradient_at"]
 
@@ -65,12 +66,13 @@ class HandlingDiagram:
                                 self.max_eig_real])
 
     def as_dict(self) -> dict:
+        tab = self.table()
         return {"model": self.model, "radius_m": self.radius, "tllt_f": self.tllt_f,
                 "understeer_gradient_rad_per_m_s2": self.understeer_gradient,
                 "understeer_gradient_at_ay_m_s2": self.understeer_gradient_ay,
                 "limit": self.limit.as_dict(), "n_points": int(len(self.ay)),
                 "max_residual": float(np.max(self.residual)),
-                "points": {c: self.table()[:, i].tolist() for i, c in enumerate(self.COLUMNS)}}
+                "points": {c: tab[:, i].tolist() for i, c in enumerate(self.COLUMNS)}}
 
 
 @lru_cache(maxsize=None)
@@ -86,7 +88,7 @@ def understeer_gradient_at(t: Trim, car: CarParams) -> float:
     """``d delta / d ay`` at constant radius through the trim ``t`` (rad per m/s^2), by implicit
     differentiation of the trim residual: ``dz/dV = -G_z^-1 G_V`` in the free variables z."""
     J = np.array(_residual_jacobian(t.model)(np.array(t.w), _vector(car)))
-    free = [i for i in range(J.shape[1]) if i not in (0, 1)]
+    free = _free(J.shape[1], (0, 1))
     dz_dV = -np.linalg.solve(J[:, free], J[:, 0])
     d_delta_dV = dz_dV[free.index(3)]
     return float(d_delta_dV / (2.0 * t.speed * t.kappa))
