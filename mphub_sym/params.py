@@ -59,6 +59,20 @@ def field_table(cls) -> str:
     return "\n".join(lines)
 
 
+# The admissible values of a field, written once for a float (construction) and for a numpy array
+# of them (``check_vectors``): plain comparisons, which give a bool for a float and run without numpy.
+def _not_finite(meta, v):
+    """Where ``v`` is NaN, or infinite where the field does not admit it (``allow_inf`` admits
+    ``+inf`` only)."""
+    return (v != v) | (v == -_INF) | ((v == _INF) & (not meta["allow_inf"]))
+
+
+def _outside(meta, v):
+    """Where ``v`` lies outside the field's range ``[lo, hi]`` (``(lo, hi]`` with ``lo_open``)."""
+    below = v <= meta["lo"] if meta["lo_open"] else v < meta["lo"]
+    return below | (v > meta["hi"])
+
+
 class _ParamSet:
     """Mixin: validation, vector conversion, symbolic views."""
 
@@ -73,11 +87,9 @@ class _ParamSet:
                 value = float(value)
             except (TypeError, ValueError):
                 raise ValueError(f"{type(self).__name__}.{f.name} must be a real number, got {value!r}") from None
-            if np.isnan(value) or (np.isinf(value) and not (meta["allow_inf"] and value > 0)):
+            if _not_finite(meta, value):
                 raise ValueError(f"{type(self).__name__}.{f.name} must be finite, got {value!r}")
-            lo, hi = meta["lo"], meta["hi"]
-            below = value <= lo if meta["lo_open"] else value < lo
-            if below or value > hi:
+            if _outside(meta, value):
                 raise ValueError(
                     f"{type(self).__name__}.{f.name} = {value!r} {meta['unit']} is outside the physical "
                     f"range {range_text(meta)}: {meta['doc']}"
@@ -110,8 +122,7 @@ class _ParamSet:
             raise ValueError(f"{cls.__name__} vectors must have {cls.size()} rows, got shape {P.shape}")
         for i, f in enumerate(fields(cls)):
             m, row = f.metadata, P[i]
-            lo_bad = row <= m["lo"] if m["lo_open"] else row < m["lo"]
-            bad = np.isnan(row) | lo_bad | (row > m["hi"]) | (np.isinf(row) & ~((row > 0) & m["allow_inf"]))
+            bad = _not_finite(m, row) | _outside(m, row)
             if bad.any():
                 k = int(np.flatnonzero(bad)[0])
                 raise ValueError(f"{cls.__name__}.{f.name} = {float(row[k])!r} {m['unit']} (column {k}) is outside "

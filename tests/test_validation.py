@@ -64,7 +64,9 @@ def test_stepper_parameters_go_through_the_cars_own_checks(stepper, field, value
 
 
 def test_check_vectors_agrees_with_construction_on_random_vectors():
-    """The vectorised check refuses exactly what the dataclass refuses (independent paths)."""
+    """The vectorised check refuses exactly what the dataclass refuses (one per-field rule,
+    ``params._not_finite`` and ``params._outside``, applied to a float and to a row; the cross-field
+    check and the vector handling are each path's own)."""
     rng = np.random.default_rng(5)
     base = ms.seed_car().vector()
     names = ms.CarParams.names()
