@@ -253,6 +253,29 @@ def coupled_step(dt: float = DT, n_modes: int = N_MODES, n_spans: int = N_SPANS)
                        ["x", "u", "s", "z", "p", "pb"], ["x_next", "s_next", "z_next"], _OPTS)
 
 
+@lru_cache(maxsize=None)
+def viaduct_outputs(n_modes: int = N_MODES, n_spans: int = N_SPANS) -> ca.Function:
+    """``viaduct_outputs(x, s, z, p, pb) -> (w_mid, daf, load)``: what the viaduct shows of a
+    ``coupled_step`` state (the coupled FMU's outputs, the demo's DAF): the mid-span deflections of
+    :func:`bridge_response`, the car's load :func:`car_bridge_load` and the static mid-span deflection
+    ``BridgeParams.static_midspan_deflection`` (``P L^3 / 48 EI``) of that load. ``daf`` is the
+    deflection of the span under the car over that static deflection (0 off the viaduct)."""
+    x = ca.SX.sym("x", 6)
+    s = ca.SX.sym("s")
+    z = ca.SX.sym("z", 2 * n_modes * n_spans)
+    pv, p = CarParams.symbolic("p")
+    pbv, pb = BridgeParams.symbolic("pb")
+    w_mid = bridge_response(n_modes, n_spans)(z, pbv)[2]
+    load = car_bridge_load(x, p)
+    static = BridgeParams.static_midspan_deflection(pb, load)
+    daf = 0
+    for k in range(n_spans):
+        on_span = ca.logic_and(s >= k * pb.L, s < (k + 1) * pb.L)
+        daf = daf + ca.if_else(on_span, w_mid[k] / static, 0)
+    return ca.Function("viaduct_outputs", [x, s, z, pv, pbv], [w_mid, daf, load],
+                       ["x", "s", "z", "p", "pb"], ["w_mid", "daf", "load"], _OPTS)
+
+
 REGISTRY = {
     "car_rhs": car_rhs,
     "car_step": car_step,
@@ -268,6 +291,7 @@ REGISTRY = {
     "bridge_step": bridge_step,
     "bridge_response": bridge_response,
     "coupled_step": coupled_step,
+    "viaduct_outputs": viaduct_outputs,
 }
 """Name -> builder of every Function the project derives artefacts from."""
 

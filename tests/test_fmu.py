@@ -27,7 +27,8 @@ from fmpy.validation import validate_fmu  # noqa: E402
 from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,  # noqa: E402
                        fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
 
-from codegen.fmu import build_fmu, fmu_files, viaduct_outputs  # noqa: E402
+from codegen.fmu import build_fmu, fmu_files  # noqa: E402
+from mphub_sym.registry import viaduct_outputs  # noqa: E402
 from codegen.fmu.description import fmi_unit  # noqa: E402
 
 DT = 0.004

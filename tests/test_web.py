@@ -248,9 +248,9 @@ def test_self_driving_two_laps_on_track_within_2_percent_of_optimiser_with_viadu
 
 def test_viaduct_daf_of_sim_js_is_casadis_viaduct_outputs_on_the_same_inputs(site, tmp_path):
     """sim.js driving itself across the viaduct (node): the DAF it records on a span (every fifth step)
-    is the generated ``viaduct_outputs`` (codegen.fmu), equal to CasADi's on the same state, viaduct
+    is the generated ``viaduct_outputs`` (mphub_sym.registry), equal to CasADi's on the same state, viaduct
     state and parameters, and above 1 somewhere on the crossing."""
-    from codegen.fmu import viaduct_outputs
+    from mphub_sym.registry import viaduct_outputs
     data = data_js(site)
     out = run_sim_js(site, r"""
 const sim = new S.Sim(window.mphubPhysics, MPHUB_DATA, MPHUB_RACING_LINE, {});

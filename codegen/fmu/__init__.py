@@ -11,8 +11,8 @@ the FMI state machine, the fixed 250 Hz stepping, the saved states and the check
 * ``codegen.fmu.package``: the sources, the compiled binary and the ``.fmu`` archive.
 """
 from .description import model_description
-from .layout import FMU_FUNCTIONS, Layout, Variable, fmu_layout, viaduct_outputs
+from .layout import FMU_FUNCTIONS, Layout, Variable, fmu_layout
 from .package import MODEL_IDENTIFIERS, FmuFiles, build_fmu, compile_binary, fmu_files, platform_folder
 
-__all__ = ["build_fmu", "fmu_files", "fmu_layout", "compile_binary", "model_description", "viaduct_outputs",
+__all__ = ["build_fmu", "fmu_files", "fmu_layout", "compile_binary", "model_description",
            "platform_folder", "FmuFiles", "Layout", "Variable", "FMU_FUNCTIONS", "MODEL_IDENTIFIERS"]

@@ -27,6 +27,7 @@ from functools import lru_cache
 import casadi as ca
 
 from mphub_sym import registry
+from mphub_sym.registry import viaduct_outputs
 from mphub_sym.car import WHEELS
 from mphub_sym.integrate import DT
 from mphub_sym.params import BridgeParams, CarParams
@@ -130,29 +131,6 @@ class Layout:
 
     def by_name(self) -> dict[str, Variable]:
         return {v.name: v for v in self.variables}
-
-
-@lru_cache(maxsize=None)
-def viaduct_outputs(n_modes: int = registry.N_MODES, n_spans: int = registry.N_SPANS) -> ca.Function:
-    """``viaduct_outputs(x, s, z, p, pb) -> (w_mid, daf, load)``: the viaduct outputs of the coupled
-    FMU, from the registry's pieces: the mid-span deflections of ``registry.bridge_response``, the
-    car's load ``registry.car_bridge_load`` and the static mid-span deflection
-    ``BridgeParams.static_midspan_deflection`` (``P L^3 / 48 EI``) of that load. ``daf`` is the
-    deflection of the span under the car over that static deflection (0 off the viaduct)."""
-    x = ca.SX.sym("x", 6)
-    s = ca.SX.sym("s")
-    z = ca.SX.sym("z", 2 * n_modes * n_spans)
-    pv, p = CarParams.symbolic("p")
-    pbv, pb = BridgeParams.symbolic("pb")
-    w_mid = registry.bridge_response(n_modes, n_spans)(z, pbv)[2]
-    load = registry.car_bridge_load(x, p)
-    static = BridgeParams.static_midspan_deflection(pb, load)
-    daf = 0
-    for k in range(n_spans):
-        on_span = ca.logic_and(s >= k * pb.L, s < (k + 1) * pb.L)
-        daf = daf + ca.if_else(on_span, w_mid[k] / static, 0)
-    return ca.Function("viaduct_outputs", [x, s, z, pv, pbv], [w_mid, daf, load],
-                       ["x", "s", "z", "p", "pb"], ["w_mid", "daf", "load"], {"cse": True})
 
 
 def _state_entries(fn: ca.Function, i: int) -> list[tuple[str, str, str]]:

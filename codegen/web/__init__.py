@@ -7,7 +7,7 @@
   the aero panel's ``flow.js`` when present);
 * ``physics.js``: the registry Functions (``coupled_step``, ``car_step``, ``car_diagnostics``,
   ``bridge_step``, ``bridge_response`` and its 3-point variant ``bridge_midspan``) and the
-  viaduct's DAF and load (``codegen.fmu.viaduct_outputs``) emitted by
+  viaduct's DAF and load (``mphub_sym.registry.viaduct_outputs``) emitted by
   ``codegen.js`` as a classic script defining
   ``window.mphubPhysics`` (pages from ``file://`` cannot load ES modules), and ``physics.mjs``, the
   ES-module variant with the same generated body (for node);
@@ -35,7 +35,7 @@ from mphub_sym.car import static_axle_loads
 from mphub_sym.tyre import magic_formula_shape, peak_force, peak_slip_angle
 
 from .. import js
-from ..fmu.layout import viaduct_outputs
+from mphub_sym.registry import viaduct_outputs
 from .crosscheck import crosscheck_data
 
 __all__ = ["build", "load_racing_line", "read_track_csv", "steer_limit_table", "STATIC_DIR", "RACING_LINE_SCHEMA",
