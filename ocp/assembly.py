@@ -16,7 +16,8 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-__all__ = ["IntervalFunctions", "interval_functions", "NLPAssembly", "assemble"]
+__all__ = ["IntervalFunctions", "interval_functions", "NLPAssembly", "assemble", "jacobian_entries",
+           "hessian_entries"]
 
 
 @dataclass(frozen=True)
@@ -64,6 +65,26 @@ def interval_functions(value: ca.Function) -> IntervalFunctions:
     hess = ca.Function("lap_interval_hess", [v, q, lam_f, lam_g], [ca.vertcat(*H.nonzeros())],
                        ["v", "q", "lam_f", "lam_g"], ["hess_nz"], {"cse": True})
     return IntervalFunctions(value, grad, jac, hess, J.sparsity(), H.sparsity())
+
+
+def jacobian_entries(funs: IntervalFunctions, index: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Global ``(rows, cols)`` of every interval's constraint-Jacobian nonzeros, interval by
+    interval in the order of ``jac_sp`` (the order of ``jac``'s mapped output, column-major):
+    row ``r`` of interval ``k`` is global row ``k ng1 + r``, column ``c`` its variable ``index[c, k]``."""
+    N = index.shape[1]
+    ng1 = funs.value.size1_out(1)
+    jr, jc = (np.asarray(t, dtype=np.int64) for t in funs.jac_sp.get_triplet())
+    ks = np.repeat(np.arange(N), jr.size)
+    return np.tile(jr, N) + ng1 * ks, index[np.tile(jc, N), ks]
+
+
+def hessian_entries(funs: IntervalFunctions, index: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Global ``(rows, cols)`` of every interval's Lagrangian-Hessian nonzeros (both triangles),
+    interval by interval in the order of ``hess_sp``."""
+    N = index.shape[1]
+    hr, hc = (np.asarray(t, dtype=np.int64) for t in funs.hess_sp.get_triplet())
+    ks = np.repeat(np.arange(N), hr.size)
+    return index[np.tile(hr, N), ks], index[np.tile(hc, N), ks]
 
 
 def _scatter(rows: np.ndarray, cols: np.ndarray, shape: tuple[int, int],
@@ -129,20 +150,16 @@ def assemble(funs: IntervalFunctions, index: np.ndarray, n_w: int, q_of, n_p: in
     grad = ca.densify(ca.mtimes(A_grad, ca.vec(GO)))
 
     # Jacobian: row r of interval k is global row k ng1 + r; column c its variable index[c, k]
-    jr, jc = (np.asarray(t, dtype=np.int64) for t in funs.jac_sp.get_triplet())
-    ks = np.repeat(np.arange(N), jr.size)
-    J_sp, A_jac = _scatter(np.tile(jr, N) + ng1 * ks, index[np.tile(jc, N), ks], (ng1 * N, n_w),
-                           np.arange(jr.size * N), jr.size * N)
+    rows, cols = jacobian_entries(funs, index)
+    J_sp, A_jac = _scatter(rows, cols, (ng1 * N, n_w), np.arange(rows.size), rows.size)
     G_j, JNZ = funs.jac.map(N)(V, Q)
     J = ca.MX(J_sp, ca.mtimes(A_jac, ca.vec(JNZ)))
 
     # Hessian: both triangles of every interval's Hessian, kept where the global row <= column
     # (an interval's positions are distinct, so each symmetric pair is kept once per interval)
-    hr, hc = (np.asarray(t, dtype=np.int64) for t in funs.hess_sp.get_triplet())
-    ks = np.repeat(np.arange(N), hr.size)
-    rows, cols = index[np.tile(hr, N), ks], index[np.tile(hc, N), ks]
+    rows, cols = hessian_entries(funs, index)
     keep = np.flatnonzero(rows <= cols)
-    H_sp, A_hess = _scatter(rows[keep], cols[keep], (n_w, n_w), keep, hr.size * N)
+    H_sp, A_hess = _scatter(rows[keep], cols[keep], (n_w, n_w), keep, rows.size)
     HNZ = funs.hess.map(N)(V, Q, ca.repmat(lam_f, 1, N), ca.reshape(lam_g, ng1, N))
     H = ca.MX(H_sp, ca.mtimes(A_hess, ca.vec(HNZ)))
 

@@ -44,6 +44,7 @@ import scipy.sparse.linalg as spla
 
 from mphub_sym.params import CarParams
 
+from . import assembly
 from .problem import LapStructure
 from .transcription import RadauCollocation
 
@@ -214,11 +215,6 @@ def _bound_derivatives(method: RadauCollocation, load_transfer: str, N: int) -> 
     return out
 
 
-def _triplets(sparsity: ca.Sparsity):
-    r, c = sparsity.get_triplet()
-    return np.asarray(r, dtype=np.int64), np.asarray(c, dtype=np.int64)
-
-
 def sensitivities(result, params=None) -> Sensitivities:
     """Derivatives of the lap time of a solved lap with respect to the car's parameters.
 
@@ -256,7 +252,6 @@ def sensitivities(result, params=None) -> Sensitivities:
     if live is not None:
         funs, index = live["funs"], live["index"]
     else:
-        from . import assembly
         funs = assembly.interval_functions(method.interval_function(structure)[0])
         index = method.local_index(result.load_transfer, N)
     w, lam_x, lam_g = sol.w, sol.lam_x, sol.lam_g
@@ -283,14 +278,8 @@ def sensitivities(result, params=None) -> Sensitivities:
     grad_J = np.bincount(flat, weights=GO.ravel(order="F"), minlength=n_w)
     grad_R = np.bincount(flat, weights=RG.ravel(order="F"), minlength=n_w)
     g = G.ravel(order="F")
-    jr, jc = _triplets(funs.jac_sp)
-    ks = np.repeat(np.arange(N), jr.size)
-    J = sp.csr_matrix((JNZ.ravel(order="F"), (np.tile(jr, N) + ng1 * ks, index[np.tile(jc, N), ks])),
-                      shape=(ng1 * N, n_w))
-    hr, hc = _triplets(funs.hess_sp)
-    ks = np.repeat(np.arange(N), hr.size)
-    H = sp.csr_matrix((HNZ.ravel(order="F"), (index[np.tile(hr, N), ks], index[np.tile(hc, N), ks])),
-                      shape=(n_w, n_w))
+    J = sp.csr_matrix((JNZ.ravel(order="F"), assembly.jacobian_entries(funs, index)), shape=(ng1 * N, n_w))
+    H = sp.csr_matrix((HNZ.ravel(order="F"), assembly.hessian_entries(funs, index)), shape=(n_w, n_w))
 
     # --- optimality measures -----------------------------------------------------------------
     stationarity = grad_J + J.T @ lam_g + lam_x
