@@ -87,8 +87,9 @@ def _interval_lagrangian(obj, g, lam):
 def _sensitivity_functions(structure: LapStructure, degree: int, regularisation: tuple):
     """The interval Functions the sensitivities need, SX (evaluated in CasADi's VM; built once a
     process per structure): ``param(v, q, lam, yv, ylam) -> (dL/dq, dphi/dq)`` with
-    ``L = obj + lam' g`` and ``phi = (dL/dv) yv + ylam' g``, and ``reg_grad(v, q)``, the gradient of
-    the regularisation ``obj - dt`` in ``v``."""
+    ``L = obj + lam' g`` and ``phi = (dL/dv) yv + ylam' g``, ``reg_grad(v, q)``, the gradient of
+    the regularisation ``obj - dt`` in ``v``, the transcription ``method``, and the interval
+    Function ``f`` with its row ``names`` (for a result without its solve's live Functions)."""
     method = RadauCollocation(degree=degree, regularisation=regularisation, compile=False)
     f, lbg, ubg, names = method.interval_function(structure)
     v = ca.SX.sym("v", f.sparsity_in(0))
@@ -103,7 +104,7 @@ def _sensitivity_functions(structure: LapStructure, degree: int, regularisation:
                         ["v", "q", "lam", "yv", "ylam"], ["dL_dq", "dphi_dq"], {"cse": True})
     reg_grad = ca.Function("lap_interval_reg_grad", [v, q], [ca.gradient(obj - dt, v)], ["v", "q"], ["grad_R"],
                            {"cse": True})
-    return param, reg_grad, method
+    return param, reg_grad, method, f, names
 
 
 @dataclass
@@ -246,13 +247,14 @@ def sensitivities(result, params=None) -> Sensitivities:
                          "sensitivities need IPOPT's final primal-dual point")
     car = result.car
     structure = LapStructure.of(car, result.load_transfer, bool(getattr(result, "slip_limit", True)))
-    param_fun, reg_grad_fun, method = _sensitivity_functions(structure, sol.degree, tuple(sol.regularisation))
+    param_fun, reg_grad_fun, method, f_int, row_names = _sensitivity_functions(structure, sol.degree,
+                                                                               tuple(sol.regularisation))
     N = sol.s.size
     live = sol.live
     if live is not None:
         funs, index = live["funs"], live["index"]
     else:
-        funs = assembly.interval_functions(method.interval_function(structure)[0])
+        funs = assembly.interval_functions(f_int)
         index = method.local_index(result.load_transfer, N)
     w, lam_x, lam_g = sol.w, sol.lam_x, sol.lam_g
     lbx, ubx, lbg, ubg = (sol.bounds[k] for k in ("lbx", "ubx", "lbg", "ubg"))
@@ -402,7 +404,6 @@ def sensitivities(result, params=None) -> Sensitivities:
     n_weak = int(weak_g.sum() + weak_x.sum())
     kinds = {}
     if n_weak:
-        row_names = live["names"] if live is not None else method.interval_function(structure)[3]
         for i in np.flatnonzero(weak_g):
             kind = row_names[i % ng1].split(" (")[0]
             kinds[kind] = kinds.get(kind, 0) + 1
