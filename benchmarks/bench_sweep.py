@@ -36,16 +36,12 @@ def _peak_rss_gb() -> float:
 def _tasks(plan, warm_of):
     from ocp.sweep_worker import PointTask
     for p in sorted(plan.points, key=lambda q: (q.depth, q.index)):
-        yield p, PointTask(index=p.index, key=p.key, folder=p.folder, values=p.values, track=plan.tracks[p.track],
-                           car_vector=p.car.vector(), car_name=plan.car_label, car_source=plan.car_source,
-                           step_m=float(plan.spec.step_m), max_iter=int(plan.spec.max_iter),
-                           warm=warm_of(p))
+        yield p, PointTask.of(plan, p, warm_of(p))
 
 
 def serial(plan, warm: bool) -> dict:
     """The points one after the other in this process (warm: from the parent's result)."""
     from ocp import sweep_store as store
-    from ocp.racing_line import RacingLine
     from ocp.sweep_worker import WarmStart, solve_point
     solved = {}
     with tempfile.TemporaryDirectory(prefix="bench-sweep-") as tmp:
@@ -55,7 +51,7 @@ def serial(plan, warm: bool) -> dict:
             res = solve_point(task)
             store.write_point(out, p, res)
             if res["success"]:
-                solved[p.index] = WarmStart(RacingLine.from_json(res["racing_line"]), res["nlp"], p.folder)
+                solved[p.index] = WarmStart.from_result(res, p.folder)
             solved.setdefault(("it", res["warm_start"]), []).append(res["iterations"])
             solved.setdefault("ok", []).append(res["success"])
         wall = time.perf_counter() - t0

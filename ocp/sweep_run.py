@@ -116,11 +116,7 @@ class _Run:
 
     def submit(self, i: int, fresh: WarmStart | None = None) -> None:
         p = self.points[i]
-        tr = self.plan.tracks[p.track]
-        task = PointTask(index=i, key=p.key, folder=p.folder, values=p.values, track=tr,
-                         car_vector=p.car.vector(), car_name=self.plan.car_label, car_source=self.plan.car_source,
-                         step_m=float(self.plan.spec.step_m), max_iter=int(self.plan.spec.max_iter),
-                         warm=self.warm_for(i, fresh))
+        task = PointTask.of(self.plan, p, self.warm_for(i, fresh))
         fut = self.client.submit(solve_point, task, key=f"mphub-sweep-{i}-{p.key[:8]}-{uuid.uuid4().hex[:8]}",
                                  priority=-p.depth, pure=False)
         self.futures[fut] = i
@@ -143,8 +139,7 @@ class _Run:
         fresh = None
         if res["success"]:
             self.converged.add(i)
-            from .racing_line import RacingLine
-            fresh = WarmStart(racing_line=RacingLine.from_json(res["racing_line"]), nlp=res["nlp"], source=p.folder)
+            fresh = WarmStart.from_result(res, p.folder)
         else:
             self.failed_now += 1
         self.submit_children(i, fresh)

@@ -43,6 +43,13 @@ class WarmStart:
     nlp: NLPPoint | None
     source: str
 
+    @classmethod
+    def from_result(cls, result: dict, source: str) -> "WarmStart":
+        """What a converged :func:`solve_point` ``result`` hands on (its racing line, read
+        through :meth:`~ocp.racing_line.RacingLine.from_json`, and its NLP point)."""
+        from .racing_line import RacingLine
+        return cls(racing_line=RacingLine.from_json(result["racing_line"]), nlp=result["nlp"], source=source)
+
 
 @dataclass(frozen=True)
 class PointTask:
@@ -59,6 +66,14 @@ class PointTask:
     step_m: float
     max_iter: int
     warm: WarmStart | None
+
+    @classmethod
+    def of(cls, plan, point, warm: WarmStart | None) -> "PointTask":
+        """The task of ``point`` of a :class:`~ocp.sweep_spec.SweepPlan`, warm-started from ``warm``."""
+        return cls(index=point.index, key=point.key, folder=point.folder, values=point.values,
+                   track=plan.tracks[point.track], car_vector=point.car.vector(), car_name=plan.car_label,
+                   car_source=plan.car_source, step_m=float(plan.spec.step_m), max_iter=int(plan.spec.max_iter),
+                   warm=warm)
 
 
 @contextlib.contextmanager
