@@ -91,7 +91,7 @@ def load_warm_start(out: Path, point) -> WarmStart | None:
     if summary is None or not summary.get("converged"):
         return None
     try:
-        line = RacingLine.from_json(json.loads((folder / "racing_line.json").read_text()))
+        line = RacingLine.from_json(folder / "racing_line.json")
     except (OSError, ValueError, RacingLineError):
         return None
     nlp = None
