@@ -6,7 +6,6 @@
 """
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import numpy as np
@@ -18,12 +17,14 @@ from .plots import _pyplot
 __all__ = ["write_plots", "time_delta"]
 
 
-def time_delta(fast: dict, slow: dict) -> tuple[np.ndarray, np.ndarray]:
-    """``(s, t_slow(s) - t_fast(s))`` of two ``racing_line.json`` documents of one track (the
-    slow line's time interpolated onto the fast line's nodes), in m and s."""
-    s_f, t_f = np.asarray(fast["line"]["s_m"]), np.asarray(fast["line"]["t_s"])
-    s_s, t_s = np.asarray(slow["line"]["s_m"]), np.asarray(slow["line"]["t_s"])
-    return s_f, np.interp(s_f, s_s, t_s) - t_f
+def time_delta(fast, slow) -> tuple[np.ndarray, np.ndarray]:
+    """``(s, t_slow(s) - t_fast(s))`` of two ``racing_line.json`` files or documents of one track
+    (read through :meth:`~ocp.racing_line.RacingLine.from_json`; the slow line's time on the closed
+    lap, :func:`ocp.compare`'s, interpolated onto the fast line's nodes), in m and s."""
+    from .compare import _time_at
+    from .racing_line import RacingLine
+    f, s = RacingLine.from_json(fast), RacingLine.from_json(slow)
+    return f.s_m, _time_at(s, f.s_m) - f.t_s
 
 
 def _slug(text: str) -> str:
@@ -61,8 +62,7 @@ def _heatmap(plt, rows, names, track: str, path: Path) -> None:
 def _delta(plt, out: Path, rows, track: str, path: Path) -> None:
     fast = rows.loc[rows["lap_time_s"].idxmin()]
     slow = rows.loc[rows["lap_time_s"].idxmax()]
-    docs = [json.loads((out / r["folder"] / "racing_line.json").read_text()) for r in (fast, slow)]
-    s, dt = time_delta(*docs)
+    s, dt = time_delta(*(out / r["folder"] / "racing_line.json" for r in (fast, slow)))
     fig, ax = plt.subplots(figsize=(9, 4))
     ax.plot(s, dt)
     ax.axhline(0.0, color="0.5", lw=0.8)
