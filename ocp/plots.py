@@ -103,19 +103,13 @@ def plot_all(result, out_dir) -> dict[str, Path]:
     paths = {}
     fig, ax = plt.subplots(figsize=(8, 7))
     plot_line(result, ax)
-    paths["racing_line.png"] = out / "racing_line.png"
-    fig.savefig(paths["racing_line.png"], dpi=110, bbox_inches="tight")
-    plt.close(fig)
+    paths["racing_line.png"] = _save(fig, out / "racing_line.png")
     fig, axes = plt.subplots(2, 1, figsize=(11, 6), sharex=True)
     plot_profiles(result, axes)
-    paths["profiles.png"] = out / "profiles.png"
-    fig.savefig(paths["profiles.png"], dpi=110, bbox_inches="tight")
-    plt.close(fig)
+    paths["profiles.png"] = _save(fig, out / "profiles.png")
     fig, ax = plt.subplots(figsize=(7, 7.5))
     plot_gg(result, ax)
-    paths["gg.png"] = out / "gg.png"
-    fig.savefig(paths["gg.png"], dpi=110, bbox_inches="tight")
-    plt.close(fig)
+    paths["gg.png"] = _save(fig, out / "gg.png")
     return paths
 
 
@@ -206,6 +200,7 @@ def plot_sensitivities(sens, result, out_dir, map_parameter: str | None = None) 
 
 
 def _save(fig, path: Path) -> Path:
+    """Write ``fig`` as a PNG (110 dpi, tight) to ``path`` and close it."""
     import matplotlib.pyplot as plt
     fig.savefig(path, dpi=110, bbox_inches="tight")
     plt.close(fig)

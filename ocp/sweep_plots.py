@@ -12,7 +12,7 @@ import numpy as np
 
 from mphub_sym.atomic import StagingFolder
 
-from .plots import _pyplot
+from .plots import _pyplot, _save
 
 __all__ = ["write_plots", "time_delta"]
 
@@ -40,8 +40,7 @@ def _vs_parameter(plt, df, name: str, path: Path) -> None:
     ax.set_ylabel("lap time (s)")
     ax.set_title(f"lap time against {name}")
     ax.legend()
-    fig.savefig(path, dpi=110, bbox_inches="tight")
-    plt.close(fig)
+    _save(fig, path)
 
 
 def _heatmap(plt, rows, names, track: str, path: Path) -> None:
@@ -55,8 +54,7 @@ def _heatmap(plt, rows, names, track: str, path: Path) -> None:
     ax.set_ylabel(b)
     fig.colorbar(im, ax=ax, label="lap time (s)")
     ax.set_title(f"{track}: lap time")
-    fig.savefig(path, dpi=110, bbox_inches="tight")
-    plt.close(fig)
+    _save(fig, path)
 
 
 def _delta(plt, out: Path, rows, track: str, path: Path) -> None:
@@ -70,8 +68,7 @@ def _delta(plt, out: Path, rows, track: str, path: Path) -> None:
     ax.set_ylabel("time delta (s)")
     ax.set_title(f"{track}: {slow['folder'].rsplit('/', 1)[-1]} ({slow['lap_time_s']:.3f} s) minus "
                  f"{fast['folder'].rsplit('/', 1)[-1]} ({fast['lap_time_s']:.3f} s)")
-    fig.savefig(path, dpi=110, bbox_inches="tight")
-    plt.close(fig)
+    _save(fig, path)
 
 
 def write_plots(out: Path, plan, df) -> Path:
