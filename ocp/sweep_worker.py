@@ -83,10 +83,11 @@ def machine_build_lock():
     try:
         import fcntl
 
+        from codegen.c_build import make_private_folder
+
         from .compiled import cache_dir
         folder = cache_dir()
-        folder.parent.mkdir(parents=True, exist_ok=True)
-        folder.mkdir(mode=0o700, exist_ok=True)
+        make_private_folder(folder)   # as the compile cache makes it (each missing level 0700)
         fd = os.open(folder / ".sweep-build.lock", os.O_CREAT | os.O_RDWR, 0o600)
     except (ImportError, OSError):
         yield False
