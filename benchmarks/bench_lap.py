@@ -117,7 +117,8 @@ def main() -> int:
     ok = sum(r["status"] == "Solve_Succeeded" for r in rows)
     print(f"{ok}/{len(rows)} solved to IPOPT's optimal status")
     if args.json:
-        Path(args.json).write_text(json.dumps(rows, indent=2))
+        from mphub_sym.atomic import atomic_write_text
+        atomic_write_text(args.json, json.dumps(rows, indent=2))
     return 0 if ok == len(rows) else 1
 
 

@@ -73,12 +73,13 @@ def main() -> int:
     print(f"2 n = {2 * n} warm-started re-solves: {total:.1f} s ({how}; {mean:.2f} s each)")
     print(f"  ratio re-solves / sensitivities: {total / sens_s:.0f}x")
     if args.json:
-        with open(args.json, "w") as fh:
-            json.dump({"track": track.name, "car": args.car, "step_m": args.step, "n_intervals": lap.n_intervals,
-                       "solve_ipopt_s": lap.solve_s, "solve_wall_s": solve_wall, "iterations": lap.iterations,
-                       "sensitivities_first_s": first.cost_s, "sensitivities_median_s": sens_s,
-                       "n_parameters": n, "resolve_mean_s": mean, "resolves_total_s": total,
-                       "resolves_measured": len(resolve_s), "parts_s": parts}, fh, indent=2)
+        from mphub_sym.atomic import atomic_write_text
+        atomic_write_text(args.json, json.dumps(
+            {"track": track.name, "car": args.car, "step_m": args.step, "n_intervals": lap.n_intervals,
+             "solve_ipopt_s": lap.solve_s, "solve_wall_s": solve_wall, "iterations": lap.iterations,
+             "sensitivities_first_s": first.cost_s, "sensitivities_median_s": sens_s,
+             "n_parameters": n, "resolve_mean_s": mean, "resolves_total_s": total,
+             "resolves_measured": len(resolve_s), "parts_s": parts}, indent=2))
     return 0
 
 

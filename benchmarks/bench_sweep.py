@@ -131,8 +131,9 @@ def main() -> int:
           f"{statistics.median(warm_it):g} ({ratio:.0%} of cold)")
     print(f"peak memory per worker (2 workers): {rss:.2f} GB; this process (serial loops): {_peak_rss_gb():.2f} GB")
     if args.json:
-        Path(args.json).write_text(json.dumps({"spec": spec, "cold": cold, "runs": runs, "median_laps_per_min": med,
-                                               "iterations_ratio": ratio}, indent=2))
+        from mphub_sym.atomic import atomic_write_text
+        atomic_write_text(args.json, json.dumps({"spec": spec, "cold": cold, "runs": runs, "median_laps_per_min": med,
+                                                 "iterations_ratio": ratio}, indent=2))
     return 0
 
 
