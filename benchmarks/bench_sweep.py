@@ -36,16 +36,12 @@ def _peak_rss_gb() -> float:
 def _tasks(plan, warm_of):
     from ocp.sweep_worker import PointTask
     for p in sorted(plan.points, key=lambda q: (q.depth, q.index)):
-        yield p, PointTask(index=p.index, key=p.key, folder=p.folder, values=p.values, track=plan.tracks[p.track],
-                           car_vector=p.car.vector(), car_name=plan.car_label, car_source=plan.car_source,
-                           step_m=float(plan.spec.step_m), max_iter=int(plan.spec.max_iter),
-                           warm=warm_of(p))
+        yield p, PointTask.of(plan, p, warm_of(p))
 
 
 def serial(plan, warm: bool) -> dict:
     """The points one after the other in this process (warm: from the parent's result)."""
     from ocp import sweep_store as store
-    from ocp.racing_line import RacingLine
     from ocp.sweep_worker import WarmStart, solve_point
     solved = {}
     with tempfile.TemporaryDirectory(prefix="bench-sweep-") as tmp:
@@ -55,7 +51,7 @@ def serial(plan, warm: bool) -> dict:
             res = solve_point(task)
             store.write_point(out, p, res)
             if res["success"]:
-                solved[p.index] = WarmStart(RacingLine.from_json(res["racing_line"]), res["nlp"], p.folder)
+                solved[p.index] = WarmStart.from_result(res, p.folder)
             solved.setdefault(("it", res["warm_start"]), []).append(res["iterations"])
             solved.setdefault("ok", []).append(res["success"])
         wall = time.perf_counter() - t0
@@ -135,8 +131,9 @@ def main() -> int:
           f"{statistics.median(warm_it):g} ({ratio:.0%} of cold)")
     print(f"peak memory per worker (2 workers): {rss:.2f} GB; this process (serial loops): {_peak_rss_gb():.2f} GB")
     if args.json:
-        Path(args.json).write_text(json.dumps({"spec": spec, "cold": cold, "runs": runs, "median_laps_per_min": med,
-                                               "iterations_ratio": ratio}, indent=2))
+        from mphub_sym.atomic import atomic_write_text
+        atomic_write_text(args.json, json.dumps({"spec": spec, "cold": cold, "runs": runs, "median_laps_per_min": med,
+                                                 "iterations_ratio": ratio}, indent=2))
     return 0
 
 

@@ -44,6 +44,7 @@ import scipy.sparse.linalg as spla
 from mphub_sym.params import CarParams
 from mphub_sym.tyre import peak_slip_angle_derivatives
 
+from . import assembly
 from .problem import LapStructure
 from .transcription import RadauCollocation
 
@@ -73,8 +74,9 @@ def _interval_lagrangian(obj, g, lam):
 def _sensitivity_functions(structure: LapStructure, degree: int, regularisation: tuple):
     """The interval Functions the sensitivities need, SX (evaluated in CasADi's VM; built once a
     process per structure): ``param(v, q, lam, yv, ylam) -> (dL/dq, dphi/dq)`` with
-    ``L = obj + lam' g`` and ``phi = (dL/dv) yv + ylam' g``, and ``reg_grad(v, q)``, the gradient of
-    the regularisation ``obj - dt`` in ``v``."""
+    ``L = obj + lam' g`` and ``phi = (dL/dv) yv + ylam' g``, ``reg_grad(v, q)``, the gradient of
+    the regularisation ``obj - dt`` in ``v``, the transcription ``method``, and the interval
+    Function ``f`` with its row ``names`` (for a result without its solve's live Functions)."""
     method = RadauCollocation(degree=degree, regularisation=regularisation, compile=False)
     f, lbg, ubg, names = method.interval_function(structure)
     v = ca.SX.sym("v", f.sparsity_in(0))
@@ -89,7 +91,7 @@ def _sensitivity_functions(structure: LapStructure, degree: int, regularisation:
                         ["v", "q", "lam", "yv", "ylam"], ["dL_dq", "dphi_dq"], {"cse": True})
     reg_grad = ca.Function("lap_interval_reg_grad", [v, q], [ca.gradient(obj - dt, v)], ["v", "q"], ["grad_R"],
                            {"cse": True})
-    return param, reg_grad, method
+    return param, reg_grad, method, f, names
 
 
 @dataclass
@@ -201,11 +203,6 @@ def _bound_derivatives(method: RadauCollocation, load_transfer: str, N: int) -> 
     return out
 
 
-def _triplets(sparsity: ca.Sparsity):
-    r, c = sparsity.get_triplet()
-    return np.asarray(r, dtype=np.int64), np.asarray(c, dtype=np.int64)
-
-
 def sensitivities(result, params=None) -> Sensitivities:
     """Derivatives of the lap time of a solved lap with respect to the car's parameters.
 
@@ -237,14 +234,14 @@ def sensitivities(result, params=None) -> Sensitivities:
                          "sensitivities need IPOPT's final primal-dual point")
     car = result.car
     structure = LapStructure.of(car, result.load_transfer, bool(getattr(result, "slip_limit", True)))
-    param_fun, reg_grad_fun, method = _sensitivity_functions(structure, sol.degree, tuple(sol.regularisation))
+    param_fun, reg_grad_fun, method, f_int, row_names = _sensitivity_functions(structure, sol.degree,
+                                                                               tuple(sol.regularisation))
     N = sol.s.size
     live = sol.live
     if live is not None:
         funs, index = live["funs"], live["index"]
     else:
-        from . import assembly
-        funs = assembly.interval_functions(method.interval_function(structure)[0])
+        funs = assembly.interval_functions(f_int)
         index = method.local_index(result.load_transfer, N)
     w, lam_x, lam_g = sol.w, sol.lam_x, sol.lam_g
     lbx, ubx, lbg, ubg = (sol.bounds[k] for k in ("lbx", "ubx", "lbg", "ubg"))
@@ -270,14 +267,8 @@ def sensitivities(result, params=None) -> Sensitivities:
     grad_J = np.bincount(flat, weights=GO.ravel(order="F"), minlength=n_w)
     grad_R = np.bincount(flat, weights=RG.ravel(order="F"), minlength=n_w)
     g = G.ravel(order="F")
-    jr, jc = _triplets(funs.jac_sp)
-    ks = np.repeat(np.arange(N), jr.size)
-    J = sp.csr_matrix((JNZ.ravel(order="F"), (np.tile(jr, N) + ng1 * ks, index[np.tile(jc, N), ks])),
-                      shape=(ng1 * N, n_w))
-    hr, hc = _triplets(funs.hess_sp)
-    ks = np.repeat(np.arange(N), hr.size)
-    H = sp.csr_matrix((HNZ.ravel(order="F"), (index[np.tile(hr, N), ks], index[np.tile(hc, N), ks])),
-                      shape=(n_w, n_w))
+    J = sp.csr_matrix((JNZ.ravel(order="F"), assembly.jacobian_entries(funs, index)), shape=(ng1 * N, n_w))
+    H = sp.csr_matrix((HNZ.ravel(order="F"), assembly.hessian_entries(funs, index)), shape=(n_w, n_w))
 
     # --- optimality measures -----------------------------------------------------------------
     stationarity = grad_J + J.T @ lam_g + lam_x
@@ -400,7 +391,6 @@ def sensitivities(result, params=None) -> Sensitivities:
     n_weak = int(weak_g.sum() + weak_x.sum())
     kinds = {}
     if n_weak:
-        row_names = live["names"] if live is not None else method.interval_function(structure)[3]
         for i in np.flatnonzero(weak_g):
             kind = row_names[i % ng1].split(" (")[0]
             kinds[kind] = kinds.get(kind, 0) + 1

@@ -43,6 +43,13 @@ class WarmStart:
     nlp: NLPPoint | None
     source: str
 
+    @classmethod
+    def from_result(cls, result: dict, source: str) -> "WarmStart":
+        """What a converged :func:`solve_point` ``result`` hands on (its racing line, read
+        through :meth:`~ocp.racing_line.RacingLine.from_json`, and its NLP point)."""
+        from .racing_line import RacingLine
+        return cls(racing_line=RacingLine.from_json(result["racing_line"]), nlp=result["nlp"], source=source)
+
 
 @dataclass(frozen=True)
 class PointTask:
@@ -60,6 +67,14 @@ class PointTask:
     max_iter: int
     warm: WarmStart | None
 
+    @classmethod
+    def of(cls, plan, point, warm: WarmStart | None) -> "PointTask":
+        """The task of ``point`` of a :class:`~ocp.sweep_spec.SweepPlan`, warm-started from ``warm``."""
+        return cls(index=point.index, key=point.key, folder=point.folder, values=point.values,
+                   track=plan.tracks[point.track], car_vector=point.car.vector(), car_name=plan.car_label,
+                   car_source=plan.car_source, step_m=float(plan.spec.step_m), max_iter=int(plan.spec.max_iter),
+                   warm=warm)
+
 
 @contextlib.contextmanager
 def machine_build_lock():
@@ -68,10 +83,11 @@ def machine_build_lock():
     try:
         import fcntl
 
+        from codegen.c_build import make_private_folder
+
         from .compiled import cache_dir
         folder = cache_dir()
-        folder.parent.mkdir(parents=True, exist_ok=True)
-        folder.mkdir(mode=0o700, exist_ok=True)
+        make_private_folder(folder)   # as the compile cache makes it (each missing level 0700)
         fd = os.open(folder / ".sweep-build.lock", os.O_CREAT | os.O_RDWR, 0o600)
     except (ImportError, OSError):
         yield False
@@ -116,6 +132,7 @@ def solve_point(task: PointTask, should_stop=None) -> dict:
 
     from .lap import solve_lap
     from .output import lap_summary, racing_line_json
+    from .sweep_spec import SOLVER
 
     t0 = time.perf_counter()
     worker, host = _where()
@@ -135,7 +152,7 @@ def solve_point(task: PointTask, should_stop=None) -> dict:
         lock.enter_context(machine_build_lock())
         result = solve_lap(task.track, car, step_m=task.step_m, warm_start=task.warm, progress=progress,
                            car_name=task.car_name, car_source=task.car_source, max_iter=task.max_iter,
-                           should_stop=should_stop)
+                           should_stop=should_stop, **SOLVER)   # the solver settings the point's key names
         lock.close()
         nlp = result.nlp
         out["warm_start"] = _warm_kind(task.warm, nlp.w.size if nlp.w is not None else None,
