@@ -12,8 +12,7 @@ __all__ = ["steady_turn_at_steer", "steady_steer_at_radius", "cornering_stiffnes
 
 def _solve(residual, unknowns, guess, what: str) -> np.ndarray:
     f = ca.Function("residual", [unknowns], [residual])
-    solver = ca.rootfinder("steady", "newton", ca.Function("g", [unknowns], [residual]),
-                           {"abstol": 1e-13, "max_iter": 100, "error_on_fail": False})
+    solver = ca.rootfinder("steady", "newton", f, {"abstol": 1e-13, "max_iter": 100, "error_on_fail": False})
     sol = solver(guess)
     res = np.abs(np.array(f(sol))).max()
     if not np.isfinite(res) or res > 1e-8:

@@ -17,6 +17,7 @@ import numpy as np
 
 from .circuits import corner_spans  # noqa: F401  (the corners mphub tracks counts; re-exported here)
 from .racing_line import RacingLine, load_racing_line
+from .track import periodic_interp
 
 __all__ = ["LineRecord", "Comparison", "compare_lines", "load_line_record", "corner_spans", "segments",
            "SCHEMA", "CORNER_CURVATURE", "BRAKING_DECELERATION", "SAME_TRACK_TOLERANCE_M", "TrackMismatch"]
@@ -195,8 +196,7 @@ def _time_at(line: RacingLine, s) -> np.ndarray:
 
 
 def _periodic(line: RacingLine, values, s) -> np.ndarray:
-    L = _lap_length(line)
-    return np.interp(np.mod(s, L), np.append(line.s_m, L), np.append(values, values[0]))
+    return periodic_interp(s, line.s_m, values, _lap_length(line))
 
 
 def compare_lines(records) -> Comparison:

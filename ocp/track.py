@@ -20,7 +20,7 @@ from scipy.interpolate import splev, splprep
 
 from mphub_sym.atomic import atomic_write_text
 
-__all__ = ["Track", "TrackError", "track_from_points", "load_track", "load_track_file", "read_track_csv",
+__all__ = ["Track", "TrackError", "periodic_interp", "track_from_points", "load_track", "load_track_file", "read_track_csv",
            "DEFAULT_SMOOTHING", "MAX_COORDINATE_M", "MAX_LAP_M"]
 
 DEFAULT_SMOOTHING = 10.0
@@ -155,6 +155,12 @@ class Track:
             x, y, wr, wl = d["x"], d["y"], d["w_right"], d["w_left"]
         rows = (",".join(f"{v:.6f}" for v in row) for row in zip(x, y, wr, wl))
         return atomic_write_text(path, "# x_m,y_m,w_tr_right_m,w_tr_left_m\n" + "".join(r + "\n" for r in rows))
+
+
+def periodic_interp(s, nodes, values, length: float) -> np.ndarray:
+    """Linear interpolation of ``values`` given at ``nodes`` (increasing, in ``[0, length)``) on a
+    closed lap: ``s`` taken modulo ``length``, the last node joined to the first."""
+    return np.interp(np.mod(s, length), np.append(nodes, length), np.append(values, values[0]))
 
 
 def _wrap(a):

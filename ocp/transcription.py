@@ -22,6 +22,7 @@ from mphub_sym.params import CarParams, ParamView
 
 from .problem import CONTROL_NAMES, STATE_NAMES, LapProblem, LapStructure, lap_model
 from . import assembly, compiled
+from .track import periodic_interp
 
 __all__ = ["RadauCollocation", "NLPSolution", "collocation_matrices", "STATE_SCALES", "CONTROL_SCALES",
            "ACCEL_SCALES"]
@@ -406,7 +407,7 @@ class RadauCollocation:
         Wg = np.zeros((nw, N))
         if line is not None:
             L = problem.track.length
-            per = lambda v, sq: np.interp(np.mod(sq, L), np.append(line.s_m, L), np.append(v, v[0]))
+            per = lambda v, sq: periodic_interp(sq, line.s_m, v, L)
             for j in range(d):
                 sj = s_all[j]
                 zj = np.vstack([per(line.vx_mps, sj), per(line.vy_mps, sj), per(line.r_radps, sj),
@@ -573,4 +574,4 @@ def speed_profile_guess(problem: LapProblem, s) -> np.ndarray:
         for i in range(2 * n, 0, -1):
             k, kp = i % n, (i + 1) % n
             v[k] = min(v[k], np.sqrt(v[kp] ** 2 + 2 * brk * ds))
-    return np.interp(np.mod(s, tr.length), np.append(tr.s, tr.length), np.append(v, v[0]))
+    return periodic_interp(s, tr.s, v, tr.length)
