@@ -3,8 +3,9 @@
 This is the one deliberate copy of the equations outside ``mphub_sym``: the
 benchmark needs a plain numpy implementation, stepped in a Python loop, to say what generated C
 buys. It follows ``mphub_sym.car`` relation by relation (slip angles, wheel loads with load
-transfer, load-sensitive peak force, Magic Formula, the demo's friction-ellipse throttle and
-handbrake, body accelerations, yaw moment, Newton–Euler, ``N_LOAD_ITER`` fixed-point iterations)
+transfer and wheel lift, load-sensitive peak force, Magic Formula, the actuator and powertrain
+layer (pedals, power and force limits, splits, rolling resistance, handbrake, friction ellipse),
+body accelerations, yaw moment, Newton–Euler, ``N_LOAD_ITER`` fixed-point iterations)
 and RK4 as in ``mphub_sym.integrate``, with the four wheels ``[FL, FR, RL, RR]`` as numpy arrays.
 ``tests/test_bench.py`` checks it against the registry's SX Function to 1e-10, so it is provably
 the same model; it is never used for anything but that comparison and the benchmark.
@@ -49,19 +50,37 @@ def car_rhs(x: np.ndarray, u: np.ndarray, p: CarParams) -> np.ndarray:
     L = p.a + p.b
     c, s = np.cos(delta), np.sin(delta)
 
+    thr, hb = min(max(thr, -1.0), 1.0), min(max(hb, 0.0), 1.0)
+    drive_cap, brake_cap = _pedal_totals(vx, p)
+    drive_share = _axle_shares(p.drive_split_f)
+    brake_share = _axle_shares(p.brake_split_f)
+
+    def mu_eff(Fz):
+        return np.maximum(0.0, p.mu * (1 - p.k_load * (Fz / p.Fz0 - 1)))
+
     def forces_at(ax_lt, ay_lt):
+        total = p.m * p.g + F_down
         front = p.m * p.g * p.b / L + p.aero_balance * F_down - p.m * ax_lt * p.h / L
         rear = p.m * p.g * p.a / L + (1 - p.aero_balance) * F_down + p.m * ax_lt * p.h / L
+        front, rear = min(max(front, 0.0), total), min(max(rear, 0.0), total)
         dlat_f = p.tllt_f * p.m * ay_lt * p.h / p.track_f
         dlat_r = (1 - p.tllt_f) * p.m * ay_lt * p.h / p.track_r
-        Fz = np.maximum(0.0, np.array([0.5 * front - dlat_f, 0.5 * front + dlat_f,
-                                       0.5 * rear - dlat_r, 0.5 * rear + dlat_r]))
-        D = np.maximum(0.0, p.mu * (1 - p.k_load * (Fz / p.Fz0 - 1))) * Fz
+        axle = np.array([front, front, rear, rear])
+        Fz = np.clip(0.5 * axle + np.array([-dlat_f, dlat_f, -dlat_r, dlat_r]), 0.0, axle)
+        D = mu_eff(Fz) * Fz
+        R = D + (1 - p.ellipse_load_sensitivity) * (mu_eff(0.0) * Fz - D)   # friction ellipse radius
         Ba = B * alpha
         Fy = D * np.sin(C * np.arctan(Ba - E * (Ba - np.arctan(Ba))))
         Fy = np.where(_FRONT, Fy, Fy * (1 - p.hb_lat_loss * hb))
-        headroom = np.sqrt(np.maximum(0.0, D * D - Fy * Fy))
-        Fx = np.where(_FRONT, 0.0, (1 - hb) * thr * headroom - np.sign(vx) * hb * D)
+        headroom = np.sqrt(np.maximum(0.0, R * R - Fy * Fy))
+        cap_d = headroom * (drive_share > 0) if np.isinf(drive_cap) else drive_cap * drive_share
+        cap_b = headroom * (brake_share > 0) if np.isinf(brake_cap) else brake_cap * brake_share
+        pedal = np.minimum(max(thr, 0.0) * cap_d, headroom) + np.maximum(min(thr, 0.0) * cap_b, -headroom)
+        Fx = np.where(_FRONT, pedal, (1 - hb) * pedal - np.sign(vx) * hb * R)
+        Fx = Fx - p.c_roll * Fz * min(max(vx / p.vx_min_slip, -1.0), 1.0)
+        resultant = np.hypot(Fx, Fy)
+        scale = np.where(resultant > R, R / np.maximum(resultant, 1e-300), 1.0)
+        Fx, Fy = Fx * scale, Fy * scale
         fxf, fxr, fyf, fyr = Fx[0] + Fx[1], Fx[2] + Fx[3], Fy[0] + Fy[1], Fy[2] + Fy[3]
         ax = (fxf * c + fxr - fyf * s - F_drag) / p.m
         ay = (fxf * s + fyf * c + fyr) / p.m
@@ -73,9 +92,21 @@ def car_rhs(x: np.ndarray, u: np.ndarray, p: CarParams) -> np.ndarray:
         ax_lt, ay_lt = ax, ay
     fxf, fyf, fyr = Fx[0] + Fx[1], Fy[0] + Fy[1], Fy[2] + Fy[3]
     Mz = (p.a * (fyf * c + fxf * s) - p.b * fyr
-          + 0.5 * p.track_f * (Fx[1] - Fx[0]) * c + 0.5 * p.track_r * (Fx[3] - Fx[2]))
+          + 0.5 * p.track_f * (Fx[1] - Fx[0]) * c + 0.5 * p.track_r * (Fx[3] - Fx[2])
+          + p.steer_track_yaw * 0.5 * p.track_f * (Fy[0] - Fy[1]) * s)
     cp, sp = np.cos(psi), np.sin(psi)
     return np.array([vx * cp - vy * sp, vx * sp + vy * cp, r, ax + vy * r, ay - vx * r, Mz / p.Iz])
+
+
+def _axle_shares(front_share: float) -> np.ndarray:
+    return np.array([front_share, front_share, 1 - front_share, 1 - front_share]) / 2
+
+
+def _pedal_totals(vx: float, p: CarParams) -> tuple[float, float]:
+    """Total drive force of the powertrain at ``vx`` (none above ``v_max``) and the brake force, N
+    (``inf`` where unlimited: then the pedal is a share of each wheel's headroom)."""
+    drive = min(p.F_drive_max, p.P_max / max(abs(vx), p.vx_min_slip)) if vx <= p.v_max else 0.0
+    return drive, p.F_brake_max
 
 
 def car_step(x: np.ndarray, u: np.ndarray, p: CarParams, dt: float = DT) -> np.ndarray:

@@ -1,7 +1,7 @@
 """Dynamic bicycle (single-track) car: the simple reference model of the double-track car.
 
 Same state and inputs (``u = [delta, thr, hb]``) and the double-track car's own relations
-(:mod:`mphub_sym.car`: wheel loads, Magic Formula, the demo actuator layer, body accelerations,
+(:mod:`mphub_sym.car`: wheel loads, Magic Formula, the actuator layer, body accelerations,
 yaw moment) evaluated with the two wheels of an axle alike: both carry half the axle's static load
 plus its downforce share (no load transfer) and see the axle's slip angle (no track width in the
 kinematics). Each axle's force is then twice the force of one of its wheels, and the yaw moment's
@@ -13,9 +13,9 @@ from __future__ import annotations
 import casadi as ca
 
 from .aero import downforce, drag_force
-from .car import (body_accelerations, check_vector, demo_longitudinal_forces, lateral_utilisation,
-                  newton_euler, wheel_loads, yaw_moment)
-from .tyre import peak_force
+from .car import body_accelerations, check_vector, lateral_utilisation, newton_euler, wheel_loads, yaw_moment
+from .powertrain import actuator_forces
+from .tyre import ellipse_radius, peak_force
 
 __all__ = ["bicycle_rhs", "axle_slip_angles", "bicycle_wheel_loads", "bicycle_axle_forces", "bicycle_wheel_forces"]
 
@@ -35,7 +35,7 @@ def bicycle_wheel_loads(vx, vy, p):
 
 def bicycle_wheel_forces(x, u, p):
     """Per-wheel ``(Fx, Fy, F_drag)`` of the bicycle (wheels ``[FL, FR, RL, RR]``, left and right
-    alike) under ``[delta, thr, hb]``: the demo actuator layer of :mod:`mphub_sym.car` at the
+    alike) under ``[delta, thr, hb]``: the actuator layer of :mod:`mphub_sym.powertrain` at the
     axle slip angles and the loads without transfer (:func:`bicycle_wheel_loads`)."""
     check_vector(x, 6, "bicycle state x = [X, Y, psi, vx, vy, r]")
     check_vector(u, 3, "bicycle input u = [delta, thr, hb]")
@@ -44,8 +44,9 @@ def bicycle_wheel_forces(x, u, p):
     alpha_f, alpha_r = axle_slip_angles(vx, vy, r, delta, p)
     Fz = bicycle_wheel_loads(vx, vy, p)
     D = [peak_force(Fz[i], p.mu, p.k_load, p.Fz0) for i in range(4)]
+    R = [ellipse_radius(Fz[i], p.mu, p.k_load, p.Fz0, p.ellipse_load_sensitivity) for i in range(4)]
     utilisation = lateral_utilisation([alpha_f, alpha_f, alpha_r, alpha_r], p)
-    Fx, Fy = demo_longitudinal_forces(utilisation, D, vx, thr, hb, p)
+    Fx, Fy = actuator_forces(utilisation, D, R, Fz, vx, thr, hb, p)
     return Fx, Fy, drag_force(vx, p.rho, p.Cd, p.A)
 
 

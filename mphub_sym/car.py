@@ -2,12 +2,14 @@
 Newton–Euler equations.
 
 State ``x = [X, Y, psi, vx, vy, r]`` (global position in m, heading in rad, body-frame velocities in
-m/s, yaw rate in rad/s). Two actuator layers act on the same body, load transfer, tyres and aero:
+m/s, yaw rate in rad/s). The inputs reach the wheels through one actuator and powertrain layer
+(:mod:`mphub_sym.powertrain`), in two forms on the same body, load transfer, tyres and aero:
 
-* the demo layer ``u = [delta, thr, hb]``: steer (rad), throttle as a fraction of each rear tyre's
-  friction-ellipse headroom (negative brakes), handbrake in [0, 1] that locks the rear wheels;
-* the lap-time layer ``u = [delta, F_drive, F_brake]``: total drive and brake forces in N, split per
-  axle by ``drive_split_f`` and ``brake_split_f``; its friction ellipse is a constraint of the OCP.
+* the driver's ``u = [delta, thr, hb]``: steer (rad), pedal (``thr > 0`` accelerator, ``< 0``
+  brake), handbrake in [0, 1] that locks the rear wheels (:func:`mphub_sym.powertrain.actuator_forces`);
+* the lap-time problem's ``u = [delta, F_drive, F_brake]``: total drive and brake forces in N
+  (:func:`mphub_sym.powertrain.requested_forces`), which its constraints keep where the pedal
+  :func:`mphub_sym.powertrain.pedals_of_forces` gives the same wheel forces.
 
 Wheels are ordered ``[FL, FR, RL, RR]``. Axes: x forward, y left, yaw positive to the left; a
 positive lateral acceleration ``ay`` (a left turn) loads the right wheels.
@@ -23,14 +25,15 @@ from dataclasses import dataclass
 import casadi as ca
 
 from .aero import downforce, downforce_split, drag_force
-from .tyre import headroom_fraction, magic_formula, magic_formula_shape, peak_force
+from .powertrain import actuator_forces, requested_forces
+from .tyre import ellipse_radius, magic_formula_shape, peak_force
 
 __all__ = [
     "STATE_NAMES", "STATE_UNITS", "INPUT_NAMES", "INPUT_UNITS", "OCP_INPUT_NAMES", "OCP_INPUT_UNITS",
     "WHEELS", "N_LOAD_ITER", "WheelForces",
-    "slip_angles", "static_axle_loads", "wheel_loads", "lateral_forces", "demo_longitudinal_forces",
-    "ocp_longitudinal_forces", "body_accelerations", "yaw_moment", "steer_track_yaw_moment", "newton_euler",
-    "double_track", "double_track_rhs", "double_track_ocp_rhs", "check_vector",
+    "slip_angles", "static_axle_loads", "axle_loads", "lateral_transfers", "wheel_loads", "free_wheel_loads",
+    "lateral_utilisation", "body_accelerations", "yaw_moment", "steer_track_yaw_moment", "newton_euler",
+    "double_track", "demo_forces", "ocp_forces", "double_track_rhs", "check_vector",
 ]
 
 STATE_NAMES = ("X", "Y", "psi", "vx", "vy", "r")
@@ -82,24 +85,54 @@ def static_axle_loads(p):
     return p.m * p.g * p.b / L, p.m * p.g * p.a / L
 
 
-def wheel_loads(ax, ay, F_down, p):
-    """Wheel loads ``[FL, FR, RL, RR]`` in N, each clamped at 0.
-
-    Static axle loads plus the downforce split by the aero balance, longitudinal transfer
-    ``m ax h / L`` (the front loses under acceleration), lateral transfer ``m ay h / track`` split by
-    the front share ``tllt_f`` (``ay > 0`` loads the right wheels).
-    """
+def axle_loads(ax, F_down, p):
+    """Front and rear axle loads in N before any wheel lifts: static loads plus the downforce split
+    by the aero balance, with the longitudinal transfer ``m ax h / L`` (the front loses under
+    acceleration)."""
     L = p.a + p.b
     Ff_static, Fr_static = static_axle_loads(p)
     Ff_aero, Fr_aero = downforce_split(F_down, p.aero_balance)
     # parameter-only factors first: shared by every wheel and stage (one division per step)
     dlong = ax * (p.m * p.h / L)
-    front = Ff_static + Ff_aero - dlong
-    rear = Fr_static + Fr_aero + dlong
-    dlat_f = ay * (p.tllt_f * p.m * p.h / p.track_f)
-    dlat_r = ay * ((1 - p.tllt_f) * p.m * p.h / p.track_r)
-    return [ca.fmax(0, 0.5 * front - dlat_f), ca.fmax(0, 0.5 * front + dlat_f),
-            ca.fmax(0, 0.5 * rear - dlat_r), ca.fmax(0, 0.5 * rear + dlat_r)]
+    return Ff_static + Ff_aero - dlong, Fr_static + Fr_aero + dlong
+
+
+def lateral_transfers(ay, p):
+    """Front and rear lateral load transfers in N (the load each axle's right wheel gains and its
+    left wheel loses): ``m ay h / track`` split by the front share ``tllt_f``."""
+    return (ay * (p.tllt_f * p.m * p.h / p.track_f), ay * ((1 - p.tllt_f) * p.m * p.h / p.track_r))
+
+
+def wheel_loads(ax, ay, F_down, p):
+    """Wheel loads ``[FL, FR, RL, RR]`` in N that conserve weight plus downforce.
+
+    Each axle carries :func:`axle_loads` (within ``[0, m g + F_down]``: an axle that would carry
+    less than nothing has lifted and the other carries everything), half on each wheel, plus or
+    minus :func:`lateral_transfers` (``ay > 0`` loads the right wheels), each wheel within
+    ``[0, axle load]``: when an inner wheel lifts the axle's load goes to the outer wheel, never
+    more. Where no wheel lifts the clamps are inactive (the loads are the plain closed forms).
+    """
+    front, rear = axle_loads(ax, F_down, p)
+    total = p.m * p.g + F_down
+    front = ca.fmin(ca.fmax(front, 0), total)
+    rear = ca.fmin(ca.fmax(rear, 0), total)
+    dlat_f, dlat_r = lateral_transfers(ay, p)
+
+    def within(load, axle):
+        return ca.fmin(ca.fmax(load, 0), axle)
+
+    return [within(0.5 * front - dlat_f, front), within(0.5 * front + dlat_f, front),
+            within(0.5 * rear - dlat_r, rear), within(0.5 * rear + dlat_r, rear)]
+
+
+def free_wheel_loads(ax, ay, F_down, p):
+    """Wheel loads ``[FL, FR, RL, RR]`` in N as if no wheel could lift: half of each
+    :func:`axle_loads` plus or minus :func:`lateral_transfers` (negative where the wheel would have
+    lifted). Linear in the accelerations: the rows that keep the lap-time problem's wheels on the
+    ground."""
+    front, rear = axle_loads(ax, F_down, p)
+    dlat_f, dlat_r = lateral_transfers(ay, p)
+    return [0.5 * front - dlat_f, 0.5 * front + dlat_f, 0.5 * rear - dlat_r, 0.5 * rear + dlat_r]
 
 
 def _axle_tyre(i: int, p):
@@ -111,43 +144,6 @@ def lateral_utilisation(alpha, p):
     """Pure lateral Magic Formula force per unit peak force ``Fy / D`` of each wheel (-), given
     its slip angle: independent of the wheel load, so the load-transfer loop only rescales it."""
     return [magic_formula_shape(alpha[i], *_axle_tyre(i, p)) for i in range(4)]
-
-
-def lateral_forces(alpha, D, p):
-    """Pure lateral Magic Formula force of each wheel in N, given its slip angle and peak force."""
-    return [magic_formula(alpha[i], D[i], *_axle_tyre(i, p)) for i in range(4)]
-
-
-def demo_longitudinal_forces(utilisation, D, vx, thr, hb, p):
-    """Demo actuator layer: rear-wheel drive on the friction-ellipse headroom, and the handbrake.
-
-    ``utilisation`` is each wheel's pure lateral force per unit peak force ``Fy / D``
-    (:func:`lateral_utilisation`), ``D`` its peak force (N, >= 0). ``thr`` is clipped to [-1, 1] and
-    ``hb`` to [0, 1] (a share of the headroom cannot exceed it).
-
-    ``Fy = D utilisation``, times ``1 - hb_lat_loss hb`` on the rear wheels; rear
-    ``Fx = (1 - hb) thr sqrt(max(0, D^2 - Fy^2)) - sign(vx) hb D``, front ``Fx = 0``. The headroom
-    is computed as ``D sqrt(max(0, 1 - (Fy/D)^2))``, whose square root does not depend on the load.
-    Returns ``(Fx, Fy)``.
-    """
-    thr = ca.fmin(ca.fmax(thr, -1), 1)
-    hb = ca.fmin(ca.fmax(hb, 0), 1)
-    lat_keep = 1 - p.hb_lat_loss * hb
-    s = [utilisation[0], utilisation[1], utilisation[2] * lat_keep, utilisation[3] * lat_keep]
-    Fy = [D[i] * s[i] for i in range(4)]
-    Fx = [0, 0]
-    for i in (2, 3):
-        drive = thr * (D[i] * headroom_fraction(s[i]))
-        Fx.append((1 - hb) * drive - ca.sign(vx) * hb * D[i])
-    return Fx, Fy
-
-
-def ocp_longitudinal_forces(F_drive, F_brake, Fz, p):
-    """Lap-time actuator layer: per-wheel ``Fx`` in N from total drive and brake forces (brake
-    positive), split per axle, minus rolling resistance ``c_roll Fz`` on every wheel."""
-    drive = [p.drive_split_f / 2, p.drive_split_f / 2, (1 - p.drive_split_f) / 2, (1 - p.drive_split_f) / 2]
-    brake = [p.brake_split_f / 2, p.brake_split_f / 2, (1 - p.brake_split_f) / 2, (1 - p.brake_split_f) / 2]
-    return [drive[i] * F_drive - brake[i] * F_brake - p.c_roll * Fz[i] for i in range(4)]
 
 
 def body_accelerations(Fx, Fy, delta, F_drag, p):
@@ -165,35 +161,26 @@ def body_accelerations(Fx, Fy, delta, F_drag, p):
     return ax, ay
 
 
-def yaw_moment(Fx, Fy, delta, p, steer_track_term: bool = False):
-    """Yaw moment about the CoG in N m:
-    ``a (Fy_front cos d + Fx_front sin d) - b Fy_rear + (track_f/2)(Fx_FR - Fx_FL) cos d
-    + (track_r/2)(Fx_RR - Fx_RL)``.
+def yaw_moment(Fx, Fy, delta, p):
+    """Yaw moment about the CoG in N m: the moment of the four wheel forces, each ``r x F`` at the
+    wheel's position ``(a, +-track_f/2)``, ``(-b, +-track_r/2)`` with the front forces turned by
+    ``d``:
 
-    The exact moment of the four wheel forces (each ``r x F`` at the wheel's position
-    ``(a, +-track_f/2)``, ``(-b, +-track_r/2)``, the front forces turned by ``d``) has one more term,
-    :func:`steer_track_yaw_moment` ``(track_f/2)(Fy_FL - Fy_FR) sin d``: the lateral forces of the
-    steered front wheels pulled apart by the track. Like the seed application's model, this one
-    leaves it out by default (``steer_track_term=False``, the expression every generated artefact
-    and the stored racing line were made with); ``steer_track_term=True`` adds it. It is not
-    small where the front wheels are steered far with unequal loads: measured (``docs/
-    verification.md``) at most 3.3 % of the largest yaw moment over the default lap's states
-    (530 N m; adding it changes the 8 m lap by -0.04 s), 9 % over the example manoeuvre
-    (``examples/cornering_braking.py``, in its handbrake turn at 0.2 rad; 0.7 % before it) and
-    23 % over the benchmark's demanding programme (a 0.5 rad handbrake turn).
-    """
+    ``a (Fy_front cos d + Fx_front sin d) - b Fy_rear + (track_f/2)(Fx_FR - Fx_FL) cos d
+    + (track_r/2)(Fx_RR - Fx_RL) + k (track_f/2)(Fy_FL - Fy_FR) sin d``
+
+    with ``k = steer_track_yaw`` (1: the full moment; the seed car's 0 leaves out the last term,
+    :func:`steer_track_yaw_moment`, as the seed application's model does)."""
     c, s = ca.cos(delta), ca.sin(delta)
     fxf, fyf, fyr = Fx[0] + Fx[1], Fy[0] + Fy[1], Fy[2] + Fy[3]
-    Mz = (p.a * (fyf * c + fxf * s) - p.b * fyr
-          + 0.5 * p.track_f * (Fx[1] - Fx[0]) * c + 0.5 * p.track_r * (Fx[3] - Fx[2]))
-    if steer_track_term:
-        Mz = Mz + steer_track_yaw_moment(Fy, delta, p)
-    return Mz
+    return (p.a * (fyf * c + fxf * s) - p.b * fyr
+            + 0.5 * p.track_f * (Fx[1] - Fx[0]) * c + 0.5 * p.track_r * (Fx[3] - Fx[2])
+            + p.steer_track_yaw * steer_track_yaw_moment(Fy, delta, p))
 
 
 def steer_track_yaw_moment(Fy, delta, p):
     """The yaw moment (N m) of the steered front wheels' lateral forces across the front track,
-    ``(track_f/2)(Fy_FL - Fy_FR) sin d``, which :func:`yaw_moment` leaves out by default."""
+    ``(track_f/2)(Fy_FL - Fy_FR) sin d``: weighted by ``steer_track_yaw`` in :func:`yaw_moment`."""
     return 0.5 * p.track_f * (Fy[0] - Fy[1]) * ca.sin(delta)
 
 
@@ -215,6 +202,7 @@ class WheelForces:
     alpha: list
     Fz: list
     D: list
+    R: list
     Fx: list
     Fy: list
     ax: object
@@ -232,8 +220,9 @@ def double_track(x, delta, longitudinal, p, n_iter: int = N_LOAD_ITER, accel=Non
     Parameters
     ----------
     x : state (6). delta : steer in rad.
-    longitudinal : callable ``(utilisation, D, Fz) -> (Fx, Fy)``, the actuator layer (``utilisation``
-        the wheels' ``Fy / D`` from the Magic Formula, ``D`` their peak forces, ``Fz`` their loads).
+    longitudinal : callable ``(utilisation, D, R, Fz) -> (Fx, Fy)``, the actuator layer
+        (``utilisation`` the wheels' ``Fy / D`` from the Magic Formula, ``D`` their peak forces,
+        ``R`` their friction ellipses' radii, ``Fz`` their loads).
     p : car parameters (``CarParams`` or a ``ParamView``).
     n_iter : fixed-point iterations of the load-transfer loop, started from ``ax = ay = 0``.
     accel : optional ``(ax, ay)`` that sets the load transfer directly (for an OCP that imposes the
@@ -252,50 +241,46 @@ def double_track(x, delta, longitudinal, p, n_iter: int = N_LOAD_ITER, accel=Non
     def forces_at(ax_lt, ay_lt):
         Fz = wheel_loads(ax_lt, ay_lt, F_down, p)
         D = [peak_force(Fz[i], p.mu, p.k_load, p.Fz0) for i in range(4)]
-        Fx, Fy = longitudinal(utilisation, D, Fz)
-        return Fz, D, Fx, Fy, body_accelerations(Fx, Fy, delta, F_drag, p)
+        R = [ellipse_radius(Fz[i], p.mu, p.k_load, p.Fz0, p.ellipse_load_sensitivity) for i in range(4)]
+        Fx, Fy = longitudinal(utilisation, D, R, Fz)
+        return Fz, D, R, Fx, Fy, body_accelerations(Fx, Fy, delta, F_drag, p)
 
     if accel is None:
         ax_lt, ay_lt = 0, 0
         for _ in range(n_iter):
-            Fz, D, Fx, Fy, (ax, ay) = forces_at(ax_lt, ay_lt)
+            Fz, D, R, Fx, Fy, (ax, ay) = forces_at(ax_lt, ay_lt)
             if _ < n_iter - 1:
                 ax_lt, ay_lt = ax, ay
     else:
         ax_lt, ay_lt = accel
-        Fz, D, Fx, Fy, (ax, ay) = forces_at(ax_lt, ay_lt)
-    return WheelForces(alpha=alpha, Fz=Fz, D=D, Fx=Fx, Fy=Fy, ax=ax, ay=ay,
+        Fz, D, R, Fx, Fy, (ax, ay) = forces_at(ax_lt, ay_lt)
+    return WheelForces(alpha=alpha, Fz=Fz, D=D, R=R, Fx=Fx, Fy=Fy, ax=ax, ay=ay,
                        Mz=yaw_moment(Fx, Fy, delta, p), F_drag=F_drag, F_down=F_down,
                        lt_residual_ax=ax - ax_lt, lt_residual_ay=ay - ay_lt)
 
 
 def demo_forces(x, u, p, n_iter: int = N_LOAD_ITER, accel=None) -> WheelForces:
-    """``double_track`` with the demo actuator layer ``u = [delta, thr, hb]`` (``accel``: see
-    :func:`double_track`)."""
+    """``double_track`` with the driver's inputs ``u = [delta, thr, hb]`` through
+    :func:`mphub_sym.powertrain.actuator_forces` (``accel``: see :func:`double_track`)."""
     check_vector(x, 6, "car state x = [X, Y, psi, vx, vy, r]")
     check_vector(u, 3, "car input u = [delta, thr, hb]")
     vx, thr, hb = x[3], u[1], u[2]
-    return double_track(x, u[0], lambda s, D, Fz: demo_longitudinal_forces(s, D, vx, thr, hb, p), p, n_iter,
+    return double_track(x, u[0], lambda s, D, R, Fz: actuator_forces(s, D, R, Fz, vx, thr, hb, p), p, n_iter,
                         accel)
 
 
 def ocp_forces(x, u, p, n_iter: int = N_LOAD_ITER, accel=None) -> WheelForces:
-    """``double_track`` with the lap-time actuator layer ``u = [delta, F_drive, F_brake]``."""
+    """``double_track`` with the lap-time inputs ``u = [delta, F_drive, F_brake]`` through
+    :func:`mphub_sym.powertrain.requested_forces` (the lateral forces those of the Magic Formula)."""
     check_vector(x, 6, "car state x = [X, Y, psi, vx, vy, r]")
     check_vector(u, 3, "car input u = [delta, F_drive, F_brake]")
-    return double_track(x, u[0], lambda s, D, Fz: (ocp_longitudinal_forces(u[1], u[2], Fz, p),
-                                                   [D[i] * s[i] for i in range(4)]),
+    vx = x[3]
+    return double_track(x, u[0], lambda s, D, R, Fz: (requested_forces(u[1], u[2], Fz, vx, p),
+                                                      [D[i] * s[i] for i in range(4)]),
                         p, n_iter, accel)
 
 
 def double_track_rhs(x, u, p, n_iter: int = N_LOAD_ITER):
-    """State derivative of the double-track car under the demo inputs ``[delta, thr, hb]``."""
+    """State derivative of the double-track car under the driver's inputs ``[delta, thr, hb]``."""
     w = demo_forces(x, u, p, n_iter)
-    return newton_euler(x, w.ax, w.ay, w.Mz, p)
-
-
-def double_track_ocp_rhs(x, u, p, n_iter: int = N_LOAD_ITER, accel=None):
-    """State derivative of the double-track car under the lap-time inputs
-    ``[delta, F_drive, F_brake]``."""
-    w = ocp_forces(x, u, p, n_iter, accel)
     return newton_euler(x, w.ax, w.ay, w.Mz, p)

@@ -191,8 +191,9 @@ class ParamView:
 class CarParams(_ParamSet):
     """Double-track race car: body, tyres, aero, load transfer and actuator limits (SI units).
 
-    The demo's actuator layer (``thr``, ``hb``) uses only the friction ellipse; the lap-time
-    actuator layer (drive and brake forces) also uses the force, power and rate limits.
+    One actuator and powertrain layer (:mod:`mphub_sym.powertrain`) reads the force and power
+    limits, splits, rolling resistance and the friction ellipse for every consumer; the rate,
+    steering and speed limits and ``width`` bound the lap-time problem.
     """
 
     m: float = _p("kg", "vehicle mass", 0, lo_open=True)
@@ -240,6 +241,10 @@ class CarParams(_ParamSet):
     ellipse_load_sensitivity: float = _p(
         "-", "share of the tyre's load sensitivity in the radius of the lap-time friction ellipse: "
         "1 = the peak force mu_eff(Fz) Fz, 0 = mu_eff(0) Fz (TUM's mu Fz)", 0, 1, default=1.0)
+    steer_track_yaw: float = _p(
+        "-", "weight of the steered front wheels' lateral forces across the front track, "
+        "(track_f/2)(Fy_FL - Fy_FR) sin(delta), in the yaw moment: 1 = the full moment of the four wheel "
+        "forces, 0 = the seed application's moment without it", 0, 1, default=1.0)
 
     def _check_consistency(self) -> None:
         if self.v_min >= self.v_max:
@@ -283,9 +288,10 @@ def seed_car() -> CarParams:
 
     Source: the Multiphysics Hub seed application (a 1,300 kg road-racing car, rear-wheel drive,
     Pacejka B = 10, C = 1.9, E = 0.97, mu = 1.3 with 10 % load sensitivity, aero Cd = 0.9,
-    Cl = 1.0 on 1.8 m^2 with 45 % front balance). The lap-time layer is unlimited in force and
-    power and brakes on the rear wheels only, so its only limit is the rear friction ellipse, as
-    with the demo's throttle (whose front Fx is 0): the demo car can drive the optimal line.
+    Cl = 1.0 on 1.8 m^2 with 45 % front balance). Its powertrain and brakes are unlimited in force
+    and power and act on the rear wheels only, so the pedal is a share of the rear tyres'
+    friction-ellipse headroom, and its yaw moment leaves out the steered front wheels' track term
+    (``steer_track_yaw = 0``): the seed application's relations.
     """
     m, g = 1300.0, 9.81
     return CarParams(
@@ -296,7 +302,7 @@ def seed_car() -> CarParams:
         tllt_f=0.50, hb_lat_loss=0.85, vx_min_slip=0.5,
         P_max=_INF, F_drive_max=_INF, F_brake_max=_INF, brake_split_f=0.0, drive_split_f=0.0,
         c_roll=0.0, delta_max=0.6, delta_rate_max=_INF, F_drive_rate_max=_INF, F_brake_rate_max=_INF,
-        v_min=1.0, v_max=90.0, width=2.0, ellipse_load_sensitivity=1.0,
+        v_min=1.0, v_max=90.0, width=2.0, ellipse_load_sensitivity=1.0, steer_track_yaw=0.0,
     )
 
 
@@ -322,7 +328,7 @@ def tum_racecar() -> CarParams:
         P_max=230e3, F_drive_max=7e3, F_brake_max=20e3, brake_split_f=0.6, drive_split_f=0.0,
         c_roll=0.013, delta_max=0.35, delta_rate_max=0.35 / 0.2,
         F_drive_rate_max=7e3 / 0.05, F_brake_rate_max=20e3 / 0.05,
-        v_min=1.0, v_max=70.0, width=3.4, ellipse_load_sensitivity=0.0,
+        v_min=1.0, v_max=70.0, width=3.4, ellipse_load_sensitivity=0.0, steer_track_yaw=1.0,
     )
 
 

@@ -17,9 +17,10 @@ from .bicycle import bicycle_rhs
 from .car import (INPUT_NAMES, OCP_INPUT_NAMES, STATE_NAMES, demo_forces, newton_euler, ocp_forces)
 from .integrate import DT, rk4
 from .params import BridgeParams, CarParams
-from .tyre import friction_ellipse_headroom
+from .powertrain import pedal_forces
+from .tyre import friction_headroom
 
-__all__ = ["car_rhs", "car_step", "car_rollout", "car_diagnostics", "car_ocp_rhs", "car_ocp_step",
+__all__ = ["car_rhs", "car_step", "car_rollout", "car_diagnostics", "car_forces", "car_ocp_rhs", "car_ocp_step",
            "car_ocp_forces",
            "bicycle_rhs_function", "bicycle_step", "bridge_rhs", "bridge_step", "bridge_response",
            "coupled_step", "REGISTRY", "get", "N_MODES", "N_SPANS"]
@@ -63,7 +64,7 @@ def _car_symbols():
 
 @lru_cache(maxsize=None)
 def car_rhs() -> ca.Function:
-    """``car_rhs(x, u, p) -> xdot``: double-track car, demo inputs ``[delta, thr, hb]``."""
+    """``car_rhs(x, u, p) -> xdot``: double-track car, driver's inputs ``[delta, thr, hb]``."""
     x, u, pv, p = _car_symbols()
     w = demo_forces(x, u, p)
     return ca.Function("car_rhs", [x, u, pv], [newton_euler(x, w.ax, w.ay, w.Mz, p)],
@@ -101,27 +102,45 @@ def car_rollout(n_steps: int, dt: float = DT) -> ca.Function:
 
 
 DIAGNOSTIC_NAMES = ("Fz", "Fx", "Fy", "alpha", "grip", "ax", "ay", "drag", "downforce",
-                    "lt_residual", "D", "headroom")
+                    "lt_residual", "D", "headroom", "R", "pedal_capacity")
 
 
-def _diagnostics_outputs(w):
-    grip = [ca.sqrt(w.Fx[i] ** 2 + w.Fy[i] ** 2) / ca.fmax(w.D[i], 1e-9) for i in range(4)]
+def _diagnostics_outputs(w, vx, p):
+    R = [ca.fmax(w.R[i], 1e-9) for i in range(4)]
+    grip = [ca.sqrt(w.Fx[i] ** 2 + w.Fy[i] ** 2) / R[i] for i in range(4)]
+    H = [friction_headroom(w.Fy[i] / R[i], w.R[i]) for i in range(4)]
+    capacity = [sum(pedal_forces(pedal, vx, H, p)) for pedal in (1, -1)]
     return [ca.vertcat(*w.Fz), ca.vertcat(*w.Fx), ca.vertcat(*w.Fy), ca.vertcat(*w.alpha),
             ca.vertcat(*grip), w.ax, w.ay, w.F_drag, w.F_down,
-            ca.vertcat(w.lt_residual_ax, w.lt_residual_ay), ca.vertcat(*w.D),
-            ca.vertcat(*[friction_ellipse_headroom(w.D[i], w.Fy[i]) for i in range(4)])]
+            ca.vertcat(w.lt_residual_ax, w.lt_residual_ay), ca.vertcat(*w.D), ca.vertcat(*H),
+            ca.vertcat(*w.R), ca.vertcat(capacity[0], -capacity[1])]
 
 
 @lru_cache(maxsize=None)
 def car_diagnostics() -> ca.Function:
     """``car_diagnostics(x, u, p)`` -> per-wheel ``Fz, Fx, Fy, alpha, grip`` (4 each, grip = used
-    share of the friction circle), ``ax, ay`` (body frame, m/s^2), ``drag, downforce`` (N),
-    ``lt_residual`` (residual of the exact load-transfer equation in ax, ay after the fixed point),
-    and per wheel the peak force ``D = mu_eff(Fz) Fz`` and the friction-ellipse headroom
-    ``sqrt(max(0, D^2 - Fy^2))`` (N) left for a longitudinal force."""
+    share of the friction ellipse ``|F| / R``), ``ax, ay`` (body frame, m/s^2), ``drag, downforce``
+    (N), ``lt_residual`` (residual of the exact load-transfer equation in ax, ay after the fixed
+    point), per wheel the peak force ``D = mu_eff(Fz) Fz``, the friction-ellipse headroom
+    ``sqrt(max(0, R^2 - Fy^2))`` (N) left for a longitudinal force and the ellipse's radius ``R``,
+    and ``pedal_capacity``: the total longitudinal force (N, >= 0) a full accelerator and a full
+    brake pedal would give at this state (before rolling resistance and the handbrake)."""
     x, u, pv, p = _car_symbols()
-    return ca.Function("car_diagnostics", [x, u, pv], _diagnostics_outputs(demo_forces(x, u, p)),
+    return ca.Function("car_diagnostics", [x, u, pv], _diagnostics_outputs(demo_forces(x, u, p), x[3], p),
                        ["x", "u", "p"], list(DIAGNOSTIC_NAMES), _OPTS)
+
+
+@lru_cache(maxsize=None)
+def car_forces() -> ca.Function:
+    """``car_forces(x, u, a_lt, p)``: the driver's inputs ``[delta, thr, hb]`` with the load
+    transfer set by given accelerations ``a_lt = [ax, ay]`` (as ``car_ocp_forces`` for the lap-time
+    inputs). Returns ``xdot`` and the diagnostics."""
+    x, u, pv, p = _car_symbols()
+    a_lt = ca.SX.sym("a_lt", 2)
+    w = demo_forces(x, u, p, accel=(a_lt[0], a_lt[1]))
+    return ca.Function("car_forces", [x, u, a_lt, pv],
+                       [newton_euler(x, w.ax, w.ay, w.Mz, p)] + _diagnostics_outputs(w, x[3], p),
+                       ["x", "u", "a_lt", "p"], ["xdot"] + list(DIAGNOSTIC_NAMES), _OPTS)
 
 
 @lru_cache(maxsize=None)
@@ -149,7 +168,7 @@ def car_ocp_diagnostics() -> ca.Function:
     x, u, pv, p = _car_symbols()
     w = ocp_forces(x, u, p)
     return ca.Function("car_ocp_diagnostics", [x, u, pv],
-                       [newton_euler(x, w.ax, w.ay, w.Mz, p)] + _diagnostics_outputs(w),
+                       [newton_euler(x, w.ax, w.ay, w.Mz, p)] + _diagnostics_outputs(w, x[3], p),
                        ["x", "u", "p"], ["xdot"] + list(DIAGNOSTIC_NAMES), _OPTS)
 
 
@@ -162,7 +181,7 @@ def car_ocp_forces() -> ca.Function:
     a_lt = ca.SX.sym("a_lt", 2)
     w = ocp_forces(x, u, p, accel=(a_lt[0], a_lt[1]))
     return ca.Function("car_ocp_forces", [x, u, a_lt, pv],
-                       [newton_euler(x, w.ax, w.ay, w.Mz, p)] + _diagnostics_outputs(w),
+                       [newton_euler(x, w.ax, w.ay, w.Mz, p)] + _diagnostics_outputs(w, x[3], p),
                        ["x", "u", "a_lt", "p"], ["xdot"] + list(DIAGNOSTIC_NAMES), _OPTS)
 
 
@@ -281,6 +300,7 @@ REGISTRY = {
     "car_step": car_step,
     "car_rollout": car_rollout,
     "car_diagnostics": car_diagnostics,
+    "car_forces": car_forces,
     "car_ocp_rhs": car_ocp_rhs,
     "car_ocp_step": car_ocp_step,
     "car_ocp_forces": car_ocp_forces,

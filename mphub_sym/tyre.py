@@ -9,8 +9,9 @@ from functools import lru_cache
 
 import casadi as ca
 
-__all__ = ["peak_slip_condition", "peak_slip_angle", "peak_slip_angle_derivatives", "mu_effective", "peak_force", "ellipse_radius", "magic_formula", "magic_formula_shape", "friction_ellipse_headroom",
-           "headroom_fraction"]
+__all__ = ["peak_slip_condition", "peak_slip_angle", "peak_slip_angle_derivatives", "mu_effective", "peak_force",
+           "ellipse_radius", "magic_formula", "magic_formula_shape", "headroom_fraction", "friction_headroom",
+           "smooth_headroom_fraction"]
 
 
 def mu_effective(Fz, mu, k_load, Fz0):
@@ -61,17 +62,29 @@ def magic_formula_shape(alpha, B, C, E):
     return ca.sin(C * ca.atan(Ba - E * (Ba - ca.atan(Ba))))
 
 
-def friction_ellipse_headroom(D, Fy):
-    """Longitudinal force still available on the friction circle of radius D given the lateral
-    force Fy: ``sqrt(max(0, D^2 - Fy^2))`` in N."""
-    return ca.sqrt(ca.fmax(0, D * D - Fy * Fy))
-
-
 def headroom_fraction(utilisation):
-    """Share of the friction circle's radius left for longitudinal force at a lateral
-    utilisation ``s = Fy / D``: ``sqrt(max(0, 1 - s^2))``; the headroom is ``D`` times it (the
-    same as :func:`friction_ellipse_headroom` for ``D >= 0``, with no square root per load)."""
+    """Share of the friction ellipse's radius left for longitudinal force at a lateral
+    utilisation ``s = Fy / R``: ``sqrt(max(0, 1 - s^2))`` (-)."""
     return ca.sqrt(ca.fmax(0, 1 - utilisation * utilisation))
+
+
+def friction_headroom(utilisation, R):
+    """Longitudinal force (N) still available on a friction ellipse of radius ``R`` (N) at the
+    lateral utilisation ``s = Fy / R``: ``R sqrt(max(0, 1 - s^2))``, i.e. ``sqrt(R^2 - Fy^2)``."""
+    return R * headroom_fraction(utilisation)
+
+
+def smooth_headroom_fraction(utilisation, eps):
+    """A smooth inner bound of :func:`headroom_fraction` for an optimiser:
+    ``sqrt(1 + eps) u / sqrt(u + eps)`` with ``u = max(0, 1 - s^2)`` (-).
+
+    It equals the exact share at ``s = 0`` and ``|s| = 1`` and lies inside it everywhere
+    (``u^2 (1 + eps) / (u + eps) <= u`` for ``u <= 1``), by at most about ``0.3 sqrt(eps)`` where
+    ``u`` is of the order of ``eps`` (near the Magic Formula's peak); its slope in ``s`` stays
+    finite at the peak (``2 sqrt((1 + eps) / eps)``), where the exact share's is infinite. A force
+    within it is within the exact ellipse, so the time-domain car gives it unchanged."""
+    u = ca.fmax(0, 1 - utilisation * utilisation)
+    return ca.sqrt(1 + eps) * u / ca.sqrt(u + eps)
 
 
 def peak_slip_condition(x, C, E):

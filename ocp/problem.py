@@ -10,8 +10,10 @@ variables constrained by the registry's ``lt_residual = 0``.
 Objective: the lap time ``T = integral of dt/ds ds`` over a closed lap (periodic states and
 controls). Constraints: the body model (registry ``car_ocp_forces``) in the s-domain, the friction
 ellipse of every wheel ``Fx^2 + Fy^2 <= D(Fz)^2`` with ``D = mphub_sym.tyre.ellipse_radius``, the power
-limit ``F_drive vx <= P_max``, force, steering and speed limits, actuator rate limits, and the track
-limits keeping the car's half ``width`` from each edge. Infinite limits are left out.
+limit ``F_drive <= P_max / v``, force, steering and speed limits, actuator rate limits, every wheel on
+the ground, and the track limits keeping the car's half ``width`` from each edge. Infinite limits
+are left out. The wheel forces, splits, rolling resistance and power limit are those of the one
+actuator and powertrain layer (:mod:`mphub_sym.powertrain`).
 
 Every number of the problem (the car's parameters, its power, force and rate limits included, the
 track's curvature, the step) is an NLP parameter or a bound; what decides which constraint rows
@@ -26,20 +28,27 @@ import casadi as ca
 import numpy as np
 
 from mphub_sym import car_ocp_diagnostics, car_ocp_forces
+from mphub_sym.car import free_wheel_loads
 from mphub_sym.params import CarParams
-from mphub_sym.tyre import ellipse_radius, peak_slip_angle
+from mphub_sym.powertrain import power_limited_force
+from mphub_sym.tyre import ellipse_radius, peak_slip_angle, smooth_headroom_fraction
 
 from .track import Track, validate_track
 
 __all__ = ["STATE_NAMES", "CONTROL_NAMES", "LOAD_TRANSFER_MODES", "LapProblem", "LapStructure",
-           "time_per_distance", "body_state", "lap_model", "COS_FLOOR", "D_FLOOR_N"]
+           "time_per_distance", "body_state", "lap_model", "COS_FLOOR", "D_FLOOR_N", "HEADROOM_EPS", "LIFT_MARGIN"]
 
 STATE_NAMES = ("vx", "vy", "r", "n", "xi")
 CONTROL_NAMES = ("delta", "F_drive", "F_brake")
 LOAD_TRANSFER_MODES = ("exact", "fixed_point")
 HEADROOM_EPS = 1e-4
-"""Smoothing of the normalised friction-ellipse headroom ``sqrt(1 + eps - (Fy/D)^2)``: keeps its
-derivative finite at the Magic Formula's peak, allowing ``|Fx|/D`` up to 1 % of the peak there."""
+"""Smoothing of the friction ellipse's normalised headroom in the lap-time problem
+(:func:`mphub_sym.tyre.smooth_headroom_fraction`): keeps its derivative finite at the Magic
+Formula's peak, inside the exact ellipse (by at most 0.3 % of the radius, near the peak), so that
+the time-domain car gives a solved lap's forces unchanged."""
+LIFT_MARGIN = 0.02
+"""Every wheel keeps at least this share of a quarter of the car's weight, ``m g / 4``, on the
+ground (the wheel-lift rows of the lap-time problem): the lap never relies on a lifted wheel."""
 COS_FLOOR = 0.1
 """Floor of ``cos(xi + beta)`` in :func:`time_per_distance`: only ``xi`` is bounded (to +-pi/2),
 so an iterate with side-slip could point the velocity across or against the centre line, where
@@ -73,10 +82,12 @@ def lap_model(load_transfer: str = "exact") -> ca.Function:
 
     Outputs ``dz_ds`` (5), ``dt_ds`` (s/m), ``grip2`` (4, ``(Fx^2 + Fy^2) / D^2`` per wheel,
     <= 1 on the friction ellipse), ``fx`` (4, ``Fx / D``) and ``headroom`` (4,
-    ``sqrt(1 + eps - (Fy/D)^2)``: the ellipse as ``|fx| <= headroom``, whose gradient in ``Fx`` never
-    vanishes, unlike that of ``grip2`` at ``Fx = 0`` on the Magic Formula's peak), ``alpha`` (4, slip
-    angles in rad), ``lt_residual`` (2, m/s^2, zero for the exact load transfer),
-    ``a`` (2, the body accelerations ax, ay in m/s^2).
+    ``smooth_headroom_fraction(Fy/D, HEADROOM_EPS)``: the ellipse as ``|fx| <= headroom``, whose
+    gradient in ``Fx`` never vanishes, unlike that of ``grip2`` at ``Fx = 0`` on the Magic Formula's
+    peak), ``alpha`` (4, slip angles in rad), ``lt_residual`` (2, m/s^2, zero for the exact load
+    transfer), ``a`` (2, the body accelerations ax, ay in m/s^2), ``lift`` (4, the wheel loads as if
+    no wheel could lift over ``m g / 4``, :func:`mphub_sym.car.free_wheel_loads`) and ``power``
+    (``F_drive`` over :func:`mphub_sym.powertrain.power_limited_force`, <= 1 within the power limit).
 
     ``load_transfer = "exact"`` sets the wheel loads from the given ``a_lt``;
     ``"fixed_point"`` ignores ``a_lt`` and closes the loop as the explicit model does
@@ -111,12 +122,17 @@ def lap_model(load_transfer: str = "exact") -> ca.Function:
     grip2 = (Fx * Fx + Fy * Fy) / (D * D)
     fx = Fx / D
     fy = Fy / D
-    headroom = ca.sqrt(1 + HEADROOM_EPS - fy * fy)
+    headroom = smooth_headroom_fraction(fy, HEADROOM_EPS)
+    a_loads = a_lt if load_transfer == "exact" else ca.vertcat(out["ax"], out["ay"])
+    free = free_wheel_loads(a_loads[0], a_loads[1], out["downforce"], p)
+    lift = ca.vertcat(*free) / (0.25 * p.m * p.g)
+    power = u[1] / power_limited_force(vx, p)
     return ca.Function("lap_model", [z, u, a_lt, kappa, pv],
                        [dz, sf, grip2, fx, headroom, out["alpha"], out["lt_residual"],
-                        ca.vertcat(out["ax"], out["ay"])],
+                        ca.vertcat(out["ax"], out["ay"]), lift, power],
                        ["z", "u", "a_lt", "kappa", "p"],
-                       ["dz_ds", "dt_ds", "grip2", "fx", "headroom", "alpha", "lt_residual", "a"], {"cse": True})
+                       ["dz_ds", "dt_ds", "grip2", "fx", "headroom", "alpha", "lt_residual", "a", "lift", "power"],
+                       {"cse": True})
 
 
 @dataclass(frozen=True)
@@ -135,7 +151,8 @@ class LapStructure:
     front_fx : the front wheels carry a longitudinal force (front drive, front brakes or rolling
         resistance), so they have friction-ellipse rows; without it the Magic Formula alone keeps
         their ``|Fy| <= D``.
-    power_limit : a row ``F_drive vx / P_max <= 1`` at every collocation point (``P_max`` finite).
+    power_limit : a row ``F_drive / power_limited_force(vx) <= 1`` at every collocation point
+        (``P_max`` finite).
     rate_limits : which of the ``delta``, ``F_drive``, ``F_brake`` rate limits are finite (two rows
         each per interval).
     """

@@ -20,7 +20,7 @@ from mphub_sym.aero import drag_force
 
 from mphub_sym.params import CarParams, ParamView
 
-from .problem import CONTROL_NAMES, STATE_NAMES, LapProblem, LapStructure, lap_model
+from .problem import CONTROL_NAMES, LIFT_MARGIN, STATE_NAMES, LapProblem, LapStructure, lap_model
 from . import assembly, compiled
 from .track import periodic_interp
 
@@ -280,8 +280,10 @@ class RadauCollocation:
                     continue  # no front Fx: the Magic Formula alone keeps |Fy| <= D
                 add(out["fx"][i] - out["headroom"][i], -np.inf, 0.0, f"friction ellipse {wname} drive (point {j})")
                 add(out["fx"][i] + out["headroom"][i], 0.0, np.inf, f"friction ellipse {wname} brake (point {j})")
+            for i, wname in enumerate(_WHEELS):
+                add(out["lift"][i], LIFT_MARGIN, np.inf, f"wheel lift {wname} (point {j})")
             if structure.power_limit:
-                add(u[1] * zj[0] / car.P_max, -np.inf, 1.0, f"power (point {j})")
+                add(out["power"], -np.inf, 1.0, f"power (point {j})")
             dt = dt + h * B[j] * out["dt_ds"]
         du = un - uk
         for i, nm in enumerate(CONTROL_NAMES):

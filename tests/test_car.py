@@ -95,16 +95,23 @@ def test_fixed_point_residual_is_small_and_shrinks_with_iterations():
 
 
 def test_handbrake_locks_the_rear_and_cuts_rear_grip():
-    from mphub_sym.car import demo_longitudinal_forces
+    from mphub_sym.powertrain import actuator_forces
     Fy, D = [800.0, 900.0, 700.0, 750.0], [3000.0, 3100.0, 2900.0, 3050.0]
     s = [f / d for f, d in zip(Fy, D)]
-    Fx, Fy_hb = demo_longitudinal_forces(s, D, 15.0, 0.7, 1.0, P)
-    assert [float(f) for f in Fx] == pytest.approx([0, 0, -2900.0, -3050.0], rel=1e-15)
-    assert [float(f) for f in Fy_hb] == pytest.approx([800.0, 900.0, 0.15 * 700.0, 0.15 * 750.0], rel=1e-15)
-    Fx_rev, _ = demo_longitudinal_forces(s, D, -3.0, 0.0, 0.5, P)
+    Fz = [2500.0] * 4
+    Fx, Fy_hb = actuator_forces(s, D, D, Fz, 15.0, 0.7, 1.0, P)
+    # locked: the sliding force D against the motion with 15 % of the lateral force, scaled onto
+    # the friction circle (|F| = D)
+    for i, keep in ((2, 0.15 * 700.0), (3, 0.15 * 750.0)):
+        scale = D[i] / np.hypot(D[i], keep)
+        assert float(Fx[i]) == pytest.approx(-D[i] * scale, rel=1e-14)
+        assert float(Fy_hb[i]) == pytest.approx(keep * scale, rel=1e-14)
+    assert [float(f) for f in Fx[:2]] == [0.0, 0.0]
+    assert [float(f) for f in Fy_hb[:2]] == pytest.approx([800.0, 900.0], rel=1e-15)
+    Fx_rev, _ = actuator_forces(s, D, D, Fz, -3.0, 0.0, 0.5, P)
     assert [float(f) for f in Fx_rev[2:]] == pytest.approx([0.5 * 2900.0, 0.5 * 3050.0], rel=1e-15)
     # drive on the headroom: D sqrt(1 - (Fy/D)^2) is the friction circle's sqrt(D^2 - Fy^2)
-    Fx_drive, _ = demo_longitudinal_forces(s, D, 15.0, 0.7, 0.0, P)
+    Fx_drive, _ = actuator_forces(s, D, D, Fz, 15.0, 0.7, 0.0, P)
     assert [float(f) for f in Fx_drive[2:]] == pytest.approx(
         [0.7 * np.sqrt(D[i] ** 2 - Fy[i] ** 2) for i in (2, 3)], rel=1e-14)
 

@@ -25,10 +25,10 @@ import mphub_sym as ms
 from mphub_sym import registry, verify
 from mphub_sym.aero import downforce, downforce_split, drag_force
 from mphub_sym.bridge_reference import fryba_dynamic_amplification
-from mphub_sym.car import (demo_longitudinal_forces, double_track, ocp_forces, ocp_longitudinal_forces,
-                           static_axle_loads, steer_track_yaw_moment, wheel_loads, yaw_moment)
+from mphub_sym.car import double_track, ocp_forces, static_axle_loads, steer_track_yaw_moment, wheel_loads
+from mphub_sym.powertrain import actuator_forces, requested_forces
 from mphub_sym.integrate import rk4
-from mphub_sym.tyre import (ellipse_radius, friction_ellipse_headroom, magic_formula, magic_formula_shape,
+from mphub_sym.tyre import (ellipse_radius, friction_headroom, magic_formula, magic_formula_shape,
                             mu_effective, peak_force, peak_slip_angle)
 
 REPO = Path(__file__).resolve().parents[1]
@@ -112,10 +112,10 @@ def test_load_sensitive_friction_matches_hand_values_and_its_floor():
 def test_ellipse_radius_and_headroom_match_hand_values():
     """Ellipse radius mu_eff(s Fz) Fz with s = 0.4, Fz = 4000 N (seed tyre): mu_eff(1600 N) =
     1.3 (1 - 0.1 (1600/3188.25 - 1)) = 1.364760417521917, radius 5459.041794087666 N.
-    Headroom sqrt(D^2 - Fy^2): D = 5000 N, Fy = 3000 N gives 4000 N; |Fy| > D gives 0."""
+    Headroom R sqrt(1 - s^2): R = 5000 N, s = Fy / R = 0.6 gives 4000 N; |s| > 1 gives 0."""
     assert float(ellipse_radius(4000.0, 1.3, 0.1, 3188.25, 0.4)) == pytest.approx(5459.041794087666, rel=REL)
-    assert float(friction_ellipse_headroom(5000.0, 3000.0)) == pytest.approx(4000.0, rel=REL)
-    assert float(friction_ellipse_headroom(5000.0, -6000.0)) == 0.0
+    assert float(friction_headroom(0.6, 5000.0)) == pytest.approx(4000.0, rel=REL)
+    assert float(friction_headroom(-1.2, 5000.0)) == 0.0
 
 
 # ---------------------------------------------------------------- aero
@@ -163,11 +163,12 @@ HAND_A = {
     # ax = (sum of body-frame x forces - drag) / m, ay = sum of body-frame y forces / m, the front
     # wheels' (Fx, Fy) turned by delta
     "ax": -5.686541804869235, "ay": 3.4040586525734424,
-    # sum of r x F over the wheels at (1.6, +-0.8), (-1.4, +-0.8): 3454.9476278473585 N m, less the
-    # omitted steer-track term 0.8 (Fy_FL - Fy_FR) sin 0.06 = -51.203709353885735 N m
-    "Mz": 3506.151337201244, "Mz_full": 3454.9476278473585,
-    # vx' = ax + vy r, vy' = ay - vx r, r' = Mz / Iz
-    "xdot": [-5.581541804869235, -5.345941347426558, 2.9217927810010367],
+    # sum of r x F over the wheels at (1.6, +-0.8), (-1.4, +-0.8): 3454.9476278473585 N m (the full
+    # moment, steer_track_yaw = 1); without the steer-track term 0.8 (Fy_FL - Fy_FR) sin 0.06 =
+    # -51.203709353885735 N m it would be 3506.151337201244 N m
+    "Mz": 3454.9476278473585, "Mz_seed": 3506.151337201244,
+    # vx' = ax + vy r, vy' = ay - vx r, r' = Mz / Iz = 3454.9476278473585 / 1200
+    "xdot": [-5.581541804869235, -5.345941347426558, 2.879123023206132],
 }
 
 
@@ -180,8 +181,8 @@ def test_lap_time_layer_loads_forces_and_yaw_moment_at_a_cornering_and_braking_s
     assert float(w.ay) == pytest.approx(HAND_A["ay"], rel=REL)
     assert float(w.Mz) == pytest.approx(HAND_A["Mz"], rel=REL)
     assert float(w.lt_residual_ax) == pytest.approx(HAND_A["ax"] + 5.0, rel=REL)
-    assert float(yaw_moment(w.Fx, w.Fy, STATE_A["u"][0], car, steer_track_term=True)) == pytest.approx(
-        HAND_A["Mz_full"], rel=REL)
+    seed_moment = ocp_forces(STATE_A["x"], STATE_A["u"], car.replace(steer_track_yaw=0.0), accel=STATE_A["a_lt"]).Mz
+    assert float(seed_moment) == pytest.approx(HAND_A["Mz_seed"], rel=REL)
     # the registry Function the OCP is built from, on the same inputs
     out = registry.car_ocp_forces()(x=STATE_A["x"], u=STATE_A["u"], a_lt=STATE_A["a_lt"], p=car.vector())
     assert np.array(out["xdot"]).ravel() == pytest.approx([25.0, 0.3, 0.35, *HAND_A["xdot"]], rel=REL)
@@ -232,8 +233,8 @@ def test_demo_layer_loads_forces_and_yaw_moment_with_handbrake_match_hand_values
     assert xdot == pytest.approx([20.0, -0.4, 0.45, *HAND_B["xdot"]], rel=REL)
     # the same pass with its loads given: the relations one by one
     vx, thr, hb = 20.0, -0.6, 0.3
-    w = double_track(STATE_B["x"], STATE_B["u"][0], lambda s, D, Fz: demo_longitudinal_forces(s, D, vx, thr, hb, car),
-                     car, accel=HAND_B["a_lt"])
+    w = double_track(STATE_B["x"], STATE_B["u"][0],
+                     lambda s, D, R, Fz: actuator_forces(s, D, R, Fz, vx, thr, hb, car), car, accel=HAND_B["a_lt"])
     assert float(w.Mz) == pytest.approx(HAND_B["Mz"], rel=REL)
     assert float(w.Mz + steer_track_yaw_moment(w.Fy, STATE_B["u"][0], car)) == pytest.approx(HAND_B["Mz_full"], rel=REL)
 
@@ -243,17 +244,20 @@ def test_lap_time_layer_fx_splits_drive_and_brake_per_axle_less_rolling_resistan
     Fz = [3000, 3500, 2800, 3300] N: Fx = [0.15 * 2000 - 0.3 * 500 - 45, 300 - 150 - 52.5,
     0.35 * 2000 - 0.2 * 500 - 42, 700 - 100 - 49.5] = [105, 97.5, 558, 550.5] N."""
     car = ms.seed_car().replace(drive_split_f=0.3, brake_split_f=0.6, c_roll=0.015)
-    Fx = ocp_longitudinal_forces(2000.0, 500.0, [3000.0, 3500.0, 2800.0, 3300.0], car)
+    Fx = requested_forces(2000.0, 500.0, [3000.0, 3500.0, 2800.0, 3300.0], 20.0, car)
     assert floats(Fx) == pytest.approx([105.0, 97.5, 558.0, 550.5], rel=REL)
 
 
-def test_handbrake_on_a_reversing_car_pushes_forwards_and_cuts_rear_grip():
-    """vx = -3 m/s, hb = 1, thr = 0.5: rear Fx = -sign(vx) D = +D, rear Fy = (1 - 0.85) D s."""
+def test_handbrake_on_a_reversing_car_pushes_forwards_and_cuts_rear_grip_within_the_friction_circle():
+    """vx = -3 m/s, hb = 1, thr = 0.5: rear Fx = -sign(vx) D = +D and Fy = (1 - 0.85) D s, whose
+    resultant D sqrt(1 + (0.15 s)^2) exceeds D: both scaled by 1 / sqrt(1 + (0.15 s)^2), i.e. by
+    1 / 1.0010119... for s = 0.3 (D = 2900 N) and 1 / 1.0017983... for s = -0.4 (D = 3050 N)."""
     p = ms.seed_car()
     s, D = [0.2, 0.25, 0.3, -0.4], [3000.0, 3100.0, 2900.0, 3050.0]
-    Fx, Fy = demo_longitudinal_forces(s, D, -3.0, 0.5, 1.0, p)
-    assert floats(Fx) == pytest.approx([0.0, 0.0, 2900.0, 3050.0], rel=REL)
-    assert floats(Fy) == pytest.approx([600.0, 775.0, 130.5, -183.0], rel=REL)
+    Fz = [2500.0, 2600.0, 2400.0, 2550.0]   # unused by the seed car (no rolling resistance)
+    Fx, Fy = actuator_forces(s, D, D, Fz, -3.0, 0.5, 1.0, p)
+    assert floats(Fx) == pytest.approx([0.0, 0.0, 2897.0682019177098, 3044.524778670625], rel=REL)
+    assert floats(Fy) == pytest.approx([600.0, 775.0, 130.36806908629694, -182.6714867202375], rel=REL)
 
 
 # ---------------------------------------------------------------- integrator
@@ -335,11 +339,11 @@ def yaw_term_cases() -> dict:
 
 
 def test_omitted_steer_track_yaw_term_has_its_documented_size():
-    """docs/verification.md: largest |term| / largest |Mz| 9.2 % (example), 22.8 % (demanding
+    """docs/verification.md: largest |term| / largest |Mz| 9.3 % (example), 22.9 % (demanding
     programme), 3.3 % (default lap). A re-recorded tests/data/racing_line_default.json changes the
     last: measure it again (``python3 tests/test_references.py``) and update the documentation."""
     ratios = {name: r["ratio"] for name, r in yaw_term_cases().items()}
-    assert ratios == pytest.approx({"example manoeuvre": 0.0923, "demanding programme": 0.2277,
+    assert ratios == pytest.approx({"example manoeuvre": 0.0934, "demanding programme": 0.2292,
                                     "default lap": 0.0328}, abs=5e-4), "the documented sizes have changed"
 
 

@@ -49,13 +49,15 @@ along X at 20 m/s (``s0 = 0``: at the start of the viaduct's first span)."""
 
 DIAGNOSTICS = {
     "Fz": ("N", "wheel load"), "Fx": ("N", "longitudinal tyre force"), "Fy": ("N", "lateral tyre force"),
-    "alpha": ("rad", "slip angle"), "grip": ("-", "used share of the friction circle, sqrt(Fx^2 + Fy^2) / D"),
+    "alpha": ("rad", "slip angle"), "grip": ("-", "used share of the friction ellipse, sqrt(Fx^2 + Fy^2) / R"),
     "ax": ("m/s^2", "longitudinal acceleration in the body frame"),
     "ay": ("m/s^2", "lateral acceleration in the body frame, positive to the left"),
     "drag": ("N", "aerodynamic drag"), "downforce": ("N", "aerodynamic downforce"),
     "lt_residual": ("m/s^2", "residual of the exact load-transfer equation after the fixed point"),
     "D": ("N", "peak tyre force mu_eff(Fz) Fz"),
-    "headroom": ("N", "friction-ellipse headroom left for a longitudinal force, sqrt(max(0, D^2 - Fy^2))"),
+    "headroom": ("N", "friction-ellipse headroom left for a longitudinal force, sqrt(max(0, R^2 - Fy^2))"),
+    "R": ("N", "friction-ellipse radius (the peak force D for a fully load-sensitive ellipse)"),
+    "pedal_capacity": ("N", "total longitudinal force of a full pedal at this state"),
 }
 """Unit and meaning of each output of ``registry.car_diagnostics`` (per wheel where it has four)."""
 
@@ -163,6 +165,8 @@ def _output_entries(fn: ca.Function, j: int, table: dict) -> list[tuple[str, str
         return [(f"{name}_{w}", unit, f"{doc}, wheel {w}") for w in WHEELS]
     if name == "lt_residual" and n == 2:
         return [(f"{name}_{a}", unit, f"{doc}, in {a}") for a in ("ax", "ay")]
+    if name == "pedal_capacity" and n == 2:
+        return [(f"{name}_{k}", unit, f"{doc}: the {k} pedal") for k in ("drive", "brake")]
     if name == "w_mid":
         return [(f"w_mid_{k}", unit, f"{doc} of span {k}") for k in range(1, n + 1)]
     raise ValueError(f"{fn.name()}: no names for output {name!r} of {n} entries")
