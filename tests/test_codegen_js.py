@@ -1,7 +1,10 @@
 """Generated JavaScript (codegen.js) against the CasADi SX evaluation, run in node.
 
 The emitted module runs its own closed-loop rollouts (each step fed with the previous JS state), so
-round-off differences would grow if the translation were not faithful.
+round-off differences would grow if the translation were not faithful. Every comparison runs twice:
+on this node as it is (whose bit identity with CasADi is recorded, not required) and with every
+transcendental Math result one ulp off (``tests/ulp.py``), an engine that is not correctly rounded;
+both must hold the tolerances of ``tests/ulp.py`` (in ulp of each component's magnitude).
 """
 from __future__ import annotations
 
@@ -16,19 +19,25 @@ import pytest
 import mphub_sym as ms
 from codegen import js
 from codegen.web.crosscheck import varied_inputs
+from ulp import DIAGNOSTIC_ULP, ROLLOUT_ULP, SLOPPY_MATH_JS, STEP_ULP, assert_within_ulp
 
 NODE = shutil.which("node")
 N_STEPS = 5000
-TOL = 1e-12
+ENGINES = {"node": "", "node-math-1-ulp-off": SLOPPY_MATH_JS}
 
 
+@pytest.fixture(params=sorted(ENGINES))
+def engine(request):
+    """The name of the JS engine a test runs on: this node, or this node with Math one ulp off."""
+    return request.param
 
-def _run_node(tmp_path, module_src: str, driver: str, data: dict):
+
+def _run_node(tmp_path, module_src: str, driver: str, data: dict, engine: str = "node"):
     assert NODE is not None, "these tests need node (v18 or later) on PATH"
     (tmp_path / "physics.mjs").write_text(module_src)
     (tmp_path / "data.json").write_text(json.dumps(data))
     (tmp_path / "driver.mjs").write_text(
-        "import * as P from './physics.mjs';\nimport { readFileSync } from 'node:fs';\n"
+        ENGINES[engine] + "import * as P from './physics.mjs';\nimport { readFileSync } from 'node:fs';\n"
         "const D = JSON.parse(readFileSync(new URL('./data.json', import.meta.url)));\n"
         "function fix(a) { return a.map(v => v === null ? NaN : v); }\n" + driver)
     res = subprocess.run([NODE, str(tmp_path / "driver.mjs")], capture_output=True, text=True, timeout=120)
@@ -41,11 +50,6 @@ def _car_reference(U, x0, pv):
     return np.array(X)
 
 
-def _scaled_error(a, ref):
-    a, ref = np.asarray(a, float), np.asarray(ref, float)
-    return float(np.max(np.abs(a - ref) / np.maximum(1.0, np.abs(ref))))
-
-
 ROLLOUT_DRIVER = """
 const p = D.p.map(v => v === null ? Infinity : v);
 let x = D.x0;
@@ -55,7 +59,7 @@ console.log(JSON.stringify(X));
 """
 
 
-def test_generated_js_car_step_matches_casadi_over_5000_closed_loop_steps(tmp_path):
+def test_generated_js_car_step_matches_casadi_over_5000_closed_loop_steps(tmp_path, engine, record_bit_identity):
     pv = ms.seed_car().vector()
     U = varied_inputs()
     x0 = np.zeros(6)
@@ -65,23 +69,44 @@ def test_generated_js_car_step_matches_casadi_over_5000_closed_loop_steps(tmp_pa
     assert np.min(ref[3]) < -0.5, "the input sequence must also reverse"
     src = js.emit_module({"car_step": ms.car_step()})
     data = {"p": [None if not np.isfinite(v) else v for v in pv], "x0": x0.tolist(), "U": U.T.tolist()}
-    X = np.array(_run_node(tmp_path, src, ROLLOUT_DRIVER, data)).T
-    err = _scaled_error(X, ref)
-    assert err <= TOL, f"JS vs CasADi car_step: {err:.3g}"
+    X = np.array(_run_node(tmp_path, src, ROLLOUT_DRIVER, data, engine)).T
+    assert_within_ulp(X, ref, ROLLOUT_ULP, f"{engine} vs CasADi car_step, {N_STEPS} closed-loop steps", axis=1)
+    if engine == "node":
+        record_bit_identity(f"node {_node_version()} car_step rollout, {N_STEPS} steps", X, ref, axis=1)
 
 
-def test_generated_js_on_grass_params_matches_casadi(tmp_path):
+def _node_version() -> str:
+    return subprocess.run([NODE, "--version"], capture_output=True, text=True).stdout.strip()
+
+
+def test_generated_js_car_step_from_identical_states_is_casadis_to_step_ulp(tmp_path, engine):
+    """One step from each state of a CasADi trajectory (no closed loop): the per-step bound."""
+    pv = ms.seed_car().vector()
+    U = varied_inputs()
+    ref = _car_reference(U, np.zeros(6), pv)
+    X0 = np.column_stack([np.zeros(6), ref[:, :-1]])
+    driver = """
+const p = D.p.map(v => v === null ? Infinity : v);
+console.log(JSON.stringify(D.X0.map((x, k) => Array.from(P.car_step(x, D.U[k], p).x_next))));
+"""
+    data = {"p": [None if not np.isfinite(v) else v for v in pv], "X0": X0.T.tolist(), "U": U.T.tolist()}
+    X = np.array(_run_node(tmp_path, js.emit_module({"car_step": ms.car_step()}), driver, data, engine)).T
+    ref_step = np.array(ms.car_step().map(N_STEPS)(X0, U, pv))
+    assert_within_ulp(X, ref_step, STEP_ULP, f"{engine} vs CasADi car_step, one step", axis=1)
+
+
+def test_generated_js_on_grass_params_matches_casadi(tmp_path, engine):
     pv = ms.seed_car().replace(mu=0.55).vector()
     U = varied_inputs(1500, seed=3)
     x0 = np.array([10.0, -5.0, 0.3, 25.0, 0.0, 0.0])
     ref = _car_reference(U, x0, pv)
     src = js.emit_module({"car_step": ms.car_step()})
     data = {"p": [None if not np.isfinite(v) else v for v in pv], "x0": x0.tolist(), "U": U.T.tolist()}
-    X = np.array(_run_node(tmp_path, src, ROLLOUT_DRIVER, data)).T
-    assert _scaled_error(X, ref) <= TOL
+    X = np.array(_run_node(tmp_path, src, ROLLOUT_DRIVER, data, engine)).T
+    assert_within_ulp(X, ref, ROLLOUT_ULP, f"{engine} vs CasADi car_step on grass", axis=1)
 
 
-def test_generated_js_coupled_car_bridge_step_matches_casadi_over_5000_steps(tmp_path):
+def test_generated_js_coupled_car_bridge_step_matches_casadi_over_5000_steps(tmp_path, engine):
     """The car and the viaduct together; the car's position along the viaduct sweeps across
     all three spans and beyond, so the if_else (on span / off span) logic is exercised."""
     pv, pbv = ms.seed_car().vector(), ms.seed_bridge().vector()
@@ -110,16 +135,19 @@ console.log(JSON.stringify({X, Z}));
 """
     data = {"p": [None if not np.isfinite(v) else v for v in pv], "pb": pbv.tolist(),
             "x0": [0.0, 0.0, 0.0, 30.0, 0.0, 0.0], "nz": nz, "U": U.T.tolist()}
-    out = _run_node(tmp_path, js.emit_module({"coupled_step": f}), driver, data)
+    out = _run_node(tmp_path, js.emit_module({"coupled_step": f}), driver, data, engine)
     ref_z = np.array(ref_z)
     assert np.max(np.abs(ref_z)) > 1e-5, "the viaduct must be deflected"
-    assert _scaled_error(out["X"], ref_x) <= TOL
-    # modal coordinates are tiny (mm): compare them on their own scale
-    zerr = float(np.max(np.abs(np.array(out["Z"]) - ref_z)) / np.max(np.abs(ref_z)))
-    assert zerr <= TOL, f"modal state error {zerr:.3g}"
+    assert_within_ulp(out["X"], ref_x, ROLLOUT_ULP, f"{engine} vs CasADi coupled_step, car states")
+    # modal coordinates are tiny (mm) and many are zero at times: one magnitude for all of them
+    assert_within_ulp(out["Z"], ref_z, ROLLOUT_ULP, f"{engine} vs CasADi coupled_step, modal states", axis=None)
 
 
-def test_generated_js_diagnostics_bridge_step_and_response_match_casadi(tmp_path):
+def test_generated_js_diagnostics_bridge_step_and_response_match_casadi(tmp_path, engine):
+    """Each output on its own magnitude over the 300 samples: the states' functions to
+    ``STEP_ULP``, the diagnostics to ``DIAGNOSTIC_ULP`` (the friction-ellipse headroom near the
+    ellipse's edge and the load-transfer residual, a difference of nearly equal terms, amplify an
+    ulp of their inputs)."""
     pv, pbv = ms.seed_car().vector(), ms.seed_bridge().vector()
     rng = np.random.default_rng(7)
     n = 300
@@ -150,13 +178,14 @@ console.log(JSON.stringify({d, b, r}));
 """
     data = {"p": [None if not np.isfinite(v) else v for v in pv], "pb": pbv.tolist(), "X": Xs.tolist(),
             "U": Us.tolist(), "Z": Zs.tolist(), "S": S.tolist()}
-    out = _run_node(tmp_path, js.emit_module([diag, bstep, bresp]), driver, data)
-    for i in range(n):
-        for a, ref in zip(out["d"][i], ref_d[i]):
-            assert _scaled_error(a, ref) <= TOL
-        assert np.max(np.abs(np.array(out["b"][i]) - ref_b[i])) <= TOL * max(1e-3, np.max(np.abs(ref_b[i])))
-        for a, ref in zip(out["r"][i], ref_r[i]):
-            assert np.max(np.abs(np.array(a) - ref)) <= TOL * max(1.0, np.max(np.abs(ref)))
+    out = _run_node(tmp_path, js.emit_module([diag, bstep, bresp]), driver, data, engine)
+    for j in range(diag.n_out()):
+        assert_within_ulp([d[j] for d in out["d"]], [d[j] for d in ref_d], DIAGNOSTIC_ULP,
+                          f"{engine} vs CasADi car_diagnostics {diag.name_out(j)}")
+    assert_within_ulp(out["b"], ref_b, STEP_ULP, f"{engine} vs CasADi bridge_step", axis=None)
+    for j in range(bresp.n_out()):
+        assert_within_ulp([r[j] for r in out["r"]], [r[j] for r in ref_r], STEP_ULP,
+                          f"{engine} vs CasADi bridge_response {bresp.name_out(j)}", axis=None)
 
 
 def test_fmax_fmin_keep_c_nan_semantics_and_constants_round_trip(tmp_path):
@@ -174,11 +203,13 @@ console.log(JSON.stringify(out));
     out = _run_node(tmp_path, js.emit_module([f]), driver, data)
     for (a, b), got in zip(cases, out):
         ref = np.array(f(a, b)).ravel()
-        for g, r in zip(got, ref):
+        for i, (g, r) in enumerate(zip(got, ref)):
             if np.isnan(r):
                 assert g == "nan"
+            elif i == 2:                      # atan2: Math.atan2 need not be correctly rounded
+                assert_within_ulp([g], [r], STEP_ULP, f"atan2({b}, {a})")
             else:
-                assert g == r, (a, b, g, r)   # bit-exact, incl. the constants
+                assert g == r, (a, b, g, r)   # exact IEEE operations and constants: bit-exact
     assert "Math.max" not in js.emit_function(f)
 
 

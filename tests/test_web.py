@@ -21,6 +21,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from playwright import sync_api as playwright_sync
+from ulp import ROLLOUT_ULP, SLOPPY_MATH_JS, STEP_ULP, assert_within_ulp
 
 import ocp
 from codegen import web
@@ -75,9 +76,11 @@ def browser(tmp_path_factory):
 class Page:
     """A page of the demo with its console errors and failed requests recorded."""
 
-    def __init__(self, ctx, site: Path, query: str = "", viewport: dict | None = None):
+    def __init__(self, ctx, site: Path, query: str = "", viewport: dict | None = None, init_script: str = ""):
         self.problems = []
         self.page = ctx.new_page()
+        if init_script:
+            self.page.add_init_script(init_script)
         if viewport:
             self.page.set_viewport_size(viewport)
         self.page.on("console", lambda m: m.type in ("error", "warning") and self.problems.append(f"{m.type}: {m.text}"))
@@ -153,17 +156,16 @@ def run_sim_js(site: Path, body: str, tmp_path: Path) -> dict:
     return json.loads(res.stdout)
 
 
-def car_step_reference(log: list, site_data: dict) -> tuple[int, float]:
+def car_step_reference(log: list, site_data: dict) -> tuple[np.ndarray, np.ndarray]:
     """Re-run every logged step through CasADi's ``car_step`` (registry) with the parameters the
-    page used (tarmac or grass); returns the number of steps and the largest difference."""
+    page used (tarmac or grass); returns the page's next states and CasADi's (one row a step)."""
     from mphub_sym import registry
     step = registry.car_step()
-    worst = 0.0
+    ref = []
     for e in log:
         p = site_data["car_params"] if e["tarmac"] else site_data["grass_params"]
-        ref = np.array(step(np.array(e["x"]), np.array(e["u"]), np.array(p, dtype=float))).ravel()
-        worst = max(worst, float(np.max(np.abs(ref - np.array(e["xNext"])))))
-    return len(log), worst
+        ref.append(np.array(step(np.array(e["x"]), np.array(e["u"]), np.array(p, dtype=float))).ravel())
+    return np.array([e["xNext"] for e in log], dtype=float), np.array(ref)
 
 
 def data_js(site: Path) -> dict:
@@ -185,7 +187,7 @@ def test_page_loads_from_file_url_with_no_errors_and_crosscheck_matches_casadi(b
     with Page(browser, site) as p:
         check = p.page.evaluate("window.mphub.crosscheck")
         assert check["pass"], check
-        assert check["maxError"] <= 1e-12
+        assert check["tolerance"] == web.crosscheck.CROSSCHECK_TOL and check["maxError"] <= check["tolerance"]
         assert check["carSteps"] == 5000 and check["coupledSteps"] >= 1000
         st = p.state()
         assert st["auto"] and not st["lineStale"]
@@ -367,11 +369,13 @@ out({s0, worst, kappaAtFirstPoint: Math.abs(tr.kappa[0]), lap: sim.lap});
 
 # ----------------------------------------------------------------------------- driving by keyboard
 
-def test_tap_at_40_mps_recovers_with_the_assist_and_follows_car_step_exactly_without_it(browser, site):
+def test_tap_at_40_mps_recovers_with_the_assist_and_follows_car_step_without_it(browser, site):
     """From a reset on the main straight: accelerate to 40 m/s, tap left for 0.15 s, release every
     key. With the assist on, 3 s later |side-slip| < 0.2 rad and |yaw rate| < 0.3 rad/s; every
-    step of both runs is CasADi's car_step of the logged state and input, bit for bit (the assist
-    only chose u[0]); with the assist off the applied steer is the driver's own, step by step."""
+    step of both runs is CasADi's car_step of the logged state and input to ``STEP_ULP`` ulp of
+    each state's magnitude over the run (the assist only chose u[0]; JS's Math is not correctly
+    rounded, so bits are not promised); with the assist off the applied steer is the driver's own,
+    step by step."""
     data = data_js(site)
     with Page(browser, site, "?stepped=1&speed=4") as p:
         for assist in (True, False):
@@ -397,9 +401,44 @@ def test_tap_at_40_mps_recovers_with_the_assist_and_follows_car_step_exactly_wit
                 assert max(abs(e["u"][0] - e["steerDriver"]) for e in log) > 1e-3   # the hands acted
             else:
                 assert all(e["u"][0] == e["steerDriver"] for e in log)
-            n, worst = car_step_reference(log, data)
-            assert n > 2000 and worst == 0.0, (n, worst)
+            got, ref = car_step_reference(log, data)
+            assert len(got) > 2000
+            assert_within_ulp(got, ref, STEP_ULP, f"page vs car_step, assist {assist}")
         assert p.problems == []
+
+
+def self_driving_log(p: Page, seconds: float) -> list:
+    """(``?stepped=1``) The page's log of ``seconds`` of self-driving from the start."""
+    p.page.evaluate("window.mphub.sim.startLog(8000)")
+    p.run(seconds)
+    return p.page.evaluate("window.mphub.sim.stopLog()")
+
+
+def test_records_whether_this_chromium_steps_car_step_bit_for_bit(browser, site, record_bit_identity):
+    """Not a requirement: whether this machine's Chromium gives CasADi's bits for 8 s of self-driven
+    steps (bit-identical on Chromium 156; Chromium 150 differs by an ulp in some steps) is
+    recorded in the test report. What is required is the tolerance, ``STEP_ULP``."""
+    data = data_js(site)
+    with Page(browser, site, "?stepped=1") as p:
+        version = browser.browser.version if browser.browser else p.page.evaluate("navigator.userAgent")
+        got, ref = car_step_reference(self_driving_log(p, 8.0), data)
+        assert len(got) >= 1900 and p.problems == []
+    record_bit_identity(f"Chromium {version} page vs CasADi car_step, {len(got)} steps", got, ref)
+    assert_within_ulp(got, ref, STEP_ULP, "page vs car_step")
+
+
+def test_page_on_an_engine_with_math_one_ulp_off_passes_its_crosscheck_and_follows_car_step(browser, site):
+    """The same page with every transcendental Math result moved an ulp (tests/ulp.py, an engine
+    that is not correctly rounded): it is no longer bit-identical, and yet its own crosscheck (5,000
+    closed-loop steps) passes and every self-driven step is car_step's to ``STEP_ULP`` ulp."""
+    data = data_js(site)
+    with Page(browser, site, "?stepped=1", init_script=SLOPPY_MATH_JS) as p:
+        check = p.page.evaluate("window.mphub.crosscheck")
+        got, ref = car_step_reference(self_driving_log(p, 8.0), data)
+        assert p.problems == []
+    assert check["pass"] and 0 < check["maxError"] <= check["tolerance"], check
+    assert not np.array_equal(got, ref), "the sloppy Math did not take effect"
+    assert_within_ulp(got, ref, STEP_ULP, "page with Math one ulp off vs car_step")
 
 
 def test_steer_limit_is_the_steady_cornering_steer_at_90_percent_of_the_front_peak_slip():
@@ -887,16 +926,15 @@ def test_built_physics_module_runs_in_node_and_matches_the_build_time_casadi_val
         "globalThis.window = globalThis;\n"
         f"for (const f of ['data.js', 'crosscheck.js']) (0, eval)(readFileSync({json.dumps(str(site))} + '/' + f, 'utf8'));\n"
         "const C = MPHUB_CROSSCHECK.car_step, p = Float64Array.from(MPHUB_DATA.car_params);\n"
-        "let x = C.x0, err = 0;\n"
-        "for (let k = 0; k < C.U.length; k++) {\n"
-        "  x = P.car_step(x, C.U[k], p).x_next;\n"
-        "  for (let i = 0; i < 6; i++) err = Math.max(err, Math.abs(x[i] - C.X[k][i]) / Math.max(1, Math.abs(C.X[k][i])));\n"
-        "}\n"
-        "console.log(JSON.stringify({err, n: C.U.length, names: Object.keys(P.signatures)}));\n")
+        "let x = C.x0;\n"
+        "const X = [];\n"
+        "for (let k = 0; k < C.U.length; k++) { x = P.car_step(x, C.U[k], p).x_next; X.push(Array.from(x)); }\n"
+        "console.log(JSON.stringify({X, ref: C.X, names: Object.keys(P.signatures)}));\n")
     res = subprocess.run([node, str(driver)], capture_output=True, text=True, timeout=60)
     assert res.returncode == 0, res.stderr
     out = json.loads(res.stdout)
-    assert out["n"] == 5000 and out["err"] <= 1e-12, out
+    assert len(out["X"]) == 5000
+    assert_within_ulp(out["X"], out["ref"], ROLLOUT_ULP, "physics.mjs in node vs CasADi, 5,000 closed-loop steps")
     assert {"coupled_step", "car_step", "car_diagnostics", "bridge_step", "bridge_response"} <= set(out["names"])
 
 

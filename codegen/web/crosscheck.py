@@ -14,8 +14,12 @@ __all__ = ["varied_inputs", "crosscheck_data", "N_CROSSCHECK_STEPS", "CROSSCHECK
 
 N_CROSSCHECK_STEPS = 5000
 """Closed-loop car steps checked in the browser."""
-CROSSCHECK_TOL = 1e-12
-"""Largest admitted difference, scaled by ``max(1, |reference|)``."""
+CROSSCHECK_TOL = 1e-11
+"""Largest admitted difference, scaled by ``max(1, |reference|)``: a tolerance that holds on any
+engine whose Math functions are within an ulp (ECMAScript does not require them to be correctly
+rounded). Measured: 0 to 4e-13 over the 5,000 closed-loop steps and the diagnostics on Chromium 156
+and node 20, 1.3e-12 with every transcendental Math result one ulp off (the friction-ellipse
+headroom near the ellipse's edge); docs/verification.md."""
 
 
 def varied_inputs(n: int = N_CROSSCHECK_STEPS, seed: int = 0) -> np.ndarray:
