@@ -110,9 +110,9 @@ def test_bench_sx_vm_path_steps_exactly_as_the_vm_and_the_compiled_paths_agree_w
         for key in ("path", "ns_per_step", "steps_per_s", "ratio_to_numpy", "ratio_to_sx_vm", "max_abs_vs_sx_vm"):
             assert key in r
         assert 0 < r["best_ns_per_step"] <= r["ns_per_step"]
-        if r["path"] in ("c_step", "c_rollout", "c_batch"):
-            assert r["max_abs_vs_sx_vm"] == 0.0      # exact IEEE: bit-identical to the VM
-        if r["path"] in ("c_batch_vector", "c_rollout_vector"):
+        if r["path"] in ("c_step", "c_rollout", "c_batch", "c_batch_vector", "c_rollout_vector"):
+            # round-off of another engine (0 with this machine's glibc for the exact paths: the row
+            # records it; libmvec's few ulp per call for the vector ones)
             assert 0.0 <= r["max_abs_vs_sx_vm"] <= 1e-10
 
 

@@ -1,8 +1,12 @@
 """Generated C (codegen.c) against the CasADi SX virtual machine, and its build cache.
 
-References: the registry's SX Functions evaluated by CasADi's VM (bit for bit where the arithmetic
-is exact IEEE, 1e-13 absolute over 10,000 steps as the issue states), the compiler's own messages
-for faults, and the cache folder's contents for the cache behaviour.
+References: the registry's SX Functions evaluated by CasADi's VM, to the ulp tolerances of
+``tests/ulp.py`` (another compiler or libm may round a transcendental call differently: bit
+identity with the VM, which this machine's glibc gives, is recorded, not required); the exactly
+rounded IEEE operations (fmax, comparisons, signed zeros, NaN) bit for bit; the generated C against
+itself (a batch against a single call, one thread against two) bit for bit, which the emitter
+promises; the compiler's own messages for faults, and the cache folder's contents for the cache
+behaviour.
 """
 from __future__ import annotations
 
@@ -22,6 +26,7 @@ import mphub_sym as ms
 from codegen import c as cc
 from codegen.bench import demanding_inputs
 from codegen.c_build import BuildOptions, compile_cached
+from ulp import DIAGNOSTIC_ULP, ROLLOUT_ULP, STEP_ULP, assert_within_ulp
 
 N_STEPS = 10_000
 
@@ -70,27 +75,33 @@ def test_vm_trajectory_covers_braking_handbrake_standstill_and_reverse(vm_trajec
     assert np.abs(X[:, 5]).max() > 0.5               # yawing hard in the handbrake turn
 
 
-def test_generated_c_single_step_matches_sx_vm_bit_for_bit(stepper):
+def test_generated_c_single_step_matches_sx_vm_to_step_ulp(stepper, record_bit_identity):
     rng = np.random.default_rng(3)
     f, p = ms.car_step(), ms.seed_car().vector()
+    kernel, call, ref = [], [], []
     for _ in range(200):
         x = np.array([*rng.normal(0, 50, 2), rng.uniform(-3, 3), rng.uniform(-10, 50), *rng.normal(0, 2, 2)])
         u = np.array([rng.uniform(-0.6, 0.6), rng.uniform(-1, 1), rng.uniform(0, 1) * (rng.random() < 0.3)])
-        ref = np.array(f(x, u, p)).ravel()
-        assert np.array_equal(stepper.step(x, u), ref)            # the emitted kernel
-        assert np.array_equal(stepper.compiled(x, u, p), ref)     # CasADi's generated call
+        ref.append(np.array(f(x, u, p)).ravel())
+        kernel.append(stepper.step(x, u))                         # the emitted kernel
+        call.append(stepper.compiled(x, u, p))                    # CasADi's generated call
+    assert_within_ulp(kernel, ref, STEP_ULP, "emitted C kernel vs VM car_step")
+    assert_within_ulp(call, ref, STEP_ULP, "CasADi's generated C call vs VM car_step")
+    record_bit_identity("C (emitted kernel) vs VM car_step, 200 single steps", kernel, ref)
 
 
-def test_compiled_rollout_matches_sx_vm_within_1e13_over_10000_steps(stepper, vm_trajectory):
+def test_compiled_rollout_matches_sx_vm_to_rollout_ulp_over_10000_steps(stepper, vm_trajectory, record_bit_identity):
     x0, U, X_vm = vm_trajectory
     X_c = stepper.rollout(x0, U)
     assert X_c.shape == (N_STEPS, 6)
-    assert np.abs(X_c - X_vm).max() <= 1e-13
-    # the compiled step from Python, step after step, agrees too
-    x = x0
+    assert_within_ulp(X_c, X_vm, ROLLOUT_ULP, "C rollout vs VM, 10,000 steps")
+    record_bit_identity("C rollout vs VM car_step, 10,000 steps", X_c, X_vm)
+    # the compiled step from Python, step after step, is the compiled rollout's (one kernel)
+    x, X_steps = x0, []
     for k in range(500):
         x = stepper.step(x, U[k])
-    assert np.abs(x - X_vm[499]).max() <= 1e-13
+        X_steps.append(x)
+    assert np.array_equal(X_steps, X_c[:500])
 
 
 def test_batch_of_identical_cars_is_bit_identical_to_single_step(stepper, vm_trajectory):
@@ -112,11 +123,12 @@ def test_batch_of_different_cars_and_parameter_sets_matches_sx_vm_map(stepper, v
     cars = [ms.seed_car().replace(mu=mu, m=m) for mu, m in zip(np.linspace(0.6, 1.6, n), np.linspace(900, 1800, n))]
     PB = np.column_stack([c.vector() for c in cars])
     ref = np.array(ms.car_step().map(n)(XB, UB, PB))
-    assert np.array_equal(stepper.batch(XB, UB, PB), ref)
-    # one parameter vector broadcast to every car, and the bound parameters (None)
+    assert_within_ulp(stepper.batch(XB, UB, PB), ref, STEP_ULP, "C batch of cars vs VM map", axis=1)
+    # one parameter vector broadcast to every car, and the bound parameters (None): the same bits
     ref_seed = np.array(ms.car_step().map(n)(XB, UB, ms.seed_car().vector()))
-    assert np.array_equal(stepper.batch(XB, UB, ms.seed_car().vector()), ref_seed)
-    assert np.array_equal(stepper.batch(XB, UB), ref_seed)
+    seed = stepper.batch(XB, UB, ms.seed_car().vector())
+    assert_within_ulp(seed, ref_seed, STEP_ULP, "C batch of seed cars vs VM map", axis=1)
+    assert np.array_equal(stepper.batch(XB, UB), seed)
 
 
 def test_batch_threads_give_the_same_bits(c_cache, vm_trajectory):
@@ -130,14 +142,16 @@ def test_batch_threads_give_the_same_bits(c_cache, vm_trajectory):
 
 
 def test_vector_math_batch_differs_from_sx_vm_only_by_rounding(vector_stepper, vm_trajectory):
-    """libmvec is a few ulp per call: one step stays within 1e-12 of the VM, but is not bitwise."""
+    """libmvec is a few ulp per call (not correctly rounded, like another libm): one step stays within
+    ``STEP_ULP`` of the VM, and is not bitwise."""
     _, U, X = vm_trajectory
     n = 1000
     pick = np.linspace(0, N_STEPS - 1, n).astype(int)
     XB, UB = X[pick].T.copy(), U[pick].T.copy()
     ref = np.array(ms.car_step().map(n)(XB, UB, ms.seed_car().vector()))
     out = vector_stepper.batch(XB, UB)
-    assert np.abs(out - ref).max() <= 1e-12 * max(1.0, np.abs(ref).max())
+    assert_within_ulp(out, ref, STEP_ULP, "C vector-math batch vs VM map", axis=1)
+    assert not np.array_equal(out, ref), "libmvec rounds some calls differently from libm"
     assert vector_stepper.compiled.source.math == "vector"
     assert "_ZGVdN4v_atan" in vector_stepper.compiled.source.source
 
@@ -157,14 +171,16 @@ def test_vector_math_single_car_has_the_batch_bits(vector_stepper, vm_trajectory
 
 
 def test_emitted_operations_match_sx_vm_on_signed_zeros_nan_and_inf(c_cache):
-    """fmax/fmin/sign/fabs/if_else/comparisons on the edge cases, call and batch vs the VM, bitwise."""
+    """fmax/fmin/sign/fabs/if_else/comparisons and the exactly rounded arithmetic on the edge cases,
+    call and batch vs the VM, bitwise; the libm calls (not required to be correctly rounded) with
+    the VM's NaNs and to ``STEP_ULP`` of each value."""
     a, b = ca.SX.sym("a"), ca.SX.sym("b")
-    exprs = [ca.fmax(a, b), ca.fmin(a, b), ca.sign(a), ca.fabs(a), ca.if_else(a > b, a, b), a < b,
+    exact = [ca.fmax(a, b), ca.fmin(a, b), ca.sign(a), ca.fabs(a), ca.if_else(a > b, a, b), a < b,
              a <= b, a == b, a != b, ca.logic_and(a, b), ca.logic_or(a, b), ca.logic_not(a), -a, a * a,
-             2 * a, 1 / a, ca.sqrt(a), ca.atan2(a, b), ca.floor(a), ca.ceil(a), ca.exp(a), ca.log(a),
-             ca.tanh(a), ca.power(a, b), ca.tan(a), ca.cos(a),
+             2 * a, 1 / a, ca.sqrt(a), ca.floor(a), ca.ceil(a),
              ca.fmax(0, a), ca.fmin(0, a), ca.fmax(1.5, b), ca.fmin(-2.25, b), ca.fmax(a, 0), ca.fmin(b, 1.5)]
-    fn = ca.Function("edge", [a, b], [ca.vertcat(*exprs)], ["a", "b"], ["y"])
+    libm = [ca.atan2(a, b), ca.exp(a), ca.log(a), ca.tanh(a), ca.power(a, b), ca.tan(a), ca.cos(a)]
+    fn = ca.Function("edge", [a, b], [ca.vertcat(*exact, *libm)], ["a", "b"], ["y"])
     specials = [0.0, -0.0, 1.5, -2.25, np.inf, -np.inf, np.nan, 1e-310, 3.0]
     A, B = np.meshgrid(specials, specials)
     A, B = A.ravel(), B.ravel()
@@ -173,10 +189,14 @@ def test_emitted_operations_match_sx_vm_on_signed_zeros_nan_and_inf(c_cache):
     with np.errstate(all="ignore"):
         out = compiled.batch(A[None, :], B[None, :])
     calls = np.column_stack([compiled(A[k], B[k]) for k in range(A.size)])
+    n = len(exact)
     for got in (out, calls):
         nan = np.isnan(ref)
         assert np.array_equal(np.isnan(got), nan)
-        assert np.array_equal(got[~nan].view(np.int64), ref[~nan].view(np.int64))  # same bits, signed zeros too
+        same = ~nan[:n]
+        assert np.array_equal(got[:n][same].view(np.int64), ref[:n][same].view(np.int64))  # signed zeros too
+        for g, r in zip(got[n:].ravel(), ref[n:].ravel()):
+            assert_within_ulp([g], [r], STEP_ULP, "libm call in C vs VM")
 
 
 def test_emitter_refuses_an_unknown_opcode():
@@ -191,10 +211,10 @@ def test_any_registry_function_compiles_and_matches_the_vm(c_cache):
     compiled = cc.compile_function("car_diagnostics", cache=c_cache)
     x, u, p = np.array([1.0, 2.0, 0.3, 25.0, 1.0, 0.2]), np.array([0.1, 0.4, 0.0]), ms.seed_car().vector()
     for got, ref in zip(compiled(x, u, p), f(x, u, p)):
-        assert np.array_equal(got, np.array(ref).ravel(order="F"))
+        assert_within_ulp(got, np.array(ref).ravel(order="F"), DIAGNOSTIC_ULP, "C car_diagnostics vs VM", axis=None)
     X = np.column_stack([x, x * 0.5])
     for got, ref in zip(compiled.batch(X, u, p), f.map(2)(X, u, p)):
-        assert np.array_equal(got, np.array(ref))
+        assert_within_ulp(got, np.array(ref), DIAGNOSTIC_ULP, "C car_diagnostics batch vs VM", axis=1)
     # an MX Function (the registry's mapaccum rollout) gets the single call only
     src = cc.generate(ms.car_rollout(3))
     assert not src.has_batch and not src.has_rollout and "mphub_car_rollout_call" in src.header

@@ -1,8 +1,9 @@
 """The FMI 2.0 co-simulation FMU (codegen.fmu, ``mphub fmu``) run by a real FMI importer, FMPy.
 
 References: FMPy's own validation of modelDescription.xml; CasADi's SX virtual machine stepping
-the registry's ``car_step`` / ``coupled_step`` (the trajectory an FMU must reproduce, to 1e-12 and
-bit for bit with the inputs FMPy actually set); ``CarParams``' own validation (which parameter
+the registry's ``car_step`` / ``coupled_step`` (the trajectory an FMU must reproduce, to the ulp
+tolerances of ``tests/ulp.py``: bit identity with the VM, which this machine gives, is recorded, not
+required; the FMU against itself, rebuilt or restored, bit for bit); ``CarParams``' own validation (which parameter
 values an FMU must refuse); the parameter dataclasses' field metadata (names, units, ranges);
 the generated header's index macros (the same positions as the FMU's value references).
 """
@@ -30,6 +31,7 @@ from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFr
 from codegen.fmu import build_fmu, fmu_files  # noqa: E402
 from mphub_sym.registry import viaduct_outputs  # noqa: E402
 from codegen.fmu.description import fmi_unit  # noqa: E402
+from ulp import DIAGNOSTIC_ULP, ROLLOUT_ULP, STEP_ULP, assert_within_ulp  # noqa: E402
 
 DT = 0.004
 STATES = ("X", "Y", "psi", "vx", "vy", "r")
@@ -232,10 +234,10 @@ def test_parameter_value_references_are_the_generated_headers_indices(tum_descri
 
 
 # ---------------------------------------------------------------- trajectories against the SX VM
-def test_simulate_fmu_over_40_s_matches_the_sx_vm_car_step_trajectory(car_fmu):
-    """Steer, throttle, braking and a handbrake turn: the FMU's states against the VM's to 1e-12 with
-    the scripted inputs, and bit for bit with the inputs FMPy actually set (its interpolation of
-    the input table rounds some values by an ulp)."""
+def test_simulate_fmu_over_40_s_matches_the_sx_vm_car_step_trajectory(car_fmu, record_bit_identity):
+    """Steer, throttle, braking and a handbrake turn: the FMU's states against the VM's to
+    ``ROLLOUT_ULP`` with the scripted inputs and with the inputs FMPy actually set (its interpolation
+    of the input table rounds some values by an ulp); bit identity with the latter is recorded."""
     n = 10_000
     result = fmpy.simulate_fmu(str(car_fmu), stop_time=40.0, output_interval=DT, input=_signal(SEGMENTS, 40.0),
                                output=[*STATES, "delta", "thr", "hb"])
@@ -247,8 +249,10 @@ def test_simulate_fmu_over_40_s_matches_the_sx_vm_car_step_trajectory(car_fmu):
     x0 = np.array([0.0, 0.0, 0.0, 20.0, 0.0, 0.0])
     np.testing.assert_array_equal(X[0], x0)
     ref = _vm_rollout(x0, U, ms.seed_car())
-    assert np.abs(X[1:] - ref).max() <= 1e-12
-    np.testing.assert_array_equal(X[1:], _vm_rollout(x0, U_set, ms.seed_car()))
+    assert_within_ulp(X[1:], ref, ROLLOUT_ULP, "FMU vs VM, scripted inputs")
+    ref_set = _vm_rollout(x0, U_set, ms.seed_car())
+    assert_within_ulp(X[1:], ref_set, ROLLOUT_ULP, "FMU vs VM, the inputs FMPy set")
+    record_bit_identity("FMU vs VM car_step, 10,000 steps", X[1:], ref_set)
     assert ref[:, 5].min() < -0.5 and ref[:, 3].max() > 30 and ref[:, 3].min() < 0   # it turns, speeds, reverses
 
 
@@ -258,15 +262,17 @@ def test_diagnostic_outputs_are_the_vms_car_diagnostics_of_the_state_and_input(c
                                        "ay", "drag", "downforce", "grip_RR", "headroom_RL", "lt_residual_ay"])
     diag = ms.car_diagnostics()
     names = ms.registry.DIAGNOSTIC_NAMES
+    got, ref = [], []
     for row in result[1::10]:
         out = dict(zip(names, (np.array(o).ravel() for o in diag([row[s] for s in STATES], [row["delta"], row["thr"],
                                                                                             row["hb"]],
                                                                    ms.seed_car().vector()))))
-        assert [row[f"Fz_{w}"] for w in ms.WHEELS] == out["Fz"].tolist()
-        assert [row["ax"], row["ay"], row["drag"], row["downforce"]] == [out["ax"][0], out["ay"][0], out["drag"][0],
-                                                                        out["downforce"][0]]
-        assert (row["grip_RR"], row["headroom_RL"], row["lt_residual_ay"]) == (out["grip"][3], out["headroom"][2],
-                                                                                out["lt_residual"][1])
+        got.append([*(row[f"Fz_{w}"] for w in ms.WHEELS), row["ax"], row["ay"], row["drag"], row["downforce"],
+                    row["grip_RR"], row["headroom_RL"], row["lt_residual_ay"]])
+        ref.append([*out["Fz"], out["ax"][0], out["ay"][0], out["drag"][0], out["downforce"][0],
+                    out["grip"][3], out["headroom"][2], out["lt_residual"][1]])
+    assert len(got) >= 10
+    assert_within_ulp(got, ref, DIAGNOSTIC_ULP, "FMU diagnostic outputs vs VM car_diagnostics")
 
 
 def test_diagnostics_follow_the_state_after_each_step_and_each_new_input(slave):
@@ -282,7 +288,7 @@ def test_diagnostics_follow_the_state_after_each_step_and_each_new_input(slave):
             slave.step()
             x = _vm_rollout(x, np.array([u]), ms.seed_car())[-1]
         Fz = np.array(diag(x, u, ms.seed_car().vector())[0]).ravel()
-        assert slave.get(*(f"Fz_{w}" for w in ms.WHEELS)) == Fz.tolist()
+        assert_within_ulp(slave.get(*(f"Fz_{w}" for w in ms.WHEELS)), Fz, STEP_ULP, "FMU Fz vs VM", axis=None)
 
 
 def test_parameters_and_throttle_changed_through_fmpy_match_the_vm_with_that_car(car_fmu):
@@ -297,15 +303,16 @@ def test_parameters_and_throttle_changed_through_fmpy_match_the_vm_with_that_car
     heavy = ms.seed_car().replace(m=1500.0, Cl=2.0)
     x0 = np.array([0.0, 0.0, 0.5, 25.0, 0.0, 0.0])
     ref = _vm_rollout(x0, _scripted_inputs(segments, n), heavy)
-    assert np.abs(X - ref).max() <= 1e-12
-    np.testing.assert_array_equal(X, _vm_rollout(x0, U_set, heavy))
+    assert_within_ulp(X, ref, ROLLOUT_ULP, "FMU with m, Cl set vs VM, scripted inputs")
+    assert_within_ulp(X, _vm_rollout(x0, U_set, heavy), ROLLOUT_ULP, "FMU with m, Cl set vs VM")
     seed = _vm_rollout(x0, U_set, ms.seed_car())
     assert np.abs(X - seed).max() > 1.0                       # the changed car is another car
 
 
 def test_coupled_fmu_matches_coupled_step_in_the_vm(coupled_fmu):
-    """The car crossing the viaduct: car, position and modal states bit for bit the VM's
-    ``coupled_step``; deflections the VM's ``bridge_response``; DAF and load against numpy."""
+    """The car crossing the viaduct: car, position and modal states the VM's ``coupled_step`` to
+    ``ROLLOUT_ULP``; deflections the VM's ``bridge_response`` to ``STEP_ULP``; DAF and load against
+    numpy."""
     n = 1500
     segments = [(0.0, 0.0, 0.3, 0.0), (2.002, 0.02, -0.3, 0.0)]
     md = fmpy.read_model_description(str(coupled_fmu))
@@ -320,9 +327,9 @@ def test_coupled_fmu_matches_coupled_step_in_the_vm(coupled_fmu):
     x0 = np.array([0.0, 0.0, 0.0, 30.0, 0.0, 0.0])
     Xr, Sr, Zr = (np.array(a).T for a in step(x0, U.T, -10.0, np.zeros(36), ms.seed_car().vector(),
                                               ms.seed_bridge().vector()))
-    np.testing.assert_array_equal(_columns(result, STATES)[1:], Xr)
-    np.testing.assert_array_equal(result["s"][1:], Sr.ravel())
-    np.testing.assert_array_equal(_columns(result, z_names)[1:], Zr)
+    assert_within_ulp(_columns(result, STATES)[1:], Xr, ROLLOUT_ULP, "coupled FMU car states vs VM")
+    assert_within_ulp(result["s"][1:], Sr.ravel(), ROLLOUT_ULP, "coupled FMU position vs VM")
+    assert_within_ulp(_columns(result, z_names)[1:], Zr, ROLLOUT_ULP, "coupled FMU modal states vs VM", axis=None)
     assert Sr.max() > 3 * ms.seed_bridge().L and Zr.std() > 0       # it crossed all three spans, they rang
     pb = ms.seed_bridge()
     response = ms.registry.bridge_response()
@@ -330,7 +337,8 @@ def test_coupled_fmu_matches_coupled_step_in_the_vm(coupled_fmu):
     for k in range(0, n, 50):
         row = result[k + 1]
         w_mid = np.array(response(Zr[k], pb.vector())[2]).ravel()
-        np.testing.assert_array_equal([row["w_mid_1"], row["w_mid_2"], row["w_mid_3"]], w_mid)
+        assert_within_ulp([row["w_mid_1"], row["w_mid_2"], row["w_mid_3"]], w_mid, ROLLOUT_ULP,
+                          "coupled FMU mid-span deflections vs VM", axis=None)
         car = ms.seed_car()
         v2 = row["vx"] ** 2 + row["vy"] ** 2
         load = car.m * car.g + 0.5 * car.rho * car.Cl * car.A * v2
@@ -404,7 +412,8 @@ def test_fmi_definitions_compile_against_the_standard_headers_at_strict_warnings
 
 # ---------------------------------------------------------------- the step rule
 def test_a_communication_step_of_k_times_4_ms_equals_k_internal_steps_of_the_vm(slave):
-    """Reference: 25 VM steps. One doStep of 0.1 s = 25 doSteps of 4 ms = the VM, bit for bit."""
+    """Reference: 25 VM steps. One doStep of 0.1 s = 25 doSteps of 4 ms, bit for bit (one FMU); the
+    VM's to ``STEP_ULP`` (another engine)."""
     slave.start(delta=0.1, thr=0.5)
     slave.step(0.1)
     one = slave.get(*STATES)
@@ -417,7 +426,8 @@ def test_a_communication_step_of_k_times_4_ms_equals_k_internal_steps_of_the_vm(
     finally:
         other.close()
     ref = _vm_rollout([0, 0, 0, 20, 0, 0], np.tile([0.1, 0.5, 0.0], (25, 1)), ms.seed_car())[-1]
-    assert one == many == ref.tolist()
+    assert one == many
+    assert_within_ulp([one], [ref], STEP_ULP, "FMU after 25 steps vs VM")
 
 
 def test_a_communication_step_not_a_multiple_of_4_ms_is_refused_and_the_state_kept(slave):
@@ -433,7 +443,7 @@ def test_a_communication_step_not_a_multiple_of_4_ms_is_refused_and_the_state_ke
     slave.step(0.004 * (1 + 1e-9))        # floating-point noise on a whole multiple is accepted
     slave.step(0.012)
     ref = _vm_rollout([0, 0, 0, 20, 0, 0], np.tile([0.0, 0.4, 0.0], (6, 1)), ms.seed_car())[-1]
-    assert slave.get(*STATES) == ref.tolist()
+    assert_within_ulp([slave.get(*STATES)], [ref], STEP_ULP, "FMU after 6 steps vs VM")
     message = slave.refused(slave.fmu.doStep, currentCommunicationPoint=1.0, communicationStepSize=DT)
     assert "is not this FMU's time" in message
 
@@ -641,7 +651,7 @@ def test_an_fmu_with_a_2_ms_internal_step_takes_10_ms_communication_steps(tmp_pa
     step = ms.registry.car_step(0.002)
     ref = np.array(step.mapaccum(50)([0, 0, 0, 20, 0, 0], np.tile([[0.1], [0.5], [0.0]], (1, 50)),
                                      ms.seed_car().vector()))[:, -1]
-    assert got == ref.tolist()
+    assert_within_ulp([got], [ref], STEP_ULP, "FMU at 2 ms after 50 steps vs VM")
 
 
 def test_null_pointers_and_a_null_instance_are_errors_not_crashes(slave):

@@ -17,6 +17,7 @@ import mphub_sym as ms
 from mphub_sym import handling as h
 from mphub_sym import registry
 from mphub_sym.cli import main
+from ulp import ROLLOUT_ULP, assert_within_ulp
 
 SEED = ms.seed_car()
 UNDERSTEER = SEED.replace(B_f=8.0, a=1.2, b=1.5)            # soft front tyres, CoG forward
@@ -204,7 +205,7 @@ def test_step_steer_final_yaw_rate_equals_the_trim_within_1e_4():
     assert s.target.delta == pytest.approx(h.trim(SEED, 20.0, ay=4.0).delta, rel=1e-12)
 
 
-def test_step_steer_compiled_rollout_returns_the_virtual_machine_bits():
+def test_step_steer_compiled_rollout_returns_the_virtual_machines_response():
     c = pytest.importorskip("codegen.c")
     try:
         stepper = c.Stepper("car_step", SEED.vector())
@@ -212,7 +213,8 @@ def test_step_steer_compiled_rollout_returns_the_virtual_machine_bits():
         pytest.skip(f"no working C compiler: {exc}")
     vm = h.step_steer(SEED, 20.0, 4.0, duration=5.0)
     cc = h.step_steer(SEED, 20.0, 4.0, duration=5.0, rollout=stepper.rollout, engine="compiled C")
-    assert np.array_equal(vm.r, cc.r) and np.array_equal(vm.vy, cc.vy)
+    assert_within_ulp(np.column_stack([cc.r, cc.vy]), np.column_stack([vm.r, vm.vy]), ROLLOUT_ULP,
+                      "step steer, compiled C vs VM")
 
 
 def _synthetic_rollout(r_of_t, V=20.0):
