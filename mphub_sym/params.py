@@ -26,6 +26,8 @@ __all__ = [
     "car_by_name",
     "car_toml",
     "CAR_NAMES",
+    "named_car",
+    "field_suggestion",
 ]
 
 _INF = float("inf")
@@ -305,23 +307,24 @@ def tum_racecar() -> CarParams:
     ``racecar.ini``), for a head-to-head on the same problem.
 
     Its peak friction ``mu Fz (1 - 0.1 Fz / 3000 N)`` with mu = 1.0 is written in this model's form
-    ``mu' (1 - k (Fz/Fz0 - 1))`` with Fz0 = 3000 N, mu' = 0.9, k = 1/9 (identical up to rounding).
-    Drag 0.75 v^2 N and downforce 0.45 / 0.75 v^2 N front / rear become 1/2 rho Cd A = 0.75,
-    1/2 rho Cl A = 1.2 and an aero balance of 0.375 with rho = 1.225, A = 1 m^2. Its friction
-    ellipse has radius ``mu Fz`` while its Magic Formula peaks lower: ``ellipse_load_sensitivity
+    ``mu' (1 - k (Fz/Fz0 - 1))`` with mu' = 0.8, k = 0.25, Fz0 = 6000 N: ``mu' (1 + k) = 1.0`` and
+    ``mu' k / Fz0 = 0.1 / 3000 N``. Drag 0.75 v^2 N and downforce 0.45 / 0.75 v^2 N front / rear
+    become 1/2 rho A = 0.75 kg/m with rho = 1.2 kg/m^3 and A = 1.25 m^2, so Cd = 1.0, Cl = 1.6 and
+    an aero balance of 0.45 / 1.2 = 0.375. Steer rate 0.35 rad in 0.2 s = 1.75 rad/s, force rates
+    7 kN and 20 kN in 0.05 s = 140 kN/s and 400 kN/s. Every value is the decimal written here (the
+    TOML file of ``mphub car --show tum-racecar`` prints them as they are). Its friction ellipse
+    has radius ``mu' (1 + k) Fz`` while its Magic Formula peaks lower: ``ellipse_load_sensitivity
     = 0``.
     """
-    rho, A = 1.225, 1.0
-    q = 0.5 * rho * A
     return CarParams(
         m=1200.0, Iz=1200.0, a=1.6, b=1.4, h=0.38, track_f=1.6, track_r=1.6, g=9.81,
         B_f=10.0, C_f=2.5, E_f=1.0, B_r=10.0, C_r=2.5, E_r=1.0,
-        mu=0.9, k_load=1.0 / 9.0, Fz0=3000.0,
-        rho=rho, Cd=0.75 / q, Cl=1.2 / q, A=A, aero_balance=0.45 / 1.2,
+        mu=0.8, k_load=0.25, Fz0=6000.0,
+        rho=1.2, Cd=1.0, Cl=1.6, A=1.25, aero_balance=0.375,
         tllt_f=0.5, hb_lat_loss=0.85, vx_min_slip=0.5,
         P_max=230e3, F_drive_max=7e3, F_brake_max=20e3, brake_split_f=0.6, drive_split_f=0.0,
-        c_roll=0.013, delta_max=0.35, delta_rate_max=0.35 / 0.2,
-        F_drive_rate_max=7e3 / 0.05, F_brake_rate_max=20e3 / 0.05,
+        c_roll=0.013, delta_max=0.35, delta_rate_max=1.75,
+        F_drive_rate_max=140e3, F_brake_rate_max=400e3,
         v_min=1.0, v_max=70.0, width=3.4, ellipse_load_sensitivity=0.0,
     )
 
@@ -335,6 +338,40 @@ def seed_bridge() -> BridgeParams:
 _CAR_SETS = {"seed": seed_car, "tum-racecar": tum_racecar}
 CAR_NAMES = tuple(_CAR_SETS)
 """The named cars."""
+
+_FIELD_SYNONYMS = {
+    "mass": ("m",), "weight": ("m",), "inertia": ("Iz",), "yaw_inertia": ("Iz",), "moment_of_inertia": ("Iz",),
+    "cog_height": ("h",), "cg_height": ("h",), "height": ("h",), "wheelbase": ("a", "b"), "lf": ("a",),
+    "lr": ("b",), "track": ("track_f", "track_r"), "track_width": ("track_f", "track_r"), "gravity": ("g",),
+    "friction": ("mu",), "grip": ("mu",), "load_sensitivity": ("k_load",), "drag": ("Cd",), "cx": ("Cd",),
+    "downforce": ("Cl",), "lift": ("Cl",), "cz": ("Cl",), "area": ("A",), "frontal_area": ("A",),
+    "density": ("rho",), "air_density": ("rho",), "power": ("P_max",), "max_power": ("P_max",),
+    "balance": ("aero_balance",), "brake_balance": ("brake_split_f",), "steer_max": ("delta_max",),
+    "max_steer": ("delta_max",), "top_speed": ("v_max",), "rolling_resistance": ("c_roll",),
+}
+"""Names a newcomer may write for a car field (``mass`` for ``m``), lower case, for the hint of
+an unknown key."""
+
+
+def named_car(name) -> str | None:
+    """The named car that ``name`` stands for in any case (``"SEED"`` is ``"seed"``), or None."""
+    key = str(name).lower()
+    return key if key in _CAR_SETS else None
+
+
+def field_suggestion(key: str) -> str:
+    """``"; did you mean 'm'?"`` for an unknown car field ``key``: its common synonyms (``mass``)
+    and the field names closest to it in spelling, in any case; ``""`` when none is close."""
+    import difflib
+    names = CarParams.names()
+    lower = {n.lower(): n for n in names}
+    k = str(key).lower().replace("-", "_").replace(" ", "_")
+    if k in lower:
+        return f"; did you mean {lower[k]!r}?"
+    close = list(_FIELD_SYNONYMS.get(k, ()))
+    close += [lower[c] for c in difflib.get_close_matches(k, list(lower), n=2, cutoff=0.6)]
+    close = list(dict.fromkeys(c for c in close if c != key))
+    return f"; did you mean {' or '.join(repr(c) for c in close)}?" if close else ""
 
 
 def toml_key_line(text: str, key: str) -> int | None:
@@ -382,7 +419,6 @@ def load_car_toml(path) -> CarParams:
     ``ValueError`` naming the file, the line and the key (``mphub car --show seed`` prints a
     complete file to start from).
     """
-    import difflib
     from pathlib import Path
 
     path = Path(path)
@@ -408,30 +444,29 @@ def load_car_toml(path) -> CarParams:
             raise ValueError(f"{where(nested[0])}: unknown table [car.{nested[0]}]")
     data = dict(data)
     base = data.pop("base", "seed")
-    if not isinstance(base, str) or base not in _CAR_SETS:
+    if not isinstance(base, str) or named_car(base) is None:
         raise ValueError(f"{where('base')}: unknown base car {base!r}; choose one of {sorted(_CAR_SETS)}")
     names = CarParams.names()
     for key, value in data.items():
         if key not in names:
-            close = difflib.get_close_matches(key, names, n=1)
-            hint = f" (did you mean {close[0]}?)" if close else ""
-            raise ValueError(f"{where(key)}: unknown car parameter {key!r}{hint}; mphub car --show seed lists them")
+            raise ValueError(f"{where(key)}: unknown car parameter {key!r}{field_suggestion(key)} "
+                             f"(mphub car --show seed lists them)")
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             unit = CarParams.field_docs()[key]["unit"]
             raise ValueError(f"{where(key)}: {key} must be a number in {unit}, got {value!r}")
     try:
-        return _CAR_SETS[base]().replace(**data)
+        return _CAR_SETS[named_car(base)]().replace(**data)
     except ValueError as exc:
         bad = next((k for k in data if f"CarParams.{k} " in str(exc) or f"CarParams.{k} =" in str(exc)), None)
         raise ValueError(f"{where(bad) if bad else path}: {exc}") from None
 
 
 def car_by_name(name: str) -> CarParams:
-    """A named car (``seed``, ``tum-racecar``) or a TOML file path."""
+    """A named car (``seed``, ``tum-racecar``, in any case) or a TOML file path."""
     from pathlib import Path
     text = str(name)
-    if text in _CAR_SETS:
-        return _CAR_SETS[text]()
+    if named_car(text):
+        return _CAR_SETS[named_car(text)]()
     if text.endswith(".toml") or "/" in text or Path(text).exists():
         return load_car_toml(text)
     raise ValueError(f"unknown car {text!r}: use one of {sorted(_CAR_SETS)} or a .toml file")
@@ -439,7 +474,11 @@ def car_by_name(name: str) -> CarParams:
 
 def car_toml(name: str = "seed") -> str:
     """A complete TOML file of a named car, every field with its unit, range and meaning as a
-    comment, ready to edit and load with ``load_car_toml`` (``mphub car --show NAME``)."""
+    comment, ready to edit and load with ``load_car_toml`` (``mphub car --show NAME``, in any
+    case)."""
+    if named_car(name) is None:
+        raise ValueError(f"unknown car {name!r}: use one of {sorted(_CAR_SETS)}")
+    name = named_car(name)
     car = _CAR_SETS[name]()
     docs = CarParams.field_docs()
     lines = [f"# mphub-sym car: {name} (every field of mphub_sym.CarParams, SI units).",

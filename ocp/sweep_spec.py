@@ -378,10 +378,10 @@ def _point_name(names, row) -> str:
 
 # ----------------------------------------------------------------------------- the plan
 def _load_car(spec: SweepSpec):
-    from mphub_sym.params import CAR_NAMES, car_by_name
+    from mphub_sym.params import CAR_NAMES, car_by_name, named_car
     text = spec.car
-    if text in CAR_NAMES:
-        return car_by_name(text), text, None
+    if named_car(text):
+        return car_by_name(text), named_car(text), None
     p = Path(text)
     if not p.is_file():
         raise SweepSpecError(f"{spec.where('car')}: car {text!r} is neither one of {', '.join(CAR_NAMES)} "

@@ -81,6 +81,67 @@ def test_car_from_toml_overrides_and_rejects_unknown_keys(tmp_path):
         ms.car_by_name("formula-e")
 
 
+@pytest.mark.parametrize("name", ["seed", "tum-racecar"])
+def test_every_value_mphub_car_show_prints_is_the_short_decimal_it_was_meant_to_be(name, capsys):
+    """Reference: what a person writes. Each printed value reads back to the car's float, is that
+    float's shortest repr, and has at most 8 significant digits (no 1.7499999999999998)."""
+    from mphub_sym.cli import main
+    assert main(["car", "--show", name]) == 0
+    values = dict(line.split(" = ") for line in capsys.readouterr().out.splitlines()
+                  if line and not line.startswith("#") and not line.startswith("base"))
+    car = ms.car_by_name(name)
+    assert set(values) == set(CarParams.names())
+    for key, text in values.items():
+        if text == "inf":
+            assert getattr(car, key) == float("inf"), key
+            continue
+        assert float(text) == getattr(car, key) and repr(float(text)) == text, (key, text)
+        mantissa = text.lower().split("e")[0].replace("-", "").replace(".", "").strip("0")
+        assert len(mantissa) <= 8, (key, text)
+
+
+def test_tum_racecar_aero_and_rates_are_tums_figures_exactly():
+    """Reference: TUM's racecar.ini: drag 0.75 v^2, downforce 1.2 v^2 (0.45 of it front), steer
+    0.35 rad in 0.2 s, drive 7 kN and brake 20 kN in 0.05 s, friction 1.0 - Fz / 30000."""
+    p = ms.tum_racecar()
+    q = 0.5 * p.rho * p.A
+    assert (q * p.Cd, q * p.Cl, q * p.Cl * p.aero_balance) == pytest.approx((0.75, 1.2, 0.45), rel=1e-15)
+    assert (p.delta_rate_max, p.F_drive_rate_max, p.F_brake_rate_max) == pytest.approx(
+        (0.35 / 0.2, 7e3 / 0.05, 20e3 / 0.05), rel=1e-15)
+    assert (p.mu * (1 + p.k_load), p.mu * p.k_load / p.Fz0) == pytest.approx((1.0, 0.1 / 3000), rel=1e-15)
+
+
+@pytest.mark.parametrize("key, hint", [("mass", "'m'"), ("Mass", "'m'"), ("yaw_inertia", "'Iz'"),
+                                       ("inertia", "'Iz'"), ("cog_height", "'h'"), ("wheelbase", "'a' or 'b'"),
+                                       ("friction", "'mu'"), ("drag", "'Cd'"), ("downforce", "'Cl'"),
+                                       ("lift", "'Cl'"), ("area", "'A'"), ("power", "'P_max'"),
+                                       ("cd", "'Cd'"), ("MU", "'mu'"), ("p_max", "'P_max'"), ("delta_mx", "'delta_max'")])
+def test_an_unknown_car_key_suggests_the_field_meant(tmp_path, key, hint):
+    path = tmp_path / "car.toml"
+    path.write_text(f"{key} = 1.0\n")
+    with pytest.raises(ValueError, match=f"car.toml:1: unknown car parameter '{key}'; did you mean {hint}"):
+        ms.load_car_toml(path)
+
+
+def test_an_unknown_car_key_far_from_every_field_gets_no_guess(tmp_path):
+    path = tmp_path / "car.toml"
+    path.write_text("colour = 1.0\n")
+    with pytest.raises(ValueError, match=r"unknown car parameter 'colour' \(mphub car --show seed lists them\)"):
+        ms.load_car_toml(path)
+
+
+def test_car_names_are_case_insensitive_in_car_by_name_base_and_car_toml(tmp_path):
+    assert ms.car_by_name("SEED") == ms.car_by_name("Seed") == ms.seed_car()
+    assert ms.car_by_name("TUM-RACECAR") == ms.tum_racecar()
+    path = tmp_path / "car.toml"
+    path.write_text('base = "Tum-Racecar"\nm = 1250.0\n')
+    assert ms.load_car_toml(path) == ms.tum_racecar().replace(m=1250.0)
+    from mphub_sym.params import car_toml
+    assert car_toml("SEED") == car_toml("seed")
+    with pytest.raises(ValueError, match="unknown car 'seeds'"):
+        ms.car_by_name("seeds")
+
+
 def test_v_min_at_or_above_v_max_is_refused_on_construction_and_in_raw_vectors():
     with pytest.raises(ValueError, match=r"v_min = 90 m/s must be below v_max = 90 m/s"):
         ms.seed_car().replace(v_min=90.0)

@@ -141,7 +141,7 @@ def test_static_axle_loads_match_m_g_b_over_L_and_m_g_a_over_L():
 
 # The lap-time layer at a cornering-and-braking state of TUM's car, loads set by given accelerations.
 # Car (tum_racecar): m = 1200 kg, Iz = 1200 kg m^2, a = 1.6, b = 1.4 (L = 3), h = 0.38, tracks 1.6 m,
-# tyres B = 10, C = 2.5, E = 1, mu = 0.9, k = 1/9, Fz0 = 3000 N (so D = Fz (1 - Fz / 30000)),
+# tyres B = 10, C = 2.5, E = 1, mu = 0.8, k = 0.25, Fz0 = 6000 N (so D = Fz (1 - Fz / 30000)),
 # 1/2 rho Cd A = 0.75, 1/2 rho Cl A = 1.2, aero balance 0.375, front share of lateral transfer 0.5,
 # brakes 60 % front, rear-wheel drive, rolling resistance 0.013.
 # State vx = 25, vy = 0.3 m/s, r = 0.35 rad/s; delta = 0.06 rad, F_drive = 0, F_brake = 6000 N;

@@ -84,8 +84,8 @@ def load_track_arg(args):
 
 def load_car_arg(text: str):
     """``(car, label, source file or None)`` of ``--car``, or :class:`UsageError`."""
-    from mphub_sym.params import CAR_NAMES, car_by_name
-    if text not in CAR_NAMES:
+    from mphub_sym.params import CAR_NAMES, car_by_name, named_car
+    if named_car(text) is None:
         p = Path(text)
         if p.is_dir():
             raise UsageError(f"--car {text} is a directory, not a .toml car file")
@@ -96,8 +96,8 @@ def load_car_arg(text: str):
         car = car_by_name(text)
     except ValueError as exc:
         raise UsageError(f"--car: {exc}") from None
-    if text in CAR_NAMES:
-        return car, text, None
+    if named_car(text):
+        return car, named_car(text), None
     return car, Path(text).stem, str(Path(text).resolve())
 
 
