@@ -230,7 +230,8 @@ def test_screenshot_without_playwright_is_refused_up_front(world):
     env = dict(world["env"], PYTHONPATH=os.pathsep.join([str(world["files"] / "no_playwright"),
                                                         os.environ.get("PYTHONPATH", "")]))
     res = mphub(["demo", "--out", world["demo"], "--screenshot", world["files"] / "shot.png"], env)
-    assert res.returncode == 2 and "Playwright" in res.stderr and "Traceback" not in res.stderr
+    assert res.returncode == 2 and "Traceback" not in res.stderr
+    assert res.stderr.count("\n") == 1 and "Playwright" in res.stderr and "'.[browser]'" in res.stderr, res.stderr
     assert snapshot(world["demo"]) == world["demo_before"]
 
 

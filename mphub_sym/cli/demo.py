@@ -120,7 +120,8 @@ def _check_screenshot(png: str, chromium: str) -> Path:
     try:
         import playwright.sync_api  # noqa: F401  (imported now so that a broken install is found before work)
     except ImportError:
-        raise UsageError("--screenshot needs Playwright for Python (pip install playwright) and Chromium") from None
+        raise UsageError("--screenshot needs Playwright for Python: install the browser extra, "
+                         "pip install -e '.[browser]' (or pip install 'mphub-sym[browser]')") from None
     exe = shutil.which(chromium) or (chromium if Path(chromium).is_file() else None)
     if exe is None:
         raise UsageError(f"--chromium {chromium}: no such program (install Debian's chromium, or name it)")
