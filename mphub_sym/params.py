@@ -26,15 +26,39 @@ __all__ = [
     "car_by_name",
     "car_toml",
     "CAR_NAMES",
+    "KINDS",
 ]
 
 _INF = float("inf")
 
 
-def _p(unit: str, doc: str, lo: float = -_INF, hi: float = _INF, *, lo_open: bool = False,
+KINDS = ("setup", "environment", "model")
+"""The kinds of a parameter, named in every field's metadata (``kind``), by one rule:
+
+* ``setup``: a property of the car that its team chooses, at the track or in its design: mass and
+  its distribution (``m``, ``Iz``, ``a``, ``b``, ``h``), track widths, the aero coefficients
+  ``Cd``, ``Cl`` and ``aero_balance``, the roll-moment split ``tllt_f``, the brake and drive
+  splits, the power, force and steering limits, the car's width with its margin;
+* ``environment``: what the car meets and no one on the team changes: gravity ``g``, air density
+  ``rho``, the structure it crosses (a viaduct's span, stiffness, mass and damping);
+* ``model``: a coefficient of how the model describes the car, fitted or chosen by the modeller
+  rather than set on the car: the tyre's Magic Formula and friction (``B``, ``C``, ``E``, ``mu``,
+  ``k_load``, ``Fz0``, ``c_roll``; ``mu`` is the tyre-road friction, which a team cannot set at
+  the track and a tyre model fits), the aero reference area ``A`` (a convention: a wing changes the
+  products ``Cl A`` and ``Cd A``, and ``Cl``, ``Cd`` carry the change), the slip-angle floor
+  ``vx_min_slip``, the handbrake's loss, the friction ellipse's load sensitivity, the actuators'
+  and driver's rate limits, and the lap-time problem's speed bounds.
+"""
+
+
+def _p(unit: str, doc: str, lo: float = -_INF, hi: float = _INF, *, kind: str, lo_open: bool = False,
        allow_inf: bool = False, default: float | None = None):
-    """A parameter field with its unit, documentation and admissible range."""
-    meta = {"unit": unit, "doc": doc, "lo": lo, "hi": hi, "lo_open": lo_open, "allow_inf": allow_inf}
+    """A parameter field with its unit, documentation, admissible range and ``kind`` (one of
+    :data:`KINDS`; no default, so a new field must name its kind)."""
+    if kind not in KINDS:
+        raise ValueError(f"a parameter's kind must be one of {KINDS}, got {kind!r}")
+    meta = {"unit": unit, "doc": doc, "lo": lo, "hi": hi, "lo_open": lo_open, "allow_inf": allow_inf,
+            "kind": kind}
     if default is None:
         return field(metadata=meta)
     return field(default=default, metadata=meta)
@@ -54,7 +78,7 @@ def field_table(cls) -> str:
     lines = ["Parameters", "----------"]
     for f in fields(cls):
         m = f.metadata
-        lines.append(f"{f.name} : float, {m['unit']}, {range_text(m)}")
+        lines.append(f"{f.name} : float, {m['unit']}, {range_text(m)}, {m['kind']}")
         lines.append(f"    {m['doc']}")
     return "\n".join(lines)
 
@@ -107,8 +131,14 @@ class _ParamSet:
 
     @classmethod
     def field_docs(cls) -> dict[str, dict]:
-        """Every field's metadata by name: ``unit``, ``doc``, ``lo``, ``hi``, ``lo_open``, ``allow_inf``."""
+        """Every field's metadata by name: ``unit``, ``doc``, ``lo``, ``hi``, ``lo_open``, ``allow_inf``,
+        ``kind``."""
         return {f.name: dict(f.metadata) for f in fields(cls)}
+
+    @classmethod
+    def kinds(cls) -> dict[str, str]:
+        """Every field's kind by name (``setup``, ``environment`` or ``model``: :data:`KINDS`)."""
+        return {f.name: f.metadata["kind"] for f in fields(cls)}
 
     @classmethod
     def check_vectors(cls, P) -> None:
@@ -195,51 +225,51 @@ class CarParams(_ParamSet):
     actuator layer (drive and brake forces) also uses the force, power and rate limits.
     """
 
-    m: float = _p("kg", "vehicle mass", 0, lo_open=True)
-    Iz: float = _p("kg m^2", "yaw moment of inertia", 0, lo_open=True)
-    a: float = _p("m", "CoG to front axle", 0, lo_open=True)
-    b: float = _p("m", "CoG to rear axle", 0, lo_open=True)
-    h: float = _p("m", "CoG height", 0)
-    track_f: float = _p("m", "front track width", 0, lo_open=True)
-    track_r: float = _p("m", "rear track width", 0, lo_open=True)
-    g: float = _p("m/s^2", "gravitational acceleration", 0, lo_open=True)
+    m: float = _p("kg", "vehicle mass", 0, lo_open=True, kind="setup")
+    Iz: float = _p("kg m^2", "yaw moment of inertia", 0, lo_open=True, kind="setup")
+    a: float = _p("m", "CoG to front axle", 0, lo_open=True, kind="setup")
+    b: float = _p("m", "CoG to rear axle", 0, lo_open=True, kind="setup")
+    h: float = _p("m", "CoG height", 0, kind="setup")
+    track_f: float = _p("m", "front track width", 0, lo_open=True, kind="setup")
+    track_r: float = _p("m", "rear track width", 0, lo_open=True, kind="setup")
+    g: float = _p("m/s^2", "gravitational acceleration", 0, lo_open=True, kind="environment")
     # tyres (Magic Formula, per axle) and load-sensitive friction
-    B_f: float = _p("1/rad", "front Magic Formula stiffness factor B", 0, lo_open=True)
-    C_f: float = _p("-", "front Magic Formula shape factor C", 0, 2.5 + 1e-12, lo_open=True)
-    E_f: float = _p("-", "front Magic Formula curvature factor E", -10, 1)
-    B_r: float = _p("1/rad", "rear Magic Formula stiffness factor B", 0, lo_open=True)
-    C_r: float = _p("-", "rear Magic Formula shape factor C", 0, 2.5 + 1e-12, lo_open=True)
-    E_r: float = _p("-", "rear Magic Formula curvature factor E", -10, 1)
-    mu: float = _p("-", "peak friction coefficient at the nominal load Fz0", 0, lo_open=True)
-    k_load: float = _p("-", "load sensitivity: mu_eff = mu (1 - k_load (Fz/Fz0 - 1))", 0, 1)
-    Fz0: float = _p("N", "nominal wheel load of the load sensitivity", 0, lo_open=True)
+    B_f: float = _p("1/rad", "front Magic Formula stiffness factor B", 0, lo_open=True, kind="model")
+    C_f: float = _p("-", "front Magic Formula shape factor C", 0, 2.5 + 1e-12, lo_open=True, kind="model")
+    E_f: float = _p("-", "front Magic Formula curvature factor E", -10, 1, kind="model")
+    B_r: float = _p("1/rad", "rear Magic Formula stiffness factor B", 0, lo_open=True, kind="model")
+    C_r: float = _p("-", "rear Magic Formula shape factor C", 0, 2.5 + 1e-12, lo_open=True, kind="model")
+    E_r: float = _p("-", "rear Magic Formula curvature factor E", -10, 1, kind="model")
+    mu: float = _p("-", "peak friction coefficient at the nominal load Fz0", 0, lo_open=True, kind="model")
+    k_load: float = _p("-", "load sensitivity: mu_eff = mu (1 - k_load (Fz/Fz0 - 1))", 0, 1, kind="model")
+    Fz0: float = _p("N", "nominal wheel load of the load sensitivity", 0, lo_open=True, kind="model")
     # aero
-    rho: float = _p("kg/m^3", "air density", 0, lo_open=True)
-    Cd: float = _p("-", "drag coefficient (on area A)", 0)
-    Cl: float = _p("-", "downforce (negative lift) coefficient (on area A)", 0)
-    A: float = _p("m^2", "aerodynamic reference area", 0, lo_open=True)
-    aero_balance: float = _p("-", "front share of the downforce", 0, 1)
+    rho: float = _p("kg/m^3", "air density", 0, lo_open=True, kind="environment")
+    Cd: float = _p("-", "drag coefficient (on area A)", 0, kind="setup")
+    Cl: float = _p("-", "downforce (negative lift) coefficient (on area A)", 0, kind="setup")
+    A: float = _p("m^2", "aerodynamic reference area", 0, lo_open=True, kind="model")
+    aero_balance: float = _p("-", "front share of the downforce", 0, 1, kind="setup")
     # load transfer and handbrake
-    tllt_f: float = _p("-", "front share of the lateral load transfer (roll-moment split)", 0, 1)
-    hb_lat_loss: float = _p("-", "fraction of rear lateral force lost with the handbrake fully on", 0, 1)
-    vx_min_slip: float = _p("m/s", "floor of the wheel's forward speed in the slip angle", 0, lo_open=True)
+    tllt_f: float = _p("-", "front share of the lateral load transfer (roll-moment split)", 0, 1, kind="setup")
+    hb_lat_loss: float = _p("-", "fraction of rear lateral force lost with the handbrake fully on", 0, 1, kind="model")
+    vx_min_slip: float = _p("m/s", "floor of the wheel's forward speed in the slip angle", 0, lo_open=True, kind="model")
     # lap-time actuator layer (defaults keep the reference car's behaviour)
-    P_max: float = _p("W", "maximum drive power", 0, lo_open=True, allow_inf=True)
-    F_drive_max: float = _p("N", "maximum total drive force", 0, lo_open=True, allow_inf=True)
-    F_brake_max: float = _p("N", "maximum total brake force", 0, lo_open=True, allow_inf=True)
-    brake_split_f: float = _p("-", "front share of the brake force", 0, 1)
-    drive_split_f: float = _p("-", "front share of the drive force (0 = rear-wheel drive)", 0, 1)
-    c_roll: float = _p("-", "rolling resistance coefficient (force / normal load)", 0, 0.1)
-    delta_max: float = _p("rad", "steering angle limit", 0, 1.2, lo_open=True)
-    delta_rate_max: float = _p("rad/s", "steering rate limit", 0, lo_open=True, allow_inf=True)
-    F_drive_rate_max: float = _p("N/s", "rate limit of the drive force", 0, lo_open=True, allow_inf=True)
-    F_brake_rate_max: float = _p("N/s", "rate limit of the brake force", 0, lo_open=True, allow_inf=True)
-    v_min: float = _p("m/s", "lowest speed allowed in the lap-time problem", 0, lo_open=True)
-    v_max: float = _p("m/s", "highest speed allowed in the lap-time problem", 0, lo_open=True)
-    width: float = _p("m", "vehicle width including the margin kept to each track edge", 0, lo_open=True)
+    P_max: float = _p("W", "maximum drive power", 0, lo_open=True, allow_inf=True, kind="setup")
+    F_drive_max: float = _p("N", "maximum total drive force", 0, lo_open=True, allow_inf=True, kind="setup")
+    F_brake_max: float = _p("N", "maximum total brake force", 0, lo_open=True, allow_inf=True, kind="setup")
+    brake_split_f: float = _p("-", "front share of the brake force", 0, 1, kind="setup")
+    drive_split_f: float = _p("-", "front share of the drive force (0 = rear-wheel drive)", 0, 1, kind="setup")
+    c_roll: float = _p("-", "rolling resistance coefficient (force / normal load)", 0, 0.1, kind="model")
+    delta_max: float = _p("rad", "steering angle limit", 0, 1.2, lo_open=True, kind="setup")
+    delta_rate_max: float = _p("rad/s", "steering rate limit", 0, lo_open=True, allow_inf=True, kind="model")
+    F_drive_rate_max: float = _p("N/s", "rate limit of the drive force", 0, lo_open=True, allow_inf=True, kind="model")
+    F_brake_rate_max: float = _p("N/s", "rate limit of the brake force", 0, lo_open=True, allow_inf=True, kind="model")
+    v_min: float = _p("m/s", "lowest speed allowed in the lap-time problem", 0, lo_open=True, kind="model")
+    v_max: float = _p("m/s", "highest speed allowed in the lap-time problem", 0, lo_open=True, kind="model")
+    width: float = _p("m", "vehicle width including the margin kept to each track edge", 0, lo_open=True, kind="setup")
     ellipse_load_sensitivity: float = _p(
         "-", "share of the tyre's load sensitivity in the radius of the lap-time friction ellipse: "
-        "1 = the peak force mu_eff(Fz) Fz, 0 = mu_eff(0) Fz (TUM's mu Fz)", 0, 1, default=1.0)
+        "1 = the peak force mu_eff(Fz) Fz, 0 = mu_eff(0) Fz (TUM's mu Fz)", 0, 1, default=1.0, kind="model")
 
     def _check_consistency(self) -> None:
         if self.v_min >= self.v_max:
@@ -260,10 +290,10 @@ class CarParams(_ParamSet):
 class BridgeParams(_ParamSet):
     """Simply-supported Euler–Bernoulli span (one span of a viaduct), SI units."""
 
-    L: float = _p("m", "span length", 0, lo_open=True)
-    EI: float = _p("N m^2", "bending stiffness", 0, lo_open=True)
-    mbar: float = _p("kg/m", "mass per unit length", 0, lo_open=True)
-    zeta: float = _p("-", "modal damping ratio (all modes)", 0, 1, lo_open=False)
+    L: float = _p("m", "span length", 0, lo_open=True, kind="environment")
+    EI: float = _p("N m^2", "bending stiffness", 0, lo_open=True, kind="environment")
+    mbar: float = _p("kg/m", "mass per unit length", 0, lo_open=True, kind="environment")
+    zeta: float = _p("-", "modal damping ratio (all modes)", 0, 1, lo_open=False, kind="environment")
 
     def omega(self, n: int) -> float:
         """Circular frequency of mode n in rad/s: (n pi / L)^2 sqrt(EI / mbar)."""
