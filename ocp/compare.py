@@ -1,6 +1,6 @@
 """Racing lines of one track side by side: where one car gains or loses time on another.
 
-:func:`compare_lines` takes two or more ``racing_line.json`` documents (``mphub.racing_line/1``,
+:func:`compare_lines` takes two or more ``racing_line.json`` documents (``mphub.racing_line/2`` or ``/1``,
 read through :func:`ocp.racing_line.load_racing_line`) of the same track, puts them on the first
 line's arc-length grid and returns the time delta of each to the first over distance, the speed and
 lateral-offset profiles, and a table of where the time goes: the first line split into corners

@@ -7,14 +7,15 @@ from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
 
+from mphub_sym import car_ocp_diagnostics, car_ocp_forces
 from mphub_sym.params import CarParams
 
-from .problem import LapProblem, lap_model
+from .problem import LapProblem, body_state, lap_model
 from .racing_line import RacingLine, line_curvature
 from .track import Track
 from .transcription import NLPSolution, RadauCollocation
 
-__all__ = ["LapResult", "solve_lap", "racing_line_of", "check_lap_inputs", "STEP_RANGE_M", "MAX_INTERVALS",
+__all__ = ["LapResult", "solve_lap", "racing_line_of", "wheel_channels", "check_lap_inputs", "STEP_RANGE_M", "MAX_INTERVALS",
            "memory_estimate_gb"]
 
 STEP_RANGE_M = (0.5, 20.0)
@@ -103,9 +104,37 @@ class LapResult:
                 "max_violation": float(self.max_violation), "violations": self.violations}
 
 
+def wheel_channels(problem: LapProblem, sol: NLPSolution) -> dict[str, np.ndarray]:
+    """Per-wheel ``Fz_N``, ``Fx_N``, ``Fy_N``, ``alpha_rad`` and ``util`` (4 x N, rows FL, FR, RL,
+    RR) at the nodes, as the NLP constrained them.
+
+    Node ``k`` is the last collocation point of interval ``k - 1``: there the NLP imposed the
+    friction ellipses and the peak slip with node ``k``'s state, interval ``k - 1``'s control and
+    (exact load transfer) that point's solved accelerations ``a_lt``. The same Functions are
+    evaluated there: the registry's ``car_ocp_forces`` (``car_ocp_diagnostics`` for the fixed
+    point) for the forces, ``lap_model`` for the slip angles and ``util = sqrt(grip2)``, the
+    used share of the ellipse ``|F| / D``.
+    """
+    N = sol.s.size
+    u = np.roll(sol.u, 1, axis=1)
+    a_lt = np.roll(sol.a_lt[:, :, -1], 1, axis=1) if sol.a_lt is not None else np.zeros((2, N))
+    p = np.tile(problem.car.vector()[:, None], (1, N))
+    kappa = problem.track.at(sol.s)["curvature"][None, :]
+    z = ca.SX.sym("z", 5)
+    x6 = ca.Function("body_state", [z], [body_state(z)]).map(N)(sol.z)
+    if problem.load_transfer == "exact":
+        out = car_ocp_forces().map(N)(x=x6, u=u, a_lt=a_lt, p=p)
+    else:
+        out = car_ocp_diagnostics().map(N)(x=x6, u=u, p=p)
+    lap = lap_model(problem.load_transfer).map(N)(z=sol.z, u=u, a_lt=a_lt, kappa=kappa, p=p)
+    return {"Fz_N": np.array(out["Fz"]), "Fx_N": np.array(out["Fx"]), "Fy_N": np.array(out["Fy"]),
+            "alpha_rad": np.array(lap["alpha"]), "util": np.sqrt(np.array(lap["grip2"]))}
+
+
 def racing_line_of(problem: LapProblem, sol: NLPSolution) -> RacingLine:
     """Per-node racing line from the NLP solution (accelerations from the model at each node with
-    the control of the interval that starts there, load transfer by the fixed point)."""
+    the control of the interval that starts there, load transfer by the fixed point; the per-wheel
+    channels of :func:`wheel_channels`)."""
     tr = problem.track
     d = tr.at(sol.s)
     vx, vy, r, n, xi = sol.z
@@ -121,7 +150,7 @@ def racing_line_of(problem: LapProblem, sol: NLPSolution) -> RacingLine:
                       kappa_radpm=line_curvature(x, y), vx_mps=vx.copy(), vy_mps=vy.copy(),
                       r_radps=r.copy(), ax_mps2=acc[0], ay_mps2=acc[1], n_m=n.copy(), xi_rad=xi.copy(),
                       delta_rad=sol.u[0].copy(), F_drive_N=sol.u[1].copy(), F_brake_N=sol.u[2].copy(),
-                      lap_time_s=float(sol.dt.sum()))
+                      lap_time_s=float(sol.dt.sum()), **wheel_channels(problem, sol))
 
 
 def _car_name(car: CarParams) -> str:

@@ -38,7 +38,7 @@ def viaduct_of(track) -> dict | None:
 
 
 def racing_line_json(result) -> dict:
-    """The ``mphub.racing_line/1`` document of a :class:`~ocp.lap.LapResult`."""
+    """The ``mphub.racing_line/2`` document of a :class:`~ocp.lap.LapResult`."""
     tr = result.track
     d = tr.at(result.racing_line.s_m)
     return {

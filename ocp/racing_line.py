@@ -1,10 +1,13 @@
 """The racing line: per-node arrays of the optimal lap, and its CSV and JSON forms.
 
-``racing_line.json`` is what the browser demo reads (schema ``mphub.racing_line/1``); arrays hold
-one value per node of the closed lap, without repeating the first node at the end. This module is
-the one definition of that format: :func:`load_racing_line` validates a document (the optimiser's
-warm start and the demo both read through it), :func:`~ocp.output.racing_line_json` writes it.
-It is a data module: it imports neither the solver nor CasADi.
+``racing_line.json`` is what the browser demo reads (schema ``mphub.racing_line/2``; files of
+``mphub.racing_line/1``, which have no per-wheel channels, are still read); arrays hold one value
+per node of the closed lap, without repeating the first node at the end. This module is the one
+definition of that format: :func:`load_racing_line` validates a document (the optimiser's warm
+start and the demo both read through it), :func:`~ocp.output.racing_line_json` writes it.
+``racing_line.csv`` holds the same channels, one column each, under a plain header line (the
+units are the names' suffixes, :func:`column_unit`). It is a data module: it imports neither the
+solver nor CasADi.
 """
 from __future__ import annotations
 
@@ -18,18 +21,55 @@ import numpy as np
 
 from mphub_sym.atomic import atomic_write_text
 
-__all__ = ["RacingLine", "SCHEMA", "JSON_LINE_FIELDS", "OPTIONAL_LINE_FIELDS", "TRACK_FIELDS", "RacingLineError", "load_racing_line",
-           "line_curvature"]
+__all__ = ["RacingLine", "SCHEMA", "READ_SCHEMAS", "JSON_LINE_FIELDS", "OPTIONAL_LINE_FIELDS", "TRACK_FIELDS",
+           "WHEELS", "WHEEL_FIELDS", "HELD_FIELDS", "wheel_columns", "column_unit", "RacingLineError",
+           "load_racing_line", "line_curvature"]
 
-SCHEMA = "mphub.racing_line/1"
+SCHEMA = "mphub.racing_line/2"
+"""The schema written: ``/1`` plus the per-wheel channels (:func:`wheel_columns`) in ``line``."""
+READ_SCHEMAS = ("mphub.racing_line/1", SCHEMA)
+"""The schemas read (``/1``: no per-wheel channels)."""
 JSON_LINE_FIELDS = ("s_m", "t_s", "x_m", "y_m", "psi_rad", "kappa_radpm", "vx_mps", "vy_mps", "r_radps",
                     "ax_mps2", "ay_mps2", "n_m", "delta_rad", "F_drive_N", "F_brake_N")
-"""The per-node arrays of ``racing_line.json``'s ``line`` object."""
+"""The per-node arrays of ``racing_line.json``'s ``line`` object in every schema.
+
+The pedal shares ``throttle`` and ``brake`` (0 to 1, from the car's one actuator layer, issue 20)
+are to be added as RacingLine fields after ``F_brake_N`` (and in :data:`HELD_FIELDS`), computed in
+``ocp.lap.racing_line_of``: the CSV, the JSON and the telemetry take every channel from
+:meth:`RacingLine.channels`, so nothing else changes (a schema ``/3`` names them required)."""
 OPTIONAL_LINE_FIELDS = ("xi_rad",)
 """Arrays written since the schema's first files and read when present (``xi_rad``: the heading
 relative to the centre line, which a warm start needs)."""
+WHEELS = ("FL", "FR", "RL", "RR")
+"""The wheels, in the order of the per-wheel arrays' rows."""
+WHEEL_FIELDS = ("Fz_N", "Fx_N", "Fy_N", "alpha_rad", "util")
+"""The per-wheel arrays of a :class:`RacingLine` (4 x N each, rows :data:`WHEELS`); column
+``Fz_FL_N`` is row FL of ``Fz_N``, ``util_FL`` of ``util`` (see :func:`wheel_columns`)."""
+HELD_FIELDS = ("delta_rad", "F_drive_N", "F_brake_N")
+"""Channels held from a node to the next (the controls of the interval that starts there), not
+interpolated between nodes."""
 TRACK_FIELDS = ("x_m", "y_m", "w_tr_right_m", "w_tr_left_m")
 """The arrays of its ``track`` object (the track's centre line and widths, CSV column names)."""
+_UNITS = {"m": "m", "s": "s", "rad": "rad", "radpm": "rad/m", "mps": "m/s", "radps": "rad/s", "mps2": "m/s^2",
+          "N": "N"}
+
+
+def _wheel_column(field_name: str, wheel: str) -> str:
+    quantity, _, unit = field_name.partition("_")
+    return f"{quantity}_{wheel}" + (f"_{unit}" if unit else "")
+
+
+def wheel_columns(field_name: str | None = None) -> list[str]:
+    """Column names of the per-wheel channels (``Fz_FL_N`` ... ``util_RR``), quantity by quantity
+    and wheel by wheel; of one :data:`WHEEL_FIELDS` entry when ``field_name`` is given."""
+    names = WHEEL_FIELDS if field_name is None else (field_name,)
+    return [_wheel_column(f, w) for f in names for w in WHEELS]
+
+
+def column_unit(name: str) -> str:
+    """The SI unit of a channel from its name's suffix (``vx_mps`` -> ``m/s``, ``Fz_FL_N`` -> ``N``);
+    ``-`` for a dimensionless one (``util_FL``)."""
+    return _UNITS.get(name.rpartition("_")[2], "-")
 
 
 class RacingLineError(ValueError):
@@ -62,10 +102,12 @@ def _arrays(obj, keys, where: str, what: str, n_min: int = 4, allow_missing=()) 
 
 
 def load_racing_line(path_or_doc, *, need_line: bool = True) -> dict:
-    """Read and validate a ``mphub.racing_line/1`` document (a path or an already parsed dict).
+    """Read and validate a racing-line document of one of :data:`READ_SCHEMAS` (a path or an
+    already parsed dict).
 
-    Checks the schema name, the keys, that every array of ``line`` (:data:`JSON_LINE_FIELDS`) and of
-    ``track`` (:data:`TRACK_FIELDS`) is a list of finite numbers of one length, a positive lap time
+    Checks the schema name, the keys, that every array of ``line`` (:data:`JSON_LINE_FIELDS`, and
+    in ``/2`` the per-wheel columns :func:`wheel_columns`) and of ``track`` (:data:`TRACK_FIELDS`)
+    is a list of finite numbers of one length, a positive lap time
     and the ``viaduct`` object (or null: no viaduct). ``need_line = False`` admits ``line = null``
     (a track without a solved line, as the demo uses). Raises :class:`RacingLineError` naming the
     file; ``OSError`` if it cannot be read.
@@ -85,15 +127,17 @@ def load_racing_line(path_or_doc, *, need_line: bool = True) -> dict:
             raise RacingLineError(f"{where}:{exc.lineno}: not JSON ({exc.msg})") from None
     if not isinstance(doc, dict):
         raise RacingLineError(f"{where}: a racing line is a JSON object, got a {type(doc).__name__}")
-    if doc.get("schema") != SCHEMA:
-        raise RacingLineError(f"{where}: not a {SCHEMA} file (schema {doc.get('schema')!r})")
+    if doc.get("schema") not in READ_SCHEMAS:
+        raise RacingLineError(f"{where}: not a {' or '.join(READ_SCHEMAS)} file (schema {doc.get('schema')!r})")
     for key in ("lap_time_s", "track", "viaduct", "line"):
         if key not in doc:
             raise RacingLineError(f"{where}: missing {key!r}")
     _arrays(doc["track"], TRACK_FIELDS, where, "track")
     if doc["line"] is None and not need_line:
         return doc
-    _arrays(doc["line"], JSON_LINE_FIELDS + OPTIONAL_LINE_FIELDS, where, "line", allow_missing=OPTIONAL_LINE_FIELDS)
+    wheels = tuple(wheel_columns()) if doc["schema"] == SCHEMA else ()
+    _arrays(doc["line"], JSON_LINE_FIELDS + wheels + OPTIONAL_LINE_FIELDS, where, "line",
+            allow_missing=OPTIONAL_LINE_FIELDS)
     lap = doc["lap_time_s"]
     if isinstance(lap, bool) or not isinstance(lap, (int, float)) or not (np.isfinite(lap) and lap > 0):
         raise RacingLineError(f"{where}: lap_time_s must be a positive number, got {lap!r}")
@@ -118,6 +162,12 @@ class RacingLine:
     accelerations, ``n_m`` lateral offset from the centre line (left positive), ``xi_rad`` heading
     relative to the centre line, ``delta_rad``, ``F_drive_N``, ``F_brake_N`` the controls held from
     this node to the next. ``lap_time_s`` is the time of the whole closed lap.
+
+    Per wheel (4 x N, rows :data:`WHEELS`; None for a line read from a ``/1`` file): ``Fz_N``,
+    ``Fx_N``, ``Fy_N`` the wheel's load and its longitudinal and lateral forces, ``alpha_rad`` its
+    slip angle, ``util`` the share of its friction ellipse in use, ``|F| / D`` (``D`` the ellipse's
+    radius, the tyre's peak force ``mu_eff(Fz) Fz`` for ``ellipse_load_sensitivity = 1``), as the
+    lap-time problem constrained them at the node (:func:`ocp.lap.racing_line_of`).
     """
 
     s_m: np.ndarray
@@ -137,40 +187,62 @@ class RacingLine:
     F_drive_N: np.ndarray
     F_brake_N: np.ndarray
     lap_time_s: float
+    Fz_N: np.ndarray | None = None
+    Fx_N: np.ndarray | None = None
+    Fy_N: np.ndarray | None = None
+    alpha_rad: np.ndarray | None = None
+    util: np.ndarray | None = None
 
     @property
     def speed_mps(self) -> np.ndarray:
         """Speed ``sqrt(vx^2 + vy^2)`` in m/s."""
         return np.hypot(self.vx_mps, self.vy_mps)
 
+    @property
+    def has_wheels(self) -> bool:
+        """Whether the line carries the per-wheel channels."""
+        return all(getattr(self, f) is not None for f in WHEEL_FIELDS)
+
     def arrays(self) -> dict[str, np.ndarray]:
-        """All per-node arrays by name."""
-        return {f.name: getattr(self, f.name) for f in fields(self) if f.name != "lap_time_s"}
+        """The per-node arrays (one value a node) by name, the per-wheel ones left out."""
+        return {f.name: getattr(self, f.name) for f in fields(self) if f.name not in ("lap_time_s",) + WHEEL_FIELDS}
+
+    def channels(self) -> dict[str, np.ndarray]:
+        """Every channel by column name: :meth:`arrays`, then the per-wheel ones (``Fz_FL_N`` ...
+        ``util_RR``, :func:`wheel_columns`) when the line has them."""
+        out = dict(self.arrays())
+        if self.has_wheels:
+            for f in WHEEL_FIELDS:
+                out.update(zip(wheel_columns(f), np.asarray(getattr(self, f), dtype=float)))
+        return out
 
     def to_csv(self, path) -> Path:
-        """Write every per-node array as a column (header line starts with ``#``), as a whole
-        (a temporary file renamed over ``path``)."""
-        cols = self.arrays()
+        """Write every channel as a column under a plain header line (``pandas.read_csv`` reads it
+        as is), as a whole (a temporary file renamed over ``path``)."""
+        cols = self.channels()
         fh = io.StringIO(newline="")
-        fh.write("# " + ",".join(cols) + "\n")
-        w = csv.writer(fh)
+        w = csv.writer(fh, lineterminator="\n")
+        w.writerow(cols)
         for row in zip(*cols.values()):
             w.writerow([f"{v:.9g}" for v in row])
         return atomic_write_text(path, fh.getvalue())
 
     def json_line(self) -> dict[str, list]:
         """The ``line`` object of ``racing_line.json``."""
-        return {k: np.asarray(getattr(self, k), dtype=float).tolist() for k in JSON_LINE_FIELDS + OPTIONAL_LINE_FIELDS}
+        return {k: np.asarray(v, dtype=float).tolist() for k, v in self.channels().items()}
 
     @classmethod
     def from_json(cls, path_or_doc) -> "RacingLine":
         """Read the line of a ``racing_line.json`` (path or parsed document), validated by
-        :func:`load_racing_line` (``xi_rad`` is rebuilt as 0 where missing)."""
+        :func:`load_racing_line` (``xi_rad`` is rebuilt as 0 where missing; a ``/1`` file gives a
+        line without per-wheel channels)."""
         data = load_racing_line(path_or_doc)
-        line = {k: np.asarray(v, dtype=float) for k, v in data["line"].items() if k in JSON_LINE_FIELDS + OPTIONAL_LINE_FIELDS}
+        line = {k: np.asarray(v, dtype=float) for k, v in data["line"].items()}
         line.setdefault("xi_rad", np.zeros_like(line["s_m"]))
-        return cls(**{k: line[k] for k in (f.name for f in fields(cls)) if k != "lap_time_s"},
-                   lap_time_s=float(data["lap_time_s"]))
+        base = {k: line[k] for k in JSON_LINE_FIELDS + OPTIONAL_LINE_FIELDS}
+        wheels = {f: np.vstack([line[c] for c in wheel_columns(f)]) for f in WHEEL_FIELDS
+                  if data["schema"] == SCHEMA}
+        return cls(**base, **wheels, lap_time_s=float(data["lap_time_s"]))
 
 
 def line_curvature(x, y) -> np.ndarray:

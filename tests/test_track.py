@@ -2,7 +2,7 @@
 from __future__ import annotations
 
 import copy
-from dataclasses import fields
+from dataclasses import MISSING, fields
 
 import numpy as np
 import pytest
@@ -56,7 +56,8 @@ class _FailsToFormat(float):
 
 def _a_racing_line():
     from ocp.racing_line import RacingLine
-    return RacingLine(**{f.name: np.linspace(0.0, 4.0, 5) for f in fields(RacingLine) if f.name != "lap_time_s"},
+    return RacingLine(**{f.name: np.linspace(0.0, 4.0, 5) for f in fields(RacingLine)
+                         if f.name != "lap_time_s" and f.default is MISSING},
                       lap_time_s=4.0)
 
 

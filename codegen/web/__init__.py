@@ -19,7 +19,7 @@
 
 The racing line arrives as data (the lap-time optimiser's JSON). Tracks and racing lines are read
 through the one definition of those formats, the data modules ``ocp.track`` (the CSV reader) and
-``ocp.racing_line`` (the ``mphub.racing_line/1`` schema); this package never imports the solver.
+``ocp.racing_line`` (the ``mphub.racing_line/2`` schema, ``/1`` still read); this package never imports the solver.
 """
 from __future__ import annotations
 
@@ -42,7 +42,7 @@ __all__ = ["build", "load_racing_line", "read_track_csv", "steer_limit_table", "
            "GRASS_MU_FACTOR", "BARRIER_OFFSET_M", "CHROMIUM_ARGS", "STEER_MARGIN"]
 
 STATIC_DIR = Path(__file__).resolve().parent / "static"
-RACING_LINE_SCHEMA = "mphub.racing_line/1"   # ocp.racing_line.SCHEMA
+RACING_LINE_SCHEMA = "mphub.racing_line/2"   # ocp.racing_line.SCHEMA
 GRASS_MU_FACTOR = 0.45
 """Grass grip as a share of the tarmac's peak friction mu."""
 BARRIER_OFFSET_M = 12.0
@@ -73,7 +73,7 @@ def read_track_csv(path) -> dict:
 
 def load_racing_line(path_or_dict) -> dict:
     """Read and validate a racing line (``ocp.racing_line.load_racing_line``, schema
-    ``mphub.racing_line/1``)."""
+    ``mphub.racing_line/2``, ``/1`` still read)."""
     from ocp.racing_line import load_racing_line as load
     return load(path_or_dict)
 

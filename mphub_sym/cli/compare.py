@@ -1,6 +1,6 @@
 """``mphub compare A B [C...]``: racing lines of one track side by side.
 
-Reads two or more ``racing_line.json`` files (``mphub.racing_line/1``) of the same track (other
+Reads two or more ``racing_line.json`` files (``mphub.racing_line/2`` or ``/1``) of the same track (other
 tracks are refused, naming the files), and writes ``compare.json``, ``summary.json`` and three
 plots (time delta to the first line over distance, speed and lateral-offset overlays) into
 ``--out`` as one set; prints the lap times and the table of where the time goes (corners, braking

@@ -102,7 +102,7 @@ def load_car_arg(text: str):
 
 
 def load_warm_start(path: str | None, track, out: Path):
-    """The ``--warm-start`` racing line (validated against ``mphub.racing_line/1``), or None."""
+    """The ``--warm-start`` racing line (validated against ``mphub.racing_line/2`` or ``/1``), or None."""
     if path is None:
         return None
     import ocp
