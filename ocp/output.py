@@ -1,4 +1,5 @@
-"""Files of a solved lap: racing_line.csv, racing_line.json (the demo's input), summary.json, plots.
+"""Files of a solved lap: racing_line.csv, racing_line.json (the demo's input), summary.json, plots,
+and with a sample rate the time-based telemetry (telemetry.csv, telemetry.mf4).
 
 :func:`write_outputs` writes them as one set (``mphub_sym.atomic``): into a staging folder beside
 the target, published in one rename when complete. A converged result replaces the target folder
@@ -73,13 +74,20 @@ def lap_summary(result, extra: dict | None = None) -> dict:
                     **(extra or {})})
 
 
-def write_lap_files(result, folder, plots: bool = True, extra_summary: dict | None = None) -> dict[str, Path]:
+def write_lap_files(result, folder, plots: bool = True, extra_summary: dict | None = None,
+                    telemetry_hz: float | None = None) -> dict[str, Path]:
     """Write the lap's files into the existing ``folder`` (no atomicity of its own: use it on a
-    staging folder, as :func:`write_outputs` does). Returns the paths by name."""
+    staging folder, as :func:`write_outputs` does); with ``telemetry_hz`` also ``telemetry.csv``
+    and ``telemetry.mf4`` at that rate (:mod:`ocp.telemetry`). Returns the paths by name."""
     out = Path(folder)
     paths = {"racing_line.csv": result.racing_line.to_csv(out / "racing_line.csv")}
     paths["racing_line.json"] = atomic_write_text(out / "racing_line.json", json.dumps(_finite(racing_line_json(result))))
     paths["summary.json"] = atomic_write_text(out / "summary.json", json.dumps(lap_summary(result, extra_summary), indent=2))
+    if telemetry_hz is not None:
+        from .telemetry import write_telemetry
+        paths.update(write_telemetry(result.racing_line, telemetry_hz, result.track.length, out,
+                                     comment=f"mphub lap: {result.track.name}, {result.car_name}, "
+                                             f"lap {result.lap_time_s:.3f} s ({result.status})"))
     if plots:
         from .plots import plot_all
         paths.update(plot_all(result, out))
@@ -93,9 +101,9 @@ def result_target(out_dir, converged: bool) -> Path:
 
 
 def write_outputs(result, out_dir, plots: bool = True, extra_summary: dict | None = None,
-                  extra_files=None) -> dict[str, Path]:
+                  extra_files=None, telemetry_hz: float | None = None) -> dict[str, Path]:
     """Write ``racing_line.csv``, ``racing_line.json``, ``summary.json`` (with ``extra_summary``
-    merged in) and (``plots``) the PNG plots as one set.
+    merged in), (``plots``) the PNG plots and (``telemetry_hz``) the telemetry as one set.
 
     A converged result replaces ``out_dir`` as a whole; one that did not converge is written to
     ``out_dir/unconverged/`` (see the module docstring). ``out_dir`` is checked first
@@ -106,7 +114,8 @@ def write_outputs(result, out_dir, plots: bool = True, extra_summary: dict | Non
     out = check_result_folder(out_dir, "output folder", kinds=(LAP_SUMMARY_SCHEMA, "legacy"))
     target = result_target(out, bool(result.success))
     with StagingFolder(target) as staging:
-        written = write_lap_files(result, staging.path, plots=plots, extra_summary=extra_summary)
+        written = write_lap_files(result, staging.path, plots=plots, extra_summary=extra_summary,
+                                  telemetry_hz=telemetry_hz)
         if extra_files is not None:
             written.update(extra_files(staging.path))
         staging.commit()

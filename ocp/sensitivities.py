@@ -476,7 +476,7 @@ def write_sensitivity_files(sens: Sensitivities, result, folder, plots: bool = T
 
 
 def write_outputs_with_sensitivities(result, out_dir, plots: bool = True, extra_summary: dict | None = None,
-                                     map_parameter: str | None = None):
+                                     map_parameter: str | None = None, telemetry_hz: float | None = None):
     """:func:`ocp.output.write_outputs` plus the sensitivity files, published as one set (the
     same staging folder and rename). Returns ``(paths, sensitivities)``; the sensitivities are
     None (and not written) when the result carries no multipliers. The summary gains
@@ -488,7 +488,8 @@ def write_outputs_with_sensitivities(result, out_dir, plots: bool = True, extra_
         extra["sensitivities"] = {"reliable": sens.reliable, "warnings": sens.warnings, "kkt": sens.kkt,
                                   "cost_s": sens.cost_s}
     files = (lambda folder: write_sensitivity_files(sens, result, folder, plots, map_parameter)) if sens else None
-    return write_outputs(result, out_dir, plots=plots, extra_summary=extra, extra_files=files), sens
+    return (write_outputs(result, out_dir, plots=plots, extra_summary=extra, extra_files=files,
+                          telemetry_hz=telemetry_hz), sens)
 
 
 class _CallableModule(types.ModuleType):

@@ -57,6 +57,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--no-compile", action="store_true",
                         help="evaluate the NLP in CasADi's virtual machine instead of compiled C")
     parser.add_argument("--quiet", action="store_true", help="no per-iteration progress")
+    from ocp.telemetry import DEFAULT_RATE_HZ, RATE_RANGE_HZ
+    parser.add_argument("--rate", nargs="?", const=DEFAULT_RATE_HZ, default=None, metavar="HZ",
+                        type=real("--rate", *RATE_RANGE_HZ, unit="Hz",
+                                  why="below 1 Hz a corner is one sample, above 10 kHz the files only grow"),
+                        help=f"also write the lap over time at HZ samples a second (default {DEFAULT_RATE_HZ:g}): "
+                             f"telemetry.csv and telemetry.mf4 (ASAM MDF 4), {RATE_RANGE_HZ[0]:g} to "
+                             f"{RATE_RANGE_HZ[1]:g} Hz")
     parser.add_argument("--sensitivities", nargs="?", const="", default=None, metavar="MAP_PARAM",
                         type=_car_parameter,
                         help="also write the lap time's derivatives to every car parameter (sensitivities.json, "
@@ -182,11 +189,13 @@ def run(args) -> int:
         if args.sensitivities is not None:
             from ocp.sensitivities import report_lines, write_outputs_with_sensitivities
             paths, sens = write_outputs_with_sensitivities(result, inp.out, plots=not args.no_plots, extra_summary=extra,
-                                                           map_parameter=args.sensitivities or None)
+                                                           map_parameter=args.sensitivities or None,
+                                                           telemetry_hz=args.rate)
             for line in report_lines(sens) if sens is not None else ["no sensitivities: no multipliers"]:
                 say(line)
         else:
-            paths = ocp.write_outputs(result, inp.out, plots=not args.no_plots, extra_summary=extra)
+            paths = ocp.write_outputs(result, inp.out, plots=not args.no_plots, extra_summary=extra,
+                                      telemetry_hz=args.rate)
     where = next(iter(paths.values())).parent
     wall = time.perf_counter() - t0
     say(f"lap time {result.lap_time_s:.3f} s  status {result.status}  iterations {result.iterations}  "
