@@ -41,7 +41,7 @@ import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
-from mphub_sym.params import CarParams
+from mphub_sym.params import KINDS, CarParams
 from mphub_sym.tyre import peak_slip_angle_derivatives
 
 from . import assembly
@@ -49,7 +49,7 @@ from .problem import LapStructure
 from .transcription import RadauCollocation
 
 __all__ = ["Sensitivities", "sensitivities", "SCHEMA", "BOUND_PARAMETERS",
-           "KKT_RESIDUAL_LIMIT"]
+           "KKT_RESIDUAL_LIMIT", "DEFAULT_KINDS", "parse_kinds"]
 
 SCHEMA = "mphub.sensitivities/1"
 BOUND_PARAMETERS = ("v_min", "v_max", "delta_max", "F_drive_max", "F_brake_max", "width")
@@ -63,6 +63,22 @@ multiplier below this (s per scaled unit): strict complementarity fails there, a
 set (so the solution's derivative, though not the envelope value) is ambiguous."""
 WEAK_DISTANCE = 1e-6
 _DEAD = 1e-300
+DEFAULT_KINDS = ("setup",)
+"""The parameter kinds that the printed ranking and the plots show unless asked for others: what a
+team changes (``mphub_sym.params.KINDS``)."""
+
+
+def parse_kinds(text: str) -> tuple[str, ...]:
+    """``"setup,environment"`` as a tuple of kinds (``"all"``: every kind, setup first); raises
+    ``ValueError`` naming an unknown kind."""
+    if text.strip() == "all":
+        return KINDS
+    kinds = tuple(k.strip() for k in text.split(",") if k.strip())
+    bad = [k for k in kinds if k not in KINDS]
+    if bad or not kinds:
+        raise ValueError(f"unknown parameter kind {bad[0]!r}" if bad else "no parameter kind given"
+                         + f" (use a comma-separated list of {', '.join(KINDS)}, or all)")
+    return tuple(dict.fromkeys(kinds))
 
 
 def _interval_lagrangian(obj, g, lam):
@@ -98,7 +114,8 @@ def _sensitivity_functions(structure: LapStructure, degree: int, regularisation:
 class Sensitivities:
     """Lap-time sensitivities of one solved lap (see :func:`sensitivities`).
 
-    ``names`` the parameters, ``values`` their values, ``units`` by name; ``dT_dp`` the derivative
+    ``names`` the parameters, ``values`` their values, ``units`` and ``kinds`` (``setup``,
+    ``environment``, ``model``: ``mphub_sym.params.KINDS``) by name; ``dT_dp`` the derivative
     of the reported lap time (s per unit), ``dT_per_percent_s`` the change for +1 % of the value;
     ``per_interval`` (n_params x N) each interval's share of ``dT_dp`` (they add up to it), ``s_m``
     the intervals' start; ``dJ_dp`` the derivative of the regularised objective and
@@ -126,22 +143,24 @@ class Sensitivities:
     car: str = ""
     cost_s: float = 0.0
     timings: dict = field(default_factory=dict)
+    kinds: dict = field(default_factory=CarParams.kinds)
 
     def index(self, name: str) -> int:
         return self.names.index(name)
 
-    def ranked(self) -> list[str]:
-        """Parameter names by decreasing ``|dT_per_percent_s|``."""
+    def ranked(self, kinds=KINDS) -> list[str]:
+        """Names of the parameters of ``kinds``, kind by kind in that order (setup first by
+        default), each kind's by decreasing ``|dT_per_percent_s|``."""
         order = np.argsort(-np.abs(self.dT_per_percent_s), kind="stable")
-        return [self.names[i] for i in order]
+        return [self.names[i] for k in kinds for i in order if self.kinds[self.names[i]] == k]
 
     def as_json(self) -> dict:
         """The ``mphub.sensitivities/1`` document."""
         fin = lambda x: float(x) if np.isfinite(x) else None
         params = {}
         for i, name in enumerate(self.names):
-            params[name] = {"value": fin(self.values[i]), "unit": self.units[name], "dT_dp": float(self.dT_dp[i]),
-                            "dT_per_percent_s": float(self.dT_per_percent_s[i])}
+            params[name] = {"value": fin(self.values[i]), "unit": self.units[name], "kind": self.kinds[name],
+                            "dT_dp": float(self.dT_dp[i]), "dT_per_percent_s": float(self.dT_per_percent_s[i])}
         per = {"s_m": self.s_m.tolist()}
         per.update({name: self.per_interval[i].tolist() for i, name in enumerate(self.names)})
         return {"schema": SCHEMA, "lap_time_s": float(self.lap_time_s), "parameters": params, "per_interval": per,
@@ -154,15 +173,15 @@ class Sensitivities:
         return json.dumps(_finite(self.as_json()), indent=1)
 
     def to_csv(self) -> str:
-        """One row per parameter, ranked: name, unit, value, dT_dp, dT_per_percent_s, regularisation
-        part, zero reason."""
+        """One row per parameter, ranked kind by kind (:meth:`ranked`, setup first): name, kind,
+        unit, value, dT_dp, dT_per_percent_s, regularisation part, zero reason."""
         buf = io.StringIO()
         wr = csv.writer(buf, lineterminator="\n")
-        wr.writerow(["parameter", "unit", "value", "dT_dp_s_per_unit", "dT_per_percent_s", "dR_dp_s_per_unit",
-                     "zero_reason"])
+        wr.writerow(["parameter", "kind", "unit", "value", "dT_dp_s_per_unit", "dT_per_percent_s",
+                     "dR_dp_s_per_unit", "zero_reason"])
         for name in self.ranked():
             i = self.index(name)
-            wr.writerow([name, self.units[name], repr(float(self.values[i])), repr(float(self.dT_dp[i])),
+            wr.writerow([name, self.kinds[name], self.units[name], repr(float(self.values[i])), repr(float(self.dT_dp[i])),
                          repr(float(self.dT_per_percent_s[i])), repr(float(self.regularisation[i])),
                          self.zero_reason.get(name, "")])
         return buf.getvalue()
@@ -405,7 +424,7 @@ def sensitivities(result, params=None) -> Sensitivities:
     reliable = not warnings
     out = Sensitivities(
         lap_time_s=float(result.lap_time_s), names=names, values=values,
-        units={n: CarParams.units()[n] for n in names}, dT_dp=dT, dT_per_percent_s=pct, per_interval=per,
+        units={n: CarParams.units()[n] for n in names}, kinds={n: CarParams.kinds()[n] for n in names}, dT_dp=dT, dT_per_percent_s=pct, per_interval=per,
         s_m=sol.s.copy(), dJ_dp=shares_J[sel].sum(axis=1), regularisation=shares_R[sel].sum(axis=1),
         zero_reason=zero_reason, notes=_notes(structure, names), kkt=kkt, warnings=warnings, reliable=reliable, track=result.track.name,
         car=result.car_name, timings=timings)
@@ -441,28 +460,35 @@ def _zero_reasons(car: CarParams, structure: LapStructure, names) -> dict:
     return reasons
 
 
-def report_lines(sens: Sensitivities, top: int = 10) -> list[str]:
-    """The ``top`` parameters by ``|dT per +1 %|`` as text lines with units, the warnings first."""
+def report_lines(sens: Sensitivities, top: int = 10, kinds=DEFAULT_KINDS) -> list[str]:
+    """The ``top`` parameters of each of ``kinds`` (setup only by default) by ``|dT per +1 %|`` as
+    text lines with units, kind by kind, the warnings first; a last line names the kinds left out."""
     lines = []
     if not sens.reliable:
         lines.append("WARNING: these sensitivities may be wrong:")
         lines.extend(f"  {w}" for w in sens.warnings)
     lines.append(f"lap-time sensitivities (lap {sens.lap_time_s:.3f} s; KKT residual {sens.kkt['stationarity']:.1e}):")
-    lines.append(f"  {'parameter':20s} {'value':>12s} {'unit':8s} {'dT/dp (s/unit)':>15s} {'dT for +1 %':>12s}")
-    for name in sens.ranked()[:top]:
-        i = sens.index(name)
-        lines.append(f"  {name:20s} {sens.values[i]:12.5g} {sens.units[name]:8s} {sens.dT_dp[i]:15.4e} "
-                     f"{sens.dT_per_percent_s[i]:+10.4f} s")
-    zero = [n for n in sens.names if n in sens.zero_reason]
+    lines.append(f"  {'parameter':20s} {'kind':11s} {'value':>12s} {'unit':8s} {'dT/dp (s/unit)':>15s} {'dT for +1 %':>12s}")
+    for kind in kinds:
+        for name in sens.ranked((kind,))[:top]:
+            i = sens.index(name)
+            lines.append(f"  {name:20s} {kind:11s} {sens.values[i]:12.5g} {sens.units[name]:8s} {sens.dT_dp[i]:15.4e} "
+                         f"{sens.dT_per_percent_s[i]:+10.4f} s")
+    hidden = [k for k in KINDS if k not in kinds]
+    if hidden:
+        lines.append(f"  ({', '.join(hidden)} parameters not shown: --kinds {','.join(KINDS)}; all are in "
+                     f"sensitivities.csv)")
+    zero = [n for n in sens.names if n in sens.zero_reason and sens.kinds[n] in kinds]
     if zero:
         lines.append("  0 by construction: " + "; ".join(sens.zero_reason[n] for n in zero))
     return lines
 
 
 def write_sensitivity_files(sens: Sensitivities, result, folder, plots: bool = True,
-                            map_parameter: str | None = None) -> dict:
-    """Write ``sensitivities.json``, ``sensitivities.csv`` and (``plots``) the three sensitivity
-    plots into the existing ``folder``. Returns the paths by name."""
+                            map_parameter: str | None = None, kinds=DEFAULT_KINDS) -> dict:
+    """Write ``sensitivities.json``, ``sensitivities.csv`` (every parameter) and (``plots``) the
+    three sensitivity plots of the parameters of ``kinds`` into the existing ``folder``. Returns
+    the paths by name."""
     from pathlib import Path
 
     from mphub_sym.atomic import atomic_write_text
@@ -471,12 +497,13 @@ def write_sensitivity_files(sens: Sensitivities, result, folder, plots: bool = T
              "sensitivities.csv": atomic_write_text(out / "sensitivities.csv", sens.to_csv())}
     if plots:
         from .plots import plot_sensitivities
-        paths.update(plot_sensitivities(sens, result, out, map_parameter))
+        paths.update(plot_sensitivities(sens, result, out, map_parameter, kinds=kinds))
     return paths
 
 
 def write_outputs_with_sensitivities(result, out_dir, plots: bool = True, extra_summary: dict | None = None,
-                                     map_parameter: str | None = None, telemetry_hz: float | None = None):
+                                     map_parameter: str | None = None, telemetry_hz: float | None = None,
+                                     kinds=DEFAULT_KINDS):
     """:func:`ocp.output.write_outputs` plus the sensitivity files, published as one set (the
     same staging folder and rename). Returns ``(paths, sensitivities)``; the sensitivities are
     None (and not written) when the result carries no multipliers. The summary gains
@@ -487,7 +514,7 @@ def write_outputs_with_sensitivities(result, out_dir, plots: bool = True, extra_
     if sens is not None:
         extra["sensitivities"] = {"reliable": sens.reliable, "warnings": sens.warnings, "kkt": sens.kkt,
                                   "cost_s": sens.cost_s}
-    files = (lambda folder: write_sensitivity_files(sens, result, folder, plots, map_parameter)) if sens else None
+    files = (lambda folder: write_sensitivity_files(sens, result, folder, plots, map_parameter, kinds)) if sens else None
     return (write_outputs(result, out_dir, plots=plots, extra_summary=extra, extra_files=files,
                           telemetry_hz=telemetry_hz), sens)
 

@@ -1,8 +1,12 @@
 """Plots of a sweep, written as one folder ``OUT/plots/``:
 
-* ``lap_time_vs_<name>.png``: lap time against each varied parameter, one series per track;
-* ``heatmap_<track>.png``: lap time over a two-parameter grid;
-* ``delta_<track>.png``: the slowest minus the fastest converged point's time over distance.
+* ``lap_time_vs_<name>.png``: lap time against each varied parameter, one series per track and
+  values of the other varied parameters (named in the legend);
+* ``heatmap_<track>.png``: lap time over a two-parameter grid, the time written in each cell;
+* ``delta_<track>.png``: the slowest minus the fastest converged point's time over distance, the
+  corners numbered (:func:`ocp.plots.corner_labels`).
+
+Axes name each parameter with its unit (``CarParams`` field metadata).
 """
 from __future__ import annotations
 
@@ -12,7 +16,7 @@ import numpy as np
 
 from mphub_sym.atomic import StagingFolder
 
-from .plots import _pyplot, _save
+from .plots import _pyplot, _save, _title_pad, centre_line_corners, corner_labels
 
 __all__ = ["write_plots", "time_delta"]
 
@@ -31,43 +35,73 @@ def _slug(text: str) -> str:
     return "".join(c if c.isalnum() or c in "._-" else "_" for c in text)
 
 
-def _vs_parameter(plt, df, name: str, path: Path) -> None:
-    fig, ax = plt.subplots(figsize=(7, 4.5))
-    for track, rows in df.groupby("track", sort=False):
+def _with_unit(name: str) -> str:
+    """``Cl (-)``, ``m (kg)``: a car parameter with its unit."""
+    from mphub_sym.params import CarParams
+    unit = CarParams.units().get(name)
+    return f"{name} ({unit})" if unit else name
+
+
+def _vs_parameter(plt, df, names, name: str, path: Path) -> None:
+    """Lap time against ``name``: a series (markers joined by a line) per track and per value of
+    the other varied parameters ``names``."""
+    others = [n for n in names if n != name]
+    fig, ax = plt.subplots(figsize=(8, 4.5))
+    for key, rows in df.groupby(["track"] + others, sort=True):
+        key = key if isinstance(key, tuple) else (key,)
         rows = rows.sort_values(name)
-        ax.plot(rows[name], rows["lap_time_s"], "o", label=track)
-    ax.set_xlabel(name)
+        label = ", ".join([str(key[0])] + [f"{n} = {v:.4g} {_unit(n)}".rstrip() for n, v in zip(others, key[1:])])
+        ax.plot(rows[name], rows["lap_time_s"], "o-", ms=4, lw=1, label=label)
+    ax.set_xlabel(_with_unit(name))
     ax.set_ylabel("lap time (s)")
     ax.set_title(f"lap time against {name}")
-    ax.legend()
+    ax.grid(alpha=0.3)
+    ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0, fontsize=8)
     _save(fig, path)
+
+
+def _unit(name: str) -> str:
+    from mphub_sym.params import CarParams
+    unit = CarParams.units().get(name, "")
+    return "" if unit == "-" else unit
 
 
 def _heatmap(plt, rows, names, track: str, path: Path) -> None:
     a, b = names
     table = rows.pivot_table(index=b, columns=a, values="lap_time_s", aggfunc="first")
+    values = table.to_numpy(dtype=float)
     fig, ax = plt.subplots(figsize=(7, 5))
-    im = ax.imshow(table.to_numpy(dtype=float), origin="lower", aspect="auto", cmap="viridis")
+    im = ax.imshow(values, origin="lower", aspect="auto", cmap="viridis")
     ax.set_xticks(range(table.shape[1]), [f"{v:.4g}" for v in table.columns])
     ax.set_yticks(range(table.shape[0]), [f"{v:.4g}" for v in table.index])
-    ax.set_xlabel(a)
-    ax.set_ylabel(b)
+    middle = np.nanmean(values) if np.isfinite(values).any() else 0.0
+    for (i, j), v in np.ndenumerate(values):
+        if np.isfinite(v):
+            ax.text(j, i, f"{v:.3f}", ha="center", va="center", fontsize=8,
+                    color="k" if v > middle else "w")
+    ax.set_xlabel(_with_unit(a))
+    ax.set_ylabel(_with_unit(b))
     fig.colorbar(im, ax=ax, label="lap time (s)")
-    ax.set_title(f"{track}: lap time")
+    ax.set_title(f"{track}: lap time (s)")
     _save(fig, path)
 
 
 def _delta(plt, out: Path, rows, track: str, path: Path) -> None:
+    from .racing_line import load_racing_line
     fast = rows.loc[rows["lap_time_s"].idxmin()]
     slow = rows.loc[rows["lap_time_s"].idxmax()]
-    s, dt = time_delta(*(out / r["folder"] / "racing_line.json" for r in (fast, slow)))
+    fast_json, slow_json = (out / r["folder"] / "racing_line.json" for r in (fast, slow))
+    s, dt = time_delta(fast_json, slow_json)
+    tr = load_racing_line(fast_json)["track"]
+    length = float(np.sum(np.hypot(np.diff(tr["x_m"], append=tr["x_m"][0]), np.diff(tr["y_m"], append=tr["y_m"][0]))))
     fig, ax = plt.subplots(figsize=(9, 4))
+    rows_used = corner_labels(ax, centre_line_corners(tr["x_m"], tr["y_m"], s, max(length, s[-1])))
     ax.plot(s, dt)
     ax.axhline(0.0, color="0.5", lw=0.8)
-    ax.set_xlabel("s (m)")
-    ax.set_ylabel("time delta (s)")
+    ax.set_xlabel("distance along the centre line s (m); corners shaded")
+    ax.set_ylabel("time delta (s; > 0: the slower point behind)")
     ax.set_title(f"{track}: {slow['folder'].rsplit('/', 1)[-1]} ({slow['lap_time_s']:.3f} s) minus "
-                 f"{fast['folder'].rsplit('/', 1)[-1]} ({fast['lap_time_s']:.3f} s)")
+                 f"{fast['folder'].rsplit('/', 1)[-1]} ({fast['lap_time_s']:.3f} s)", pad=_title_pad(rows_used))
     _save(fig, path)
 
 
@@ -78,7 +112,7 @@ def write_plots(out: Path, plan, df) -> Path:
     conv = df[df["converged"]]
     with StagingFolder(Path(out) / "plots") as staging:
         for name in plan.names if len(conv) else ():
-            _vs_parameter(plt, conv, name, staging.path / f"lap_time_vs_{_slug(name)}.png")
+            _vs_parameter(plt, conv, plan.names, name, staging.path / f"lap_time_vs_{_slug(name)}.png")
         for track, rows in conv.groupby("track", sort=False):
             if len(plan.names) == 2 and plan.spec.sampling == "grid":
                 _heatmap(plt, rows, plan.names, track, staging.path / f"heatmap_{_slug(track)}.png")

@@ -14,7 +14,7 @@ from mphub_sym.cli import main as mphub_main
 from mphub_sym import tum_racecar
 from ocp.checks import geometric_lap_time, interval_defects, limit_report, resimulate, time_domain_defects
 from ocp.problem import COS_FLOOR, D_FLOOR_N, HEADROOM_EPS
-from ocp.racing_line import JSON_LINE_FIELDS, OPTIONAL_LINE_FIELDS
+from ocp.racing_line import JSON_LINE_FIELDS, OPTIONAL_LINE_FIELDS, WHEELS, wheel_columns
 
 STEP_M = 8.0
 REFERENCE_LAP_S = 60.125051
@@ -206,9 +206,9 @@ def test_outputs_follow_the_racing_line_schema(lap, tmp_path):
     for name in ("racing_line.csv", "racing_line.json", "summary.json", "racing_line.png", "profiles.png", "gg.png"):
         assert paths[name].is_file() and paths[name].stat().st_size > 0
     doc = json.loads(paths["racing_line.json"].read_text())
-    assert doc["schema"] == "mphub.racing_line/1"
+    assert doc["schema"] == "mphub.racing_line/2"
     assert set(doc) == {"schema", "lap_time_s", "status", "car", "car_params", "track", "viaduct", "line"}
-    assert set(doc["line"]) == set(JSON_LINE_FIELDS + OPTIONAL_LINE_FIELDS)
+    assert set(doc["line"]) == set(JSON_LINE_FIELDS + OPTIONAL_LINE_FIELDS) | set(wheel_columns())
     N = lap.n_intervals
     assert all(len(v) == N for v in doc["line"].values())
     assert doc["line"]["s_m"][0] == 0 and doc["line"]["s_m"][-1] < lap.track.length
@@ -221,6 +221,52 @@ def test_outputs_follow_the_racing_line_schema(lap, tmp_path):
         assert key in summary
     back = ocp.RacingLine.from_json(paths["racing_line.json"])
     assert np.allclose(back.vx_mps, lap.racing_line.vx_mps)
+    assert np.array_equal(back.Fz_N, lap.racing_line.Fz_N) and np.array_equal(back.util, lap.racing_line.util)
+
+
+def test_pandas_reads_racing_line_csv_with_its_defaults(lap, tmp_path):
+    import pandas as pd
+    path = lap.racing_line.to_csv(tmp_path / "racing_line.csv")
+    df = pd.read_csv(path)
+    line = lap.racing_line
+    assert list(df.columns[:3]) == ["s_m", "t_s", "x_m"] and len(df) == line.s_m.size
+    assert {f"{q}_{w}{u}" for q, u in (("Fz", "_N"), ("Fx", "_N"), ("Fy", "_N"), ("alpha", "_rad"), ("util", ""))
+            for w in WHEELS} <= set(df.columns)
+    assert np.allclose(df["vx_mps"], line.vx_mps, rtol=1e-8)
+    assert np.allclose(df["Fz_RL_N"], line.Fz_N[2], rtol=1e-8)     # row RL of the 4 x N array
+    assert np.allclose(df["util_FR"], line.util[1], rtol=1e-8)
+
+
+@pytest.mark.parametrize("which", ["lap", "limited_lap"])
+def test_wheel_loads_add_up_to_weight_plus_downforce_at_every_node(which, request):
+    """Independent of the model's code: m g + 1/2 rho Cl A v^2 from the car's numbers and the
+    node's speed (no wheel lifts on a lap)."""
+    result = request.getfixturevalue(which)
+    line, c = result.racing_line, result.car
+    load = c.m * c.g + 0.5 * c.rho * c.Cl * c.A * (line.vx_mps ** 2 + line.vy_mps ** 2)
+    assert np.max(np.abs(line.Fz_N.sum(axis=0) - load) / load) <= 1e-9
+    assert line.Fz_N.min() > 0
+
+
+@pytest.mark.parametrize("which", ["lap", "limited_lap"])
+def test_wheel_utilisation_stays_within_the_friction_ellipse(which, request):
+    """util = |F| / D <= 1, up to the ellipse's smoothing sqrt(1 + HEADROOM_EPS) and IPOPT's
+    tolerance, and it reaches the limit somewhere (a lap at the grip limit)."""
+    result = request.getfixturevalue(which)
+    line, c = result.racing_line, result.car
+    assert line.util.max() <= np.sqrt(1 + HEADROOM_EPS) + 1e-6
+    assert line.util.max() >= 0.99
+    from mphub_sym.tyre import ellipse_radius
+    D = np.maximum(np.array(ellipse_radius(line.Fz_N, c.mu, c.k_load, c.Fz0, c.ellipse_load_sensitivity)), D_FLOOR_N)
+    assert np.allclose(line.util, np.hypot(line.Fx_N, line.Fy_N) / D, rtol=1e-9, atol=1e-12)
+    peak = ocp.LapProblem(result.track, c).peak_slip_angles()        # the slip limit, front and rear
+    assert np.all(np.abs(line.alpha_rad) <= np.repeat(peak, 2)[:, None] * (1 + 1e-6))
+
+
+def test_an_old_racing_line_json_reads_without_wheel_channels(repo_root):
+    old = ocp.RacingLine.from_json(repo_root / "tests" / "data" / "racing_line_default.json")
+    assert not old.has_wheels and old.Fz_N is None
+    assert "Fz_FL_N" not in old.channels() and "vx_mps" in old.channels()
 
 
 def test_friction_ellipse_radius_follows_the_cars_load_sensitivity():

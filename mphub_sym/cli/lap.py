@@ -69,6 +69,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="also write the lap time's derivatives to every car parameter (sensitivities.json, "
                              ".csv, plots) and print the top 10; MAP_PARAM names the parameter of the track map "
                              "(default: the top-ranked one)")
+    parser.add_argument("--kinds", type=_kinds, default=None, metavar="LIST",
+                        help="with --sensitivities: the parameter kinds to print and plot, setup first, e.g. "
+                             "setup,environment,model or all (default setup: what a team changes; every "
+                             "parameter is in sensitivities.json and .csv whatever this says)")
 
 
 def _car_parameter(text: str) -> str:
@@ -77,6 +81,15 @@ def _car_parameter(text: str) -> str:
     if text and text not in CarParams.names():
         raise argparse.ArgumentTypeError(f"unknown car parameter {text!r} (mphub car --show seed lists them)")
     return text
+
+
+def _kinds(text: str) -> tuple[str, ...]:
+    """``--kinds`` argument: a comma-separated list of parameter kinds, or ``all``."""
+    from ocp.sensitivities import parse_kinds
+    try:
+        return parse_kinds(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
 
 
 def load_track_arg(args):
@@ -146,6 +159,8 @@ def lap_inputs(args) -> LapInputs:
     """Check every input of ``mphub lap`` before any work; :class:`UsageError` on the first problem."""
     import ocp
     from ocp.output import LAP_SUMMARY_SCHEMA
+    if args.kinds is not None and args.sensitivities is None:
+        raise UsageError("--kinds chooses the sensitivities shown: it needs --sensitivities")
     out = output_folder(args.out, kinds=(LAP_SUMMARY_SCHEMA, "legacy"))
     track = load_track_arg(args)
     car, label, source = load_car_arg(args.car)
@@ -187,11 +202,12 @@ def run(args) -> int:
         if result.stopped:
             extra["stopped_by"] = "Ctrl-C (interrupted by the user)"
         if args.sensitivities is not None:
-            from ocp.sensitivities import report_lines, write_outputs_with_sensitivities
+            from ocp.sensitivities import DEFAULT_KINDS, report_lines, write_outputs_with_sensitivities
+            kinds = args.kinds or DEFAULT_KINDS
             paths, sens = write_outputs_with_sensitivities(result, inp.out, plots=not args.no_plots, extra_summary=extra,
                                                            map_parameter=args.sensitivities or None,
-                                                           telemetry_hz=args.rate)
-            for line in report_lines(sens) if sens is not None else ["no sensitivities: no multipliers"]:
+                                                           telemetry_hz=args.rate, kinds=kinds)
+            for line in report_lines(sens, kinds=kinds) if sens is not None else ["no sensitivities: no multipliers"]:
                 say(line)
         else:
             paths = ocp.write_outputs(result, inp.out, plots=not args.no_plots, extra_summary=extra,
