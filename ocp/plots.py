@@ -58,8 +58,9 @@ def _edges(ax, track, colour) -> None:
 
 def map_marks(ax, track) -> None:
     """On a track map: the start/finish line across the track at ``s = 0``, an arrow along the
-    centre line in the driving direction just after it, the corner numbers outside each corner's
-    middle (:func:`place_labels`) and the legend of the edges and these marks. Call it once the
+    centre line in the driving direction just after it, the corner numbers beside each corner's
+    middle, outside where there is room, else further out or inside (:func:`place_labels`), and the
+    legend of the edges and these marks. Call it once the
     axes have their final size (after the colour bar)."""
     from .circuits import corner_spans
     xl, yl, xr, yr = track.edges()
@@ -69,7 +70,7 @@ def map_marks(ax, track) -> None:
     ax.annotate("", xy=(arrow["x"][1], arrow["y"][1]), xytext=(arrow["x"][0], arrow["y"][0]), zorder=6,
                 arrowprops={"arrowstyle": "-|>", "color": "tab:red", "lw": 2, "mutation_scale": 16})
     ax.plot([], [], color="tab:red", lw=2, marker=">", label="driving direction")
-    ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.1), ncol=3, fontsize=8, frameon=False)
+    ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.13), ncol=3, fontsize=8, frameon=False)
     ax.figure.canvas.draw()    # the final limits and size: labels are placed in display units
     span = max(np.ptp(xl), np.ptp(yl))
     items = []
@@ -79,8 +80,8 @@ def map_marks(ax, track) -> None:
         out = -np.sign(d["curvature"][0]) or 1.0          # outside of a left-hand corner is right (-n)
         w = d["w_right"][0] if out < 0 else d["w_left"][0]
         nx, ny = -np.sin(d["heading"][0]) * out, np.cos(d["heading"][0]) * out
-        items.append((f"T{i}", [(d["x"][0] + nx * (w + k * 0.03 * span), d["y"][0] + ny * (w + k * 0.03 * span))
-                                for k in (1, 2, 3)]))
+        offsets = [side * (w + k * 0.03 * span) for side in (1, -1) for k in (1, 2, 3, 4, 5)]
+        items.append((f"T{i}", [(d["x"][0] + nx * o, d["y"][0] + ny * o) for o in offsets]))
     place_labels(ax, items, {"xycoords": "data", "fontsize": 7, "ha": "center", "va": "center", "color": "0.1"})
 
 

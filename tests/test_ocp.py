@@ -284,3 +284,45 @@ def test_friction_ellipse_radius_follows_the_cars_load_sensitivity():
         D = np.array([float(mu_effective(0.0, car.mu, car.k_load, car.Fz0)) * f if unloaded
                       else float(peak_force(f, car.mu, car.k_load, car.Fz0)) for f in Fz])
         assert np.array(out["fx"]).ravel() == pytest.approx(Fx / D, rel=1e-12, abs=1e-15)
+
+
+def test_telemetry_mf4_holds_the_same_channels_and_units_as_telemetry_csv(lap, tmp_path):
+    import pandas as pd
+    from asammdf import MDF
+    from ocp.telemetry import write_telemetry
+    rate = 50.0
+    paths = write_telemetry(lap.racing_line, rate, lap.track.length, tmp_path)
+    df = pd.read_csv(paths["telemetry.csv"])
+    assert df.columns[0] == "t_s"
+    assert set(df.columns[1:]) == set(lap.racing_line.channels()) - {"t_s"}
+    t = df["t_s"].to_numpy()
+    assert t[0] == 0.0 and np.allclose(np.diff(t), 1 / rate, rtol=0, atol=1e-12)
+    assert t[-1] < lap.lap_time_s <= t[-1] + 1 / rate          # over the whole lap, its end not repeated
+    assert np.all(np.diff(df["s_m"]) > 0) and df["s_m"].iloc[-1] < lap.track.length
+    units = {"t_s": "s", "vx_mps": "m/s", "ax_mps2": "m/s^2", "kappa_radpm": "rad/m", "Fz_FL_N": "N",
+             "alpha_RR_rad": "rad", "util_FL": "-", "r_radps": "rad/s"}
+    with MDF(paths["telemetry.mf4"]) as mdf:
+        assert mdf.version.startswith("4.")
+        names = {n for n in mdf.channels_db if n not in ("t", "time")}
+        assert names == set(df.columns[1:])
+        for name in df.columns[1:]:
+            sig = mdf.get(name)
+            assert np.array_equal(sig.samples, df[name].to_numpy()), name
+            assert np.array_equal(sig.timestamps, t), name
+            if name in units:
+                assert sig.unit == units[name], name
+
+
+def test_telemetry_holds_the_controls_and_interpolates_the_states_between_nodes(lap):
+    """At a node's time each channel is the node's value; half-way to the next, a state is the
+    mean of the two nodes' and a control the first node's (held over its interval)."""
+    from ocp.telemetry import time_channels
+    line = lap.racing_line
+    k = 10
+    mid = 0.5 * (line.t_s[k] + line.t_s[k + 1])
+    rate = 1.0 / mid                                           # sample 1 falls half-way between nodes k, k + 1
+    ch = time_channels(line, rate, lap.track.length)
+    assert ch["t_s"][1] == pytest.approx(mid, rel=1e-15)
+    assert ch["vx_mps"][1] == pytest.approx(0.5 * (line.vx_mps[k] + line.vx_mps[k + 1]), rel=1e-12)
+    assert ch["Fz_RL_N"][1] == pytest.approx(0.5 * (line.Fz_N[2, k] + line.Fz_N[2, k + 1]), rel=1e-12)
+    assert ch["delta_rad"][1] == line.delta_rad[k] and ch["F_drive_N"][1] == line.F_drive_N[k]

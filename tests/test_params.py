@@ -89,3 +89,30 @@ def test_v_min_at_or_above_v_max_is_refused_on_construction_and_in_raw_vectors()
     with pytest.raises(ValueError, match="v_min"):
         CarParams.check_vectors(P)
     CarParams.check_vectors(P[:, :1])
+
+
+@pytest.mark.parametrize("cls", [CarParams, BridgeParams], ids=["CarParams", "BridgeParams"])
+def test_every_parameter_names_its_kind(cls):
+    from mphub_sym.params import KINDS
+    kinds = cls.kinds()
+    assert set(kinds) == set(cls.names()) and set(kinds.values()) <= set(KINDS)
+
+
+def test_the_kinds_follow_the_rule_in_the_field_docs():
+    """What a team sets is setup; gravity and air are environment; tyre and numerical
+    coefficients (mu included: the tyre-road friction is fitted, not set) and the aero reference
+    area are model."""
+    kinds = CarParams.kinds()
+    for name in ("m", "Cl", "Cd", "aero_balance", "tllt_f", "brake_split_f", "drive_split_f", "h"):
+        assert kinds[name] == "setup", name
+    assert kinds["g"] == kinds["rho"] == "environment"
+    for name in ("B_f", "C_r", "E_f", "mu", "k_load", "Fz0", "vx_min_slip", "A", "ellipse_load_sensitivity"):
+        assert kinds[name] == "model", name
+
+
+def test_a_field_without_a_kind_fails_loudly():
+    from mphub_sym.params import _p
+    with pytest.raises(TypeError, match="kind"):
+        _p("kg", "a new mass")
+    with pytest.raises(ValueError, match="kind must be one of"):
+        _p("kg", "a new mass", kind="tuning")

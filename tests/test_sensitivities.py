@@ -143,7 +143,8 @@ def test_sensitivities_json_follows_the_schema_and_infinite_limits_report_zero()
     assert doc["lap_time_s"] == pytest.approx(lap.lap_time_s)
     assert set(doc["parameters"]) == set(lap.car.names())
     for name, entry in doc["parameters"].items():
-        assert set(entry) == {"value", "unit", "dT_dp", "dT_per_percent_s"}
+        assert set(entry) == {"value", "unit", "kind", "dT_dp", "dT_per_percent_s"}
+        assert entry["kind"] == type(lap.car).field_docs()[name]["kind"]
         assert entry["dT_per_percent_s"] == pytest.approx(entry["dT_dp"] * (entry["value"] or 0) / 100, abs=1e-15)
     assert len(doc["per_interval"]["s_m"]) == lap.n_intervals
     assert set(doc["per_interval"]) == {"s_m", *lap.car.names()}
@@ -222,3 +223,26 @@ def test_sensitivities_match_finite_differences_on_full_circuits(track):
     fd = {name: finite_difference(lap, name) for name in FULL_PARAMS}
     assert compare_with_fd(sens, fd, ACCEPT_REL, ACCEPT_PER_PERCENT_S) == []
     assert compare_with_fd(sens, fd, TIGHT_REL, TIGHT_PER_PERCENT_S) == []
+
+
+def test_ranking_puts_setup_parameters_first_and_shows_the_others_on_request(short_lap):
+    """Each kind's parameters by size, setup first; the printed ranking shows setup only unless
+    asked (g and rho, which no team sets, ranked among them before)."""
+    from mphub_sym.params import KINDS
+    sens = sensitivities(short_lap)
+    ranked = sens.ranked()
+    kinds = [sens.kinds[n] for n in ranked]
+    assert kinds == sorted(kinds, key=KINDS.index)                 # setup, then environment, then model
+    for kind in KINDS:
+        mine = [n for n in ranked if sens.kinds[n] == kind]
+        size = [abs(sens.dT_per_percent_s[sens.index(n)]) for n in mine]
+        assert size == sorted(size, reverse=True), kind
+    assert abs(sens.dT_per_percent_s[sens.index("g")]) > abs(sens.dT_per_percent_s[sens.index("Cl")])
+    printed = [ln.split()[0] for ln in sens_mod.report_lines(sens)[2:] if ln.startswith("  ") and not ln.startswith("  (")]
+    assert printed and all(sens.kinds[n] == "setup" for n in printed if n in sens.names)
+    assert "g" not in printed and "rho" not in printed and "A" not in printed
+    every = [ln.split()[0] for ln in sens_mod.report_lines(sens, kinds=KINDS)[2:] if ln.split()[0] in sens.names]
+    assert every.index("g") > max(every.index(n) for n in every if sens.kinds[n] == "setup")
+    assert sens_mod.parse_kinds("all") == KINDS and sens_mod.parse_kinds("model, setup") == ("model", "setup")
+    with pytest.raises(ValueError, match="unknown parameter kind 'weather'"):
+        sens_mod.parse_kinds("setup,weather")
