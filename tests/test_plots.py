@@ -107,3 +107,38 @@ def test_profiles_show_steer_and_forces_and_name_the_edge_and_the_limit(dense_tr
     fig.canvas.draw()
     assert _overlapping(_corner_texts(axes[0]), fig.canvas.get_renderer()) == []
     plt.close(fig)
+
+
+@pytest.fixture
+def sweep_table():
+    import pandas as pd
+    rows = [{"track": "default", "Cl": cl, "m": m, "lap_time_s": 60 + 2 * (m - 1300) / 100 - 3 * (cl - 1.0)}
+            for cl in (0.9, 1.0, 1.1) for m in (1200.0, 1300.0)]
+    return pd.DataFrame(rows)
+
+
+def _captured(monkeypatch):
+    import ocp.sweep_plots as sp
+    figs = []
+    monkeypatch.setattr(sp, "_save", lambda fig, path: figs.append(fig))
+    return sp, figs
+
+
+def test_sweep_heatmap_has_units_and_the_lap_time_in_every_cell(monkeypatch, sweep_table):
+    sp, figs = _captured(monkeypatch)
+    sp._heatmap(_pyplot(), sweep_table, ("Cl", "m"), "default", None)
+    ax = figs[0].axes[0]
+    assert ax.get_xlabel() == "Cl (-)" and ax.get_ylabel() == "m (kg)"
+    cells = sorted(float(t.get_text()) for t in ax.texts)
+    assert cells == sorted(round(v, 3) for v in sweep_table["lap_time_s"])
+    assert figs[0].axes[1].get_ylabel() == "lap time (s)"
+
+
+def test_sweep_line_plot_tells_the_other_parameters_values_apart(monkeypatch, sweep_table):
+    sp, figs = _captured(monkeypatch)
+    sp._vs_parameter(_pyplot(), sweep_table, ("Cl", "m"), "Cl", None)
+    ax = figs[0].axes[0]
+    labels = [t.get_text() for t in ax.get_legend().get_texts()]
+    assert labels == ["default, m = 1200 kg", "default, m = 1300 kg"]
+    assert [len(line.get_xdata()) for line in ax.get_lines()] == [3, 3]
+    assert ax.get_xlabel() == "Cl (-)"
