@@ -10,13 +10,14 @@ import pytest
 import ocp
 from mphub_sym.cli import main as mphub_main
 from ocp.compare import TrackMismatch, compare_lines, load_line_record
-from ocp.racing_line import SCHEMA
+from ocp.racing_line import READ_SCHEMAS
 
 TRACK = "rounded_rectangle"
 
 
 def constant_speed_line(track, v: float, n_nodes: int, car: str) -> dict:
-    """A ``mphub.racing_line/1`` document of a lap on the centre line at constant speed ``v``."""
+    """A ``mphub.racing_line/1`` document (no per-wheel channels: the old files are read too) of a
+    lap on the centre line at constant speed ``v``."""
     s = np.arange(n_nodes) * track.length / n_nodes
     d = track.at(s)
     z = np.zeros_like(s)
@@ -24,7 +25,7 @@ def constant_speed_line(track, v: float, n_nodes: int, car: str) -> dict:
             "kappa_radpm": d["curvature"], "vx_mps": z + v, "vy_mps": z, "r_radps": v * d["curvature"],
             "ax_mps2": z, "ay_mps2": v * v * d["curvature"], "n_m": z, "xi_rad": z, "delta_rad": z,
             "F_drive_N": z, "F_brake_N": z}
-    return {"schema": SCHEMA, "lap_time_s": track.length / v, "status": "synthetic", "car": car, "car_params": {},
+    return {"schema": READ_SCHEMAS[0], "lap_time_s": track.length / v, "status": "synthetic", "car": car, "car_params": {},
             "track": {"name": track.name, "x_m": d["x"].tolist(), "y_m": d["y"].tolist(),
                       "w_tr_right_m": d["w_right"].tolist(), "w_tr_left_m": d["w_left"].tolist()},
             "viaduct": None, "line": {k: np.asarray(v_).tolist() for k, v_ in line.items()}}
