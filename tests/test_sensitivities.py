@@ -178,13 +178,14 @@ def test_mphub_lap_sensitivities_writes_the_files_and_prints_the_top_ten(tmp_pat
                  "sensitivity_map.png", "racing_line.json", "summary.json"):
         assert (out / name).is_file(), name
     doc = json.loads((out / "sensitivities.json").read_text())
-    top = sorted(doc["parameters"], key=lambda n: -abs(doc["parameters"][n]["dT_per_percent_s"]))[:10]
+    setup = [n for n in doc["parameters"] if doc["parameters"][n]["kind"] == "setup"]
+    top = sorted(setup, key=lambda n: -abs(doc["parameters"][n]["dT_per_percent_s"]))[:10]
     table = text[text.index("lap-time sensitivities"):]
     rows = [ln.split()[0] for ln in table.splitlines()[2:12]]
-    assert rows == top
+    assert rows == top                                          # the setup parameters by default
     assert "kg" in table and " s" in table                      # units of the values and of the change
     csv_rows = (out / "sensitivities.csv").read_text().splitlines()
-    assert csv_rows[0].startswith("parameter,unit,value,dT_dp") and len(csv_rows) == 1 + len(doc["parameters"])
+    assert csv_rows[0].startswith("parameter,kind,unit,value,dT_dp") and len(csv_rows) == 1 + len(doc["parameters"])
     summary = json.loads((out / "summary.json").read_text())
     assert summary["sensitivities"]["reliable"] is True
 
