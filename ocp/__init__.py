@@ -22,7 +22,7 @@ from .default_track import default_track   # the function (same name as its modu
 from .sweep import sweep                   # the function (same name as its light module)
 
 _NAMES = {
-    "LapResult": "lap", "solve_lap": "lap", "check_lap_inputs": "lap", "STEP_RANGE_M": "lap",
+    "LapResult": "lap", "solve_lap": "lap", "check_lap_inputs": "lap", "STEP_RANGE_M": "lap", "wheel_channels": "lap",
     "MAX_INTERVALS": "lap",
     "LapProblem": "problem", "lap_model": "problem", "time_per_distance": "problem",
     "SCHEMA": "racing_line", "RacingLine": "racing_line", "RacingLineError": "racing_line",
@@ -32,6 +32,7 @@ _NAMES = {
     "find_circuit": "circuits",
     "RadauCollocation": "transcription",
     "write_outputs": "output",
+    "write_telemetry": "telemetry", "time_channels": "telemetry",
     "interval_defects": "checks", "resimulate": "checks",
     "SweepSpec": "sweep_spec", "SweepSpecError": "sweep_spec",
     "sensitivities": "sensitivities", "Sensitivities": "sensitivities",

@@ -326,3 +326,16 @@ def test_telemetry_holds_the_controls_and_interpolates_the_states_between_nodes(
     assert ch["vx_mps"][1] == pytest.approx(0.5 * (line.vx_mps[k] + line.vx_mps[k + 1]), rel=1e-12)
     assert ch["Fz_RL_N"][1] == pytest.approx(0.5 * (line.Fz_N[2, k] + line.Fz_N[2, k + 1]), rel=1e-12)
     assert ch["delta_rad"][1] == line.delta_rad[k] and ch["F_drive_N"][1] == line.F_drive_N[k]
+
+
+def test_mphub_lap_rate_writes_the_telemetry_at_the_default_rate(tmp_path, capsys):
+    import pandas as pd
+    out = tmp_path / "lap"
+    code = mphub_main(["lap", "--track", "rounded_rectangle", "--step", "8", "--rate", "--no-plots", "--quiet",
+                       "--out", str(out)])
+    assert code == 0
+    assert "telemetry.csv" in capsys.readouterr().out
+    df = pd.read_csv(out / "telemetry.csv")
+    lap_time = json.loads((out / "summary.json").read_text())["lap_time_s"]
+    assert len(df) == int(np.ceil(lap_time * 100.0)) and df["t_s"].iloc[1] == 0.01     # 100 Hz
+    assert (out / "telemetry.mf4").stat().st_size > 0
