@@ -27,6 +27,7 @@ CAR_LIMIT = "car's limit (half its width inside the edge)"
 LABEL_ROWS = 3
 """Rows of corner labels above a distance axis before a label is left out."""
 _ROW_PT = 9.0
+_BASE_PT = 3.0
 
 
 def _pyplot():
@@ -110,19 +111,24 @@ def place_labels(ax, items, style: dict) -> list:
 def corner_labels(ax, track, shade: bool = True) -> int:
     """Number the corners T1, T2, ... (:func:`ocp.circuits.corner_spans` of ``track``) above a
     distance axis (``0`` to ``track.length``, set here), each at its corner's middle, on up to
-    :data:`LABEL_ROWS` rows so that no two labels overlap; ``shade`` greys the corners. Returns
-    the rows used (to pad the title)."""
+    :data:`LABEL_ROWS` rows so that no two labels overlap; ``shade`` greys the corners, else a
+    bar along the top of the axes spans each (the plot shades something else). Returns the rows
+    used (to pad the title)."""
     from .circuits import corner_spans
     spans = corner_spans(track)
     if shade:
         _shade_corners(ax, track)
+    for a, b in spans if not shade else ():
+        for lo, hi in ([(a, b)] if b > a else [(a, track.length), (0.0, b)]):
+            ax.plot([lo, hi], [1.0, 1.0], transform=ax.get_xaxis_transform(), color="0.35", lw=3,
+                    solid_capstyle="butt", clip_on=False)
     ax.set_xlim(0, track.length)
     ax.figure.canvas.draw()
-    items = [(f"T{i}", [((mid, 1.0), (0.0, 2.0 + _ROW_PT * row)) for row in range(LABEL_ROWS)])
+    items = [(f"T{i}", [((mid, 1.0), (0.0, _BASE_PT + _ROW_PT * row)) for row in range(LABEL_ROWS)])
              for i, mid in enumerate(((a + ((b - a) % track.length) / 2) % track.length for a, b in spans), 1)]
     placed = place_labels(ax, items, {"xycoords": ax.get_xaxis_transform(), "textcoords": "offset points",
                                       "ha": "center", "va": "bottom", "fontsize": 7})
-    return 1 + max((int(round((t.xyann[1] - 2.0) / _ROW_PT)) for t in placed), default=0)
+    return 1 + max((int(round((t.xyann[1] - _BASE_PT) / _ROW_PT)) for t in placed), default=0)
 
 
 def _shade_corners(ax, track) -> None:
@@ -143,7 +149,7 @@ def centre_line_corners(x, y, s, length_m: float):
 
 
 def _title_pad(rows: int) -> float:
-    return 4.0 + _ROW_PT * rows
+    return _BASE_PT + 2.0 + _ROW_PT * rows
 
 
 def plot_profiles(result, axes) -> None:
@@ -367,7 +373,8 @@ def plot_comparison(cmp, out_dir) -> dict[str, Path]:
     for lb in cmp.labels[1:]:
         ax.plot(cmp.s_m, cmp.delta_s[lb], label=f"{lb} - {ref}")
     ax.axhline(0, color="k", lw=0.6)
-    ax.set_xlabel("distance along the centre line s (m); corners grey, braking zones red")
+    ax.set_xlabel("distance along the centre line s (m); the line's corners grey, braking zones red; "
+                  "T1, T2, ...: the track's corners")
     ax.set_ylabel(f"time delta to {ref} (s; > 0: behind)")
     ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0, fontsize=8)
     ax.grid(alpha=0.3)
@@ -385,7 +392,8 @@ def plot_comparison(cmp, out_dir) -> dict[str, Path]:
             w = cmp.records[0].track_w
             ax.plot(cmp.s_m, w[1], color="0.3", lw=0.8, label=TRACK_EDGE)
             ax.plot(cmp.s_m, -w[0], color="0.3", lw=0.8)
-        ax.set_xlabel("distance along the centre line s (m); corners grey, braking zones red")
+        ax.set_xlabel("distance along the centre line s (m); the line's corners grey, braking zones red; "
+                      "T1, T2, ...: the track's corners")
         ax.set_ylabel(ylabel)
         ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0, fontsize=8)
         ax.grid(alpha=0.3)
