@@ -24,7 +24,7 @@ __all__ = ["cache_folder", "line_key", "find", "store"]
 
 _MODEL_SOURCES = ("mphub_sym/car.py", "mphub_sym/tyre.py", "mphub_sym/aero.py", "mphub_sym/params.py",
                   "mphub_sym/registry.py", "mphub_sym/integrate.py", "ocp/problem.py", "ocp/transcription.py",
-                  "ocp/lap.py", "ocp/track.py")
+                  "ocp/lap.py", "ocp/track.py", "ocp/racing_line.py")
 
 
 def cache_folder() -> Path:
