@@ -222,7 +222,9 @@ class CarParams(_ParamSet):
     """Double-track race car: body, tyres, aero, load transfer and actuator limits (SI units).
 
     The demo's actuator layer (``thr``, ``hb``) uses only the friction ellipse; the lap-time
-    actuator layer (drive and brake forces) also uses the force, power and rate limits.
+    actuator layer (drive and brake forces) also uses the force, power and rate limits. Each
+    field's kind (last in its line below: ``setup``, ``environment`` or ``model``) follows the rule
+    of :data:`KINDS`: what the team sets on the car, what the car meets, what the model fits.
     """
 
     m: float = _p("kg", "vehicle mass", 0, lo_open=True, kind="setup")
@@ -468,8 +470,8 @@ def car_by_name(name: str) -> CarParams:
 
 
 def car_toml(name: str = "seed") -> str:
-    """A complete TOML file of a named car, every field with its unit, range and meaning as a
-    comment, ready to edit and load with ``load_car_toml`` (``mphub car --show NAME``)."""
+    """A complete TOML file of a named car, every field with its unit, range, meaning and kind as
+    a comment, ready to edit and load with ``load_car_toml`` (``mphub car --show NAME``)."""
     car = _CAR_SETS[name]()
     docs = CarParams.field_docs()
     lines = [f"# mphub-sym car: {name} (every field of mphub_sym.CarParams, SI units).",
@@ -479,6 +481,6 @@ def car_toml(name: str = "seed") -> str:
         m = docs[key]
         v = getattr(car, key)
         value = "inf" if v == _INF else repr(float(v))
-        lines.append(f"# {m['doc']} [{m['unit']}], range {range_text(m)}")
+        lines.append(f"# {m['doc']} [{m['unit']}], range {range_text(m)}, {m['kind']}")
         lines.append(f"{key} = {value}")
     return "\n".join(lines) + "\n"

@@ -16,7 +16,7 @@ import numpy as np
 
 from mphub_sym.atomic import StagingFolder, atomic_write_text, check_result_folder
 
-from .racing_line import SCHEMA
+from .racing_line import READ_SCHEMAS, SCHEMA
 
 __all__ = ["write_outputs", "write_lap_files", "racing_line_json", "viaduct_of", "result_target",
            "LAP_SUMMARY_SCHEMA", "VIADUCT_SPANS", "VIADUCT_SPAN_M", "UNCONVERGED"]
@@ -39,11 +39,12 @@ def viaduct_of(track) -> dict | None:
 
 
 def racing_line_json(result) -> dict:
-    """The ``mphub.racing_line/2`` document of a :class:`~ocp.lap.LapResult`."""
+    """The ``mphub.racing_line/2`` document of a :class:`~ocp.lap.LapResult` (``/1`` for a line
+    without per-wheel channels, e.g. one read from a ``/1`` file)."""
     tr = result.track
     d = tr.at(result.racing_line.s_m)
     return {
-        "schema": SCHEMA,
+        "schema": SCHEMA if result.racing_line.has_wheels else READ_SCHEMAS[0],
         "lap_time_s": float(result.lap_time_s),
         "status": result.status,
         "car": result.car_name,
