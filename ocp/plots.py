@@ -72,6 +72,7 @@ def map_marks(ax, track) -> None:
                 arrowprops={"arrowstyle": "-|>", "color": "tab:red", "lw": 2, "mutation_scale": 16})
     ax.plot([], [], color="tab:red", lw=2, marker=">", label="driving direction")
     ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.13), ncol=3, fontsize=8, frameon=False)
+    ax.margins(0.08)           # room for the corner numbers outside the outermost corners
     ax.figure.canvas.draw()    # the final limits and size: labels are placed in display units
     span = max(np.ptp(xl), np.ptp(yl))
     items = []
