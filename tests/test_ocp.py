@@ -14,7 +14,7 @@ from mphub_sym.cli import main as mphub_main
 from mphub_sym import tum_racecar
 from ocp.checks import geometric_lap_time, interval_defects, limit_report, resimulate, time_domain_defects
 from ocp.problem import COS_FLOOR, D_FLOOR_N, HEADROOM_EPS
-from ocp.racing_line import JSON_LINE_FIELDS, OPTIONAL_LINE_FIELDS
+from ocp.racing_line import JSON_LINE_FIELDS, OPTIONAL_LINE_FIELDS, WHEELS, wheel_columns
 
 STEP_M = 8.0
 REFERENCE_LAP_S = 60.125051
@@ -206,9 +206,9 @@ def test_outputs_follow_the_racing_line_schema(lap, tmp_path):
     for name in ("racing_line.csv", "racing_line.json", "summary.json", "racing_line.png", "profiles.png", "gg.png"):
         assert paths[name].is_file() and paths[name].stat().st_size > 0
     doc = json.loads(paths["racing_line.json"].read_text())
-    assert doc["schema"] == "mphub.racing_line/1"
+    assert doc["schema"] == "mphub.racing_line/2"
     assert set(doc) == {"schema", "lap_time_s", "status", "car", "car_params", "track", "viaduct", "line"}
-    assert set(doc["line"]) == set(JSON_LINE_FIELDS + OPTIONAL_LINE_FIELDS)
+    assert set(doc["line"]) == set(JSON_LINE_FIELDS + OPTIONAL_LINE_FIELDS) | set(wheel_columns())
     N = lap.n_intervals
     assert all(len(v) == N for v in doc["line"].values())
     assert doc["line"]["s_m"][0] == 0 and doc["line"]["s_m"][-1] < lap.track.length
@@ -221,6 +221,52 @@ def test_outputs_follow_the_racing_line_schema(lap, tmp_path):
         assert key in summary
     back = ocp.RacingLine.from_json(paths["racing_line.json"])
     assert np.allclose(back.vx_mps, lap.racing_line.vx_mps)
+    assert np.array_equal(back.Fz_N, lap.racing_line.Fz_N) and np.array_equal(back.util, lap.racing_line.util)
+
+
+def test_pandas_reads_racing_line_csv_with_its_defaults(lap, tmp_path):
+    import pandas as pd
+    path = lap.racing_line.to_csv(tmp_path / "racing_line.csv")
+    df = pd.read_csv(path)
+    line = lap.racing_line
+    assert list(df.columns[:3]) == ["s_m", "t_s", "x_m"] and len(df) == line.s_m.size
+    assert {f"{q}_{w}{u}" for q, u in (("Fz", "_N"), ("Fx", "_N"), ("Fy", "_N"), ("alpha", "_rad"), ("util", ""))
+            for w in WHEELS} <= set(df.columns)
+    assert np.allclose(df["vx_mps"], line.vx_mps, rtol=1e-8)
+    assert np.allclose(df["Fz_RL_N"], line.Fz_N[2], rtol=1e-8)     # row RL of the 4 x N array
+    assert np.allclose(df["util_FR"], line.util[1], rtol=1e-8)
+
+
+@pytest.mark.parametrize("which", ["lap", "limited_lap"])
+def test_wheel_loads_add_up_to_weight_plus_downforce_at_every_node(which, request):
+    """Independent of the model's code: m g + 1/2 rho Cl A v^2 from the car's numbers and the
+    node's speed (no wheel lifts on a lap)."""
+    result = request.getfixturevalue(which)
+    line, c = result.racing_line, result.car
+    load = c.m * c.g + 0.5 * c.rho * c.Cl * c.A * (line.vx_mps ** 2 + line.vy_mps ** 2)
+    assert np.max(np.abs(line.Fz_N.sum(axis=0) - load) / load) <= 1e-9
+    assert line.Fz_N.min() > 0
+
+
+@pytest.mark.parametrize("which", ["lap", "limited_lap"])
+def test_wheel_utilisation_stays_within_the_friction_ellipse(which, request):
+    """util = |F| / D <= 1, up to the ellipse's smoothing sqrt(1 + HEADROOM_EPS) and IPOPT's
+    tolerance, and it reaches the limit somewhere (a lap at the grip limit)."""
+    result = request.getfixturevalue(which)
+    line, c = result.racing_line, result.car
+    assert line.util.max() <= np.sqrt(1 + HEADROOM_EPS) + 1e-6
+    assert line.util.max() >= 0.99
+    from mphub_sym.tyre import ellipse_radius
+    D = np.maximum(np.array(ellipse_radius(line.Fz_N, c.mu, c.k_load, c.Fz0, c.ellipse_load_sensitivity)), D_FLOOR_N)
+    assert np.allclose(line.util, np.hypot(line.Fx_N, line.Fy_N) / D, rtol=1e-9, atol=1e-12)
+    peak = ocp.LapProblem(result.track, c).peak_slip_angles()        # the slip limit, front and rear
+    assert np.all(np.abs(line.alpha_rad) <= np.repeat(peak, 2)[:, None] * (1 + 1e-6))
+
+
+def test_an_old_racing_line_json_reads_without_wheel_channels(repo_root):
+    old = ocp.RacingLine.from_json(repo_root / "tests" / "data" / "racing_line_default.json")
+    assert not old.has_wheels and old.Fz_N is None
+    assert "Fz_FL_N" not in old.channels() and "vx_mps" in old.channels()
 
 
 def test_friction_ellipse_radius_follows_the_cars_load_sensitivity():
@@ -238,3 +284,58 @@ def test_friction_ellipse_radius_follows_the_cars_load_sensitivity():
         D = np.array([float(mu_effective(0.0, car.mu, car.k_load, car.Fz0)) * f if unloaded
                       else float(peak_force(f, car.mu, car.k_load, car.Fz0)) for f in Fz])
         assert np.array(out["fx"]).ravel() == pytest.approx(Fx / D, rel=1e-12, abs=1e-15)
+
+
+def test_telemetry_mf4_holds_the_same_channels_and_units_as_telemetry_csv(lap, tmp_path):
+    import pandas as pd
+    from asammdf import MDF
+    from ocp.telemetry import write_telemetry
+    rate = 50.0
+    paths = write_telemetry(lap.racing_line, rate, lap.track.length, tmp_path)
+    df = pd.read_csv(paths["telemetry.csv"])
+    assert df.columns[0] == "t_s"
+    assert set(df.columns[1:]) == set(lap.racing_line.channels()) - {"t_s"}
+    t = df["t_s"].to_numpy()
+    assert t[0] == 0.0 and np.allclose(np.diff(t), 1 / rate, rtol=0, atol=1e-12)
+    assert t[-1] < lap.lap_time_s <= t[-1] + 1 / rate          # over the whole lap, its end not repeated
+    assert np.all(np.diff(df["s_m"]) > 0) and df["s_m"].iloc[-1] < lap.track.length
+    units = {"t_s": "s", "vx_mps": "m/s", "ax_mps2": "m/s^2", "kappa_radpm": "rad/m", "Fz_FL_N": "N",
+             "alpha_RR_rad": "rad", "util_FL": "-", "r_radps": "rad/s"}
+    with MDF(paths["telemetry.mf4"]) as mdf:
+        assert mdf.version.startswith("4.")
+        names = {n for n in mdf.channels_db if n not in ("t", "time")}
+        assert names == set(df.columns[1:])
+        for name in df.columns[1:]:
+            sig = mdf.get(name)
+            assert np.array_equal(sig.samples, df[name].to_numpy()), name
+            assert np.array_equal(sig.timestamps, t), name
+            if name in units:
+                assert sig.unit == units[name], name
+
+
+def test_telemetry_holds_the_controls_and_interpolates_the_states_between_nodes(lap):
+    """At a node's time each channel is the node's value; half-way to the next, a state is the
+    mean of the two nodes' and a control the first node's (held over its interval)."""
+    from ocp.telemetry import time_channels
+    line = lap.racing_line
+    k = 10
+    mid = 0.5 * (line.t_s[k] + line.t_s[k + 1])
+    rate = 1.0 / mid                                           # sample 1 falls half-way between nodes k, k + 1
+    ch = time_channels(line, rate, lap.track.length)
+    assert ch["t_s"][1] == pytest.approx(mid, rel=1e-15)
+    assert ch["vx_mps"][1] == pytest.approx(0.5 * (line.vx_mps[k] + line.vx_mps[k + 1]), rel=1e-12)
+    assert ch["Fz_RL_N"][1] == pytest.approx(0.5 * (line.Fz_N[2, k] + line.Fz_N[2, k + 1]), rel=1e-12)
+    assert ch["delta_rad"][1] == line.delta_rad[k] and ch["F_drive_N"][1] == line.F_drive_N[k]
+
+
+def test_mphub_lap_rate_writes_the_telemetry_at_the_default_rate(tmp_path, capsys):
+    import pandas as pd
+    out = tmp_path / "lap"
+    code = mphub_main(["lap", "--track", "rounded_rectangle", "--step", "8", "--rate", "--no-plots", "--quiet",
+                       "--out", str(out)])
+    assert code == 0
+    assert "telemetry.csv" in capsys.readouterr().out
+    df = pd.read_csv(out / "telemetry.csv")
+    lap_time = json.loads((out / "summary.json").read_text())["lap_time_s"]
+    assert len(df) == int(np.ceil(lap_time * 100.0)) and df["t_s"].iloc[1] == 0.01     # 100 Hz
+    assert (out / "telemetry.mf4").stat().st_size > 0

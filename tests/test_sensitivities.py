@@ -143,7 +143,8 @@ def test_sensitivities_json_follows_the_schema_and_infinite_limits_report_zero()
     assert doc["lap_time_s"] == pytest.approx(lap.lap_time_s)
     assert set(doc["parameters"]) == set(lap.car.names())
     for name, entry in doc["parameters"].items():
-        assert set(entry) == {"value", "unit", "dT_dp", "dT_per_percent_s"}
+        assert set(entry) == {"value", "unit", "kind", "dT_dp", "dT_per_percent_s"}
+        assert entry["kind"] == type(lap.car).field_docs()[name]["kind"]
         assert entry["dT_per_percent_s"] == pytest.approx(entry["dT_dp"] * (entry["value"] or 0) / 100, abs=1e-15)
     assert len(doc["per_interval"]["s_m"]) == lap.n_intervals
     assert set(doc["per_interval"]) == {"s_m", *lap.car.names()}
@@ -177,13 +178,14 @@ def test_mphub_lap_sensitivities_writes_the_files_and_prints_the_top_ten(tmp_pat
                  "sensitivity_map.png", "racing_line.json", "summary.json"):
         assert (out / name).is_file(), name
     doc = json.loads((out / "sensitivities.json").read_text())
-    top = sorted(doc["parameters"], key=lambda n: -abs(doc["parameters"][n]["dT_per_percent_s"]))[:10]
+    setup = [n for n in doc["parameters"] if doc["parameters"][n]["kind"] == "setup"]
+    top = sorted(setup, key=lambda n: -abs(doc["parameters"][n]["dT_per_percent_s"]))[:10]
     table = text[text.index("lap-time sensitivities"):]
     rows = [ln.split()[0] for ln in table.splitlines()[2:12]]
-    assert rows == top
+    assert rows == top                                          # the setup parameters by default
     assert "kg" in table and " s" in table                      # units of the values and of the change
     csv_rows = (out / "sensitivities.csv").read_text().splitlines()
-    assert csv_rows[0].startswith("parameter,unit,value,dT_dp") and len(csv_rows) == 1 + len(doc["parameters"])
+    assert csv_rows[0].startswith("parameter,kind,unit,value,dT_dp") and len(csv_rows) == 1 + len(doc["parameters"])
     summary = json.loads((out / "summary.json").read_text())
     assert summary["sensitivities"]["reliable"] is True
 
@@ -222,3 +224,26 @@ def test_sensitivities_match_finite_differences_on_full_circuits(track):
     fd = {name: finite_difference(lap, name) for name in FULL_PARAMS}
     assert compare_with_fd(sens, fd, ACCEPT_REL, ACCEPT_PER_PERCENT_S) == []
     assert compare_with_fd(sens, fd, TIGHT_REL, TIGHT_PER_PERCENT_S) == []
+
+
+def test_ranking_puts_setup_parameters_first_and_shows_the_others_on_request(short_lap):
+    """Each kind's parameters by size, setup first; the printed ranking shows setup only unless
+    asked (g and rho, which no team sets, ranked among them before)."""
+    from mphub_sym.params import KINDS
+    sens = sensitivities(short_lap)
+    ranked = sens.ranked()
+    kinds = [sens.kinds[n] for n in ranked]
+    assert kinds == sorted(kinds, key=KINDS.index)                 # setup, then environment, then model
+    for kind in KINDS:
+        mine = [n for n in ranked if sens.kinds[n] == kind]
+        size = [abs(sens.dT_per_percent_s[sens.index(n)]) for n in mine]
+        assert size == sorted(size, reverse=True), kind
+    assert abs(sens.dT_per_percent_s[sens.index("g")]) > abs(sens.dT_per_percent_s[sens.index("Cl")])
+    printed = [ln.split()[0] for ln in sens_mod.report_lines(sens)[2:] if ln.startswith("  ") and not ln.startswith("  (")]
+    assert printed and all(sens.kinds[n] == "setup" for n in printed if n in sens.names)
+    assert "g" not in printed and "rho" not in printed and "A" not in printed
+    every = [ln.split()[0] for ln in sens_mod.report_lines(sens, kinds=KINDS)[2:] if ln.split()[0] in sens.names]
+    assert every.index("g") > max(every.index(n) for n in every if sens.kinds[n] == "setup")
+    assert sens_mod.parse_kinds("all") == KINDS and sens_mod.parse_kinds("model, setup") == ("model", "setup")
+    with pytest.raises(ValueError, match="unknown parameter kind 'weather'"):
+        sens_mod.parse_kinds("setup,weather")
