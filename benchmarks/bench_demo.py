@@ -74,14 +74,14 @@ process.stdout.write(JSON.stringify(rows));
 """
 
 
-def build_site(folder: Path, track_arg: str | None) -> Path:
-    """The demo of the seed car on ``track_arg`` (default circuit if None) with its optimal line."""
+def build_site(folder: Path, track_arg: str | None, car_arg: str = "seed") -> Path:
+    """The demo of the car ``car_arg`` on ``track_arg`` (default circuit if None) with its optimal line."""
     import ocp
     from codegen import web
-    from mphub_sym import seed_car
+    from mphub_sym import car_by_name
     from mphub_sym.cli.demo import racing_line_for
     track = ocp.default_track() if track_arg is None else ocp.load_track(track_arg)
-    doc, _ = racing_line_for(track, seed_car(), 3.0)
+    doc, _ = racing_line_for(track, car_by_name(car_arg), 3.0, label=str(car_arg))
     web.build(folder, doc)
     return folder
 
@@ -159,6 +159,7 @@ def tap_figures(site: Path) -> list:
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--track", help="track name or CSV (default: the default circuit)")
+    parser.add_argument("--car", default="seed", help="car: seed, tum-racecar or a .toml file (default seed)")
     parser.add_argument("--seconds", type=int, default=8, help="page samples, one per simulated second")
     parser.add_argument("--laps", type=int, default=2, help="self-driving laps in node")
     parser.add_argument("--size", default="1400x900", help="viewport WIDTHxHEIGHT")
@@ -170,7 +171,7 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
     width, height = (int(v) for v in args.size.lower().split("x"))
     with tempfile.TemporaryDirectory() as tmp:
-        site = build_site(Path(tmp) / "demo", args.track)
+        site = build_site(Path(tmp) / "demo", args.track, args.car)
         if args.taps:
             rows = tap_figures(site)
             if args.json:
@@ -185,7 +186,7 @@ def main(argv=None) -> int:
         if args.edit:
             csv = edited_track(site, args.edit, Path(args.out).resolve())
             print(f"edited track written to {csv}")
-            site = build_site(Path(tmp) / "edited", str(csv))
+            site = build_site(Path(tmp) / "edited", str(csv), args.car)
         result = {"laps": lap_figures(site, args.laps)}
         if not args.laps_only:
             result["page"] = page_figures(site, args.seconds, width, height)

@@ -61,10 +61,11 @@ def _registry_function(fn) -> ca.Function:
     raise TypeError(f"expected a casadi.Function or a registry name, got {type(fn).__name__}")
 
 
-def generate(fn, math: str = "exact", prefix: str | None = None) -> CSource:
+def generate(fn, math: str = "exact", prefix: str | None = None, car=None, car_label: str = "seed") -> CSource:
     """C source, header and example of a registry Function (a ``casadi.Function`` or its registry
-    name, e.g. ``"car_step"``); see ``codegen.c_source.generate_source``."""
-    return generate_source(_registry_function(fn), math=math, prefix=prefix)
+    name, e.g. ``"car_step"``), the example set to ``car`` (default the seed car); see
+    ``codegen.c_source.generate_source``."""
+    return generate_source(_registry_function(fn), math=math, prefix=prefix, car=car, car_label=car_label)
 
 
 def _real_array(value, what: str) -> np.ndarray:

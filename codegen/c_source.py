@@ -241,12 +241,13 @@ def _index_macros(fn: ca.Function, i: int, prefix: str) -> list[str]:
     return lines
 
 
-def _default_vector(fn: ca.Function, i: int) -> list[float]:
-    """Example values of input i: the seed car or bridge for parameter inputs, else a gentle state."""
+def _default_vector(fn: ca.Function, i: int, car: CarParams | None = None) -> list[float]:
+    """Example values of input i: the car (default the seed car) or the seed bridge for parameter
+    inputs, else a gentle state."""
     name, n = fn.name_in(i), fn.nnz_in(i)
     if name == "p" and n == CarParams.size():
         from mphub_sym.params import seed_car
-        return list(seed_car().vector())
+        return list((car or seed_car()).vector())
     if name == "pb" and n == BridgeParams.size():
         from mphub_sym.params import seed_bridge
         return list(seed_bridge().vector())
@@ -265,21 +266,23 @@ def _c_number(v: float) -> str:
     return repr(float(v))
 
 
-def _named_assignments(fn: ca.Function, i: int, prefix: str) -> list[str]:
+def _named_assignments(fn: ca.Function, i: int, prefix: str, car: CarParams | None = None,
+                       car_label: str = "seed") -> list[str]:
     """Lines setting input i entry by entry through the header's names (none for an unnamed input)."""
     fields = vector_fields(fn, i)
     if fields is None:
         return []
     name = fn.name_in(i)
-    what = {"p": "the car (seed_car(); edit any line to change it)", "pb": "the viaduct span (seed_bridge())"}
+    what = {"p": f"the car ({car_label}; edit any line to change it)", "pb": "the viaduct span (seed_bridge())"}
     lines = [f"  /* {name}: {what.get(name, 'by name')} */"]
     sets = [f"  {name}[{index_macro(prefix, name, f.name)}] = {_c_number(v)};"
-            for f, v in zip(fields, _default_vector(fn, i))]
+            for f, v in zip(fields, _default_vector(fn, i, car))]
     width = max(map(len, sets))
     return lines + [f"{line:<{width}}  /* [{f.unit}] */" for line, f in zip(sets, fields)]
 
 
-def _example(fn: ca.Function, prefix: str, has_rollout: bool, has_batch: bool) -> str:
+def _example(fn: ca.Function, prefix: str, has_rollout: bool, has_batch: bool, car: CarParams | None = None,
+             car_label: str = "seed") -> str:
     lines = [f"/* {prefix}_example.c: use the generated {fn.name()} from plain C. Build with the line in",
              f"   {prefix}_build.sh. */", "#include <math.h>", "#include <stdio.h>",
              f'#include "{prefix}.h"', "", "int main(void) {"]
@@ -287,10 +290,10 @@ def _example(fn: ca.Function, prefix: str, has_rollout: bool, has_batch: bool) -
         if vector_fields(fn, i) is not None:
             lines.append(f"  static double {fn.name_in(i)}[{prefix.upper()}_SIZE_{fn.name_in(i)}];")
             continue
-        vals = ", ".join(_c_number(v) for v in _default_vector(fn, i))
+        vals = ", ".join(_c_number(v) for v in _default_vector(fn, i, car))
         lines.append(f"  static const double {fn.name_in(i)}[{fn.nnz_in(i)}] = {{{vals}}};")
     for i in range(fn.n_in()):
-        lines += _named_assignments(fn, i, prefix)
+        lines += _named_assignments(fn, i, prefix, car, car_label)
     for i in range(fn.n_out()):
         lines.append(f"  static double {fn.name_out(i)}[{fn.nnz_out(i)}];")
     args = ", ".join([fn.name_in(i) for i in range(fn.n_in())] + [fn.name_out(i) for i in range(fn.n_out())])
@@ -320,7 +323,8 @@ def _example(fn: ca.Function, prefix: str, has_rollout: bool, has_batch: bool) -
     return "\n".join(lines)
 
 
-def generate_source(fn: ca.Function, math: str = "exact", prefix: str | None = None) -> CSource:
+def generate_source(fn: ca.Function, math: str = "exact", prefix: str | None = None, car: CarParams | None = None,
+                    car_label: str = "seed") -> CSource:
     """Generate the C for ``fn``: the single call (always), and for an SX Function with dense I/O the
     batch kernel, plus the rollout kernel when ``fn`` is a step ``(x, u, p...) -> x_next``.
 
@@ -329,6 +333,7 @@ def generate_source(fn: ca.Function, math: str = "exact", prefix: str | None = N
     fn : a registry Function (``casadi.Function``).
     math : batch math mode, ``"exact"`` (default, bit-identical to the single call) or ``"vector"``.
     prefix : C symbol prefix; ``mphub_<fn.name()>`` by default.
+    car, car_label : the car whose parameter values the example program sets (default the seed car).
     """
     if not isinstance(fn, ca.Function):
         raise TypeError(f"generate_source needs a casadi.Function, got {type(fn).__name__}")
@@ -347,5 +352,5 @@ def generate_source(fn: ca.Function, math: str = "exact", prefix: str | None = N
         parts.append(kernels(fn, prefix, math, rollout=has_rollout))
     return CSource(function=fn.name(), prefix=prefix, math=math, source="\n".join(parts),
                    header=_header(fn, prefix, math, has_rollout, has_batch),
-                   example=_example(fn, prefix, has_rollout, has_batch),
+                   example=_example(fn, prefix, has_rollout, has_batch, car, car_label),
                    has_rollout=has_rollout, has_batch=has_batch)

@@ -31,7 +31,7 @@ import casadi as ca
 
 from .tyre import friction_headroom
 
-__all__ = ["UNLIMITED_N", "axle_shares", "power_limited_force", "drive_force_limit", "rolling_resistance", "pedal_capacities",
+__all__ = ["UNLIMITED_N", "UNLIMITED_W", "axle_shares", "power_limited_force", "drive_force_limit", "rolling_resistance", "pedal_capacities",
            "pedal_forces", "friction_limit", "actuator_forces", "requested_forces", "pedals_of_forces"]
 
 UNLIMITED_N = 1e12
@@ -46,10 +46,15 @@ def axle_shares(front_share):
     return [0.5 * front_share, 0.5 * front_share, 0.5 * (1 - front_share), 0.5 * (1 - front_share)]
 
 
+UNLIMITED_W = 1e15
+"""A power (W) no car reaches: an infinite ``P_max`` is capped at it before dividing by the speed,
+so that no derivative multiplies an infinity by 0."""
+
+
 def power_limited_force(vx, p):
     """The drive force (N) at which the wheels deliver ``P_max`` at forward speed ``vx`` (m/s):
-    ``P_max / max(|vx|, vx_min_slip)``."""
-    return p.P_max / ca.fmax(ca.fabs(vx), p.vx_min_slip)
+    ``P_max / max(|vx|, vx_min_slip)`` (``P_max`` capped at :data:`UNLIMITED_W`)."""
+    return ca.fmin(p.P_max, UNLIMITED_W) / ca.fmax(ca.fabs(vx), p.vx_min_slip)
 
 
 def drive_force_limit(vx, p):
@@ -98,7 +103,9 @@ def pedal_forces(thr, vx, H, p, resistance=(0, 0, 0, 0)):
 def friction_limit(Fx, Fy, R):
     """``(Fx, Fy)`` of a wheel scaled onto its friction ellipse of radius ``R`` (N) where the
     resultant exceeds it, unchanged (bit for bit) where it does not."""
-    scale = R / ca.fmax(ca.fmax(ca.sqrt(Fx * Fx + Fy * Fy), R), 1e-12)
+    F2 = Fx * Fx + Fy * Fy
+    # the branch taken only where F2 > R^2 > 0 or R = 0 < F2: no derivative of sqrt at 0
+    scale = ca.if_else(F2 > R * R, R / ca.sqrt(F2), 1)
     return Fx * scale, Fy * scale
 
 

@@ -404,7 +404,7 @@ def test_a_limit_where_the_front_tyres_peak_first_is_a_fold_of_the_trim():
     axle saturates while the throttle has margin: the branch of steady turns folds there, so the
     steer approaches its limit value like sqrt(ay_max - ay) (a square-root law: a 100 times smaller
     distance, a 10 times smaller steer difference)."""
-    car = SEED.replace(tllt_f=1.0, k_load=0.3, h=0.6, Cd=0.0)
+    car = SEED.replace(tllt_f=1.0, k_load=0.3, h=0.3, Cd=0.0)   # low enough that no wheel lifts first
     lim = h.grip_limit(car, 20.0)
     assert lim.binding == "tyres" and lim.trim.thr < 0.5 and lim.trim.residual < 1e-10
     gaps = [lim.trim.delta - h.trim(car, 20.0, ay=lim.ay_max * (1 - eps)).delta for eps in (1e-4, 1e-6)]

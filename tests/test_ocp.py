@@ -17,13 +17,15 @@ from ocp.problem import COS_FLOOR, D_FLOOR_N, HEADROOM_EPS
 from ocp.racing_line import JSON_LINE_FIELDS, OPTIONAL_LINE_FIELDS, WHEELS, wheel_columns
 
 STEP_M = 8.0
-REFERENCE_LAP_S = 60.125051
+REFERENCE_LAP_S = 60.139120
 """Seed car on the default circuit, Radau-2 collocation at 8 m, exact load transfer, virtual
-machine (recorded 2026-12-15, CasADi 3.8.2, IPOPT 3.14.19, MUMPS 5.8.2)."""
+machine (recorded 2026-12-19 with the one actuator layer, the wheel-lift rows and the smooth inner
+friction ellipse; 60.125051 before; CasADi 3.8.2, IPOPT 3.14, MUMPS 5.8)."""
 LIMITED_STEP_M = 3.0
-LIMITED_LAP_S = 68.593147
+LIMITED_LAP_S = 68.617148
 """tum-racecar with limits that bind (:func:`limited_tum_racecar`) on the default circuit at 3 m,
-compiled (recorded 2026-12-15, same versions)."""
+compiled (recorded 2026-12-19, same versions; 68.593147 before the full yaw moment and the
+wheel-lift rows)."""
 REGRESSION_REL = 1e-5
 """The regression laps are the converged optimum to IPOPT's tolerance 1e-6: they may change only
 with the model (``mphub_sym``'s relations, ``ocp.problem``), the transcription (degree, step,

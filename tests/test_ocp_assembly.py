@@ -153,4 +153,4 @@ def test_demo_without_a_compiler_solves_in_the_virtual_machine_and_says_so(tmp_p
     doc, result = demo.racing_line_for(ocp.default_track(), seed_car(), step_m=20.0)
     out = capsys.readouterr()
     assert "virtual machine instead" in out.out + out.err and "no-such-cc" in out.out + out.err
-    assert result is not None and doc["schema"] == "mphub.racing_line/1"
+    assert result is not None and doc["schema"] == "mphub.racing_line/2"

@@ -42,13 +42,16 @@ HAND = {
     "dt_ds": 0.03887189316354864,
     # dz/ds = dt/ds * [vx', vy', r', vx sin xi + vy cos xi] and dt/ds r - kappa, with
     # vx' = ax + vy r = 2.7708494803134247, vy' = ay - vx r = -5.442097122530529,
-    # r' = Mz / Iz = 2850.9309189870596 / 1200 = 2.37577576582255
-    "dz_ds": [0.1077081649710177, -0.2115446179326622, 0.0923509017496021, 0.060216617233059884,
+    # r' = Mz / Iz: the moment of the four wheel forces 2850.9309189870596 N m without the steered
+    # front wheels' track term, plus that term 0.8 (Fy_FL - Fy_FR) sin 0.06 = -53.15536152346488 N m
+    # (steer_track_yaw = 1): 2797.775557463595 / 1200 = 2.331479631219662
+    "dz_ds": [0.1077081649710177, -0.2115446179326622, 0.09062902713776048, 0.060216617233059884,
               -0.006394837392757978],
-    # fx = Fx / D, grip2 = (Fx^2 + Fy^2) / (D^2 + 1e-6), headroom = sqrt(1 + 1e-4 - (Fy / D)^2), D = Fz
+    # fx = Fx / D, grip2 = (Fx^2 + Fy^2) / (D^2 + 1e-6), D = Fz; headroom = sqrt(1 + eps) u /
+    # sqrt(u + eps) with u = 1 - (Fy / D)^2, eps = 1e-4 (the smooth inner friction ellipse)
     "fx": [-0.013, -0.013, 0.8253604394475832, 0.4156686062134978],
     "grip2": [0.29066467171064936, 0.2580362582232058, 0.711880882401498, 0.19747828580512677],
-    "headroom": [0.842380156633118, 0.8615293040731562, 0.9846009204766591, 0.9876244753884627],
+    "headroom": [0.8423035574042382, 0.861456300995683, 0.9845485802219313, 0.987572597255504],
     # residual of the exact load transfer: the accelerations the forces give minus those the loads used
     "lt_residual": [0.6658494803134247, -4.692097122530529],
 }

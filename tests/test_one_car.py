@@ -199,3 +199,16 @@ def test_every_wheel_of_a_solved_lap_stays_on_the_ground(tum_lap):
         x=np.vstack([np.zeros((3, sol.s.size)), np.roll(sol.z, -1, axis=1)[:3]]), u=sol.u, a_lt=sol.a_lt[:, :, -1],
         p=np.tile(car.vector()[:, None], (1, sol.s.size)))
     assert np.array(out["Fz"]).min() >= 0.02 * car.m * car.g / 4 * (1 - 1e-6)
+
+
+def test_the_grip_limit_of_a_tall_car_stops_at_wheel_lift_and_says_so():
+    from mphub_sym.handling import grip_limit
+    tall = ms.seed_car().replace(h=1.2)
+    lim = grip_limit(tall, 20.0)
+    assert "wheel lift" in lim.binding
+    assert min(lim.trim.Fz) == pytest.approx(0.0, abs=1e-3 * tall.m * tall.g)
+    # the same car with its inner wheels on the ground: the transfer of that lateral acceleration
+    # is at most what the lighter axle side carries, m g / 2 ~ h m ay / track at lift
+    assert lim.ay_max < tall.g * tall.track_f / (2 * tall.h) * 1.2
+    low = grip_limit(ms.seed_car(), 20.0)
+    assert "wheel lift" not in low.binding and low.ay_max > lim.ay_max

@@ -4,6 +4,7 @@ Example::
 
     mphub codegen --out build/c                      # car_step: RK4 at 250 Hz
     mphub codegen --out build/c --function car_diagnostics --function bridge_step
+    mphub codegen --out build/c --car tum-racecar    # the example program set to that car
     sh build/c/mphub_car_step_build.sh && build/c/mphub_car_step_example
 
 The files are written one by one with write-then-rename into ``--out`` (other files there are left
@@ -32,6 +33,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "vector (glibc libmvec, AVX2)")
     parser.add_argument("--dt", type=real("--dt", 0, MAX_DT, lo_open=True, unit="s"), default=None,
                         help=f"step in s for the step Functions, in (0, {MAX_DT:g}] (default 0.004)")
+    parser.add_argument("--car", default="seed",
+                        help="car whose parameter values the example program sets: seed, tum-racecar or a .toml file")
     parser.add_argument("--build", action="store_true", help="also run the build line and the example")
 
 
@@ -56,6 +59,8 @@ def run(args) -> int:
 
     from codegen.c import generate
 
+    from .lap import load_car_arg
+    car, label, _source = load_car_arg(args.car)
     out = _folder(args.out)
     names = args.function or ["car_step"]
     for name in names:
@@ -65,7 +70,7 @@ def run(args) -> int:
         opts = {"dt": args.dt} if args.dt is not None and name in _STEP_FUNCTIONS else {}
         if name == "car_rollout":
             opts["n_steps"] = 250
-        src = generate(registry.get(name, **opts), math=args.math)
+        src = generate(registry.get(name, **opts), math=args.math, car=car, car_label=label)
         paths = src.write(out)
         kernels = ["call"] + (["rollout"] if src.has_rollout else []) + (["batch"] if src.has_batch else [])
         say(f"{name}: {', '.join(str(p) for p in paths.values())}")

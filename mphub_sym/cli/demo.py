@@ -1,6 +1,6 @@
 """``mphub demo``: solve the lap if needed, build the browser demo, optionally serve it.
 
-* ``mphub demo`` solves the minimum-lap-time problem on the default circuit with the seed car,
+* ``mphub demo`` solves the minimum-lap-time problem on the default circuit with the seed car (``--car``: another),
   builds the folder (``--out``, default ``./mphub-demo``) and prints where ``index.html`` is; the
   page opens from ``file://``. A line already solved for the same track, car and step is taken
   from the user cache (``ocp.line_cache``), whatever the output folder; ``--resolve`` solves again.
@@ -42,6 +42,8 @@ def add_arguments(parser) -> None:
     add_track_arguments(parser)
     parser.add_argument("--out", default="mphub-demo", help="output folder (default: ./mphub-demo)")
     add_step_argument(parser, "--step", "--step-m")
+    parser.add_argument("--car", default="seed",
+                        help="car to drive: seed, tum-racecar or a .toml file (mphub car --show seed)")
     parser.add_argument("--resolve", action="store_true", help="solve the lap even if a matching line exists")
     parser.add_argument("--serve", action="store_true",
                         help="serve the demo on localhost and re-solve when the page saves an edited track")
@@ -52,20 +54,21 @@ def add_arguments(parser) -> None:
     parser.add_argument("--quiet", action="store_true", help="no per-iteration progress")
 
 
-def _solve(track, car, step_m: float, should_stop, progress):
+def _solve(track, car, step_m: float, should_stop, progress, label: str = "seed"):
     """Solve the lap, in compiled C if a compiler works, else in CasADi's virtual machine."""
     import ocp
     from codegen.c_build import CodegenError
     try:
-        return ocp.solve_lap(track, car, step_m=step_m, progress=progress, should_stop=should_stop, car_name="seed")
+        return ocp.solve_lap(track, car, step_m=step_m, progress=progress, should_stop=should_stop, car_name=label)
     except CodegenError as exc:
         first = str(exc).splitlines()[0]
         warn(f"cannot compile the lap's functions ({first}); solving in CasADi's virtual machine instead")
         return ocp.solve_lap(track, car, step_m=step_m, progress=progress, should_stop=should_stop,
-                             car_name="seed", compile=False)
+                             car_name=label, compile=False)
 
 
-def racing_line_for(track, car, step_m: float, resolve: bool = False, should_stop=None, progress=None):
+def racing_line_for(track, car, step_m: float, resolve: bool = False, should_stop=None, progress=None,
+                    label: str = "seed"):
     """``(doc, result)``: the ``racing_line.json`` document of ``car`` on ``track`` and the
     ``LapResult`` it was solved in now (None when it came from the cache). A converged line is
     stored in the cache for reuse; an unconverged one never is."""
@@ -78,9 +81,9 @@ def racing_line_for(track, car, step_m: float, resolve: bool = False, should_sto
             say(f"racing line for this track and car found in the cache ({line_cache.cache_folder()}; "
                 f"--resolve solves again)")
             return doc, None
-    say(f"solving the minimum-lap-time problem on '{track.name}' (seed car, {step_m:g} m intervals)...")
+    say(f"solving the minimum-lap-time problem on '{track.name}' ({label} car, {step_m:g} m intervals)...")
     t0 = time.perf_counter()
-    result = _solve(track, car, step_m, should_stop, progress)
+    result = _solve(track, car, step_m, should_stop, progress, label)
     doc = _finite(racing_line_json(result))
     if result.success:
         line_cache.store(key, doc)
@@ -163,13 +166,11 @@ def screenshot(index: Path, png: Path, chromium: str = CHROMIUM, at_s: float = 5
             ctx.close()
 
 
-def _server_solver(out: Path, step_m: float, quiet: bool):
+def _server_solver(out: Path, step_m: float, quiet: bool, car, label: str):
     """The re-solve of an edited track for ``DemoServer``: ``(text, should_stop) -> (doc, None)`` or
     ``(None, (http status, message))``; a converged line rebuilds the served folder."""
     import ocp
-    from mphub_sym import seed_car
     from ocp.track import load_track_file
-    car = seed_car()
 
     def solve(text: str, should_stop):
         try:
@@ -177,7 +178,8 @@ def _server_solver(out: Path, step_m: float, quiet: bool):
             ocp.check_lap_inputs(track, car, step_m)
         except ValueError as exc:
             return None, (400, f"could not read the edited track: {exc}")
-        doc, result = racing_line_for(track, car, step_m, should_stop=should_stop, progress=lap_progress(quiet, 25))
+        doc, result = racing_line_for(track, car, step_m, should_stop=should_stop, progress=lap_progress(quiet, 25),
+                                      label=label)
         if result is not None and result.stopped:
             return None, (503, "the solve was stopped (its client left or it ran out of time); the demo keeps its line")
         if not _converged(doc):
@@ -195,8 +197,8 @@ def run(args) -> int:
     out = output_folder(args.out, kinds=(DEMO_SUMMARY_SCHEMA, "legacy-demo"))
     track = load_track_arg(args)
     import ocp
-    from mphub_sym import seed_car
-    car = seed_car()
+    from .lap import load_car_arg
+    car, label, _source = load_car_arg(args.car)
     try:
         ocp.check_lap_inputs(track, car, args.step)
     except ValueError as exc:
@@ -205,11 +207,11 @@ def run(args) -> int:
     server = None
     if args.serve:
         from .serve import bind_server
-        server = bind_server(out, args.port, _server_solver(out, args.step, args.quiet))
+        server = bind_server(out, args.port, _server_solver(out, args.step, args.quiet, car, label))
     try:
         with Interrupts("demo", "stopping the solve; nothing will be written") as stop:
             doc, result = racing_line_for(track, car, args.step, args.resolve, should_stop=stop,
-                                          progress=lap_progress(args.quiet, 25))
+                                          progress=lap_progress(args.quiet, 25), label=label)
             stop.check()
             if result is not None and result.stopped:
                 warn("mphub demo: interrupted during the solve; nothing was written (earlier results are unchanged)")

@@ -29,7 +29,8 @@ import casadi as ca
 
 from .. import registry
 from ..bicycle import axle_slip_angles, bicycle_axle_forces, bicycle_wheel_loads
-from ..car import WHEELS, demo_forces, newton_euler
+from ..aero import downforce
+from ..car import WHEELS, demo_forces, free_wheel_loads, newton_euler
 from ..params import CarParams
 
 __all__ = ["MODELS", "Model", "car_model", "W_NAMES", "BODY_STATES", "BODY_INPUTS"]
@@ -57,6 +58,8 @@ class Model:
         bicycle ignores it), and ``g`` the load-transfer residual (0 entries for the bicycle).
     forces : ``(w, p) ->`` per wheel (axle) ``Fz, alpha, Fx, Fy`` at a trim.
     wheels : names of the force entries.
+    lift : ``(w, p) -> Fz_free``: the four wheel loads at a trim as if no wheel could lift
+        (:func:`mphub_sym.car.free_wheel_loads`; negative where a wheel has lifted).
     """
 
     name: str
@@ -66,6 +69,7 @@ class Model:
     body: ca.Function
     forces: ca.Function
     wheels: tuple
+    lift: ca.Function
 
 
 def _trim_state(w):
@@ -112,7 +116,10 @@ def _double_track_model() -> Model:
     forces = ca.Function("double_track_trim_forces", [w, pv],
                          [ca.vertcat(*wf.Fz), ca.vertcat(*wf.alpha), ca.vertcat(*wf.Fx), ca.vertcat(*wf.Fy)],
                          ["w", "p"], ["Fz", "alpha", "Fx", "Fy"], _OPTS)
-    return Model("double-track", 7, 2, residual, body, forces, WHEELS)
+    lift = ca.Function("double_track_trim_free_loads", [w, pv],
+                       [ca.vertcat(*free_wheel_loads(w[5], w[6], downforce(x[3], x[4], p.rho, p.Cl, p.A), p))],
+                       ["w", "p"], ["Fz_free"], _OPTS)
+    return Model("double-track", 7, 2, residual, body, forces, WHEELS, lift)
 
 
 def _bicycle_axle_loads(x, p):
@@ -138,7 +145,9 @@ def _bicycle_model() -> Model:
                          [ca.vertcat(*_bicycle_axle_loads(x, p)), ca.vertcat(alpha_f, alpha_r),
                           ca.vertcat(0, Fx_r), ca.vertcat(Fy_f, Fy_r)],
                          ["w", "p"], ["Fz", "alpha", "Fx", "Fy"], _OPTS)
-    return Model("bicycle", 5, 0, residual, body, forces, ("front axle", "rear axle"))
+    lift = ca.Function("bicycle_trim_free_loads", [w, pv], [ca.vertcat(*bicycle_wheel_loads(x[3], x[4], p))],
+                       ["w", "p"], ["Fz_free"], _OPTS)
+    return Model("bicycle", 5, 0, residual, body, forces, ("front axle", "rear axle"), lift)
 
 
 def car_model(name: str) -> Model:

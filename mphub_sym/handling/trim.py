@@ -175,15 +175,17 @@ def _rootfinder(model: str, fixed: tuple) -> ca.Function:
 
 @lru_cache(maxsize=None)
 def _limit_nlp(model: str, fixed: tuple, objective: int):
-    """IPOPT: maximise ``w[objective]`` over the free variables subject to the trim residual = 0,
-    ``w[fixed] = q`` given. Parameters ``[q; p]``."""
+    """IPOPT: maximise ``w[objective]`` over the free variables subject to the trim residual = 0
+    and every wheel on the ground (its load, as if it could not lift, >= 0), ``w[fixed] = q``
+    given. Parameters ``[q; p]``."""
     m = car_model(model)
     free = _free(m.n_w, fixed)
     z = ca.SX.sym("z", len(free))
     q = ca.SX.sym("q", len(fixed))
     pv = ca.SX.sym("p", CarParams.size())
     w = _assemble(m.n_w, fixed, z, q)
-    nlp = {"x": z, "p": ca.vertcat(q, pv), "f": -w[objective], "g": m.residual(w, pv)}
+    ground = m.lift(w, pv) / (0.25 * pv[CarParams.names().index("m")] * pv[CarParams.names().index("g")])
+    nlp = {"x": z, "p": ca.vertcat(q, pv), "f": -w[objective], "g": ca.vertcat(m.residual(w, pv), ground)}
     opts = {"print_time": False, "ipopt": {"print_level": 0, "sb": "yes", "tol": 1e-12,
                                            "constr_viol_tol": _LIMIT_TOL, "max_iter": 500}}
     return ca.nlpsol(f"{m.name.replace('-', '_')}_limit", "ipopt", nlp, opts), free
@@ -256,10 +258,22 @@ def _acceptable(model: str, w: np.ndarray, car: CarParams, res: float) -> bool:
     half = 0.5 * max(car.track_f, car.track_r)
     if not (vx - half * abs(r) > car.vx_min_slip and abs(w[2]) < 0.5 * math.pi):
         return False
+    if _lifted(model, w, car):
+        return False
     alpha = np.abs(np.array(car_model(model).forces(w, _vector(car))[1]).ravel())
     front, rear = _peak_slip(car.B_f, car.C_f, car.E_f), _peak_slip(car.B_r, car.C_r, car.E_r)
     peaks = np.array([front, rear] if len(alpha) == 2 else [front, front, rear, rear])
     return bool(np.all(alpha <= SLIP_MARGIN * peaks))
+
+
+LIFT_TOL = 1e-6
+"""A wheel whose load (as if it could not lift) is below this share of ``m g / 4`` has lifted: the
+steady turns stop there (the grip limit of a tall car is its wheel lift)."""
+
+
+def _lifted(model: str, w: np.ndarray, car: CarParams) -> bool:
+    free = np.array(car_model(model).lift(w, _vector(car))).ravel()
+    return bool(free.min() < -LIFT_TOL * 0.25 * car.m * car.g)
 
 
 def _newton(model: str, fixed: tuple, q, w_guess: np.ndarray, car: CarParams) -> np.ndarray | None:
@@ -373,8 +387,14 @@ def trim_at_steer(car: CarParams, speed: float, delta: float, *, model: str = "d
     return _make_trim(model, w, car)
 
 
-def _binding(w: np.ndarray) -> str:
-    return "throttle" if w[4] >= 1 - 1e-6 else "tyres"
+def _binding(model: str, w: np.ndarray, car: CarParams) -> str:
+    """What limits the turn ``w``: the throttle at 1, an inner wheel lifted, or the tyres."""
+    if w[4] >= 1 - 1e-6:
+        return "throttle"
+    free = np.array(car_model(model).lift(w, _vector(car))).ravel()
+    if free.min() <= 1e-6 * 0.25 * car.m * car.g:
+        return "wheel lift (an inner wheel's load reaches 0)"
+    return "tyres"
 
 
 def _solve_limit(model: str, fixed: tuple, q, objective: int, w0: np.ndarray, car: CarParams,
@@ -382,7 +402,10 @@ def _solve_limit(model: str, fixed: tuple, q, objective: int, w0: np.ndarray, ca
     solver, free = _limit_nlp(model, fixed, objective)
     lb = np.array([lbx.get(i, -np.inf) for i in free])
     ub = np.array([ubx.get(i, np.inf) for i in free])
-    sol = solver(x0=np.clip(w0[free], lb, ub), p=np.concatenate([q, _vector(car)]), lbx=lb, ubx=ub, lbg=0, ubg=0)
+    n_res = car_model(model).n_w - 2
+    lbg = np.zeros(n_res + 4)
+    ubg = np.concatenate([np.zeros(n_res), np.full(4, np.inf)])
+    sol = solver(x0=np.clip(w0[free], lb, ub), p=np.concatenate([q, _vector(car)]), lbx=lb, ubx=ub, lbg=lbg, ubg=ubg)
     stats = solver.stats()
     w = np.array(w0, float)
     w[free] = np.array(sol["x"]).ravel()
@@ -439,7 +462,7 @@ def grip_limit(car: CarParams, speed: float, *, model: str = "double-track") -> 
     w0 = _approach(model, _straight(model, V, car), np.array([V, _far_ay(car) / V ** 2]), car)
     w = _limit_from(model, 0, V, 1, w0, car)
     t = _make_trim(model, w, car)
-    return GripLimit(speed=V, radius=t.radius, ay_max=t.ay, binding=_binding(w), trim=t)
+    return GripLimit(speed=V, radius=t.radius, ay_max=t.ay, binding=_binding(model, w, car), trim=t)
 
 
 def radius_limit(car: CarParams, radius: float, *, model: str = "double-track") -> GripLimit:
@@ -457,4 +480,4 @@ def radius_limit(car: CarParams, radius: float, *, model: str = "double-track") 
     w0 = _approach(model, w, np.array([math.sqrt(_far_ay(car) * R), kappa]), car)
     w = _limit_from(model, 1, kappa, 0, w0, car)
     t = _make_trim(model, w, car)
-    return GripLimit(speed=t.speed, radius=R, ay_max=t.ay, binding=_binding(w), trim=t)
+    return GripLimit(speed=t.speed, radius=R, ay_max=t.ay, binding=_binding(model, w, car), trim=t)

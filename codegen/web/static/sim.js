@@ -429,9 +429,10 @@
       const vRef = Math.hypot(ref.vx, ref.vy) * this.speedMargin;
       const Fx = ref.Fx * this.speedMargin * this.speedMargin + this.mass * 3.0 * (vRef - v);
       this.u[0] = delta; this.u[2] = 0;
-      this.u[1] = Fx >= 0 ? 1 : -1;
+      // the pedal's share: the force asked over what a full pedal gives at this state (the one
+      // actuator layer's pedal_capacity: the powertrain's or brakes' force within the tyres)
       const d = this.P.car_diagnostics(x, this.u, this.pGrassIf());
-      const H = Math.abs(d.Fx[2] + d.Fx[3]);
+      const H = Fx >= 0 ? d.pedal_capacity[0] : d.pedal_capacity[1];
       let thr = H > 1 ? Fx / H : Math.sign(Fx);
       thr = clamp(thr, -1, 1);
       this.gear = autoGear(x[3]);
