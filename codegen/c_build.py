@@ -30,7 +30,7 @@ from mphub_sym.atomic import atomic_write_bytes
 
 __all__ = ["CodegenError", "CompilerNotFoundError", "CompileError", "CacheError", "BuildOptions",
            "cache_dir", "compiler_command", "build_key", "key_symbol", "compile_cached", "load_library", "check_trusted",
-           "make_private_folder",
+           "make_private_folder", "check_compiler",
            "run_compiler",
            "IEEE_FLAGS", "WARNING_FLAGS"]
 
@@ -117,6 +117,12 @@ def compiler_command() -> list[str]:
     """The C compiler command: ``$CC`` split like a shell would (e.g. ``"ccache gcc"``), else ``cc``."""
     cc = os.environ.get("CC", "").strip() or "cc"
     return shlex.split(cc)
+
+
+def check_compiler() -> str:
+    """The C compiler's ``--version`` text: a check, before any work, that the compiler that
+    :func:`compile_cached` will use runs; raises :class:`CompilerNotFoundError` if not."""
+    return _compiler_identity(tuple(compiler_command()))
 
 
 @lru_cache(maxsize=16)

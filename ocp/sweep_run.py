@@ -17,20 +17,32 @@ after the table of the finished points is written.
 """
 from __future__ import annotations
 
+import contextlib
 import logging
 import time
 import uuid
-from concurrent.futures import CancelledError
+from shlex import quote as shlex_quote
 from dataclasses import dataclass
 from pathlib import Path
 
 from . import sweep_store as store
 from .sweep_worker import PointTask, WarmStart, solve_point
 
-__all__ = ["SchedulerLostError", "SweepOutcome", "run_sweep", "local_cluster", "WAIT_S"]
+__all__ = ["SchedulerLostError", "NotASchedulerError", "SweepOutcome", "run_sweep", "local_cluster",
+           "local_workers", "connect", "WAIT_S", "CONNECT_S", "CLOSE_S"]
 
-WAIT_S = 1.0
-"""How often (s) the client looks at the stop request and the scheduler while points run."""
+WAIT_S = 0.05
+"""How often (s) the client looks at its futures, the stop request and the scheduler."""
+CONNECT_S = 10.0
+"""How long (s) :func:`connect` waits for a scheduler to say who it is."""
+CLOSE_S = 3.0
+"""How long (s) the client and the LocalCluster each get to close; then the workers are killed."""
+STOP_POLL_S = 0.2
+"""How often (s) a LocalCluster's stop watch looks at the stop request."""
+
+
+class NotASchedulerError(ConnectionError):
+    """The address does not answer as a Dask scheduler (closed, silent, or another protocol)."""
 
 
 class SchedulerLostError(RuntimeError):
@@ -55,20 +67,136 @@ class SweepOutcome:
 
 
 def local_cluster(workers: int | None = None, dashboard_address: str = "127.0.0.1:8787"):
-    """A Dask LocalCluster of ``workers`` processes (default: one per core), one thread each."""
-    import os
+    """A Dask LocalCluster of ``workers`` processes (default: one per core), one thread each,
+    and a client of it: ``(cluster, client)``.
 
-    from distributed import LocalCluster
-    n = workers or os.cpu_count() or 1
-    return LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=dashboard_address,
-                        silence_logs=logging.ERROR)
+    Both are returned at once and the workers start in the background (points wait for them):
+    the client connects before any worker starts, since many workers starting on few cores keep
+    the client's event loop busy for tens of seconds. Use it inside :func:`workers_ignore_sigint`."""
+    from distributed import Client, LocalCluster
+    cluster = LocalCluster(n_workers=0, threads_per_worker=1, processes=True,
+                           dashboard_address=dashboard_address, silence_logs=logging.ERROR)
+    try:
+        client = Client(cluster)
+    except BaseException:
+        cluster.close(timeout=CLOSE_S)
+        raise
+    cluster.scale(local_workers(workers))
+    return cluster, client
+
+
+@contextlib.contextmanager
+def workers_ignore_sigint():
+    """Worker processes that multiprocessing spawns inside never see SIGINT; yields a mark that
+    :func:`spawned_workers` finds them by.
+
+    Ctrl-C in a terminal reaches every process of the group; the client handles it (cancels the
+    points, closes the cluster), so a worker should neither print a ``KeyboardInterrupt``
+    traceback nor die before it is told to stop, also while it is still starting. A signal
+    ignored at ``exec`` stays ignored (and Python then installs no handler), so the workers are
+    spawned through a shell script, ``trap '' INT; exec python "$@"``, set as multiprocessing's
+    executable for the duration (and removed after). The script also puts the mark in the
+    process's environment (``MPHUB_SWEEP_WORKER``)."""
+    import multiprocessing
+    import os
+    import shutil
+    import sys
+    import tempfile
+    from multiprocessing import spawn
+    sh = shutil.which("sh")
+    previous = spawn.get_executable()
+    if sh is None or os.name != "posix":
+        yield None
+        return
+    folder = tempfile.mkdtemp(prefix="mphub-sweep-")
+    mark = os.path.basename(folder)
+    wrapper = os.path.join(folder, "python-ignoring-sigint")
+    with open(wrapper, "w", encoding="utf-8") as fh:
+        fh.write(f"#!{sh}\ntrap '' INT\nMPHUB_SWEEP_WORKER={mark}\nexport MPHUB_SWEEP_WORKER\n"
+                 f"exec {shlex_quote(os.fsdecode(previous or sys.executable))} \"$@\"\n")
+    os.chmod(wrapper, 0o700)
+    multiprocessing.set_executable(wrapper)
+    try:
+        yield mark
+    finally:
+        multiprocessing.set_executable(previous)
+        shutil.rmtree(folder, ignore_errors=True)
+
+
+def spawned_workers(mark: str | None) -> list:
+    """The worker processes spawned inside :func:`workers_ignore_sigint` with ``mark``, not
+    multiprocessing's resource tracker (``psutil.Process``, which knows its start time: a process
+    id reused later is not touched)."""
+    import psutil
+    if mark is None:
+        return []
+    procs = []
+    for proc in psutil.Process().children(recursive=True):
+        try:
+            if proc.environ().get("MPHUB_SWEEP_WORKER") == mark and "--multiprocessing-fork" in proc.cmdline():
+                procs.append(proc)
+        except psutil.Error:   # gone, or not ours to read
+            pass
+    return procs
+
+
+def local_workers(workers: int | None = None) -> int:
+    """The number of worker processes of a LocalCluster: ``workers``, else one per core."""
+    import os
+    return workers or os.cpu_count() or 1
+
+
+def connect(address: str, timeout: float = CONNECT_S):
+    """A ``distributed.Client`` of the Dask scheduler at ``address`` (``tcp://HOST:PORT``).
+
+    The other end is first asked who it is (Dask's handshake, then its ``identity`` message), each
+    step bounded by ``timeout`` s (with 50 % slack for the connection's own retries): a closed
+    port, a server that says nothing, one that hangs up or answers in another protocol (an HTTP
+    server) raise :class:`NotASchedulerError` within ``2.5 * timeout`` s."""
+    import asyncio
+
+    from distributed import Client
+    identity = asyncio.run(_identity(address, timeout))
+    if not isinstance(identity, dict) or identity.get("type") != "Scheduler":
+        kind = identity.get("type") if isinstance(identity, dict) else type(identity).__name__
+        raise NotASchedulerError(f"{address} is not a Dask scheduler (it says it is a {kind!r})")
+    return Client(address, timeout=timeout)
+
+
+async def _identity(address: str, timeout: float):
+    """What the other end at ``address`` answers to Dask's ``identity`` message."""
+    import asyncio
+
+    from distributed.comm import CommClosedError, connect as comm_connect
+    comm, t0 = None, time.monotonic()
+    try:
+        comm = await asyncio.wait_for(comm_connect(address, timeout=timeout), 1.5 * timeout)
+        await asyncio.wait_for(comm.write({"op": "identity", "reply": True}), timeout)
+        return await asyncio.wait_for(comm.read(), timeout)
+    except asyncio.TimeoutError:
+        raise NotASchedulerError(f"no answer from {address} in {time.monotonic() - t0:.0f} s: "
+                                 f"is it a Dask scheduler?") from None
+    except CommClosedError:
+        raise NotASchedulerError(f"{address} closed the connection without answering: is it a Dask scheduler?") from None
+    except OSError as exc:   # refused until the timeout, unreachable, unknown host
+        raise NotASchedulerError(f"cannot connect to {address}: {_first_line(exc)}") from None
+    except Exception as exc:   # bytes that are not Dask's protocol
+        raise NotASchedulerError(f"{address} does not speak Dask's protocol ({type(exc).__name__}: "
+                                 f"{_first_line(exc)}): is it a Dask scheduler?") from None
+    finally:
+        if comm is not None:
+            comm.abort()
+
+
+def _first_line(exc: BaseException) -> str:
+    return (str(exc).splitlines() or [type(exc).__name__])[0]
 
 
 class _Run:
     """The state of one run (the client side)."""
 
-    def __init__(self, plan, out: Path, client, progress, retry_failed: bool) -> None:
-        self.plan, self.out, self.client, self.progress = plan, out, client, progress
+    def __init__(self, plan, out: Path, client, progress, retry_failed: bool, compile: bool = True) -> None:
+        self.plan, self.out, self.client, self.progress, self.compile = plan, out, client, progress, compile
         self.points = plan.points
         self.children = {p.index: [] for p in self.points}
         for p in self.points:
@@ -116,7 +244,7 @@ class _Run:
 
     def submit(self, i: int, fresh: WarmStart | None = None) -> None:
         p = self.points[i]
-        task = PointTask.of(self.plan, p, self.warm_for(i, fresh))
+        task = PointTask.of(self.plan, p, self.warm_for(i, fresh), compile=self.compile)
         fut = self.client.submit(solve_point, task, key=f"mphub-sweep-{i}-{p.key[:8]}-{uuid.uuid4().hex[:8]}",
                                  priority=-p.depth, pure=False)
         self.futures[fut] = i
@@ -176,19 +304,20 @@ class _Run:
 
     # --- the loop -----------------------------------------------------------------------------
     def loop(self, should_stop) -> str:
-        from distributed import wait
+        """Submit, collect, resubmit until every point is settled; returns the run's state.
+
+        The futures are polled (``Future.done`` reads the client's own state), never waited on
+        through the client's event loop: with many workers starting on few cores that loop can be
+        busy for tens of seconds, and a stop request must not wait for it."""
         self.t_start = time.perf_counter()
         for i in self.runnable():
             self.submit(i)
         while self.futures:
             if should_stop is not None and should_stop():
                 return "interrupted"
-            try:
-                done, _ = wait(list(self.futures), timeout=WAIT_S, return_when="FIRST_COMPLETED")
-            except CancelledError:
-                return "scheduler lost"
-            except TimeoutError:
-                done = set()
+            done = [fut for fut in self.futures if fut.done()]
+            if not done:
+                time.sleep(WAIT_S)
             for fut in done:
                 i = self.futures.pop(fut)
                 if fut.status == "finished":
@@ -212,7 +341,8 @@ class _Run:
 
 
 def run_sweep(plan, out, client=None, *, workers: int | None = None, dashboard_address: str = "127.0.0.1:8787",
-              retry_failed: bool = False, progress=None, should_stop=None, plots: bool = True) -> SweepOutcome:
+              retry_failed: bool = False, progress=None, should_stop=None, plots: bool = True,
+              compile: bool = True) -> SweepOutcome:
     """Run the points of ``plan`` that ``out`` does not hold yet and write the sweep's files.
 
     Parameters
@@ -225,40 +355,56 @@ def run_sweep(plan, out, client=None, *, workers: int | None = None, dashboard_a
     progress : callable receiving ``{"event": "start" | "point" | "end", ...}`` dicts.
     should_stop : callable checked every :data:`WAIT_S` s; when true the run stops: queued and
         running points are cancelled (their folders are not written), the table is written.
+    compile : solve each point's NLP in compiled C (cached); else in CasADi's virtual machine. For
+        a LocalCluster the C compiler is checked before anything is written
+        (``codegen.c_build.CompilerNotFoundError``); on a given ``client`` a point without one is
+        recorded as an error.
+
+    A LocalCluster started here is closed on every way out, bounded in time (:data:`CLOSE_S`;
+    its workers are then killed).
 
     Returns a :class:`SweepOutcome`; raises :class:`SchedulerLostError` when the scheduler is lost
     (after writing the table and summary: re-running continues) and re-raises a
     ``KeyboardInterrupt`` after doing the same.
     """
     out = store.check_sweep_folder(out)
-    run = _Run(plan, out, None, progress, retry_failed)
+    run = _Run(plan, out, None, progress, retry_failed, compile)
+    if compile and client is None and len(run.settled) < len(plan.points):
+        from codegen.c_build import check_compiler
+        check_compiler()   # CompilerNotFoundError before anything is written
     out.mkdir(parents=True, exist_ok=True)
     _write_tables(run, "running")
     store.write_manifest(out, plan)
-    cluster, dashboard = None, None
+    cluster, dashboard, mark = None, None, None
     state = "finished"
+    scope = contextlib.ExitStack()
     try:
         if client is None and len(run.settled) < len(plan.points):
-            from distributed import Client
-            cluster = local_cluster(workers, dashboard_address)
-            client = Client(cluster)
+            scope.enter_context(_log_levels_restored())
+            mark = scope.enter_context(workers_ignore_sigint())
+            cluster, client = local_cluster(workers, dashboard_address)
+            if should_stop is not None:
+                scope.enter_context(_workers_killed_on_stop(cluster, mark, should_stop))
             dashboard = cluster.dashboard_link
         run.client = client
         if progress is not None:
+            n_workers = (local_workers(workers) if cluster is not None else
+                         len(client.scheduler_info()["workers"]) if client is not None else 0)
             progress({"event": "start", "total": len(plan.points), "skipped": run.skipped,
                       "to_solve": len(plan.points) - run.skipped, "dashboard": dashboard,
                       "scheduler": getattr(getattr(client, "scheduler", None), "address", None),
-                      "workers": len(client.scheduler_info()["workers"]) if client is not None else 0})
+                      "workers": n_workers})
         if client is not None:
             state = run.loop(should_stop)
     except KeyboardInterrupt:
         state = "interrupted"
         raise
     finally:
-        if run.futures:
+        if run.futures and cluster is None:   # a cluster of ours is closed instead
             run.cancel()
         if cluster is not None:
-            _close(client, cluster)
+            _close(client, cluster, mark)
+        scope.close()
         df = _write_tables(run, state)
     if plots and state == "finished":
         from .sweep_plots import write_plots
@@ -275,11 +421,75 @@ def run_sweep(plan, out, client=None, *, workers: int | None = None, dashboard_a
     return outcome
 
 
-def _close(client, cluster) -> None:
+@contextlib.contextmanager
+def _workers_killed_on_stop(cluster, mark: str | None, should_stop):
+    """While inside, a thread looks at ``should_stop`` every :data:`STOP_POLL_S` s; once it is
+    true the LocalCluster's worker processes are killed (their nannies told not to restart them),
+    also those that start later.
+
+    Their points are cancelled anyway, and many workers on few cores (still starting, or in IPOPT)
+    starve the client, whose calls into Dask then take tens of seconds: killing them first makes
+    the stop quick whatever their number."""
+    import threading
+    done = threading.Event()
+
+    def watch() -> None:
+        while not done.wait(STOP_POLL_S):
+            if should_stop():
+                _quiet_cluster_logs()
+                for nanny in list(cluster.workers.values()):   # also those that start meanwhile
+                    nanny.close_gracefully(reason="mphub-sweep-stop")   # no restart when its process dies
+                _kill(spawned_workers(mark))
+
+    thread = threading.Thread(target=watch, name="mphub-sweep-stop", daemon=True)
+    thread.start()
+    try:
+        yield
+    finally:
+        done.set()
+        thread.join(timeout=CLOSE_S)
+
+
+def _close(client, cluster, mark: str | None) -> None:
+    """Close the client and the LocalCluster, each within :data:`CLOSE_S`, then kill the worker
+    processes still alive (a worker busy in IPOPT, or still starting, does not stop in time)."""
+    _quiet_cluster_logs()
     for thing in (client, cluster):
         try:
-            thing.close()
-        except Exception:   # closing after a fault: nothing more to save
+            thing.close(timeout=CLOSE_S)
+        except Exception:   # closing after a fault or past the timeout: the workers are killed below
+            pass
+    _kill(spawned_workers(mark))
+
+
+_CLUSTER_LOGS = ("distributed", "tornado.application", "asyncio")
+
+
+def _quiet_cluster_logs() -> None:
+    """Silence what the cluster's machinery logs about workers killed on purpose (nannies that
+    failed to start them, lost heartbeats); the sweep says what happened in one line. The run
+    puts the levels back at its end (:func:`_log_levels_restored`)."""
+    for name in _CLUSTER_LOGS:
+        logging.getLogger(name).setLevel(logging.CRITICAL)
+
+
+@contextlib.contextmanager
+def _log_levels_restored():
+    levels = {name: logging.getLogger(name).level for name in _CLUSTER_LOGS}
+    try:
+        yield
+    finally:
+        for name, level in levels.items():
+            logging.getLogger(name).setLevel(level)
+
+
+def _kill(procs: list) -> None:
+    """SIGKILL each process (not waited for here: multiprocessing reaps its own children)."""
+    import psutil
+    for proc in procs:
+        try:
+            proc.kill()
+        except psutil.Error:   # gone already
             pass
 
 

@@ -66,14 +66,16 @@ class PointTask:
     step_m: float
     max_iter: int
     warm: WarmStart | None
+    compile: bool = True
 
     @classmethod
-    def of(cls, plan, point, warm: WarmStart | None) -> "PointTask":
-        """The task of ``point`` of a :class:`~ocp.sweep_spec.SweepPlan`, warm-started from ``warm``."""
+    def of(cls, plan, point, warm: WarmStart | None, compile: bool = True) -> "PointTask":
+        """The task of ``point`` of a :class:`~ocp.sweep_spec.SweepPlan`, warm-started from ``warm``;
+        ``compile``: the NLP in compiled C (else CasADi's virtual machine, the same problem)."""
         return cls(index=point.index, key=point.key, folder=point.folder, values=point.values,
                    track=plan.tracks[point.track], car_vector=point.car.vector(), car_name=plan.car_label,
                    car_source=plan.car_source, step_m=float(plan.spec.step_m), max_iter=int(plan.spec.max_iter),
-                   warm=warm)
+                   warm=warm, compile=compile)
 
 
 @contextlib.contextmanager
@@ -152,7 +154,7 @@ def solve_point(task: PointTask, should_stop=None) -> dict:
         lock.enter_context(machine_build_lock())
         result = solve_lap(task.track, car, step_m=task.step_m, warm_start=task.warm, progress=progress,
                            car_name=task.car_name, car_source=task.car_source, max_iter=task.max_iter,
-                           should_stop=should_stop, **SOLVER)   # the solver settings the point's key names
+                           should_stop=should_stop, compile=task.compile, **SOLVER)   # the solver settings the point's key names
         lock.close()
         nlp = result.nlp
         out["warm_start"] = _warm_kind(task.warm, nlp.w.size if nlp.w is not None else None,
@@ -173,3 +175,4 @@ def solve_point(task: PointTask, should_stop=None) -> dict:
                    error=f"{type(exc).__name__}: {exc}", traceback=traceback.format_exc(limit=8))
     out["wall_s"] = time.perf_counter() - t0
     return out
+

@@ -344,3 +344,173 @@ def test_lost_scheduler_ends_the_run_with_a_message_and_a_folder_that_resumes(ex
     df = ocp.sweep({"tracks": ["handling_track"], "step_m": STEP, "vary": {"Cl": "0.8:1.2:5"}}, client, out=out,
                    plots=False)
     assert df["converged"].all() and df.attrs["sweep"]["skipped"] == done and df.attrs["sweep"]["solved"] == 5 - done
+
+
+# ----------------------------------------------------------------------------- scheduler, compiler, signals
+class _Servers:
+    """Servers on 127.0.0.1 that are not Dask schedulers: an HTTP server, a TCP server that
+    accepts and says nothing, one that closes each connection at once; stopped at the end."""
+
+    def __init__(self) -> None:
+        import http.server
+        import socket
+        self.http = http.server.HTTPServer(("127.0.0.1", 0), _QuietHandler)
+        self._sockets, self._held = [], []
+        threads = [threading.Thread(target=self.http.serve_forever, daemon=True)]
+        self.ports = {"http": self.http.server_address[1]}
+        for kind in ("silent", "closing"):
+            s = socket.create_server(("127.0.0.1", 0))
+            self._sockets.append(s)
+            self.ports[kind] = s.getsockname()[1]
+            threads.append(threading.Thread(target=self._accept, args=(s, kind == "closing"), daemon=True))
+        for t in threads:
+            t.start()
+
+    def _accept(self, s, close: bool) -> None:
+        while True:
+            try:
+                conn, _ = s.accept()
+            except OSError:   # closed at the end
+                return
+            conn.close() if close else self._held.append(conn)
+
+    def close(self) -> None:
+        self.http.shutdown()
+        self.http.server_close()
+        for s in self._sockets + self._held:
+            s.close()
+
+
+class _QuietHandler(__import__("http.server").server.SimpleHTTPRequestHandler):
+    def log_message(self, *args) -> None:
+        pass
+
+
+@pytest.fixture
+def servers():
+    s = _Servers()
+    yield s
+    s.close()
+
+
+@pytest.mark.parametrize("kind", ["http", "silent", "closing"])
+def test_an_address_that_is_not_a_dask_scheduler_is_refused_in_bounded_time(servers, kind):
+    from ocp.sweep_run import NotASchedulerError, connect
+    got = {}
+
+    def attempt() -> None:
+        try:
+            connect(f"tcp://127.0.0.1:{servers.ports[kind]}", timeout=2.0)
+        except Exception as exc:
+            got["error"] = exc
+
+    t = threading.Thread(target=attempt, daemon=True)
+    t.start()
+    t.join(timeout=20.0)     # 2.5 x the timeout, and slack for a loaded machine
+    assert not t.is_alive(), "connect did not return within 20 s"
+    assert isinstance(got.get("error"), NotASchedulerError) and "Dask scheduler" in str(got["error"])
+
+
+def test_mphub_sweep_on_an_http_server_exits_2_with_one_line_and_writes_nothing(servers, tmp_path):
+    out = tmp_path / "out"
+    proc = _run_cli(["--scheduler", f"tcp://127.0.0.1:{servers.ports['http']}", "--track", TRACK, "--step", "8",
+                     "--out", str(out)])
+    try:
+        stdout, stderr = proc.communicate(timeout=60)    # the connection's bound is 25 s
+    finally:
+        proc.kill()
+    assert proc.returncode == 2, stdout + stderr
+    assert stderr.count("\n") == 1 and stderr.startswith("mphub sweep: --scheduler: ") and "Dask scheduler" in stderr
+    assert not out.exists()
+
+
+def test_no_c_compiler_exits_2_before_any_point_and_no_compile_solves_in_the_vm(tmp_path):
+    args = ["--track", TRACK, "--step", "8", "--vary", "Cl=0.9,1.1", "--workers", "1", "--dashboard", "127.0.0.1:0",
+            "--no-plots"]
+    env = _env(CC="/nonexistent/cc", MPHUB_CACHE_DIR=str(tmp_path / "cache"))
+    run = lambda *extra: subprocess.run([sys.executable, "-m", "mphub_sym.cli", "sweep", *args, *extra], env=env,
+                                        text=True, capture_output=True, timeout=DEADLINE_S)
+    refused = run("--out", str(tmp_path / "refused"))
+    assert refused.returncode == 2, refused.stdout + refused.stderr
+    assert refused.stderr.count("\n") == 1 and "no C compiler" in refused.stderr and "--no-compile" in refused.stderr
+    assert not (tmp_path / "refused").exists() and refused.stdout == ""
+    vm = run("--out", str(tmp_path / "vm"), "--no-compile")
+    assert vm.returncode == 0, vm.stdout + vm.stderr
+    import pandas as pd
+    df = pd.read_csv(tmp_path / "vm" / "sweep.csv")
+    assert df["converged"].all() and not df["compiled"].any()
+    wrote = [line for line in vm.stdout.splitlines() if line.startswith("wrote ")]
+    assert wrote == [f"wrote sweep.csv, sweep.json, summary.json, points/ to {tmp_path / 'vm'}"]   # --no-plots
+    assert not (tmp_path / "vm" / "plots").exists()
+
+
+def _session_processes(sid: int) -> list[str]:
+    """The processes still alive (not zombies) in session ``sid``."""
+    import psutil
+    alive = []
+    for p in psutil.process_iter(["pid", "status", "cmdline"]):
+        try:
+            if os.getsid(p.info["pid"]) == sid and p.info["status"] != psutil.STATUS_ZOMBIE:
+                alive.append(" ".join(p.info["cmdline"] or []))
+        except (OSError, psutil.Error):
+            pass
+    return alive
+
+
+def _stop(proc, sig, group: bool, bound_s: float = 30.0):
+    """Send ``sig`` (to the process group: Ctrl-C in a terminal), wait at most ``bound_s``; the
+    output, the seconds it took and the session's processes left 2 s after the exit."""
+    t0 = time.monotonic()
+    (os.killpg if group else os.kill)(proc.pid, sig)
+    try:
+        stdout, stderr = proc.communicate(timeout=bound_s)
+    except subprocess.TimeoutExpired:
+        os.killpg(proc.pid, signal.SIGKILL)
+        proc.communicate()
+        pytest.fail(f"the sweep was still running {bound_s:g} s after {signal.Signals(sig).name}")
+    took = time.monotonic() - t0
+    time.sleep(2.0)
+    return stdout, stderr, took, _session_processes(proc.pid)
+
+
+def _sweep_in_session(out: Path, workers: int) -> subprocess.Popen:
+    args = ["--track", TRACK, "--step", "8", "--vary", "Cl=0.8:1.2:40", "--out", str(out), "--workers", str(workers),
+            "--dashboard", "127.0.0.1:0", "--no-plots"]
+    return _run_cli(args, start_new_session=True)
+
+
+def test_sigterm_stops_a_sweep_like_ctrl_c_with_143_and_the_state_interrupted(tmp_path):
+    out = tmp_path / "out"
+    proc = _sweep_in_session(out, workers=2)
+    try:
+        _wait_for(lambda: len(_finished_folders(out)) >= 2, "two finished points", every=0.01)
+        stdout, stderr, _, left = _stop(proc, signal.SIGTERM, group=False)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+    assert proc.returncode == 143, stdout + stderr
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["state"] == "interrupted" and summary["finished"] >= 2
+    assert "SIGTERM received" in stderr and "re-run the same sweep" in stderr
+    assert "leaked semaphore" not in stderr and "Traceback" not in stderr, stderr
+    assert left == []
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+def test_many_workers_starting_on_few_cores_stop_at_once_without_a_traceback(tmp_path, sig):
+    """16 worker processes on a 2-core machine: the signal comes while most are still starting."""
+    out = tmp_path / "out"
+    proc = _sweep_in_session(out, workers=16)
+    try:
+        _wait_for(lambda: (out / "summary.json").exists(), "the sweep to start")
+        time.sleep(3.0)    # the workers are starting
+        stdout, stderr, took, left = _stop(proc, sig, group=True)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+    assert proc.returncode == 128 + sig, stdout + stderr
+    assert "Traceback" not in stderr and "KeyboardInterrupt" not in stderr and "leaked" not in stderr, stderr
+    assert len(stderr.splitlines()) <= 4, stderr
+    assert json.loads((out / "summary.json").read_text())["state"] == "interrupted"
+    assert left == [], left
+    print(f"stopped {took:.1f} s after {signal.Signals(sig).name}")

@@ -179,23 +179,38 @@ class Interrupts:
     :attr:`aborted` and raises ``KeyboardInterrupt`` at once (``main`` turns it into exit status
     130). Native code may swallow that exception (CasADi turns a pending signal inside IPOPT into a
     failed solve), so a command calls :meth:`check` after such work, which raises it again.
+    ``signals`` may add SIGTERM (what SLURM and docker send), handled the same way; :attr:`signum`
+    is the first signal received and :attr:`exit_status` its status (130, or 143 for SIGTERM).
     Installed only in the main thread; elsewhere (a test calling ``main`` in a thread) it does
     nothing.
     """
 
-    def __init__(self, command: str, what: str = "stopping at the next iteration and keeping the best iterate") -> None:
+    def __init__(self, command: str, what: str = "stopping at the next iteration and keeping the best iterate",
+                 signals: tuple[int, ...] = (signal.SIGINT,)) -> None:
         self.command = command
         self.what = what
+        self.signals = signals
         self.requested = False
         self.aborted = False
-        self._previous = None
+        self.signum: int | None = None
+        self._previous: dict = {}
 
     def _handler(self, signum, frame) -> None:
         if self.requested:
             self.aborted = True
             raise KeyboardInterrupt
         self.requested = True
-        warn(f"\nmphub {self.command}: interrupted: {self.what} (Ctrl-C again to abort at once)")
+        self.signum = signum
+        if signum == signal.SIGINT:
+            warn(f"\nmphub {self.command}: interrupted: {self.what} (Ctrl-C again to abort at once)")
+        else:
+            name = signal.Signals(signum).name
+            warn(f"\nmphub {self.command}: {name} received: {self.what} ({name} again to abort at once)")
+
+    @property
+    def exit_status(self) -> int:
+        """130 (SIGINT) or 128 + the signal's number (143 for SIGTERM), as a shell reports it."""
+        return EXIT_INTERRUPTED if self.signum in (None, signal.SIGINT) else 128 + self.signum
 
     def __call__(self) -> bool:
         return self.requested
@@ -207,13 +222,13 @@ class Interrupts:
 
     def __enter__(self) -> "Interrupts":
         if threading.current_thread() is threading.main_thread():
-            self._previous = signal.signal(signal.SIGINT, self._handler)
+            self._previous = {s: signal.signal(s, self._handler) for s in self.signals}
         return self
 
     def __exit__(self, *exc) -> None:
-        if self._previous is not None:
-            signal.signal(signal.SIGINT, self._previous)
-            self._previous = None
+        for s, previous in self._previous.items():
+            signal.signal(s, previous)
+        self._previous = {}
 
 
 # ---------------------------------------------------------------- progress

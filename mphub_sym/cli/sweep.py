@@ -5,16 +5,22 @@ The sweep comes from a TOML file (``mphub sweep study.toml``) or from options (`
 checked before anything is submitted. The points run on a LocalCluster started for the run (one
 worker process per core) or on an existing cluster (``--scheduler tcp://HOST:PORT``). Each point's
 folder in ``--out`` is written as a whole when it is solved and is the checkpoint: a re-run skips
-finished points. Exit status 0 every point converged, 1 some did not or the scheduler was lost
-(re-run to continue), 2 bad input, 130 interrupted (re-run to continue).
+finished points. The C compiler (``cc`` or ``$CC``) is checked before any point; ``--no-compile``
+solves in CasADi's virtual machine instead. Ctrl-C and SIGTERM stop the run the same way: the
+running points are cancelled, the cluster is closed (its workers killed if they do not stop within
+seconds), the tables are written with the state ``interrupted``. Exit status 0 every point
+converged, 1 some did not or the scheduler was lost (re-run to continue), 2 bad input (also an
+address that is not a Dask scheduler, or no C compiler), 130 interrupted by Ctrl-C, 143 by SIGTERM
+(re-run to continue).
 """
 from __future__ import annotations
 
 import argparse
 import re
+import signal
 import time
 
-from .rules import (EXIT_INTERRUPTED, EXIT_NOT_CONVERGED, EXIT_OK, Interrupts,
+from .rules import (EXIT_NOT_CONVERGED, EXIT_OK, Interrupts,
                     UsageError, input_file, integer, output_folder, real, say, warn)
 
 __all__ = ["add_arguments", "run", "spec_of_args"]
@@ -57,6 +63,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="address of the LocalCluster's dashboard (default 127.0.0.1:8787; :0 any free port)")
     parser.add_argument("--retry-failed", action="store_true",
                         help="solve again the finished points that did not converge")
+    parser.add_argument("--no-compile", action="store_true",
+                        help="evaluate each point's NLP in CasADi's virtual machine instead of compiled C")
     parser.add_argument("--no-plots", action="store_true", help="skip the plots")
     parser.add_argument("--quiet", action="store_true", help="no line per point")
 
@@ -89,11 +97,32 @@ def _connect(address: str):
     m = _SCHEDULER.match(address.strip())
     if not m or not (0 < int(m.group(3)) < 65536):
         raise UsageError(f"--scheduler {address!r}: give the scheduler's address as tcp://HOST:PORT")
-    from distributed import Client
+    from ocp.sweep_run import NotASchedulerError, connect
     try:
-        return Client(address.strip(), timeout=10)
-    except (OSError, TimeoutError) as exc:
-        raise UsageError(f"--scheduler {address}: cannot reach a Dask scheduler there ({exc})") from None
+        return connect(address.strip())
+    except NotASchedulerError as exc:
+        raise UsageError(f"--scheduler: {exc}") from None
+
+
+_NO_COMPILE_HINT = " (or solve without compiling: --no-compile)"
+
+
+def _check_workers_compiler(client) -> None:
+    """The C compiler runs on every worker of ``client``'s cluster, or :class:`UsageError` with
+    the ``--no-compile`` hint (a LocalCluster's is checked by ``run_sweep``)."""
+    for worker, problem in sorted(client.run(_compiler_problem).items()):
+        if problem:
+            raise UsageError(f"worker {worker}: {problem}{_NO_COMPILE_HINT}")
+
+
+def _compiler_problem() -> str | None:
+    """What is wrong with the C compiler where this runs (a Dask worker), or None."""
+    from codegen.c_build import CodegenError, check_compiler
+    try:
+        check_compiler()
+    except CodegenError as exc:
+        return str(exc).splitlines()[0]
+    return None
 
 
 def _fmt_s(seconds) -> str:
@@ -130,7 +159,7 @@ def _dashboard_note() -> str:
     return "" if importlib.util.find_spec("bokeh") else " (its live pages need bokeh>=3.1: pip install bokeh)"
 
 
-def _report(outcome, t0: float) -> None:
+def _report(outcome, t0: float, wrote_plots: bool) -> None:
     from ocp.sweep_store import median_iterations
     med = median_iterations(outcome.table)
     fmt = lambda v: "-" if v is None else f"{v:g}"
@@ -138,8 +167,8 @@ def _report(outcome, t0: float) -> None:
     say(f"solved {outcome.solved}, skipped {outcome.skipped} finished before, not converged {outcome.failed}, "
         f"pending {outcome.pending}; median iterations cold {fmt(med['cold'])}, warm {fmt(med['warm'])}{ratio}; "
         f"wall {time.perf_counter() - t0:.1f} s")
-    say("wrote sweep.csv, sweep.json, summary.json, points/" + ("" if outcome.state != "finished" else ", plots/")
-        + f" to {outcome.out}")
+    plots = ", plots/" if wrote_plots and outcome.state == "finished" else ""
+    say(f"wrote sweep.csv, sweep.json, summary.json, points/{plots} to {outcome.out}")
 
 
 def run(args) -> int:
@@ -160,26 +189,38 @@ def run(args) -> int:
     if args.scheduler is not None and (args.workers is not None or args.dashboard is not None):
         raise UsageError("--workers and --dashboard are for the LocalCluster; with --scheduler the cluster has its own")
     client = _connect(args.scheduler) if args.scheduler is not None else None
-    from ocp.sweep_run import SchedulerLostError, run_sweep
     try:
-        with Interrupts("sweep", "cancelling the running points; the finished ones stay in the folder") as stop:
+        if client is not None and not args.no_compile:
+            _check_workers_compiler(client)
+        return _run_sweep(args, plan, out, client, t0)
+    finally:
+        if client is not None:
+            _quiet_close(client)
+
+
+def _run_sweep(args, plan, out, client, t0: float) -> int:
+    from codegen.c_build import CompilerNotFoundError
+    from ocp.sweep_run import SchedulerLostError, run_sweep
+    stop = Interrupts("sweep", "cancelling the running points; the finished ones stay in the folder",
+                      signals=(signal.SIGINT, signal.SIGTERM))
+    try:
+        with stop:
             outcome = run_sweep(plan, out, client, workers=args.workers,
                                 dashboard_address=args.dashboard or "127.0.0.1:8787",
                                 retry_failed=args.retry_failed, progress=_printer(args.quiet, plan.names),
-                                should_stop=stop, plots=not args.no_plots)
+                                should_stop=stop, plots=not args.no_plots, compile=not args.no_compile)
+    except CompilerNotFoundError as exc:   # checked before anything is written
+        raise UsageError(str(exc).splitlines()[0] + _NO_COMPILE_HINT) from None
     except SchedulerLostError as exc:   # not finished, like a point that did not converge: a re-run goes on
         warn(f"mphub sweep: {exc}")
         return EXIT_NOT_CONVERGED
     except KeyboardInterrupt:
         warn(f"\nmphub sweep: aborted; the finished points are in {out} and a re-run continues")
-        return EXIT_INTERRUPTED
-    finally:
-        if client is not None:
-            _quiet_close(client)
-    _report(outcome, t0)
+        return stop.exit_status
+    _report(outcome, t0, wrote_plots=not args.no_plots)
     if outcome.state == "interrupted":
         warn(f"mphub sweep: interrupted; {outcome.pending} points are not solved yet: re-run the same sweep to continue")
-        return EXIT_INTERRUPTED
+        return stop.exit_status
     return EXIT_NOT_CONVERGED if outcome.failed else EXIT_OK
 
 
