@@ -474,14 +474,99 @@ def test_get_and_set_fmu_state_roll_back_to_an_identical_continuation(slave):
     assert np.abs(first[-1] - _drive(slave, 0.004, 15.0)[0]).max() > 0    # the drive goes on from 15 s
 
 
-def test_a_damaged_or_foreign_serialized_state_is_refused(slave):
+@pytest.fixture
+def coupled_state(coupled_fmu) -> bytes:
+    """A serialized state of the car-on-viaduct FMU (its Slave closed before the test's own starts:
+    FMPy's logger proxy serves the newest instance)."""
+    coupled = Slave(coupled_fmu, instance_name="coupled")
+    try:
+        coupled.start()
+        coupled.step()
+        return bytes(coupled.fmu.serializeFMUstate(coupled.fmu.getFMUstate()))
+    finally:
+        coupled.close()
+
+
+def test_a_damaged_or_foreign_serialized_state_is_refused(coupled_state, slave):
     slave.start()
     slave.step()
     good = slave.fmu.serializeFMUstate(slave.fmu.getFMUstate())
-    for bad in (good[:-1], b"x" * len(good), good[:8] + b"{other-guid}" + good[20:]):
+    for bad in (good[:-1], good[:40], b"x" * len(good), good[:16] + b"{other-guid}" + good[28:]):
         message = slave.refused(slave.fmu.deSerializeFMUstate, bad)
         assert "fmi2DeSerializeFMUstate" in message
     assert "not a state of this FMU" in slave.refused(slave.fmu.setFMUstate, None)
+    assert "fmi2DeSerializeFMUstate" in slave.refused(slave.fmu.deSerializeFMUstate, coupled_state)
+
+
+# A serialized state, as docs/fmu.md describes it: magic (8 bytes), format version (uint32), 0 (uint32), GUID
+# (48), the state's size (uint64), the state (its magic, 8 bytes, then r[value reference] as doubles, ...), then
+# the FNV-1a 64 hash of every byte before it; native byte order.
+_R_AT = 72 + 8
+
+
+def _fnv1a64(data: bytes) -> int:
+    """FNV-1a, 64 bits, from its definition (offset basis 0xcbf29ce484222325, prime 2^40 + 2^8 + 0xb3)."""
+    h = 0xCBF29CE484222325
+    for b in data:
+        h = ((h ^ b) * 0x100000001B3) % 2 ** 64
+    return h
+
+
+def _resealed(state: bytes) -> bytes:
+    """``state`` (already changed) with its checksum made to match again."""
+    import sys
+    body = bytes(state[:-8])
+    return body + _fnv1a64(body).to_bytes(8, sys.byteorder)
+
+
+def _with(state: bytes, at: int, new: bytes) -> bytes:
+    return _resealed(bytes(state[:at]) + new + bytes(state[at + len(new):]))
+
+
+def test_every_one_byte_change_of_a_serialized_state_is_refused_and_the_untouched_one_continues(slave):
+    slave.start()
+    _drive(slave, 2.0, 0.0)
+    saved = slave.fmu.getFMUstate()
+    good = bytes(slave.fmu.serializeFMUstate(saved))
+    assert good[-8:] == _resealed(good)[-8:]    # the checksum is FNV-1a 64 of the bytes before it
+    first = _drive(slave, 1.0, 2.0)
+    rng = np.random.default_rng(25)
+    refused = 0
+    for i in range(len(good)):
+        for mask in (0xFF, 0x01, 0x80, int(rng.integers(1, 255))):
+            bad = bytearray(good)
+            bad[i] ^= mask
+            assert "fmi2DeSerializeFMUstate" in slave.refused(slave.fmu.deSerializeFMUstate, bytes(bad)), (i, mask)
+            refused += 1
+    assert refused == 4 * len(good)
+    state = slave.fmu.deSerializeFMUstate(good)
+    slave.fmu.setFMUstate(state)
+    slave.t = 2.0
+    np.testing.assert_array_equal(_drive(slave, 1.0, 2.0), first)    # bit-identical continuation
+    slave.fmu.freeFMUstate(state)
+    slave.fmu.freeFMUstate(saved)
+
+
+def test_a_state_of_another_version_or_fmu_or_with_values_out_of_range_is_refused_though_its_checksum_holds(slave):
+    import struct
+    import sys
+    slave.start()
+    slave.step()
+    good = bytes(slave.fmu.serializeFMUstate(slave.fmu.getFMUstate()))
+    order = "<" if sys.byteorder == "little" else ">"
+    refused = lambda bad: slave.refused(slave.fmu.deSerializeFMUstate, bad)
+    assert "format version 1; this FMU reads version 2" in refused(_with(good, 8, struct.pack(order + "I", 1)))
+    assert "saved by another FMU" in refused(_with(good, 16, b"{00000000-0000-0000-0000-000000000000}\0"))
+    assert "saved by another FMU (GUID ??, this one" in refused(_with(good, 16, b"\xff\x84\x00\x01"))   # logged as text
+    double = lambda value: struct.pack(order + "d", value)
+    m_at = _R_AT + 8 * slave.vr["m"]
+    assert "m = -1300 [kg] is outside its range" in refused(_with(good, m_at, double(-1300.0)))
+    assert "m = NaN is not a number" in refused(_with(good, m_at, double(float("nan"))))
+    vx_at = _R_AT + 8 * slave.vr["vx"]
+    assert "vx = inf [m/s] must be finite" in refused(_with(good, vx_at, double(float("inf"))))
+    thr_at = _R_AT + 8 * slave.vr["thr"]
+    assert "thr" in refused(_with(good, thr_at, double(float("nan"))))
+    assert slave.get("m") == [float(slave.md.modelVariables[slave.vr["m"]].start)]   # nothing was applied
 
 
 # ---------------------------------------------------------------- bad calls

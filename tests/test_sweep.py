@@ -496,7 +496,7 @@ def test_sigterm_stops_a_sweep_like_ctrl_c_with_143_and_the_state_interrupted(tm
     assert left == []
 
 
-@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
 def test_many_workers_starting_on_few_cores_stop_at_once_without_a_traceback(tmp_path, sig):
     """16 worker processes on a 2-core machine: the signal comes while most are still starting."""
     out = tmp_path / "out"

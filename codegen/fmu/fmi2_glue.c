@@ -16,6 +16,7 @@
 */
 #include <math.h>
 #include <stdarg.h>
+#include <stdint.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -193,24 +194,31 @@ static const char *kind_text(int kind) {
                                                                                              : "fixed parameter";
 }
 
+/* what is wrong with value as variable vr's, by its range (NaN, infinite, outside [lo, hi]), written to why
+   (n bytes); 0 if nothing. fmi2SetReal and fmi2DeSerializeFMUstate check with it alike. */
+static int range_problem(fmi2ValueReference vr, double value, char *why, size_t n) {
+  if (isnan(value)) return snprintf(why, n, "%s = NaN is not a number", names[vr]), 1;
+  if (isinf(value) && !(value > 0 && (flags[vr] & FLAG_ALLOW_INF)))
+    return snprintf(why, n, "%s = %g [%s] must be finite", names[vr], value, units[vr]), 1;
+  if (((flags[vr] & FLAG_LO_OPEN) ? value <= lo[vr] : value < lo[vr]) || value > hi[vr])
+    return snprintf(why, n, "%s = %.17g [%s] is outside its range %s%g, %g%s", names[vr], value, units[vr],
+                    (flags[vr] & FLAG_LO_OPEN) ? "(" : "[", lo[vr], hi[vr],
+                    (isinf(hi[vr]) && !(flags[vr] & FLAG_ALLOW_INF)) ? ")" : "]"), 1;
+  return 0;
+}
+
 /* whether value may be given to variable vr now; logs why not */
 static int check_value(const Instance *c, fmi2ValueReference vr, double value) {
   const int kind = kinds[vr];
+  char why[512];
   if (kind == KIND_OUTPUT)
     return fail(c, "fmi2SetReal: %s (value reference %u) is an output and cannot be set", names[vr], vr), 0;
   if (kind == KIND_FIXED && c->s.mode > MODE_INITIALIZATION)
     return fail(c, "fmi2SetReal: %s (value reference %u) is a fixed parameter (an initial value): set it before "
                 "fmi2ExitInitializationMode, not in %s", names[vr], vr, mode_names[c->s.mode]), 0;
-  if (isnan(value))
-    return fail(c, "fmi2SetReal: %s = NaN is not a number; the %s %s [%s] keeps %.17g", names[vr], kind_text(kind),
-                names[vr], units[vr], c->s.r[vr]), 0;
-  if (isinf(value) && !(value > 0 && (flags[vr] & FLAG_ALLOW_INF)))
-    return fail(c, "fmi2SetReal: %s = %g [%s] must be finite; it keeps %.17g", names[vr], value, units[vr],
+  if (range_problem(vr, value, why, sizeof why))
+    return fail(c, "fmi2SetReal: %s; the %s %s [%s] keeps %.17g", why, kind_text(kind), names[vr], units[vr],
                 c->s.r[vr]), 0;
-  if (((flags[vr] & FLAG_LO_OPEN) ? value <= lo[vr] : value < lo[vr]) || value > hi[vr])
-    return fail(c, "fmi2SetReal: %s = %.17g [%s] is outside its range %s%g, %g%s; it keeps %.17g", names[vr], value,
-                units[vr], (flags[vr] & FLAG_LO_OPEN) ? "(" : "[", lo[vr], hi[vr],
-                (isinf(hi[vr]) && !(flags[vr] & FLAG_ALLOW_INF)) ? ")" : "]", c->s.r[vr]), 0;
   return 1;
 }
 
@@ -425,15 +433,56 @@ fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t 
 }
 
 /* ---------------------------------------------------------------- saving and restoring the state */
+/* A serialized state: this header, the State, then the FNV-1a 64 hash of every byte before it (native byte order).
+   SERIAL_VERSION changes whenever the layout does. */
 #define SERIAL_MAGIC "mphubFMU"
+#define SERIAL_VERSION 2u
 #define SERIAL_GUID_BYTES 48
 typedef struct {
   char magic[8];
+  uint32_t version;
+  uint32_t reserved;   /* 0 */
   char guid[SERIAL_GUID_BYTES];
-  unsigned long long state_bytes;
+  uint64_t state_bytes;
 } SerialHeader;
+#define SERIAL_BYTES (sizeof(SerialHeader) + sizeof(State) + sizeof(uint64_t))
+
+/* FNV-1a, 64 bits: any change of one byte changes the hash (each step is a bijection of the hash) */
+static uint64_t fnv1a64(const unsigned char *p, size_t n) {
+  uint64_t h = 14695981039346656037ull;
+  for (size_t i = 0; i < n; ++i) {
+    h ^= p[i];
+    h *= 1099511628211ull;
+  }
+  return h;
+}
 
 static int is_state(const State *s) { return s && memcmp(s->magic, STATE_MAGIC, sizeof s->magic) == 0; }
+
+/* whether a deserialized state s can be restored: every value checked as fmi2SetReal checks it (the diagnostic
+   outputs are recomputed), the time and mode valid, the parameters consistent in step mode; logs why not */
+static int check_restored(const Instance *c, State *s) {
+  const char *F = "fmi2DeSerializeFMUstate";
+  char why[512];
+  if (!is_state(s) || s->mode < 0 || s->mode >= N_MODES || (s->derived_valid != 0 && s->derived_valid != 1))
+    return fail(c, "%s: the serialized state is damaged (its mode or flags)", F), 0;
+  if (!isfinite(s->t_start) || !isfinite(s->n_steps) || s->n_steps < 0 || s->n_steps != floor(s->n_steps) ||
+      !isfinite(now(s)))
+    return fail(c, "%s: the serialized state's time is not valid (start %.17g s, %.17g steps)", F, s->t_start,
+                s->n_steps), 0;
+  for (int vr = 0; vr < N_REAL; ++vr) {
+    if (vr >= VR_DERIVED && vr < VR_DERIVED + N_DERIVED) continue;
+    if (range_problem((fmi2ValueReference)vr, s->r[vr], why, sizeof why))
+      return fail(c, "%s: the serialized state's %s; the state is refused", F, why), 0;
+  }
+  s->derived_valid = 0;
+  if (s->mode >= MODE_STEP) {
+    Instance check = *c;
+    check.s = *s;
+    if (inconsistent(&check)) return fail(c, "%s: the serialized state's parameters are inconsistent", F), 0;
+  }
+  return 1;
+}
 
 fmi2Status fmi2GetFMUstate(fmi2Component comp, fmi2FMUstate *FMUstate) {
   Instance *c = (Instance *)comp;
@@ -478,48 +527,68 @@ fmi2Status fmi2SerializedFMUstateSize(fmi2Component comp, fmi2FMUstate FMUstate,
   if (!c) return fmi2Error;
   if (!size) return fail(c, "fmi2SerializedFMUstateSize: size is NULL");
   if (!is_state((const State *)FMUstate)) return fail(c, "fmi2SerializedFMUstateSize: not a state of this FMU");
-  *size = sizeof(SerialHeader) + sizeof(State);
+  *size = SERIAL_BYTES;
   return fmi2OK;
 }
 
 fmi2Status fmi2SerializeFMUstate(fmi2Component comp, fmi2FMUstate FMUstate, fmi2Byte serializedState[], size_t size) {
   Instance *c = (Instance *)comp;
   SerialHeader h;
+  unsigned char *out = (unsigned char *)serializedState;
+  uint64_t hash;
   if (!c) return fmi2Error;
   if (!is_state((const State *)FMUstate)) return fail(c, "fmi2SerializeFMUstate: not a state of this FMU");
-  if (!serializedState || size < sizeof h + sizeof(State))
+  if (!serializedState || size < SERIAL_BYTES)
     return fail(c, "fmi2SerializeFMUstate: the buffer holds %zu bytes, %zu are needed (fmi2SerializedFMUstateSize)",
-                serializedState ? size : 0, sizeof h + sizeof(State));
+                serializedState ? size : 0, SERIAL_BYTES);
   memset(&h, 0, sizeof h);
   memcpy(h.magic, SERIAL_MAGIC, sizeof h.magic);
+  h.version = SERIAL_VERSION;
   strncpy(h.guid, GUID, sizeof h.guid - 1);
   h.state_bytes = sizeof(State);
-  memcpy(serializedState, &h, sizeof h);
-  memcpy(serializedState + sizeof h, FMUstate, sizeof(State));
+  memcpy(out, &h, sizeof h);
+  memcpy(out + sizeof h, FMUstate, sizeof(State));
+  hash = fnv1a64(out, sizeof h + sizeof(State));
+  memcpy(out + sizeof h + sizeof(State), &hash, sizeof hash);
   return fmi2OK;
 }
 
 fmi2Status fmi2DeSerializeFMUstate(fmi2Component comp, const fmi2Byte serializedState[], size_t size,
                                    fmi2FMUstate *FMUstate) {
   Instance *c = (Instance *)comp;
+  const unsigned char *in = (const unsigned char *)serializedState;
   SerialHeader h;
   State s;
+  uint64_t hash;
   if (!c) return fmi2Error;
   if (!FMUstate) return fail(c, "fmi2DeSerializeFMUstate: the state pointer is NULL");
   if (*FMUstate && !is_state((const State *)*FMUstate))
     return fail(c, "fmi2DeSerializeFMUstate: *FMUstate is neither NULL nor a state of this FMU");
-  if (!serializedState || size != sizeof h + sizeof s)
+  if (!serializedState || size < sizeof h)
     return fail(c, "fmi2DeSerializeFMUstate: %zu bytes given, a state of this FMU has %zu", serializedState ? size : 0,
-                sizeof h + sizeof s);
-  memcpy(&h, serializedState, sizeof h);
-  memcpy(&s, serializedState + sizeof h, sizeof s);
-  if (memcmp(h.magic, SERIAL_MAGIC, sizeof h.magic) != 0 || h.state_bytes != sizeof s || !is_state(&s))
+                SERIAL_BYTES);
+  memcpy(&h, in, sizeof h);
+  if (memcmp(h.magic, SERIAL_MAGIC, sizeof h.magic) != 0)
     return fail(c, "fmi2DeSerializeFMUstate: these bytes are not a serialized state of an mphub-sym FMU");
-  if (strncmp(h.guid, GUID, sizeof h.guid) != 0)
+  if (h.version != SERIAL_VERSION)
+    return fail(c, "fmi2DeSerializeFMUstate: the state is of format version %u; this FMU reads version %u", h.version,
+                SERIAL_VERSION);
+  if (size != SERIAL_BYTES)
+    return fail(c, "fmi2DeSerializeFMUstate: %zu bytes given, a state of this FMU has %zu (truncated, or of another "
+                "FMU)", size, SERIAL_BYTES);
+  memcpy(&hash, in + sizeof h + sizeof s, sizeof hash);
+  if (hash != fnv1a64(in, sizeof h + sizeof s))
+    return fail(c, "fmi2DeSerializeFMUstate: the serialized state is damaged (its checksum does not match)");
+  if (h.guid[sizeof h.guid - 1] != '\0' || strcmp(h.guid, GUID) != 0) {
+    for (size_t i = 0; i < sizeof h.guid && h.guid[i]; ++i)   /* logged as text: printable ASCII only */
+      if (h.guid[i] < 0x20 || h.guid[i] > 0x7e) h.guid[i] = '?';
     return fail(c, "fmi2DeSerializeFMUstate: the state was saved by another FMU (GUID %.40s, this one is " GUID ")",
                 h.guid);
-  if (s.mode < 0 || s.mode >= N_MODES || !(s.n_steps >= 0) || !isfinite(s.t_start))
-    return fail(c, "fmi2DeSerializeFMUstate: the serialized state is damaged");
+  }
+  if (h.state_bytes != sizeof s || h.reserved != 0)
+    return fail(c, "fmi2DeSerializeFMUstate: the serialized state is damaged (its header)");
+  memcpy(&s, in + sizeof h, sizeof s);
+  if (!check_restored(c, &s)) return fmi2Error;
   if (!*FMUstate) {
     *FMUstate = malloc(sizeof s);
     if (!*FMUstate) return fail(c, "fmi2DeSerializeFMUstate: out of memory");
