@@ -75,8 +75,9 @@ def _sx_vm_rollout(f, x0, U, p):
 
 
 def measure(repeats: int = 7, n_steps: int = 10000, numpy_steps: int = 200, n_cars: int = 1000,
-            vector: bool = True, fast_math: bool = False, cache=None) -> list[dict]:
-    """Run the benchmark; returns the rows (see the module docstring)."""
+            vector: bool = True, fast_math: bool = False, cache=None, compiled: bool = True) -> list[dict]:
+    """Run the benchmark; returns the rows (see the module docstring). ``compiled=False`` times
+    the ``numpy`` and ``sx_vm`` paths only (no C compiler needed)."""
     import numpy as np
 
     from mphub_sym import registry
@@ -103,6 +104,8 @@ def measure(repeats: int = 7, n_steps: int = 10000, numpy_steps: int = 200, n_ca
     row("numpy", _median_time(lambda: numpy_reference.car_rollout(x0, Us, car), max(3, repeats // 2)),
         numpy_steps, float(np.abs(X_np - X_vm_short).max()))
     row("sx_vm", _median_time(lambda: _sx_vm_rollout(f, x0, Us, p), repeats), numpy_steps, 0.0)
+    if not compiled:
+        return _with_ratios(rows)
 
     st = Stepper(f, p, cache=cache)
 
@@ -146,6 +149,11 @@ def measure(repeats: int = 7, n_steps: int = 10000, numpy_steps: int = 200, n_ca
         sb.batch(XB, UB, out=out)
         diff = float(np.abs(out - ref).max())
         row(path, _median_time(lambda: sb.batch(XB, UB, out=out), repeats * 5), n_cars, diff, threads)
+    return _with_ratios(rows)
+
+
+def _with_ratios(rows: list[dict]) -> list[dict]:
+    """The rows with ``omp_wait_policy`` and the ratios to the numpy (first) and SX VM (second) rows."""
     for r in rows:
         r["omp_wait_policy"] = os.environ.get("OMP_WAIT_POLICY", "")
     numpy_ns = rows[0]["ns_per_step"]

@@ -123,3 +123,28 @@ def test_mphub_bench_json_prints_the_rows(c_cache, capsys, monkeypatch):
                  "--no-vector"]) == 0
     rows = json.loads(capsys.readouterr().out)
     assert isinstance(rows, list) and {r["path"] for r in rows} == {"numpy", "sx_vm", "c_step", "c_rollout", "c_batch"}
+
+
+def _mphub_bench(tmp_path, *args):
+    """``mphub bench`` in a subprocess with no C compiler (CC names a missing file)."""
+    import subprocess
+    import sys
+    from pathlib import Path
+    repo = str(Path(__file__).resolve().parents[1])
+    env = {**os.environ, "CC": str(tmp_path / "no-such-cc"), "MPHUB_CACHE_DIR": str(tmp_path / "cache"),
+           "PYTHONPATH": repo + os.pathsep + os.environ.get("PYTHONPATH", "")}
+    return subprocess.run([sys.executable, "-m", "mphub_sym.cli", "bench", *args], capture_output=True, text=True,
+                          env=env, timeout=300)
+
+
+def test_mphub_bench_without_a_c_compiler_exits_2_in_one_line_or_times_the_vm_paths_only(tmp_path):
+    refused = _mphub_bench(tmp_path, "--repeats", "1")
+    assert refused.returncode == 2, refused.stderr
+    assert refused.stdout == "" and refused.stderr.count("\n") == 1
+    assert refused.stderr.startswith("mphub bench: no C compiler:") and "--no-compile" in refused.stderr
+    vm = _mphub_bench(tmp_path, "--no-compile", "--json", "--repeats", "1", "--numpy-steps", "3")
+    assert vm.returncode == 0, vm.stderr
+    rows = json.loads(vm.stdout)
+    assert [r["path"] for r in rows] == ["numpy", "sx_vm"] and rows[1]["ratio_to_sx_vm"] == 1.0
+    table = _mphub_bench(tmp_path, "--no-compile", "--repeats", "1", "--numpy-steps", "3")
+    assert table.returncode == 0 and "the VM paths only (--no-compile)" in table.stdout, table.stderr

@@ -1,9 +1,13 @@
-"""``mphub bench``: how fast each stepping path runs the double-track RK4 step (``codegen.bench``)."""
+"""``mphub bench``: how fast each stepping path runs the double-track RK4 step (``codegen.bench``).
+
+The compiled paths need a C compiler (``cc`` or ``$CC``), checked before anything is timed: without
+one the command exits 2 with one line; ``--no-compile`` times the numpy and SX VM paths only.
+"""
 from __future__ import annotations
 
 import json
 
-from .rules import integer
+from .rules import UsageError, integer, say
 
 __all__ = ["add_arguments", "run"]
 
@@ -21,15 +25,25 @@ def add_arguments(parser) -> None:
     parser.add_argument("--no-vector", action="store_true", help="skip the libmvec batch")
     parser.add_argument("--fast-math", action="store_true",
                         help="also time a rollout built with -ffast-math (and report its deviation)")
+    parser.add_argument("--no-compile", action="store_true",
+                        help="time the numpy and SX VM paths only (no C compiler needed)")
 
 
 def run(args) -> int:
     from codegen import bench
+    from codegen.c_build import CodegenError, check_compiler
+    if not args.no_compile:
+        try:
+            check_compiler()
+        except CodegenError as exc:
+            raise UsageError(str(exc).splitlines()[0] + " (or time the VM paths only: --no-compile)") from None
     rows = bench.measure(repeats=args.repeats, n_steps=args.steps, numpy_steps=args.numpy_steps,
-                         n_cars=args.cars, vector=not args.no_vector, fast_math=args.fast_math)
+                         n_cars=args.cars, vector=not args.no_vector, fast_math=args.fast_math,
+                         compiled=not args.no_compile)
     if args.json:
-        print(json.dumps(rows, indent=1))
+        say(json.dumps(rows, indent=1))
     else:
-        print("double-track car, RK4 at 250 Hz, seed car; medians over repeats (batch: per car-step)")
-        print(bench.format_table(rows))
+        say("double-track car, RK4 at 250 Hz, seed car; medians over repeats (batch: per car-step)"
+            + ("; the VM paths only (--no-compile)" if args.no_compile else ""))
+        say(bench.format_table(rows))
     return 0
