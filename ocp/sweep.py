@@ -33,7 +33,7 @@ def as_spec(spec):
 
 def sweep(spec, client=None, *, out="sweep_out", workers: int | None = None,
           dashboard_address: str = "127.0.0.1:8787", retry_failed: bool = False, progress=None,
-          should_stop=None, plots: bool = True):
+          should_stop=None, plots: bool = True, compile: bool = True):
     """Solve a setup sweep and return its table.
 
     Parameters
@@ -49,6 +49,8 @@ def sweep(spec, client=None, *, out="sweep_out", workers: int | None = None,
     progress : callable receiving event dicts (see :func:`ocp.sweep_run.run_sweep`).
     should_stop : callable; when it returns true the run stops (finished points stay).
     plots : write ``OUT/plots/``.
+    compile : solve each point's NLP in compiled C (the compiler is checked before anything runs
+        on a LocalCluster: ``codegen.c_build.CompilerNotFoundError``); False: in CasADi's VM.
 
     Returns
     -------
@@ -63,7 +65,8 @@ def sweep(spec, client=None, *, out="sweep_out", workers: int | None = None,
     from .sweep_spec import plan as make_plan
     plan = make_plan(as_spec(spec))
     outcome = run_sweep(plan, out, client, workers=workers, dashboard_address=dashboard_address,
-                        retry_failed=retry_failed, progress=progress, should_stop=should_stop, plots=plots)
+                        retry_failed=retry_failed, progress=progress, should_stop=should_stop, plots=plots,
+                        compile=compile)
     df = outcome.table
     df.attrs["sweep"] = {"solved": outcome.solved, "skipped": outcome.skipped, "failed": outcome.failed,
                          "pending": outcome.pending, "state": outcome.state, "out": str(outcome.out)}

@@ -21,9 +21,9 @@ import contextlib
 import logging
 import time
 import uuid
-from shlex import quote as shlex_quote
 from dataclasses import dataclass
 from pathlib import Path
+from shlex import quote as shlex_quote
 
 from . import sweep_store as store
 from .sweep_worker import PointTask, WarmStart, solve_point

@@ -154,7 +154,8 @@ def solve_point(task: PointTask, should_stop=None) -> dict:
         lock.enter_context(machine_build_lock())
         result = solve_lap(task.track, car, step_m=task.step_m, warm_start=task.warm, progress=progress,
                            car_name=task.car_name, car_source=task.car_source, max_iter=task.max_iter,
-                           should_stop=should_stop, compile=task.compile, **SOLVER)   # the solver settings the point's key names
+                           should_stop=should_stop, compile=task.compile,
+                           **SOLVER)   # the solver settings the point's key names
         lock.close()
         nlp = result.nlp
         out["warm_start"] = _warm_kind(task.warm, nlp.w.size if nlp.w is not None else None,
