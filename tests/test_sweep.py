@@ -228,24 +228,38 @@ def test_a_point_that_fails_is_recorded_with_its_status_and_the_sweep_goes_on(tm
     assert json.loads((tmp_path / "out" / "summary.json").read_text())["not_converged"] == 3
 
 
+def _die_while_solving(note: str, dask_worker=None) -> None:
+    """Run on a worker (``Client.run``, in its event loop while its task thread solves): if a
+    point is executing there, write its key and the worker's address to ``note`` and SIGKILL the
+    worker process at once, so that point cannot have finished on it."""
+    keys = [ts.key for ts in dask_worker.state.executing if str(ts.key).startswith("mphub-sweep-")]
+    if keys:
+        Path(note).write_text(json.dumps({"key": keys[0], "worker": dask_worker.address}))
+        os.kill(os.getpid(), signal.SIGKILL)
+
+
 def test_killed_worker_has_its_point_run_again_on_another_worker(tmp_path):
     spec = {"tracks": ["handling_track"], "step_m": STEP, "vary": {"Cl": [0.9, 1.0, 1.1]}}
+    note = tmp_path / "killed.json"
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
                                   dashboard_address="127.0.0.1:0") as cluster, distributed.Client(cluster) as c:
         result = {}
         runner = threading.Thread(target=lambda: result.update(df=ocp.sweep(spec, c, out=tmp_path / "out",
                                                                             plots=False)))
         runner.start()
-        busy = _wait_for(lambda: {w: ks for w, ks in c.processing().items() if ks}, "a point to start")
-        victim, keys = next(iter(busy.items()))
-        index = int(next(iter(keys)).split("-")[2])     # mphub-sweep-<index>-...
-        pid = c.run(os.getpid, workers=[victim])[victim]
-        os.kill(pid, signal.SIGKILL)
+
+        def killed() -> bool:   # the first worker found solving a point dies in the middle of it
+            c.run(_die_while_solving, str(note), on_error="return")   # the killed worker's: an error
+            return note.exists()
+
+        _wait_for(killed, "a worker killed while it solves a point", every=0.01)
         runner.join(timeout=DEADLINE_S)
         assert not runner.is_alive()
+    killed = json.loads(note.read_text())
+    index = int(killed["key"].split("-")[2])     # mphub-sweep-<index>-...
     df = result["df"]
     assert df["converged"].all() and len(df) == 3
-    assert df.loc[index, "worker"] != victim
+    assert df.loc[index, "worker"] != killed["worker"]    # run again elsewhere
 
 
 def _run_cli(args, **kw):
