@@ -75,9 +75,11 @@ def car_rhs(x: np.ndarray, u: np.ndarray, p: CarParams) -> np.ndarray:
         headroom = np.sqrt(np.maximum(0.0, R * R - Fy * Fy))
         cap_d = headroom * (drive_share > 0) if np.isinf(drive_cap) else drive_cap * drive_share
         cap_b = headroom * (brake_share > 0) if np.isinf(brake_cap) else brake_cap * brake_share
-        pedal = np.minimum(max(thr, 0.0) * cap_d, headroom) + np.maximum(min(thr, 0.0) * cap_b, -headroom)
-        Fx = np.where(_FRONT, pedal, (1 - hb) * pedal - np.sign(vx) * hb * R)
-        Fx = Fx - p.c_roll * Fz * min(max(vx / p.vx_min_slip, -1.0), 1.0)
+        rolling = p.c_roll * Fz * min(max(vx / p.vx_min_slip, -1.0), 1.0)
+        # the pedal's force, with the rolling resistance, within the headroom
+        pedal = (np.minimum(max(thr, 0.0) * cap_d, headroom + rolling)
+                 + np.maximum(min(thr, 0.0) * cap_b, rolling - headroom))
+        Fx = np.where(_FRONT, pedal, (1 - hb) * pedal - np.sign(vx) * hb * R) - rolling
         resultant = np.hypot(Fx, Fy)
         scale = np.where(resultant > R, R / np.maximum(resultant, 1e-300), 1.0)
         Fx, Fy = Fx * scale, Fy * scale

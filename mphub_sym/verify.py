@@ -312,6 +312,22 @@ def check_backends_agree(p: CarParams | None = None) -> list[Row]:
                       max(_rel(mx, sx), _rel(fl, sx), _rel(reg, sx)), 1e-15)]
 
 
+def check_seed_application_layer(n: int = 400, seed: int = 3) -> list[Row]:
+    """With the seed car's parameters the one actuator layer is the seed application's throttle:
+    rear ``Fx = thr sqrt(D^2 - Fy^2)`` (a share of each rear tyre's headroom, negative brakes), front
+    ``Fx = 0``, at random states and pedals without the handbrake, read from the car's diagnostics
+    (measured 2.8e-13 relative: the round-off of D^2 - Fy^2 near the peak; tolerance 1e-12)."""
+    p = seed_car()
+    rng = np.random.default_rng(seed)
+    X = np.vstack([np.zeros((3, n)), rng.uniform(-5, 60, n), rng.uniform(-3, 3, n), rng.uniform(-1.5, 1.5, n)])
+    U = np.vstack([rng.uniform(-0.6, 0.6, n), rng.uniform(-1, 1, n), np.zeros(n)])
+    out = registry.car_diagnostics().map(n)(x=X, u=U, p=np.tile(p.vector()[:, None], (1, n)))
+    Fx, Fy, D = (np.array(out[k]) for k in ("Fx", "Fy", "D"))
+    ref = np.vstack([np.zeros((2, n)), U[1] * np.sqrt(np.maximum(0.0, D[2:] ** 2 - Fy[2:] ** 2))])
+    return [Row.error("seed car: the actuator layer is the seed application's throttle",
+                      "rear thr sqrt(D^2 - Fy^2), front 0 (rel.)", _rel(Fx, ref), 1e-12)]
+
+
 # ---------------------------------------------------------------- bridge
 def _static_modal_state(pb: BridgeParams, P: float, a: float, n_modes: int) -> np.ndarray:
     """Equilibrium modal state of one span under a static load P at a, from the registry rhs."""
@@ -445,6 +461,7 @@ CHECKS = [
     check_static_wheel_loads, check_load_transfer, check_fixed_point_residual, check_ackermann,
     check_front_share_trend, check_bicycle_understeer, check_double_track_approaches_bicycle,
     check_cornering_stiffness_jacobian, check_rhs_jacobians, check_rk4_order, check_backends_agree,
+    check_seed_application_layer,
     check_static_midspan_deflection, check_frequencies_vs_fem, check_fryba_crossings,
     check_dynamic_amplification, check_bending_moment,
 ]

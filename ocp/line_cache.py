@@ -23,6 +23,7 @@ from .racing_line import RacingLineError, load_racing_line
 __all__ = ["cache_folder", "line_key", "find", "store"]
 
 _MODEL_SOURCES = ("mphub_sym/car.py", "mphub_sym/tyre.py", "mphub_sym/aero.py", "mphub_sym/params.py",
+                  "mphub_sym/powertrain.py",
                   "mphub_sym/registry.py", "mphub_sym/integrate.py", "ocp/problem.py", "ocp/transcription.py",
                   "ocp/lap.py", "ocp/track.py", "ocp/racing_line.py")
 

@@ -212,3 +212,19 @@ def test_the_grip_limit_of_a_tall_car_stops_at_wheel_lift_and_says_so():
     assert lim.ay_max < tall.g * tall.track_f / (2 * tall.h) * 1.2
     low = grip_limit(ms.seed_car(), 20.0)
     assert "wheel lift" not in low.binding and low.ay_max > lim.ay_max
+
+
+def test_the_fmu_of_tum_racecar_at_full_throttle_never_exceeds_P_max_and_tops_out_where_power_meets_drag(tmp_path):
+    fmpy = pytest.importorskip("fmpy")
+    from codegen.fmu import build_fmu
+    car = CARS["tum-racecar"]
+    path = tmp_path / "tum.fmu"
+    build_fmu(path, "car_step", car=car, car_label="tum-racecar")
+    signal = np.array([(0.0, 0.0, 1.0, 0.0), (60.0, 0.0, 1.0, 0.0)],
+                      dtype=[("time", float), ("delta", float), ("thr", float), ("hb", float)])
+    out = fmpy.simulate_fmu(str(path), stop_time=60.0, output_interval=0.1, input=signal,
+                            start_values={"vx0": 20.0}, output=["vx", "Fx_FL", "Fx_FR", "Fx_RL", "Fx_RR"])
+    Fx = np.column_stack([out[f"Fx_{w}"] for w in ("FL", "FR", "RL", "RR")])
+    power = out["vx"] * np.clip(Fx, 0, None).sum(axis=1)
+    assert power.max() <= car.P_max * (1 + 1e-12)
+    assert out["vx"][-1] == pytest.approx(powertrain_top_speed(car), rel=5e-3)
