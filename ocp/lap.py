@@ -15,7 +15,7 @@ from .racing_line import RacingLine, line_curvature
 from .track import Track
 from .transcription import NLPSolution, RadauCollocation
 
-__all__ = ["LapResult", "solve_lap", "racing_line_of", "wheel_channels", "check_lap_inputs", "STEP_RANGE_M", "MAX_INTERVALS",
+__all__ = ["LapResult", "solve_lap", "racing_line_of", "pedal_channels", "wheel_channels", "check_lap_inputs", "STEP_RANGE_M", "MAX_INTERVALS",
            "memory_estimate_gb"]
 
 STEP_RANGE_M = (0.5, 20.0)
@@ -131,6 +131,32 @@ def wheel_channels(problem: LapProblem, sol: NLPSolution) -> dict[str, np.ndarra
             "alpha_rad": np.array(lap["alpha"]), "util": np.sqrt(np.array(lap["grip2"]))}
 
 
+def pedal_channels(problem: LapProblem, sol: NLPSolution, accel) -> dict:
+    """``throttle`` and ``brake`` (0 to 1) at the nodes: the pedal of the car's one actuator layer
+    that asks for the net of the interval's drive and brake forces. A limited powertrain (brake)
+    takes the share of its own force at the node's speed (``mphub_sym.powertrain.pedals_of_forces``);
+    an unlimited one the share of what a full pedal gives at the node's state (``pedal_capacity``
+    of the registry's ``car_forces`` with the load transfer of ``accel``)."""
+    import casadi as ca
+
+    from mphub_sym import registry
+    from mphub_sym.params import ParamView
+    from mphub_sym.powertrain import pedals_of_forces
+    car, N = problem.car, sol.s.size
+    x = np.vstack([np.zeros((3, N)), sol.z[:3]])
+    P = np.tile(car.vector()[:, None], (1, N))
+    cap = np.array(registry.car_forces().map(N)(x=x, u=np.vstack([sol.u[0], np.zeros((2, N))]), a_lt=accel,
+                                                 p=P)["pedal_capacity"])
+    fd, fb, vx, pv = ca.SX.sym("fd"), ca.SX.sym("fb"), ca.SX.sym("vx"), ca.SX.sym("p", car.size())
+    pedal_of = ca.Function("pedal_of", [fd, fb, vx, pv], [pedals_of_forces(fd, fb, vx, ParamView(type(car), pv))])
+    limited = np.array(pedal_of.map(N)(sol.u[1], sol.u[2], sol.z[0], P)).ravel()
+    net = sol.u[1] - sol.u[2]
+    drive = limited if np.isfinite(min(car.F_drive_max, car.P_max)) else net / np.maximum(cap[0], 1e-9)
+    brake = limited if np.isfinite(car.F_brake_max) else net / np.maximum(cap[1], 1e-9)
+    return {"throttle": np.clip(np.where(net > 0, drive, 0.0), 0, 1),
+            "brake": np.clip(np.where(net < 0, -brake, 0.0), 0, 1)}
+
+
 def racing_line_of(problem: LapProblem, sol: NLPSolution) -> RacingLine:
     """Per-node racing line from the NLP solution (accelerations from the model at each node with
     the control of the interval that starts there, load transfer by the fixed point; the per-wheel
@@ -150,7 +176,8 @@ def racing_line_of(problem: LapProblem, sol: NLPSolution) -> RacingLine:
                       kappa_radpm=line_curvature(x, y), vx_mps=vx.copy(), vy_mps=vy.copy(),
                       r_radps=r.copy(), ax_mps2=acc[0], ay_mps2=acc[1], n_m=n.copy(), xi_rad=xi.copy(),
                       delta_rad=sol.u[0].copy(), F_drive_N=sol.u[1].copy(), F_brake_N=sol.u[2].copy(),
-                      lap_time_s=float(sol.dt.sum()), **wheel_channels(problem, sol))
+                      lap_time_s=float(sol.dt.sum()), **wheel_channels(problem, sol),
+                      **pedal_channels(problem, sol, acc))
 
 
 def _car_name(car: CarParams) -> str:

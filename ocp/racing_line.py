@@ -21,7 +21,8 @@ import numpy as np
 
 from mphub_sym.atomic import atomic_write_text
 
-__all__ = ["RacingLine", "SCHEMA", "READ_SCHEMAS", "JSON_LINE_FIELDS", "OPTIONAL_LINE_FIELDS", "TRACK_FIELDS",
+__all__ = ["RacingLine", "SCHEMA", "READ_SCHEMAS", "JSON_LINE_FIELDS", "OPTIONAL_LINE_FIELDS", "PEDAL_FIELDS",
+           "TRACK_FIELDS",
            "WHEELS", "WHEEL_FIELDS", "HELD_FIELDS", "wheel_columns", "column_unit", "RacingLineError",
            "load_racing_line", "line_curvature"]
 
@@ -31,21 +32,19 @@ READ_SCHEMAS = ("mphub.racing_line/1", SCHEMA)
 """The schemas read (``/1``: no per-wheel channels)."""
 JSON_LINE_FIELDS = ("s_m", "t_s", "x_m", "y_m", "psi_rad", "kappa_radpm", "vx_mps", "vy_mps", "r_radps",
                     "ax_mps2", "ay_mps2", "n_m", "delta_rad", "F_drive_N", "F_brake_N")
-"""The per-node arrays of ``racing_line.json``'s ``line`` object in every schema.
-
-The pedal shares ``throttle`` and ``brake`` (0 to 1, from the car's one actuator layer, issue 20)
-are to be added as RacingLine fields after ``F_brake_N`` (and in :data:`HELD_FIELDS`), computed in
-``ocp.lap.racing_line_of``: the CSV, the JSON and the telemetry take every channel from
-:meth:`RacingLine.channels`, so nothing else changes (a schema ``/3`` names them required)."""
-OPTIONAL_LINE_FIELDS = ("xi_rad",)
+"""The per-node arrays of ``racing_line.json``'s ``line`` object in every schema."""
+PEDAL_FIELDS = ("throttle", "brake")
+"""The pedal shares (0 to 1) of the car's one actuator layer that ask for a node's drive and brake
+forces, one pedal at a time (:func:`ocp.lap.pedal_channels`); read when present."""
+OPTIONAL_LINE_FIELDS = ("xi_rad",) + PEDAL_FIELDS
 """Arrays written since the schema's first files and read when present (``xi_rad``: the heading
-relative to the centre line, which a warm start needs)."""
+relative to the centre line, which a warm start needs; the pedals)."""
 WHEELS = ("FL", "FR", "RL", "RR")
 """The wheels, in the order of the per-wheel arrays' rows."""
 WHEEL_FIELDS = ("Fz_N", "Fx_N", "Fy_N", "alpha_rad", "util")
 """The per-wheel arrays of a :class:`RacingLine` (4 x N each, rows :data:`WHEELS`); column
 ``Fz_FL_N`` is row FL of ``Fz_N``, ``util_FL`` of ``util`` (see :func:`wheel_columns`)."""
-HELD_FIELDS = ("delta_rad", "F_drive_N", "F_brake_N")
+HELD_FIELDS = ("delta_rad", "F_drive_N", "F_brake_N") + PEDAL_FIELDS
 """Channels held from a node to the next (the controls of the interval that starts there), not
 interpolated between nodes."""
 TRACK_FIELDS = ("x_m", "y_m", "w_tr_right_m", "w_tr_left_m")
@@ -163,6 +162,9 @@ class RacingLine:
     relative to the centre line, ``delta_rad``, ``F_drive_N``, ``F_brake_N`` the controls held from
     this node to the next. ``lap_time_s`` is the time of the whole closed lap.
 
+    ``throttle`` and ``brake`` (None for a line written before them) are the pedal shares, 0 to 1,
+    that ask the car's one actuator layer for the net of those forces at the node.
+
     Per wheel (4 x N, rows :data:`WHEELS`; None for a line read from a ``/1`` file): ``Fz_N``,
     ``Fx_N``, ``Fy_N`` the wheel's load and its longitudinal and lateral forces, ``alpha_rad`` its
     slip angle, ``util`` the share of its friction ellipse in use, ``|F| / D`` (``D`` the ellipse's
@@ -192,6 +194,8 @@ class RacingLine:
     Fy_N: np.ndarray | None = None
     alpha_rad: np.ndarray | None = None
     util: np.ndarray | None = None
+    throttle: np.ndarray | None = None
+    brake: np.ndarray | None = None
 
     @property
     def speed_mps(self) -> np.ndarray:
@@ -205,7 +209,8 @@ class RacingLine:
 
     def arrays(self) -> dict[str, np.ndarray]:
         """The per-node arrays (one value a node) by name, the per-wheel ones left out."""
-        return {f.name: getattr(self, f.name) for f in fields(self) if f.name not in ("lap_time_s",) + WHEEL_FIELDS}
+        return {f.name: getattr(self, f.name) for f in fields(self)
+                if f.name not in ("lap_time_s",) + WHEEL_FIELDS and getattr(self, f.name) is not None}
 
     def channels(self) -> dict[str, np.ndarray]:
         """Every channel by column name: :meth:`arrays`, then the per-wheel ones (``Fz_FL_N`` ...
@@ -239,7 +244,7 @@ class RacingLine:
         data = load_racing_line(path_or_doc)
         line = {k: np.asarray(v, dtype=float) for k, v in data["line"].items()}
         line.setdefault("xi_rad", np.zeros_like(line["s_m"]))
-        base = {k: line[k] for k in JSON_LINE_FIELDS + OPTIONAL_LINE_FIELDS}
+        base = {k: line[k] for k in JSON_LINE_FIELDS + OPTIONAL_LINE_FIELDS if k in line}
         wheels = {f: np.vstack([line[c] for c in wheel_columns(f)]) for f in WHEEL_FIELDS
                   if data["schema"] == SCHEMA}
         return cls(**base, **wheels, lap_time_s=float(data["lap_time_s"]))

@@ -228,3 +228,17 @@ def test_the_fmu_of_tum_racecar_at_full_throttle_never_exceeds_P_max_and_tops_ou
     power = out["vx"] * np.clip(Fx, 0, None).sum(axis=1)
     assert power.max() <= car.P_max * (1 + 1e-12)
     assert out["vx"][-1] == pytest.approx(powertrain_top_speed(car), rel=5e-3)
+
+
+def test_the_racing_lines_pedal_channels_stay_in_0_1_one_at_a_time_and_ask_for_the_lines_net_force(tum_lap):
+    line, car = tum_lap.racing_line, CARS["tum-racecar"]
+    assert np.all((line.throttle >= 0) & (line.throttle <= 1) & (line.brake >= 0) & (line.brake <= 1))
+    assert np.all(line.throttle * line.brake == 0)
+    assert line.throttle.max() == pytest.approx(1.0) and line.brake.max() > 0.3
+    # where the powertrain is not tyre-limited, the throttle is the drive force over the powertrain's
+    # force min(F_drive_max, P_max / v)
+    net = line.F_drive_N - line.F_brake_N
+    pt = np.minimum(car.F_drive_max, car.P_max / line.vx_mps)
+    gentle = (net > 100) & (net < 0.5 * pt)
+    assert gentle.sum() > 3
+    np.testing.assert_allclose(line.throttle[gentle], net[gentle] / pt[gentle], rtol=1e-9)
