@@ -1,10 +1,12 @@
 """Files of a solved lap: racing_line.csv, racing_line.json (the demo's input), summary.json, plots.
 
-:func:`write_outputs` writes them as one set (``mphub_sym.atomic``): into a staging folder beside
-the target, published in one rename when complete. A converged result replaces the target folder
-as a whole; a result that did not converge (IPOPT's status is not a success, or the solve was
-stopped) goes to ``<target>/unconverged/`` and leaves a converged result in the target untouched,
-so a failed or interrupted re-run never destroys a good lap.
+:func:`write_outputs` writes them as one set (``mphub_sym.atomic``): into a staging folder,
+published when complete, with a manifest of the files. A converged result replaces the previous
+result's files (its ``unconverged/`` sub-result's too); a result that did not converge (IPOPT's
+status is not a success, or the solve was stopped) goes to ``<target>/unconverged/`` and leaves a
+converged result in the target untouched, so a failed or interrupted re-run never destroys a
+good lap. Every other file in the folder (the user's) is kept; one with the name of a file of
+:data:`LAP_FILES` is refused before any work.
 """
 from __future__ import annotations
 
@@ -13,18 +15,32 @@ from pathlib import Path
 
 import numpy as np
 
-from mphub_sym.atomic import StagingFolder, atomic_write_text, check_result_folder
+from mphub_sym.atomic import SUMMARY, StagingFolder, atomic_write_text, check_result_folder
 
 from .racing_line import SCHEMA
 
 __all__ = ["write_outputs", "write_lap_files", "racing_line_json", "viaduct_of", "result_target",
-           "LAP_SUMMARY_SCHEMA", "VIADUCT_SPANS", "VIADUCT_SPAN_M", "UNCONVERGED"]
+           "check_lap_folder", "LAP_SUMMARY_SCHEMA", "LAP_KINDS", "LAP_FILES", "VIADUCT_SPANS", "VIADUCT_SPAN_M",
+           "UNCONVERGED"]
 
 VIADUCT_SPANS = 3
 VIADUCT_SPAN_M = 40.0
 LAP_SUMMARY_SCHEMA = "mphub.lap_summary/1"
 UNCONVERGED = "unconverged"
 """Sub-folder of an output folder that receives a result that did not converge."""
+LAP_KINDS = (LAP_SUMMARY_SCHEMA, "legacy")
+"""The results a lap may replace: a lap's, and one written before summaries named their schema."""
+LAP_FILES = ("racing_line.csv", "racing_line.json", SUMMARY, "racing_line.png", "profiles.png", "gg.png",
+             "sensitivities.json", "sensitivities.csv", "sensitivities.png", "sensitivities_distance.png",
+             "sensitivity_map.png", UNCONVERGED + "/")
+"""Every name a lap may write in its folder (with ``--sensitivities``, plots and the sub-folder of
+an unconverged result): a user's file of one of these names is refused, the others are kept."""
+
+
+def check_lap_folder(out_dir, what: str = "output folder") -> Path:
+    """The lap's output folder checked before any work (``mphub_sym.atomic.check_result_folder``
+    with the lap's kinds and names); raises ``ResultFolderError``."""
+    return check_result_folder(out_dir, what, kinds=LAP_KINDS, names=LAP_FILES)
 
 
 def viaduct_of(track) -> dict | None:
@@ -97,15 +113,15 @@ def write_outputs(result, out_dir, plots: bool = True, extra_summary: dict | Non
     """Write ``racing_line.csv``, ``racing_line.json``, ``summary.json`` (with ``extra_summary``
     merged in) and (``plots``) the PNG plots as one set.
 
-    A converged result replaces ``out_dir`` as a whole; one that did not converge is written to
-    ``out_dir/unconverged/`` (see the module docstring). ``out_dir`` is checked first
-    (``mphub_sym.atomic.check_result_folder``: a file, an unwritable place or a folder of other
-    files raise ``ResultFolderError``). ``extra_files(folder) -> {name: path}``, when given, writes
+    A converged result replaces the previous result in ``out_dir``; one that did not converge is
+    written to ``out_dir/unconverged/`` (see the module docstring). ``out_dir`` is checked first
+    (:func:`check_lap_folder`: a file, an unwritable place, a result of another kind or a user's
+    file named like one of ours raise ``ResultFolderError``). ``extra_files(folder) -> {name: path}``, when given, writes
     further files into the same set (e.g. ``ocp.sensitivities``). Returns the written paths by name.
     """
-    out = check_result_folder(out_dir, "output folder", kinds=(LAP_SUMMARY_SCHEMA, "legacy"))
+    out = check_lap_folder(out_dir)
     target = result_target(out, bool(result.success))
-    with StagingFolder(target) as staging:
+    with StagingFolder(target, kind=LAP_SUMMARY_SCHEMA, names=LAP_FILES) as staging:
         written = write_lap_files(result, staging.path, plots=plots, extra_summary=extra_summary)
         if extra_files is not None:
             written.update(extra_files(staging.path))

@@ -18,10 +18,12 @@ import numpy as np
 
 from mphub_sym.atomic import atomic_write_text
 
-__all__ = ["RacingLine", "SCHEMA", "JSON_LINE_FIELDS", "OPTIONAL_LINE_FIELDS", "TRACK_FIELDS", "RacingLineError", "load_racing_line",
+__all__ = ["RacingLine", "SCHEMA", "CONVERGED_STATUSES", "JSON_LINE_FIELDS", "OPTIONAL_LINE_FIELDS", "TRACK_FIELDS", "RacingLineError", "load_racing_line",
            "line_curvature"]
 
 SCHEMA = "mphub.racing_line/1"
+CONVERGED_STATUSES = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
+"""IPOPT's statuses of a converged solve (a line's ``status``; any other is a best iterate)."""
 JSON_LINE_FIELDS = ("s_m", "t_s", "x_m", "y_m", "psi_rad", "kappa_radpm", "vx_mps", "vy_mps", "r_radps",
                     "ax_mps2", "ay_mps2", "n_m", "delta_rad", "F_drive_N", "F_brake_N")
 """The per-node arrays of ``racing_line.json``'s ``line`` object."""

@@ -111,12 +111,25 @@ def world(tmp_path_factory):
     (f / "a_file").write_text("not a folder")
     (f / "foreign").mkdir()
     (f / "foreign" / "thesis.tex").write_text("my thesis")
+    (f / "clash").mkdir()                                   # a user's file named like one a lap writes
+    (f / "clash" / "racing_line.csv").write_text("my own line")
+    (f / "clash_dir" / "summary.json").mkdir(parents=True)  # a folder named like a file we write
+    (f / "clash_link").mkdir()
+    os.symlink("/etc/hostname", f / "clash_link" / "racing_line.json")
+    (f / "clash_unconverged").mkdir()
+    (f / "clash_unconverged" / "unconverged").write_text("a file where our sub-folder goes")
+    (f / "mine.fmu").write_text("my own file, not an FMU")
+    (f / "clash_link_demo").mkdir()
+    os.symlink(f / "a_file", f / "clash_link_demo" / "data.js")
+    res = mphub(["codegen", "--out", root / "codegen_out"], env)
+    assert res.returncode == 0, res.stderr
     os.symlink(f / "nowhere", f / "dangling")
     shim = f / "no_playwright"
     (shim / "playwright").mkdir(parents=True)
     (shim / "playwright" / "__init__.py").write_text("raise ImportError('no playwright here')\n")
-    return {"root": root, "env": env, "lap": lap, "demo": demo, "files": f,
-            "lap_before": snapshot(lap), "demo_before": snapshot(demo)}
+    return {"root": root, "env": env, "lap": lap, "demo": demo, "files": f, "codegen": root / "codegen_out",
+            "lap_before": snapshot(lap), "demo_before": snapshot(demo), "codegen_before": snapshot(root / "codegen_out"),
+            "files_before": snapshot(f)}
 
 
 F = "{files}"
@@ -140,8 +153,12 @@ LAP_CASES = [
     ("out dangling link", ["lap", "--out", F + "/dangling"], "symbolic link to nothing"),
     ("out unwritable", ["lap", "--out", "/proc/mphub-results"], "cannot be written"),
     ("out empty", ["lap", "--out", ""], "--out is empty"),
-    ("out foreign folder", ["lap", "--out", F + "/foreign"], "not a result of this project"),
-    ("out holds a demo", ["lap", "--out", "{demo}"], "another kind of result"),
+    ("out holds a user's racing_line.csv", ["lap", "--out", F + "/clash"], "holds racing_line.csv, which is not"),
+    ("out holds a folder summary.json", ["lap", "--out", F + "/clash_dir"], "holds summary.json, which is not"),
+    ("out holds a link racing_line.json", ["lap", "--out", F + "/clash_link"], "holds racing_line.json, which"),
+    ("out holds a file unconverged", ["lap", "--out", F + "/clash_unconverged"], "holds unconverged, which"),
+    ("out holds a demo", ["lap", "--out", "{demo}"], "another kind: mphub demo"),
+    ("out holds C code", ["lap", "--out", "{codegen}"], "another kind: mphub codegen"),
     ("track missing", ["lap", "--track", F + "/missing.csv"], "not found"),
     ("track is a folder", ["lap", "--track", F + "/folder.csv"], "is a directory"),
     ("track unknown name", ["lap", "--track", "Spaa"], "did you mean"),
@@ -182,7 +199,14 @@ DEMO_CASES = [
     ("demo port negative", ["demo", "--port", "-1", "--serve"], "--port"),
     ("demo step zero", ["demo", "--step", "0"], "--step"),
     ("demo out is a file", ["demo", "--out", F + "/a_file"], "is a file"),
-    ("demo out holds a lap", ["demo", "--out", "{lap}"], "another kind of result"),
+    ("demo out holds a lap", ["demo", "--out", "{lap}"], "another kind: mphub lap"),
+    ("demo out holds a user's data.js", ["demo", "--out", F + "/clash_link_demo"], "holds data.js, which is not"),
+    ("handling out holds a lap", ["handling", "--out", "{lap}"], "another kind: mphub lap"),
+    ("compare out holds a lap", ["compare", "{lap}", "{lap}", "--labels", "a", "b", "--out", "{lap}"],
+     "another kind: mphub lap"),
+    ("codegen out holds a lap", ["codegen", "--out", "{lap}"], "another kind: mphub lap"),
+    ("codegen out holds a demo", ["codegen", "--out", "{demo}"], "another kind: mphub demo"),
+    ("fmu out is a user's file", ["fmu", "--out", F + "/mine.fmu"], "not an FMU written by mphub fmu"),
     ("demo track missing", ["demo", "--track", F + "/missing.csv"], "not found"),
     ("demo screenshot folder missing", ["demo", "--screenshot", F + "/nowhere/shot.png"], "does not exist"),
     ("demo chromium missing", ["demo", "--screenshot", F + "/shot.png", "--chromium", "/no/chromium"], "--chromium"),
@@ -200,7 +224,8 @@ DEMO_CASES = [
 
 
 def _fill(argv, world):
-    return [a.format(files=world["files"], lap=world["lap"], demo=world["demo"]) for a in argv]
+    return [a.format(files=world["files"], lap=world["lap"], demo=world["demo"], codegen=world["codegen"])
+            for a in argv]
 
 
 @pytest.mark.parametrize("argv, needle", [c[1:] for c in LAP_CASES + DEMO_CASES],
@@ -219,6 +244,8 @@ def test_bad_input_is_one_line_exit_2_and_nothing_changes(world, argv, needle):
     assert "np.float64" not in lines[0]
     assert snapshot(world["lap"]) == world["lap_before"]
     assert snapshot(world["demo"]) == world["demo_before"]
+    assert snapshot(world["codegen"]) == world["codegen_before"]
+    assert snapshot(world["files"]) == world["files_before"]
     assert leftovers(world["root"]) == []
 
 
@@ -256,10 +283,11 @@ def test_an_unconverged_rerun_keeps_the_converged_result_and_writes_beside_it(wo
     summary = json.loads((out / "unconverged" / "summary.json").read_text())
     assert summary["converged"] is False and summary["status"] == "Maximum_Iterations_Exceeded"
     assert {"racing_line.json", "racing_line.csv", "gg.png"} <= {p.name for p in (out / "unconverged").iterdir()}
-    # a converged run replaces the whole folder, the old unconverged result included
+    # a converged run replaces the whole result, the old unconverged one included
     res = mphub(["lap", "--step", "10", "--out", out, "--quiet", "--no-plots"], world["env"])
     assert res.returncode == 0
-    assert sorted(p.name for p in out.iterdir()) == ["racing_line.csv", "racing_line.json", "summary.json"]
+    assert sorted(p.name for p in out.iterdir()) == [".mphub_manifest.json", "racing_line.csv", "racing_line.json",
+                                                     "summary.json"]
 
 
 def test_a_warm_start_inside_the_output_folder_is_read_first_and_said(world, tmp_path):
@@ -343,3 +371,137 @@ def test_a_track_too_short_for_the_viaduct_gets_a_lap_and_a_demo_without_it(worl
     assert res.returncode == 0, res.stderr
     assert "too short for the 120 m viaduct" in res.stdout
     assert json.loads((tmp_path / "demo" / "racing_line.json").read_text())["viaduct"] is None
+
+
+# ---------------------------------------------------------------- the user's files in a result folder
+def _users_files(folder: Path) -> dict:
+    """A user's note and a subfolder of their own, put into ``folder``; returns their snapshot."""
+    (folder / "notes.txt").write_text("my notes")
+    (folder / "mine").mkdir()
+    (folder / "mine" / "data.csv").write_text("1,2,3\n")
+    return {k: v for k, v in snapshot(folder).items() if k == "notes.txt" or k.startswith("mine/")}
+
+
+def _manifest(folder: Path) -> dict:
+    return json.loads((folder / ".mphub_manifest.json").read_text())
+
+
+def test_a_lap_rerun_keeps_the_users_files_and_replaces_only_its_own(world, tmp_path):
+    import shutil
+    out = tmp_path / "lap"
+    shutil.copytree(world["lap"], out)
+    mine = _users_files(out)
+    assert _manifest(out)["kind"] == "mphub.lap_summary/1"
+    res = mphub(["lap", "--step", "10", "--max-iter", "3", "--out", out, "--quiet", "--no-plots"], world["env"])
+    assert res.returncode == 1, res.stderr
+    res = mphub(["lap", "--step", "10", "--out", out, "--quiet", "--no-plots"], world["env"])
+    assert res.returncode == 0, res.stderr
+    after = snapshot(out)
+    assert {k: after[k] for k in mine} == mine
+    assert not (out / "gg.png").exists() and not (out / "unconverged").exists()   # the old result's files
+    assert sorted(_manifest(out)["files"]) == ["racing_line.csv", "racing_line.json", "summary.json"]
+    assert "wrote racing_line.csv, racing_line.json, summary.json to" in res.stdout and "--no-plots" in res.stdout
+    assert leftovers(tmp_path) == []
+
+
+def test_a_first_lap_into_a_folder_of_other_files_keeps_them(world, tmp_path):
+    out = tmp_path / "project"
+    out.mkdir()
+    mine = _users_files(out)
+    res = mphub(["lap", "--step", "10", "--max-iter", "3", "--out", out, "--quiet", "--no-plots"], world["env"])
+    assert res.returncode == 1, res.stderr
+    assert (out / "unconverged" / "summary.json").is_file()
+    (out / "unconverged" / "why.txt").write_text("my note on the failed run")
+    res = mphub(["lap", "--step", "10", "--out", out, "--quiet", "--no-plots"], world["env"])
+    assert res.returncode == 0, res.stderr
+    after = snapshot(out)
+    assert {k: after[k] for k in mine} == mine
+    assert sorted(p.name for p in (out / "unconverged").iterdir()) == ["why.txt"]
+
+
+def test_every_result_command_keeps_the_users_files(world, tmp_path):
+    """demo, compare, handling and codegen re-runs: the user's files stay, the result is replaced."""
+    import shutil
+    demo = tmp_path / "demo"
+    shutil.copytree(world["demo"], demo)
+    runs = {demo: ["demo", "--step", "10", "--out", demo, "--quiet"],
+            tmp_path / "cmp": ["compare", world["lap"], world["lap"], "--labels", "a", "b", "--no-plots",
+                               "--out", tmp_path / "cmp"],
+            tmp_path / "handling": ["handling", "--out", tmp_path / "handling", "--points", "5", "--n-speeds", "5",
+                                    "--duration", "5", "--no-plots", "--no-compile"],
+            tmp_path / "c": ["codegen", "--out", tmp_path / "c"]}
+    for folder, argv in runs.items():
+        folder.mkdir(exist_ok=True)
+        mine = _users_files(folder)
+        for _ in range(2):
+            res = mphub(argv, world["env"])
+            assert res.returncode == 0, (argv, res.stderr)
+        after = snapshot(folder)
+        assert {k: after[k] for k in mine} == mine, argv
+        assert (folder / ".mphub_manifest.json").is_file(), argv
+        assert "notes.txt" not in _manifest(folder)["files"], argv
+    res = mphub(["codegen", "--out", tmp_path / "c", "--function", "bridge_step"], world["env"])
+    assert res.returncode == 0, res.stderr
+    files = _manifest(tmp_path / "c")["files"]
+    assert "mphub_car_step.c" in files and "mphub_bridge_step.c" in files     # codegen results add up
+    handling_out = mphub(runs[tmp_path / "handling"], world["env"]).stdout
+    assert "wrote handling.json, " in handling_out and ".png" not in handling_out and "--no-plots" in handling_out
+    assert leftovers(tmp_path) == []
+
+
+# ---------------------------------------------------------------- writability up front
+@pytest.fixture
+def immutable():
+    """``make(path)``: make ``path`` impossible to replace (``chattr +i``; as a non-root user
+    without chattr, a folder without write permission); undone at teardown."""
+    made = []
+
+    def make(path: Path) -> None:
+        res = subprocess.run(["chattr", "+i", str(path)], capture_output=True)
+        if res.returncode == 0:
+            made.append(("chattr", path))
+            return
+        if os.geteuid() == 0:
+            pytest.skip("chattr +i does not work here and root ignores permission bits")
+        folder = path if path.is_dir() else path.parent
+        folder.chmod(0o555)
+        made.append(("chmod", folder))
+
+    yield make
+    for how, path in made:
+        if how == "chattr":
+            subprocess.run(["chattr", "-i", str(path)], check=True)
+        else:
+            path.chmod(0o755)
+
+
+@pytest.mark.parametrize("command, which", [("lap", "racing_line.csv"), ("lap", "."), ("lap", "unconverged/racing_line.csv"),
+                                            ("demo", "index.html"), ("demo", ".")])
+def test_a_result_that_cannot_be_replaced_is_refused_before_any_work(world, tmp_path, immutable, command, which):
+    """An immutable file of the earlier result (or the folder itself): exit 2 in one line, no
+    solve, nothing changed (it used to be a full solve, then 'internal error: PermissionError')."""
+    import shutil
+    out = tmp_path / command
+    shutil.copytree(world[command], out)
+    if which.startswith("unconverged/"):
+        res = mphub(["lap", "--step", "10", "--max-iter", "2", "--out", out, "--quiet", "--no-plots"], world["env"])
+        assert res.returncode == 1, res.stderr
+    before = snapshot(out)
+    immutable(out / which)
+    res = mphub([command, "--step", "10", "--out", out, "--quiet", "--resolve" if command == "demo" else "--no-plots"],
+                world["env"])
+    assert res.returncode == 2, (res.stdout[-500:], res.stderr)
+    lines = res.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith(f"mphub {command}: --out ") and "cannot be written" in lines[0]
+    assert "iter" not in res.stdout and "solving" not in res.stdout
+    assert snapshot(out) == before
+
+
+def test_an_fmu_that_cannot_be_replaced_is_refused_before_it_is_built(world, tmp_path, immutable):
+    fmu = tmp_path / "car.fmu"
+    import zipfile
+    with zipfile.ZipFile(fmu, "w") as z:   # an FMU of ours, as far as the check reads it
+        z.writestr("modelDescription.xml", '<fmiModelDescription generationTool="mphub-sym 0 (codegen.fmu)"/>')
+    immutable(fmu)
+    res = mphub(["fmu", "--out", fmu], world["env"])
+    assert res.returncode == 2 and "cannot be replaced" in res.stderr, res.stderr

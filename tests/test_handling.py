@@ -332,10 +332,14 @@ FAST = ["--points", "8", "--n-speeds", "6", "--duration", "5", "--shares", "0.4,
 def test_cli_writes_the_documented_files_with_the_api_numbers(tmp_path):
     out = tmp_path / "h"
     assert main(["handling", "--out", str(out), "--speed", "20", "--ay", "4", *FAST, "--no-compile"]) == 0
-    names = {p.name for p in out.iterdir()}
+    names = {p.name for p in out.iterdir()} - {".mphub_manifest.json"}
     assert {"handling.json", "summary.json", "linear_vs_speed.csv", "step_steer.csv", "handling_diagram.png",
             "root_locus.png", "linear_vs_speed.png", "step_steer.png", "handling_diagram_tllt_f_0.40.csv",
             "handling_diagram_tllt_f_0.60.csv"} == names
+    assert set(json.loads((out / ".mphub_manifest.json").read_text())["files"]) == names
+    from fnmatch import fnmatchcase
+    from mphub_sym.handling.report import HANDLING_FILES
+    assert all(any(fnmatchcase(n, pat) for pat in HANDLING_FILES) for n in names)   # what a user's file may not be
     doc = json.loads((out / "handling.json").read_text())
     assert doc["schema"] == "mphub.handling/1"
     assert {"model", "load_transfer", "car", "trim", "grip_limit", "linearisation", "linear_at_speed",
@@ -384,12 +388,17 @@ def test_cli_refuses_bad_options_before_any_work(tmp_path, capsys, argv, words):
     assert not out.exists()
 
 
-def test_cli_refuses_a_folder_of_other_files_and_replaces_its_own_result(tmp_path, capsys):
+def test_cli_keeps_other_files_refuses_one_named_like_its_own_and_replaces_its_own_result(tmp_path, capsys):
     foreign = tmp_path / "foreign"
     foreign.mkdir()
     (foreign / "notes.txt").write_text("mine")
+    (foreign / "step_steer.csv").write_text("my own measurements")
     assert main(["handling", "--out", str(foreign), *FAST]) == 2
-    assert (foreign / "notes.txt").read_text() == "mine"
+    assert "holds step_steer.csv" in capsys.readouterr().err
+    assert (foreign / "step_steer.csv").read_text() == "my own measurements"
+    (foreign / "step_steer.csv").unlink()
+    assert main(["handling", "--out", str(foreign), *FAST, "--no-plots", "--no-compile"]) == 0
+    assert (foreign / "notes.txt").read_text() == "mine" and (foreign / "handling.json").is_file()
     out = tmp_path / "h"
     assert main(["handling", "--out", str(out), *FAST, "--no-plots", "--no-compile"]) == 0
     assert main(["handling", "--out", str(out), *FAST, "--no-plots", "--no-compile", "--speed", "25"]) == 0
@@ -426,3 +435,29 @@ def test_trim_at_a_held_steer_is_the_trim_at_the_radius_it_gives():
         t = h.trim(SEED, 20.0, ay=6.0, model=model)
         s = h.trim_at_steer(SEED, 20.0, t.delta, model=model)
         assert s.radius == pytest.approx(t.radius, rel=1e-9) and s.beta == pytest.approx(t.beta, rel=1e-8)
+
+
+def test_cli_refuses_a_trim_beyond_the_steering_limit_before_any_work(tmp_path):
+    """delta_max = 0.001 rad: the 4 m/s^2 trim at 20 m/s steers about 26 times that (the seed
+    car's trim steer, about L/R + K ay); refused with exit 2 in one line naming both."""
+    import subprocess
+    import sys
+    car = tmp_path / "stiff_steering.toml"
+    car.write_text('base = "seed"\ndelta_max = 0.001\n')
+    trim = h.trim(ms.seed_car(), 20.0, ay=4.0)
+    assert abs(trim.delta) > 0.001
+    out = tmp_path / "h"
+    res = subprocess.run([sys.executable, "-m", "mphub_sym.cli", "handling", "--car", str(car), "--out", str(out),
+                          *FAST], capture_output=True, text=True, timeout=300)
+    assert res.returncode == 2, res.stderr
+    lines = res.stderr.strip().splitlines()
+    assert len(lines) == 1 and "steering limit delta_max = 0.001 rad" in lines[0], lines
+    assert f"{abs(trim.delta) / 0.001:.3g} times" in lines[0]
+    assert not out.exists() and "trim" not in res.stdout
+    # within the limit the summary says so
+    car.write_text('base = "seed"\ndelta_max = 0.5\n')
+    res = subprocess.run([sys.executable, "-m", "mphub_sym.cli", "handling", "--car", str(car), "--out", str(out),
+                          *FAST, "--no-plots", "--no-compile"], capture_output=True, text=True, timeout=300)
+    assert res.returncode == 0, res.stderr
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["delta_max_rad"] == 0.5 and summary["trim_within_delta_max"] is True

@@ -257,6 +257,36 @@ def test_a_solve_runs_alone_and_has_a_time_limit(tmp_path, monkeypatch):
         s.close()
 
 
+def test_a_re_solve_keeps_the_users_files_in_the_demo_folder(served):
+    """The demo's files are replaced as one set (with a manifest); a user's note and folder stay."""
+    (served.folder / "notes.txt").write_text("my notes")
+    (served.folder / "mine").mkdir()
+    (served.folder / "mine" / "track_ideas.csv").write_text("1,2\n")
+    status, text = served.post(_edited_csv(6.0).encode())
+    assert status == 200, text
+    assert (served.folder / "notes.txt").read_text() == "my notes"
+    assert (served.folder / "mine" / "track_ideas.csv").read_text() == "1,2\n"
+    manifest = json.loads((served.folder / ".mphub_manifest.json").read_text())
+    assert manifest["kind"] == demo.DEMO_SUMMARY_SCHEMA and "notes.txt" not in manifest["files"]
+    assert json.loads((served.folder / "racing_line.json").read_text())["lap_time_s"] == json.loads(text)["lap_time_s"]
+    assert [p.name for p in served.folder.iterdir() if ".mphub-" in p.name] == []
+
+
+def test_a_re_solve_that_cannot_be_written_leaves_the_served_demo_as_it_was(served):
+    """A demo file made immutable while serving: the re-solve answers 409 and changes nothing."""
+    target = served.folder / "racing_line.json"
+    before = target.read_bytes()
+    if subprocess.run(["chattr", "+i", str(target)], capture_output=True).returncode != 0:
+        pytest.skip("chattr +i does not work here")
+    try:
+        status, text = served.post(_edited_csv(6.0).encode())
+    finally:
+        subprocess.run(["chattr", "-i", str(target)], check=True)
+    assert status == 409 and "keeps its line" in text and str(served.folder) not in text, (status, text)
+    assert target.read_bytes() == before
+    assert [p.name for p in served.folder.iterdir() if ".mphub-" in p.name] == []
+
+
 def test_port_in_use_is_reported_before_the_demo_folder_is_touched(tmp_path):
     with socket.socket() as busy:
         busy.bind(("127.0.0.1", 0))

@@ -39,7 +39,8 @@ from mphub_sym.registry import viaduct_outputs
 from .crosscheck import crosscheck_data
 
 __all__ = ["build", "load_racing_line", "read_track_csv", "steer_limit_table", "STATIC_DIR", "RACING_LINE_SCHEMA",
-           "GRASS_MU_FACTOR", "BARRIER_OFFSET_M", "CHROMIUM_ARGS", "STEER_MARGIN"]
+           "GRASS_MU_FACTOR", "BARRIER_OFFSET_M", "CHROMIUM_ARGS", "STEER_MARGIN", "STATIC_FILES",
+           "OPTIONAL_STATIC_FILES", "GENERATED_FILES", "BUILD_FILES"]
 
 STATIC_DIR = Path(__file__).resolve().parent / "static"
 RACING_LINE_SCHEMA = "mphub.racing_line/1"   # ocp.racing_line.SCHEMA
@@ -57,6 +58,9 @@ STEER_MARGIN = 0.1
 force, and it is still on the rising branch of its curve."""
 STATIC_FILES = ("index.html", "app.js", "sim.js", "style.css")
 OPTIONAL_STATIC_FILES = ("flow.js",)
+GENERATED_FILES = ("physics.js", "physics.mjs", "racing_line.json", "racing_line.js", "data.js", "crosscheck.js")
+BUILD_FILES = STATIC_FILES + OPTIONAL_STATIC_FILES + GENERATED_FILES
+"""Every file :func:`build` writes."""
 
 
 def read_track_csv(path) -> dict:

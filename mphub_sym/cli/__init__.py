@@ -61,10 +61,11 @@ def main(argv=None) -> int:
         print(f"{exc.prog or 'mphub'}: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
     name = f"mphub {args.command}"
+    from mphub_sym.atomic import ResultFolderError
     try:
         return int(args._run(args) or 0)
-    except UsageError as exc:
-        print(f"{name}: {exc}", file=sys.stderr)
+    except (UsageError, ResultFolderError) as exc:   # the latter: a folder changed under the run
+        print(f"{name}: {' '.join(str(exc).split())}", file=sys.stderr)
         return EXIT_BAD_INPUT
     except BrokenPipeError:   # the reader of standard output stopped reading: not an error of ours
         from .rules import quiet_stdout

@@ -6,8 +6,13 @@ Example::
     mphub codegen --out build/c --function car_diagnostics --function bridge_step
     sh build/c/mphub_car_step_build.sh && build/c/mphub_car_step_example
 
-The files are written one by one with write-then-rename into ``--out`` (other files there are left
-alone: the folder may be the user's C project).
+The files of a run are published as one set into ``--out`` with a manifest (``mphub_sym.atomic``):
+a run replaces the files of the same names that an earlier codegen wrote there and keeps the
+others (the files of other Functions, and every file of the user's: the folder may be the user's
+C project). A user's file with the name of one to write, or a folder holding another command's
+result (a lap, a demo), is refused before any work; so is a folder where the files cannot be
+created or the earlier ones cannot be replaced. With ``--build`` the example program is built and
+run in the staging folder, so it is published with the sources.
 """
 from __future__ import annotations
 
@@ -35,46 +40,56 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--build", action="store_true", help="also run the build line and the example")
 
 
-def _folder(text: str) -> Path:
-    if not text.strip():
-        raise UsageError("--out is empty: name a folder for the C files")
-    p = Path(text).expanduser()
-    if p.exists() and not p.is_dir():
-        raise UsageError(f"--out {text} is a file, not a folder")
-    from mphub_sym.atomic import ResultFolderError, check_can_create
-    try:   # the files are created inside --out (or inside the folders made for it)
-        check_can_create(p / "file", "--out", text)
-    except ResultFolderError as exc:
-        raise UsageError(str(exc)) from None
-    return p
+CODEGEN_KIND = "mphub.codegen/1"
+
+
+def codegen_files(names) -> tuple[str, ...]:
+    """Every name a run for the Functions ``names`` writes (sources, header, example, build
+    script, the example program of ``--build``)."""
+    return tuple(f"mphub_{n}{suffix}" for n in names
+                 for suffix in (".c", ".h", "_example.c", "_build.sh", "_example"))
+
+
+def _folder(text: str, names) -> Path:
+    from .rules import output_folder
+    return output_folder(text, kinds=(CODEGEN_KIND,), names=codegen_files(names))
 
 
 def run(args) -> int:
     import subprocess
 
     from mphub_sym import registry
+    from mphub_sym.atomic import StagingFolder
 
     from codegen.c import generate
 
-    out = _folder(args.out)
     names = args.function or ["car_step"]
     for name in names:
         if name not in registry.REGISTRY:
             raise UsageError(f"--function: no registry Function {name!r}; known: {', '.join(sorted(registry.REGISTRY))}")
+    out = _folder(args.out, names)
+    sources = []
     for name in names:
         opts = {"dt": args.dt} if args.dt is not None and name in _STEP_FUNCTIONS else {}
         if name == "car_rollout":
             opts["n_steps"] = 250
-        src = generate(registry.get(name, **opts), math=args.math)
-        paths = src.write(out)
+        sources.append(generate(registry.get(name, **opts), math=args.math))
+    with StagingFolder(out, kind=CODEGEN_KIND, names=codegen_files(names), merge=True) as staging:
+        runs = {}
+        for src in sources:
+            src.write(staging.path)
+            if args.build:
+                subprocess.run(["sh", str(staging.path / f"{src.prefix}_build.sh")], check=True)
+                runs[src.prefix] = subprocess.run([f"./{src.prefix}_example"], cwd=staging.path, check=True,
+                                                  capture_output=True, text=True).stdout
+        staging.commit()
+    for name, src in zip(names, sources):
+        files = [out / f"{src.prefix}{suffix}" for suffix in (".c", ".h", "_example.c", "_build.sh")]
         kernels = ["call"] + (["rollout"] if src.has_rollout else []) + (["batch"] if src.has_batch else [])
-        say(f"{name}: {', '.join(str(p) for p in paths.values())}")
+        say(f"{name}: {', '.join(str(p) for p in files)}")
         say(f"  entry points: {', '.join(f'{src.prefix}_{k}' for k in kernels)}")
-        say(f"  build: sh {shlex.quote(str(paths['build']))}")
+        say(f"  build: sh {shlex.quote(str(files[3]))}")
         say(f"    which runs: cd {shlex.quote(str(out))} && {src.build_line()}")
         if args.build:
-            subprocess.run(["sh", str(paths["build"])], check=True)
-            result = subprocess.run([f"./{src.prefix}_example"], cwd=out, check=True,
-                                    capture_output=True, text=True)
-            say("  " + result.stdout.strip().replace("\n", "\n  "))
+            say("  " + runs[src.prefix].strip().replace("\n", "\n  "))
     return 0

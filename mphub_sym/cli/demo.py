@@ -9,8 +9,9 @@
   track editor saves an edited track, the lap is re-solved and the served demo rebuilt.
 
 Every input is checked before any work (the track, the step, the output folder, the port, the
-screenshot's needs). The demo folder is written as one set; a demo built from a line that did not
-converge goes to ``OUT/unconverged/`` and the command exits 1; Ctrl-C during the solve writes
+screenshot's needs). The demo folder is written as one set (the previous demo's files replaced,
+every other file in the folder kept, the same for each ``--serve`` re-solve); a demo built from a
+line that did not converge goes to ``OUT/unconverged/`` and the command exits 1; Ctrl-C during the solve writes
 nothing and exits 130. A line that did not converge is never stored for reuse.
 """
 from __future__ import annotations
@@ -29,12 +30,12 @@ __all__ = ["add_arguments", "run", "racing_line_for", "write_demo", "screenshot"
 
 CHROMIUM = "/usr/bin/chromium"
 DEMO_SUMMARY_SCHEMA = "mphub.demo_summary/1"
-_CONVERGED = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
 
 
 def _converged(doc: dict) -> bool:
     """Whether the racing line ``doc`` is a converged solve (by its IPOPT status)."""
-    return doc.get("status") in _CONVERGED
+    from ocp.racing_line import CONVERGED_STATUSES
+    return doc.get("status") in CONVERGED_STATUSES
 
 
 def add_arguments(parser) -> None:
@@ -89,6 +90,16 @@ def racing_line_for(track, car, step_m: float, resolve: bool = False, should_sto
     return doc, result
 
 
+def demo_files() -> tuple[str, ...]:
+    """Every name a demo may write in its folder (the web app, ``racing_line.csv``,
+    ``summary.json``, the ``unconverged/`` sub-folder)."""
+    from codegen.web import BUILD_FILES
+    return BUILD_FILES + ("racing_line.csv", "summary.json", "unconverged/")
+
+
+DEMO_KINDS = (DEMO_SUMMARY_SCHEMA, "legacy-demo")
+
+
 def write_demo(folder: Path, doc: dict, step_m: float) -> Path:
     """Build the demo from the racing line ``doc`` into the (staging) ``folder``: the web app,
     ``racing_line.csv`` and ``summary.json``. Returns the ``index.html`` path."""
@@ -110,7 +121,7 @@ def publish_demo(out: Path, doc: dict, step_m: float) -> Path:
     from mphub_sym.atomic import StagingFolder
     from ocp.output import result_target
     target = result_target(out, _converged(doc))
-    with StagingFolder(target) as staging:
+    with StagingFolder(target, kind=DEMO_SUMMARY_SCHEMA, names=demo_files()) as staging:
         write_demo(staging.path, doc, step_m)
         staging.commit()
     return target / "index.html"
@@ -167,6 +178,7 @@ def _server_solver(out: Path, step_m: float, quiet: bool):
     ``(None, (http status, message))``; a converged line rebuilds the served folder."""
     import ocp
     from mphub_sym import seed_car
+    from mphub_sym.atomic import ResultFolderError
     from ocp.track import load_track_file
     car = seed_car()
 
@@ -182,7 +194,12 @@ def _server_solver(out: Path, step_m: float, quiet: bool):
         if not _converged(doc):
             return None, (422, f"the lap on the edited track did not converge ({doc.get('status')}); "
                                f"the served demo keeps its line")
-        publish_demo(out, doc, step_m)
+        try:
+            publish_demo(out, doc, step_m)
+        except (ResultFolderError, OSError) as exc:
+            first = exc.strerror if isinstance(exc, OSError) and exc.strerror else "a file there is in the way"
+            return None, (409, f"the new demo could not be written into its folder ({first}); the served demo "
+                               f"keeps its line")
         return doc, None
 
     return solve
@@ -191,7 +208,7 @@ def _server_solver(out: Path, step_m: float, quiet: bool):
 def run(args) -> int:
     """Solve the lap if needed, build the demo folder, print the page's address; with ``--serve``
     serve it until interrupted. Exit status: see the module docstring."""
-    out = output_folder(args.out, kinds=(DEMO_SUMMARY_SCHEMA, "legacy-demo"))
+    out = output_folder(args.out, kinds=DEMO_KINDS, names=demo_files())
     track = load_track_arg(args)
     import ocp
     from mphub_sym import seed_car

@@ -7,7 +7,9 @@ Example::
     mphub fmu --function coupled_step --out coupled.fmu
 
 Every input is checked before any work (the car, the Function, the output file and the C
-compiler); the ``.fmu`` is written as a whole (a temporary file renamed over ``--out``), so an
+compiler, and that an existing ``--out`` is an FMU this command wrote, which it may replace: any
+other file of that name is the user's and is refused, as is one that cannot be replaced, e.g.
+immutable); the ``.fmu`` is written as a whole (a temporary file renamed over ``--out``), so an
 existing FMU there is replaced only by a complete new one. Exit status 0 written, 2 bad input.
 """
 from __future__ import annotations
@@ -52,12 +54,27 @@ def output_file(text: str, option: str = "--out", suffix: str = ".fmu") -> Path:
     if p.exists() and not p.is_file():
         raise UsageError(f"{option} {text} is not a regular file")
     p = p.resolve()
+    if p.exists() and not _written_by_us(p):
+        raise UsageError(f"{option} {text} exists and is not an FMU written by mphub fmu (no mphub-sym "
+                         f"modelDescription.xml in it); it is kept: choose another name, or move it away")
     from mphub_sym.atomic import ResultFolderError, check_can_create
     try:   # the same check as a result folder's (a real file creation, not os.access)
         check_can_create(p, option, text)
     except ResultFolderError as exc:
         raise UsageError(str(exc)) from None
     return p
+
+
+def _written_by_us(path: Path) -> bool:
+    """Whether ``path`` is a zip archive whose ``modelDescription.xml`` names mphub-sym as its
+    generation tool (an FMU of this command, which a new one may replace)."""
+    import zipfile
+    try:
+        with zipfile.ZipFile(path) as z:
+            head = z.read("modelDescription.xml")[:16384]
+    except (OSError, KeyError, zipfile.BadZipFile, RuntimeError, ValueError):
+        return False
+    return b'generationTool="mphub-sym ' in head
 
 
 def _check_build_tools() -> None:

@@ -2,10 +2,12 @@
 step steer (ISO 7401) of one car, written as one result folder.
 
 Every input is checked before any work: the option values at parse time, then the output folder,
-the car, the speeds against the car's speed range, and the requested turn against the car's grip
-limit at that speed (a turn beyond it is a bad input, exit 2, with the limit named). The results
-(``handling.json``, ``summary.json``, CSVs, plots) are written into a staging folder and published
-as a whole. Exit status 0 done, 2 bad input, 3 internal error (e.g. a trim not found within the
+the car, the speeds against the car's speed range, the requested turn against the car's grip
+limit at that speed (a turn beyond it is a bad input, exit 2, with the limit named) and the
+trim's steering angle against the car's steering limit ``delta_max`` (beyond it: exit 2, the angle
+and the limit named). The results (``handling.json``, ``summary.json``, CSVs, plots) are written
+into a staging folder and published as one set: the previous result's files are replaced, every
+other file in the folder is kept. Exit status 0 done, 2 bad input, 3 internal error (e.g. a trim not found within the
 limit), 130 interrupted.
 """
 from __future__ import annotations
@@ -121,12 +123,28 @@ def _check_turn(args, car, ay: float) -> None:
         handling.trim(car, args.v_max, ay=0.0, model=args.model)
     except handling.BeyondGripLimit as exc:
         raise UsageError(f"--v-max: {exc}") from None
+    _check_steer(args, car, ay, where)
+
+
+def _check_steer(args, car, ay: float, where: str) -> None:
+    """The trim must steer within the car's steering limit ``delta_max`` (a car that cannot steer
+    that far cannot hold the turn)."""
+    from mphub_sym import handling
+    try:
+        delta = handling.trim(car, args.speed, ay=ay, model=args.model).delta
+    except handling.TrimError:
+        return   # reported by the analysis itself
+    if abs(delta) > car.delta_max:
+        raise UsageError(f"{where}: the trim at --speed {args.speed:g} m/s and {ay:.4g} m/s^2 steers "
+                         f"{abs(delta):.4g} rad, {abs(delta) / car.delta_max:.3g} times the car's steering limit "
+                         f"delta_max = {car.delta_max:g} rad: lower the turn, or raise delta_max in the car file")
 
 
 def handling_inputs(args) -> HandlingInputs:
     """Check every input of ``mphub handling`` before any work; :class:`UsageError` on the first."""
     from .lap import load_car_arg
-    out = output_folder(args.out, kinds=("mphub.handling_summary/1",))
+    from mphub_sym.handling.report import HANDLING_FILES, SUMMARY_SCHEMA
+    out = output_folder(args.out, kinds=(SUMMARY_SCHEMA,), names=HANDLING_FILES)
     car, label, source = load_car_arg(args.car)
     _check_speed_range(args, car)
     ay = 4.0 if args.ay is None and args.turn_radius is None else (
@@ -151,12 +169,24 @@ def _rollout(args, car):
     return vm_rollout(args.model, car), "SX virtual machine"
 
 
+def _warn_diagram_steer(report, car) -> None:
+    """Say so when a handling diagram's curve steers beyond ``delta_max`` (the diagram follows the
+    tyres to the grip limit; a car with a smaller steering limit stops short of its end)."""
+    for d in report.diagrams:
+        beyond = np.abs(d.delta) > car.delta_max
+        if beyond.any():
+            warn(f"mphub handling: the handling diagram for tllt_f = {d.tllt_f:g} steers beyond the car's "
+                 f"delta_max = {car.delta_max:g} rad above ay = {d.ay[beyond].min():.3g} m/s^2 (up to "
+                 f"{np.abs(d.delta).max():.3g} rad): the car cannot reach those points")
+
+
 def run(args) -> int:
     """Analyse, write the folder as a whole, print the summary table."""
     t0 = time.perf_counter()
     inp = handling_inputs(args)
     from mphub_sym import handling
     from mphub_sym.atomic import StagingFolder
+    from mphub_sym.handling.report import HANDLING_FILES, SUMMARY_SCHEMA
 
     say(f"mphub handling: car {inp.car_label}, model {args.model}, trim and step steer at {args.speed:g} m/s "
         f"and {inp.ay:.4g} m/s^2, handling diagram on {args.radius:g} m, root locus {args.v_min:g}-{args.v_max:g} m/s")
@@ -166,14 +196,15 @@ def run(args) -> int:
                                   n_points=args.points, speeds=inp.speeds, ramp=args.ramp, duration=args.duration,
                                   model=args.model, rollout=rollout, engine=engine, car_name=inp.car_label,
                                   car_source=inp.car_source, should_stop=stop)
-        with StagingFolder(inp.out) as staging:
-            handling.write_report(report, staging.path, plots=not args.no_plots)
+        with StagingFolder(inp.out, kind=SUMMARY_SCHEMA, names=HANDLING_FILES) as staging:
+            written = handling.write_report(report, staging.path, plots=not args.no_plots)
             if stop():
                 raise KeyboardInterrupt
             staging.commit()
     say(handling.summary_table(report))
-    say(f"wrote handling.json, summary.json, CSVs{'' if args.no_plots else ' and plots'} to {inp.out} "
-        f"({time.perf_counter() - t0:.1f} s)")
+    say(f"wrote {', '.join(sorted(p.name for p in written))} to {inp.out}"
+        + (" (no plots: --no-plots)" if args.no_plots else "") + f" ({time.perf_counter() - t0:.1f} s)")
+    _warn_diagram_steer(report, inp.car)
     if not np.isfinite(report.step.final_error) or abs(report.step.final_error) > 1e-3:
         warn(f"mphub handling: the step steer's final yaw rate differs from the trim's by "
              f"{report.step.final_error:.2g} after {report.step.duration:g} s (a longer --duration settles it)")

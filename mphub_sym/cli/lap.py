@@ -138,8 +138,8 @@ class LapInputs:
 def lap_inputs(args) -> LapInputs:
     """Check every input of ``mphub lap`` before any work; :class:`UsageError` on the first problem."""
     import ocp
-    from ocp.output import LAP_SUMMARY_SCHEMA
-    out = output_folder(args.out, kinds=(LAP_SUMMARY_SCHEMA, "legacy"))
+    from ocp.output import LAP_FILES, LAP_KINDS
+    out = output_folder(args.out, kinds=LAP_KINDS, names=LAP_FILES)
     track = load_track_arg(args)
     car, label, source = load_car_arg(args.car)
     try:
@@ -193,7 +193,7 @@ def run(args) -> int:
         f"IPOPT {result.solve_s:.1f} s  build {result.build_s:.1f} s  wall {wall:.1f} s")
     say("largest interval defect (RK4 of the explicit model from each node): "
         + ", ".join(f"{k} {v:.2g}" for k, v in defects["max"].items()) + " (SI units)")
-    say(f"wrote {', '.join(sorted(paths))} to {where}")
+    say(f"wrote {', '.join(sorted(paths))} to {where}" + (" (no plots: --no-plots)" if args.no_plots else ""))
     if result.stopped:
         warn(f"mphub lap: interrupted after {result.iterations} iterations; the best iterate was written to {where} "
              f"as unconverged" + (" (the converged lap in the folder is unchanged)" if where != inp.out else ""))

@@ -5,8 +5,10 @@
   parsed by the types below (``real``, ``integer``, ``port``), which refuse NaN, infinities,
   booleans and values outside the range that keeps a result meaningful; the output folder by
   :func:`output_folder` (``mphub_sym.atomic.check_result_folder``).
-* **Results are written as a whole** (``mphub_sym.atomic``): into a staging folder beside the
-  target, then published in one rename; a run that did not converge goes to ``OUT/unconverged/``.
+* **Results are written as a whole** (``mphub_sym.atomic``): into a staging folder, then
+  published with a manifest of what was written; a new result replaces only the files of the
+  previous one, every other file in the folder is kept; a run that did not converge goes to
+  ``OUT/unconverged/``.
 * **Exit codes**: :data:`EXIT_OK` 0 done, :data:`EXIT_NOT_CONVERGED` 1 not converged (result kept
   as unconverged), :data:`EXIT_BAD_INPUT` 2 bad input (nothing written, nothing removed),
   :data:`EXIT_INTERNAL` 3 an internal error (a bug: one line, ``--debug`` shows the traceback),
@@ -139,13 +141,13 @@ def port(text: str) -> int:
 
 
 # ---------------------------------------------------------------- files and folders
-def output_folder(path, option: str = "--out", kinds: tuple[str, ...] | None = None) -> Path:
+def output_folder(path, option: str = "--out", kinds: tuple[str, ...] | None = None, names=None) -> Path:
     """The output folder as an absolute path, or :class:`UsageError` (see
-    ``mphub_sym.atomic.check_result_folder``; ``kinds``: the summary schemas of results it may
-    replace)."""
+    ``mphub_sym.atomic.check_result_folder``; ``kinds``: the kinds of results it may replace;
+    ``names``: glob patterns of the names the command writes there, other files being kept)."""
     from mphub_sym.atomic import ResultFolderError, check_result_folder
     try:
-        return check_result_folder(path, option, kinds)
+        return check_result_folder(path, option, kinds, names)
     except ResultFolderError as exc:
         raise UsageError(str(exc)) from None
 

@@ -15,7 +15,8 @@ A local development server that no other web page can drive:
   the limit) read and dropped first, so closing the connection does not reset it under the reply;
 * one solve at a time (409 while one runs), with a time limit, stopped as soon as its client
   disconnects, so the lock is always released; a solve that does not converge leaves the served
-  demo as it was (422); a converged one replaces it as a whole (``mphub_sym.atomic``);
+  demo as it was (422); a converged one replaces the demo's files as one set, keeping every other
+  file in the folder (``mphub_sym.atomic``), and is served from then on;
 * no directory listings; the port is bound before the demo folder is touched, so a port in use is
   reported (exit 2) before any work.
 """
@@ -59,6 +60,8 @@ class DemoServer(http.server.ThreadingHTTPServer):
     def __init__(self, folder: Path, port: int, solve, solve_timeout_s: float = SOLVE_TIMEOUT_S,
                  body_timeout_s: float = BODY_TIMEOUT_S) -> None:
         self.folder = Path(folder)
+        self.home = self.folder
+        """Where a converged re-solve is published (``folder`` may be its ``unconverged/``)."""
         self.token = secrets.token_urlsafe(24)
         self.solve = solve
         self.solve_timeout_s = solve_timeout_s
@@ -235,6 +238,7 @@ class _Handler(http.server.SimpleHTTPRequestHandler):
                 return
             if doc is None:
                 raise _Reply(message[0], message[1])
+            self.server.folder = self.server.home
             self._send(200, json.dumps(doc).encode(), "application/json")
         except _Reply as r:
             self._drain_refused_body()

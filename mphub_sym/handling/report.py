@@ -24,7 +24,7 @@ from .step import StepSteer, step_steer
 from .trim import GripLimit, Trim, grip_limit, trim
 
 __all__ = ["HandlingReport", "analyse", "report_json", "summary_json", "write_report", "summary_table",
-           "SCHEMA", "SUMMARY_SCHEMA"]
+           "SCHEMA", "SUMMARY_SCHEMA", "HANDLING_FILES"]
 
 SCHEMA = "mphub.handling/1"
 SUMMARY_SCHEMA = "mphub.handling_summary/1"
@@ -97,6 +97,12 @@ def _linear_dict(f: LinearFigures) -> dict:
             "understeer_gradient_rad_per_m_s2": f.understeer_gradient}
 
 
+HANDLING_FILES = ("handling.json", "summary.json", "handling_diagram_tllt_f_*.csv", "linear_vs_speed.csv",
+                  "step_steer.csv", "handling_diagram.png", "root_locus.png", "linear_vs_speed.png", "step_steer.png")
+"""Glob patterns of every name :func:`write_report` may write in its folder (a user's file of
+one of them is refused before any work; every other file is kept)."""
+
+
 def _files(report: HandlingReport, plots: bool) -> dict:
     files = {"handling_json": "handling.json", "summary": "summary.json",
              "handling_diagram_csv": [diagram_csv_name(d) for d in report.diagrams],
@@ -142,6 +148,7 @@ def summary_json(report: HandlingReport, plots: bool = True) -> dict:
         "critical_speed_m_s": report.sweep.critical_speed,
         "step_response_time_s": s.response_time, "step_peak_response_time_s": s.peak_response_time,
         "step_overshoot": s.overshoot, "step_final_yaw_rate_rel_error": s.final_error, "step_engine": s.engine,
+        "delta_max_rad": report.car.delta_max, "trim_within_delta_max": bool(abs(t.delta) <= report.car.delta_max),
         "files": _files(report, plots),
     })
 
