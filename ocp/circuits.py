@@ -95,7 +95,9 @@ def corner_spans(track, radius_m: float = CORNER_RADIUS_M,
     """``(s_start, s_end)`` (m) of each corner of a closed track's centre line: a maximal stretch
     tighter than ``radius_m`` whose curvature keeps one sign and that turns by at least
     ``turn_rad`` (a chicane is two corners, a slight kink none). A corner across the start line
-    has ``s_end < s_start``."""
+    has ``s_end < s_start``. ``track``: a ``Track`` or a circuit's name."""
+    from .track import as_track
+    track = as_track(track)
     k = np.asarray(track.curvature, dtype=float)
     s = np.asarray(track.s, dtype=float)
     n, ds = k.size, track.length / k.size

@@ -6,6 +6,11 @@ line's arc-length grid and returns the time delta of each to the first over dist
 lateral-offset profiles, and a table of where the time goes: the first line split into corners
 (its curvature above :data:`CORNER_CURVATURE`), braking zones (decelerating, on a straight or
 into a corner) and straights, with each line's time in every segment. It is a data module: no solver, no CasADi.
+
+Only what can be compared is: lines of one track (the same centre line, driven in the same
+direction from the same start line: a circuit and its reverse are two tracks, whatever their
+names), under distinct labels, and converged solves (a best iterate of a failed solve only when
+asked for, and then marked as such in the table and the JSON).
 """
 from __future__ import annotations
 
@@ -16,13 +21,17 @@ from pathlib import Path
 import numpy as np
 
 from .circuits import corner_spans  # noqa: F401  (the corners mphub tracks counts; re-exported here)
-from .racing_line import RacingLine, load_racing_line
+from .racing_line import CONVERGED_STATUSES, RacingLine, load_racing_line
 from .track import periodic_interp
 
 __all__ = ["LineRecord", "Comparison", "compare_lines", "load_line_record", "corner_spans", "segments",
-           "SCHEMA", "CORNER_CURVATURE", "BRAKING_DECELERATION", "SAME_TRACK_TOLERANCE_M", "TrackMismatch"]
+           "SCHEMA", "CORNER_CURVATURE", "BRAKING_DECELERATION", "SAME_TRACK_TOLERANCE_M", "SAME_START_TOLERANCE_M",
+           "TrackMismatch", "UnconvergedLine", "check_same_track", "SUMMARY_SCHEMA", "COMPARE_FILES", "write_comparison"]
 
 SCHEMA = "mphub.compare/1"
+SUMMARY_SCHEMA = "mphub.compare_summary/1"
+COMPARE_FILES = ("compare.json", "summary.json", "compare_delta.png", "compare_speed.png", "compare_offset.png")
+"""Every name :func:`write_comparison` may write in its folder (a user's file of one of them is refused)."""
 CORNER_CURVATURE = 1 / 250
 """A point of a line is in a corner where its curvature exceeds this (1/m: radius below 250 m)."""
 BRAKING_DECELERATION = 1.0
@@ -31,17 +40,24 @@ MIN_SEGMENT_M = 15.0
 """Segments shorter than this (m) are merged into their neighbour (no flicker at a boundary)."""
 SAME_TRACK_TOLERANCE_M = 1.0
 """Largest distance (m) between the centre lines of two files for them to be the same track."""
+SAME_START_TOLERANCE_M = 5.0
+"""Largest difference (m) between where the same point lies along the two laps (their arc
+lengths, scaled to one lap length): beyond it they start elsewhere or run the other way."""
 
 
 class TrackMismatch(ValueError):
     """Two racing lines that do not belong to the same track."""
 
 
+class UnconvergedLine(ValueError):
+    """A racing line that is the best iterate of a solve that did not converge."""
+
+
 @dataclass(frozen=True)
 class LineRecord:
     """One racing line with where it came from: ``label``, ``path``, ``car``, ``track_name``,
     the track's centre line ``track_xy`` (2 x M) and widths ``track_w`` (right, left; 2 x M) at
-    the line's nodes, and its ``line``."""
+    the line's nodes, its ``line`` and IPOPT's ``status`` of its solve."""
 
     label: str
     path: str
@@ -50,6 +66,12 @@ class LineRecord:
     track_xy: np.ndarray
     track_w: np.ndarray
     line: RacingLine
+    status: str = "Solve_Succeeded"
+
+    @property
+    def converged(self) -> bool:
+        """Whether the line is a converged solve (its status is one of ``CONVERGED_STATUSES``)."""
+        return self.status in CONVERGED_STATUSES
 
 
 def load_line_record(path, label: str | None = None) -> LineRecord:
@@ -60,7 +82,8 @@ def load_line_record(path, label: str | None = None) -> LineRecord:
     car = str(doc.get("car") or "?")
     return LineRecord(label=label or car, path=str(path), car=car, track_name=str(tr.get("name", "?")),
                       track_xy=np.vstack([tr["x_m"], tr["y_m"]]).astype(float),
-                      track_w=np.vstack([tr["w_tr_right_m"], tr["w_tr_left_m"]]).astype(float), line=line)
+                      track_w=np.vstack([tr["w_tr_right_m"], tr["w_tr_left_m"]]).astype(float), line=line,
+                      status=str(doc.get("status")))
 
 
 def _polyline_distance(points: np.ndarray, poly: np.ndarray) -> np.ndarray:
@@ -77,10 +100,47 @@ def _polyline_distance(points: np.ndarray, poly: np.ndarray) -> np.ndarray:
     return out
 
 
+def _nearest_arc_length(points: np.ndarray, poly: np.ndarray, s_poly: np.ndarray, length: float) -> np.ndarray:
+    """Arc length along the closed polyline ``poly`` (its vertices at ``s_poly``, lap ``length``)
+    of the point of it nearest to each of ``points`` (2 x K)."""
+    a = poly
+    b = np.roll(poly, -1, axis=1)
+    ab = b - a
+    seg = np.diff(np.append(s_poly, length))
+    L2 = np.maximum((ab ** 2).sum(axis=0), 1e-12)
+    out = np.empty(points.shape[1])
+    for i in range(points.shape[1]):
+        p = points[:, i:i + 1]
+        t = np.clip(((p - a) * ab).sum(axis=0) / L2, 0, 1)
+        j = int(np.argmin((((a + t * ab) - p) ** 2).sum(axis=0)))
+        out[i] = s_poly[j] + t[j] * seg[j]
+    return out
+
+
+def _check_direction_and_start(ref: "LineRecord", rec: "LineRecord") -> None:
+    """Raise :class:`TrackMismatch` unless ``rec`` drives the centre line of ``ref`` in the same
+    direction from the same start: each of its nodes lies where it should along ``ref``'s lap."""
+    L_ref, L_rec = _lap_length(ref.line), _lap_length(rec.line)
+    idx = np.arange(0, rec.track_xy.shape[1], max(1, rec.track_xy.shape[1] // 200))
+    s_on_ref = _nearest_arc_length(rec.track_xy[:, idx], ref.track_xy, ref.line.s_m, L_ref)
+    off = (s_on_ref - rec.line.s_m[idx] * L_ref / L_rec + 0.5 * L_ref) % L_ref - 0.5 * L_ref
+    if np.abs(off).max() <= SAME_START_TOLERANCE_M:
+        return
+    steps = (np.diff(s_on_ref) + 0.5 * L_ref) % L_ref - 0.5 * L_ref
+    if np.sum(steps < 0) > np.sum(steps > 0):
+        raise TrackMismatch(f"{rec.path} drives track {rec.track_name!r} the other way round from {ref.path} "
+                            f"(track {ref.track_name!r}): a circuit and its reverse are two tracks; compare lines "
+                            f"of one track in one direction")
+    raise TrackMismatch(f"{rec.path} (track {rec.track_name!r}) starts its lap {np.median(off):+.0f} m along the "
+                        f"centre line from where {ref.path} starts: compare lines with the same start line")
+
+
 def check_same_track(records) -> None:
-    """Raise :class:`TrackMismatch` unless every record's centre line is the first one's (its
-    points within :data:`SAME_TRACK_TOLERANCE_M` of the first's polyline, and the same length to
-    1 %), naming the files and what differs."""
+    """Raise :class:`TrackMismatch` unless every record's track is the first one's: its centre
+    line (points within :data:`SAME_TRACK_TOLERANCE_M` of the first's polyline, the same length to
+    1 %), driven in the same direction from the same start line (each node where it should lie
+    along the first's lap, within :data:`SAME_START_TOLERANCE_M`); the message names the files and
+    what differs."""
     ref = records[0]
     ref_len = np.hypot(*np.diff(np.hstack([ref.track_xy, ref.track_xy[:, :1]]), axis=1)).sum()
     for rec in records[1:]:
@@ -93,6 +153,7 @@ def check_same_track(records) -> None:
         if gap > SAME_TRACK_TOLERANCE_M:
             raise TrackMismatch(f"{rec.path} (track {rec.track_name!r}) and {ref.path} (track {ref.track_name!r}) "
                                 f"have different centre lines ({gap:.1f} m apart): compare lines of one track")
+        _check_direction_and_start(ref, rec)
 
 
 def _runs(kind: np.ndarray, s: np.ndarray, length: float, min_length: float) -> list[tuple[int, np.ndarray]]:
@@ -159,7 +220,8 @@ class Comparison:
         ref = self.records[0].label
         return {"schema": SCHEMA, "track": self.track, "length_m": self.length_m, "reference": ref,
                 "lines": [{"label": r.label, "file": r.path, "car": r.car, "lap_time_s": r.line.lap_time_s,
-                           "delta_to_reference_s": r.line.lap_time_s - self.records[0].line.lap_time_s}
+                           "delta_to_reference_s": r.line.lap_time_s - self.records[0].line.lap_time_s,
+                           "status": r.status, "converged": r.converged}
                           for r in self.records],
                 "s_m": self.s_m.tolist(),
                 "delta_t_s": {k: v.tolist() for k, v in self.delta_s.items()},
@@ -169,10 +231,12 @@ class Comparison:
                 "totals": self.totals}
 
     def table_lines(self) -> list[str]:
-        """The where-the-time-goes table as text lines (one per segment, then totals)."""
+        """The where-the-time-goes table as text lines (one per segment, then totals, then a note
+        naming the unconverged lines, whose columns are marked ``*``)."""
         labels = self.labels
-        head = f"{'segment':10s} {'from m':>8s} {'to m':>8s} " + " ".join(f"{lb[:12]:>12s}" for lb in labels)
-        head += "  " + " ".join(f"{('d ' + lb)[:12]:>12s}" for lb in labels[1:])
+        mark = {r.label: "" if r.converged else "*" for r in self.records}
+        head = f"{'segment':10s} {'from m':>8s} {'to m':>8s} " + " ".join(f"{lb[:12] + mark[lb]:>12s}" for lb in labels)
+        head += "  " + " ".join(f"{('d ' + lb)[:12] + mark[lb]:>12s}" for lb in labels[1:])
         rows = [head]
         for seg in self.segments:
             t = seg["time_s"]
@@ -182,6 +246,9 @@ class Comparison:
         for kind, tot in self.totals.items():
             rows.append(f"{'all ' + kind:28s} " + " ".join(f"{tot[lb]:12.3f}" for lb in labels) + "  "
                         + " ".join(f"{tot[lb] - tot[labels[0]]:+12.3f}" for lb in labels[1:]))
+        for r in self.records:
+            if not r.converged:
+                rows.append(f"* {r.label}: UNCONVERGED ({r.status}): the best iterate of a failed solve, not a lap")
         return rows
 
 
@@ -199,12 +266,38 @@ def _periodic(line: RacingLine, values, s) -> np.ndarray:
     return periodic_interp(s, line.s_m, values, _lap_length(line))
 
 
-def compare_lines(records) -> Comparison:
-    """Compare :class:`LineRecord` s of one track (raises :class:`TrackMismatch` otherwise) on
+def _as_record(item) -> LineRecord:
+    if isinstance(item, LineRecord):
+        return item
+    if isinstance(item, (str, Path)):
+        return load_line_record(item)
+    raise TypeError(f"a line to compare must be a LineRecord or the path of a racing_line.json (str or Path), "
+                    f"got {type(item).__name__}")
+
+
+def compare_lines(records, allow_unconverged: bool = False) -> Comparison:
+    """Compare :class:`LineRecord` s (or paths of ``racing_line.json`` files) of one track on
     the first one's grid; the first is the reference. Lines of another step are interpolated
-    (their arc length scaled to the reference's lap length, which differs by round-off only)."""
+    (their arc length scaled to the reference's lap length, which differs by round-off only).
+
+    Raises :class:`TrackMismatch` for lines of different tracks (:func:`check_same_track`),
+    ``ValueError`` for two lines under one label, :class:`UnconvergedLine` for a line that did not
+    converge unless ``allow_unconverged`` (it is then marked in the table and the JSON),
+    ``TypeError`` for anything but records and paths."""
+    if isinstance(records, (str, Path, LineRecord)):
+        raise TypeError("compare_lines takes a list of lines (LineRecord or racing_line.json paths)")
+    records = [_as_record(r) for r in records]
     if len(records) < 2:
         raise ValueError("compare needs at least two racing lines")
+    labels = [r.label for r in records]
+    twice = sorted({lb for lb in labels if labels.count(lb) > 1})
+    if twice:
+        raise ValueError(f"two lines have the label {twice[0]!r}: give each line its own label")
+    if not allow_unconverged:
+        for r in records:
+            if not r.converged:
+                raise UnconvergedLine(f"{r.path} is not a converged lap (status {r.status}): its solve did not "
+                                      f"converge; compare it only knowingly (--allow-unconverged)")
     check_same_track(records)
     ref = records[0]
     L_ref = _lap_length(ref.line)
@@ -236,9 +329,10 @@ def write_comparison(cmp: Comparison, folder, plots: bool = True) -> dict[str, P
     from mphub_sym.atomic import atomic_write_text
     out = Path(folder)
     paths = {"compare.json": atomic_write_text(out / "compare.json", json.dumps(cmp.as_json()))}
-    summary = {"schema": "mphub.compare_summary/1", "track": cmp.track, "reference": cmp.labels[0],
-               "lines": [{"label": r.label, "file": r.path, "car": r.car, "lap_time_s": r.line.lap_time_s}
-                         for r in cmp.records], "totals": cmp.totals}
+    summary = {"schema": SUMMARY_SCHEMA, "track": cmp.track, "reference": cmp.labels[0],
+               "lines": [{"label": r.label, "file": r.path, "car": r.car, "lap_time_s": r.line.lap_time_s,
+                          "status": r.status, "converged": r.converged} for r in cmp.records],
+               "totals": cmp.totals}
     paths["summary.json"] = atomic_write_text(out / "summary.json", json.dumps(summary, indent=2))
     if plots:
         from .plots import plot_comparison

@@ -11,7 +11,7 @@ from mphub_sym.params import CarParams
 
 from .problem import LapProblem, lap_model
 from .racing_line import RacingLine, line_curvature
-from .track import Track
+from .track import Track, as_track
 from .transcription import NLPSolution, RadauCollocation
 
 __all__ = ["LapResult", "solve_lap", "racing_line_of", "check_lap_inputs", "STEP_RANGE_M", "MAX_INTERVALS",
@@ -31,7 +31,7 @@ def memory_estimate_gb(n_intervals: int) -> float:
     return 0.1 + 1.3e-4 * n_intervals
 
 
-def check_lap_inputs(track: Track, car: CarParams, step_m: float, max_iter: int = 3000) -> int:
+def check_lap_inputs(track: Track | str, car: CarParams, step_m: float, max_iter: int = 3000) -> int:
     """Refuse inputs that would make a lap meaningless or its work unbounded, before any work.
 
     Checks the step (a finite number in :data:`STEP_RANGE_M`), the number of intervals it makes
@@ -39,6 +39,7 @@ def check_lap_inputs(track: Track, car: CarParams, step_m: float, max_iter: int 
     (a whole number >= 0), and the problem itself (``LapProblem``: a track wider than the car, tyres
     with a Magic-Formula peak). Returns the number of intervals; raises ``ValueError``.
     """
+    track = as_track(track)
     if isinstance(step_m, bool) or not isinstance(step_m, (int, float, np.floating, np.integer)):
         raise ValueError(f"the step must be a number of m, got {step_m!r}")
     step = float(step_m)
@@ -132,7 +133,7 @@ def _car_name(car: CarParams) -> str:
     return "custom"
 
 
-def solve_lap(track: Track, car: CarParams, step_m: float = 3.0, warm_start=None, progress=None, *,
+def solve_lap(track: Track | str, car: CarParams, step_m: float = 3.0, warm_start=None, progress=None, *,
               car_name: str | None = None, load_transfer: str = "exact", slip_limit: bool = True,
               degree: int = 2,
               compile: bool = True, max_iter: int = 3000, tol: float = 1e-6,
@@ -141,7 +142,8 @@ def solve_lap(track: Track, car: CarParams, step_m: float = 3.0, warm_start=None
 
     Parameters
     ----------
-    track : closed :class:`~ocp.track.Track`. car : ``CarParams``.
+    track : closed :class:`~ocp.track.Track`, or a circuit's name (``ocp.load_track``; another type
+        raises ``TypeError``). car : ``CarParams``.
     step_m : collocation interval length in m.
     warm_start : an earlier ``LapResult`` or ``RacingLine`` (any grid) as the initial guess;
         None starts cold from a quasi-steady speed profile on the centre line.
@@ -166,6 +168,7 @@ def solve_lap(track: Track, car: CarParams, step_m: float = 3.0, warm_start=None
         worst violations; ``success`` is False. Never raises for a solver failure.
     """
     t0 = time.perf_counter()
+    track = as_track(track)
     check_lap_inputs(track, car, step_m, max_iter)
     problem = LapProblem(track, car, load_transfer=load_transfer, slip_limit=slip_limit)
     method = RadauCollocation(step_m=step_m, degree=degree, compile=compile, max_iter=max_iter, tol=tol)

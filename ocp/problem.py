@@ -29,7 +29,7 @@ from mphub_sym import car_ocp_diagnostics, car_ocp_forces
 from mphub_sym.params import CarParams
 from mphub_sym.tyre import ellipse_radius, peak_slip_angle
 
-from .track import Track, validate_track
+from .track import Track, as_track, validate_track
 
 __all__ = ["STATE_NAMES", "CONTROL_NAMES", "LOAD_TRANSFER_MODES", "LapProblem", "LapStructure",
            "time_per_distance", "body_state", "lap_model", "COS_FLOOR", "D_FLOOR_N"]
@@ -162,7 +162,7 @@ class LapProblem:
 
     Parameters
     ----------
-    track : the closed track. car : the car's parameters.
+    track : the closed track (or a circuit's name). car : the car's parameters.
     load_transfer : ``"exact"`` (algebraic accelerations, the exact load-transfer equation as a
         constraint) or ``"fixed_point"`` (the explicit model's fixed point).
     slip_limit : keep every tyre at or below its peak slip angle (see :meth:`peak_slip_angles`).
@@ -174,6 +174,7 @@ class LapProblem:
     slip_limit: bool = True
 
     def __post_init__(self) -> None:
+        object.__setattr__(self, "track", as_track(self.track))
         if not isinstance(self.car, CarParams):
             raise TypeError(f"car must be a CarParams, got {type(self.car).__name__}")
         if self.load_transfer not in LOAD_TRANSFER_MODES:

@@ -219,9 +219,12 @@ def sensitivities(result, params=None) -> Sensitivities:
         interval's share, the optimality measures and warnings. A parameter whose limit is
         infinite (no constraint row, or an infinite bound) reports 0 with the reason.
 
-    Raises ``ValueError`` when the result carries no multipliers (a failed solve's best iterate
+    Raises ``TypeError`` for another type than ``LapResult``, ``ValueError`` when the result carries no multipliers (a failed solve's best iterate
     that was not IPOPT's last one) or names an unknown parameter.
     """
+    from .lap import LapResult
+    if not isinstance(result, LapResult):
+        raise TypeError(f"result must be a LapResult of ocp.solve_lap, got {type(result).__name__}")
     t0 = time.perf_counter()
     timings = {}
     sol = result.nlp

@@ -20,7 +20,8 @@ from scipy.interpolate import splev, splprep
 
 from mphub_sym.atomic import atomic_write_text
 
-__all__ = ["Track", "TrackError", "periodic_interp", "track_from_points", "load_track", "load_track_file", "read_track_csv",
+__all__ = ["Track", "TrackError", "as_track", "periodic_interp", "track_from_points", "load_track", "load_track_file",
+           "read_track_csv",
            "DEFAULT_SMOOTHING", "MAX_COORDINATE_M", "MAX_LAP_M"]
 
 DEFAULT_SMOOTHING = 10.0
@@ -433,6 +434,18 @@ def load_track_file(path, smoothing: float | None = None, *, name: str | None = 
                                  smoothing=DEFAULT_SMOOTHING if smoothing is None else smoothing)
     except TrackError as exc:
         raise TrackError(f"{path}: {exc}") from None
+
+
+def as_track(track, what: str = "track") -> "Track":
+    """``track`` itself if it is a :class:`Track`, the circuit it names if it is a string
+    (:func:`load_track`: ``"default"``, a shipped circuit, a CSV path); ``TypeError`` naming the
+    accepted types otherwise (``what`` names the argument)."""
+    if isinstance(track, Track):
+        return track
+    if isinstance(track, str):
+        return load_track(track)
+    raise TypeError(f"{what} must be a Track or a circuit's name (str, e.g. 'rounded_rectangle'), "
+                    f"got {type(track).__name__}")
 
 
 def load_track(name_or_path="default", smoothing: float | None = None, *, allow_crossings: bool | None = None,

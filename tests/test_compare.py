@@ -24,7 +24,7 @@ def constant_speed_line(track, v: float, n_nodes: int, car: str) -> dict:
             "kappa_radpm": d["curvature"], "vx_mps": z + v, "vy_mps": z, "r_radps": v * d["curvature"],
             "ax_mps2": z, "ay_mps2": v * v * d["curvature"], "n_m": z, "xi_rad": z, "delta_rad": z,
             "F_drive_N": z, "F_brake_N": z}
-    return {"schema": SCHEMA, "lap_time_s": track.length / v, "status": "synthetic", "car": car, "car_params": {},
+    return {"schema": SCHEMA, "lap_time_s": track.length / v, "status": "Solve_Succeeded", "car": car, "car_params": {},
             "track": {"name": track.name, "x_m": d["x"].tolist(), "y_m": d["y"].tolist(),
                       "w_tr_right_m": d["w_right"].tolist(), "w_tr_left_m": d["w_left"].tolist()},
             "viaduct": None, "line": {k: np.asarray(v_).tolist() for k, v_ in line.items()}}
@@ -114,3 +114,102 @@ def test_corner_spans_are_the_corners_mphub_tracks_counts():
     for name in ("default", *list(circuits())[:6]):
         track = ocp.load_track(name)
         assert len(corner_spans(track)) == count_corners(track), name
+
+
+# ---------------------------------------------------------------- what cannot be compared is refused
+def _mphub(*args, cwd=None):
+    """``mphub`` in a subprocess (exit status, stdout, stderr)."""
+    import os
+    import subprocess
+    import sys
+    res = subprocess.run([sys.executable, "-m", "mphub_sym.cli", *map(str, args)], capture_output=True, text=True,
+                         env=dict(os.environ, MPLBACKEND="Agg"), timeout=300, cwd=cwd)
+    return res.returncode, res.stdout, res.stderr
+
+
+def _reversed(doc: dict) -> dict:
+    """The same lap driven the other way round: node i of the reverse lies at s = L - s_i of the
+    forward lap, its right-hand side is the forward lap's left."""
+    out = json.loads(json.dumps(doc))
+    n = len(doc["track"]["x_m"])
+    order = [(-i) % n for i in range(n)]
+    for k, src in (("x_m", "x_m"), ("y_m", "y_m"), ("w_tr_right_m", "w_tr_left_m"), ("w_tr_left_m", "w_tr_right_m")):
+        out["track"][k] = [doc["track"][src][j] for j in order]
+    return out
+
+
+def test_a_circuit_and_its_reverse_are_refused_as_two_tracks(tmp_path):
+    """The same centre line (every point on the other's polyline) and the same name, driven the
+    other way: the lines cannot be compared by distance."""
+    doc = constant_speed_line(ocp.load_track(TRACK), 20.0, 100, "A")
+    a = load_line_record(_write(tmp_path, "a", doc))
+    b = load_line_record(_write(tmp_path, "b", _reversed(constant_speed_line(ocp.load_track(TRACK), 25.0, 100, "B"))))
+    assert b.track_name == a.track_name
+    with pytest.raises(TrackMismatch, match="other way round"):
+        compare_lines([a, b])
+    code, _, err = _mphub("compare", a.path, b.path, "--out", tmp_path / "out")
+    assert code == 2 and "other way round" in err and len(err.strip().splitlines()) == 1, err
+    assert not (tmp_path / "out").exists()
+
+
+def test_the_same_circuit_from_another_start_line_is_refused(tmp_path):
+    doc = constant_speed_line(ocp.load_track(TRACK), 20.0, 100, "A")
+    shifted = json.loads(json.dumps(doc))
+    shifted["car"] = "B"
+    for k in ("x_m", "y_m", "w_tr_right_m", "w_tr_left_m"):
+        shifted["track"][k] = doc["track"][k][25:] + doc["track"][k][:25]   # a quarter lap on
+    a = load_line_record(_write(tmp_path, "a", doc))
+    b = load_line_record(_write(tmp_path, "b", shifted))
+    with pytest.raises(TrackMismatch, match="starts its lap"):
+        compare_lines([a, b])
+
+
+def test_lines_of_another_step_on_the_same_circuit_are_still_accepted(tmp_path):
+    tr = ocp.load_track(TRACK)
+    a = load_line_record(_write(tmp_path, "a", constant_speed_line(tr, 20.0, 100, "A")))
+    b = load_line_record(_write(tmp_path, "b", constant_speed_line(tr, 25.0, 263, "B")))
+    assert compare_lines([a, b]).labels == ["A", "B"]
+
+
+def test_an_unconverged_line_is_refused_unless_allowed_and_then_marked(tmp_path):
+    tr = ocp.load_track(TRACK)
+    a = _write(tmp_path, "a", constant_speed_line(tr, 20.0, 100, "A"))
+    bad = constant_speed_line(tr, 25.0, 100, "B")
+    bad["status"] = "Maximum_Iterations_Exceeded"
+    b = _write(tmp_path, "b", bad)
+    with pytest.raises(ocp.compare.UnconvergedLine, match="Maximum_Iterations_Exceeded"):
+        compare_lines([a, b])
+    code, _, err = _mphub("compare", a, b, "--out", tmp_path / "out", "--no-plots")
+    assert code == 2 and str(b) in err and "Maximum_Iterations_Exceeded" in err and "--allow-unconverged" in err
+    assert not (tmp_path / "out").exists()
+    code, out, err = _mphub("compare", a, b, "--out", tmp_path / "out", "--no-plots", "--allow-unconverged")
+    assert code == 0, err
+    assert "UNCONVERGED (Maximum_Iterations_Exceeded)" in out
+    table = out[out.index("where the time goes"):]
+    assert "B*" in table and "* B: UNCONVERGED" in table
+    doc = json.loads((tmp_path / "out" / "compare.json").read_text())
+    assert {ln["label"]: ln["converged"] for ln in doc["lines"]} == {"A": True, "B": False}
+    summary = json.loads((tmp_path / "out" / "summary.json").read_text())
+    assert [ln["status"] for ln in summary["lines"]] == ["Solve_Succeeded", "Maximum_Iterations_Exceeded"]
+
+
+def test_duplicate_labels_are_refused(tmp_path):
+    tr = ocp.load_track(TRACK)
+    a = _write(tmp_path, "a", constant_speed_line(tr, 20.0, 100, "A"))
+    b = _write(tmp_path, "b", constant_speed_line(tr, 25.0, 100, "B"))
+    code, _, err = _mphub("compare", a, b, "--labels", "x", "x", "--out", tmp_path / "out")
+    assert code == 2 and "'x' is given twice" in err, err
+    assert not (tmp_path / "out").exists()
+    with pytest.raises(ValueError, match="label 'same'"):
+        compare_lines([load_line_record(a, "same"), load_line_record(b, "same")])
+
+
+def test_compare_lines_takes_records_or_paths_and_refuses_other_types(tmp_path):
+    tr = ocp.load_track(TRACK)
+    a = _write(tmp_path, "a", constant_speed_line(tr, 20.0, 100, "A"))
+    b = _write(tmp_path, "b", constant_speed_line(tr, 25.0, 100, "B"))
+    assert compare_lines([a, str(b)]).labels == ["A", "B"]
+    with pytest.raises(TypeError, match="LineRecord or the path"):
+        compare_lines([a, 42])
+    with pytest.raises(TypeError, match="list of lines"):
+        compare_lines(str(a))

@@ -149,3 +149,29 @@ def test_a_planted_library_is_not_loaded(tmp_path, monkeypatch):
     monkeypatch.setattr(os, "getuid", lambda: owner + 1)   # as seen by another user
     with pytest.raises(c_build.CacheError, match="belongs to another user"):
         c_build.compile_cached(SOURCE, "probe", opts, folder=folder)
+
+
+@pytest.mark.parametrize("track", [42, None, ["rounded_rectangle"], b"rounded_rectangle"])
+def test_entry_points_that_take_a_track_refuse_other_types_naming_the_accepted_ones(track):
+    from ocp.circuits import corner_spans
+    for call in (lambda: ocp.solve_lap(track, ms.seed_car(), step_m=10),
+                 lambda: ocp.check_lap_inputs(track, ms.seed_car(), 10),
+                 lambda: ocp.LapProblem(track, ms.seed_car()),
+                 lambda: corner_spans(track)):
+        with pytest.raises(TypeError, match=r"track must be a Track or a circuit's name \(str"):
+            call()
+
+
+def test_a_circuits_name_is_accepted_wherever_a_track_is():
+    from ocp.circuits import corner_spans
+    track = ocp.load_track("rounded_rectangle")
+    assert ocp.check_lap_inputs("rounded_rectangle", ms.seed_car(), 10) == ocp.check_lap_inputs(track, ms.seed_car(), 10)
+    assert ocp.LapProblem("rounded_rectangle", ms.seed_car()).track.length == track.length
+    assert corner_spans("rounded_rectangle") == corner_spans(track)
+    result = ocp.solve_lap("rounded_rectangle", ms.seed_car(), step_m=20, max_iter=0, compile=False)
+    assert result.track.name == track.name and result.iterations == 0
+
+
+def test_sensitivities_refuse_what_is_not_a_lap_result():
+    with pytest.raises(TypeError, match="must be a LapResult"):
+        ocp.sensitivities("rounded_rectangle")
