@@ -586,12 +586,16 @@ def test_mphub_fmu_writes_a_toml_cars_fmu_whole_replacing_an_old_one(tmp_path):
     car.write_text('base = "seed"\nm = 1500.0\n')
     out = tmp_path / "out dir" / "heavy.fmu"
     out.parent.mkdir()
-    out.write_bytes(b"an old file")
+    import zipfile
+    with zipfile.ZipFile(out, "w") as z:   # an older FMU of mphub fmu (a file of the user's is refused)
+        z.writestr("modelDescription.xml", '<fmiModelDescription generationTool="mphub-sym 0.0 (codegen.fmu)"/>')
     assert main(["fmu", "--car", str(car), "--out", str(out)]) == 0
     md = fmpy.read_model_description(str(out))
     assert {v.name: v.start for v in md.modelVariables}["m"] in ("1500.0", 1500.0)
     assert "heavy car" in md.modelName
     assert [p.name for p in out.parent.iterdir()] == ["heavy.fmu"]      # no temporary file left
+    assert main(["fmu", "--out", str(out)]) == 0                         # the FMU just built is ours to replace
+    assert "heavy car" not in fmpy.read_model_description(str(out)).modelName
 
 
 def test_viaduct_outputs_are_built_from_the_registry_pieces():
