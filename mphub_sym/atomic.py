@@ -183,12 +183,24 @@ def _matches(name: str, names) -> bool:
 
 
 # ---------------------------------------------------------------- locking, signals, journal
+_NO_LOCKS = (errno.ENOLCK, errno.EOPNOTSUPP, errno.EINVAL, errno.ENOSYS)
+"""``flock`` errors of a file system without locks (some network file systems): work unlocked."""
+
+
+def _flock(fd: int, flags: int) -> None:
+    try:
+        fcntl.flock(fd, flags)
+    except OSError as exc:
+        if exc.errno not in _NO_LOCKS:
+            raise
+
+
 @contextlib.contextmanager
 def _locked(folder: Path):
     """An exclusive ``flock`` on ``folder`` (one publish or recovery at a time)."""
     fd = os.open(folder, os.O_RDONLY | os.O_DIRECTORY)
     try:
-        fcntl.flock(fd, fcntl.LOCK_EX)
+        _flock(fd, fcntl.LOCK_EX)
         yield
     finally:
         os.close(fd)
@@ -269,7 +281,7 @@ def _unused(path: Path) -> bool:
         fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
         return True
     except OSError:
-        return False
+        return False   # held by a live run (or no locks here: then never removed)
     finally:
         os.close(fd)
 
@@ -397,7 +409,7 @@ class StagingFolder:
             self.path = Path(tempfile.mkdtemp(dir=self.target.parent, prefix=f"{_STAGING}{self.target.name}-"))
         os.chmod(self.path, 0o755 & ~_umask())
         self._lock_fd = os.open(self.path, os.O_RDONLY | os.O_DIRECTORY)
-        fcntl.flock(self._lock_fd, fcntl.LOCK_EX)   # alive: recover() leaves it alone
+        _flock(self._lock_fd, fcntl.LOCK_EX)   # alive: recover() leaves it alone
         return self
 
     def _kind(self) -> str:

@@ -505,3 +505,15 @@ def test_an_fmu_that_cannot_be_replaced_is_refused_before_it_is_built(world, tmp
     immutable(fmu)
     res = mphub(["fmu", "--out", fmu], world["env"])
     assert res.returncode == 2 and "cannot be replaced" in res.stderr, res.stderr
+
+
+def test_the_names_a_lap_and_a_demo_claim_cover_every_file_they_wrote(world):
+    """A user's file is refused only under a name the command writes, and every file it writes has
+    such a name (so a re-run never meets a file it would have to overwrite unannounced)."""
+    from fnmatch import fnmatchcase
+
+    from mphub_sym.cli.demo import demo_files
+    from ocp.output import LAP_FILES
+    for folder, names in ((world["lap"], LAP_FILES), (world["demo"], demo_files())):
+        files = _manifest(folder)["files"]
+        assert files and all(any(fnmatchcase(f.split("/")[0], n.rstrip("/")) for n in names) for f in files), files

@@ -43,16 +43,17 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 CODEGEN_KIND = "mphub.codegen/1"
 
 
-def codegen_files(names) -> tuple[str, ...]:
-    """Every name a run for the Functions ``names`` writes (sources, header, example, build
-    script, the example program of ``--build``)."""
-    return tuple(f"mphub_{n}{suffix}" for n in names
-                 for suffix in (".c", ".h", "_example.c", "_build.sh", "_example"))
+def codegen_files(names, build: bool = False) -> tuple[str, ...]:
+    """Every name a run for the Functions ``names`` writes: sources, header, example, build
+    script, and with ``build`` the example program (without, a program you built with the script
+    is yours, and kept)."""
+    suffixes = (".c", ".h", "_example.c", "_build.sh") + (("_example",) if build else ())
+    return tuple(f"mphub_{n}{suffix}" for n in names for suffix in suffixes)
 
 
-def _folder(text: str, names) -> Path:
+def _folder(text: str, names, build: bool) -> Path:
     from .rules import output_folder
-    return output_folder(text, kinds=(CODEGEN_KIND,), names=codegen_files(names))
+    return output_folder(text, kinds=(CODEGEN_KIND,), names=codegen_files(names, build))
 
 
 def run(args) -> int:
@@ -67,14 +68,14 @@ def run(args) -> int:
     for name in names:
         if name not in registry.REGISTRY:
             raise UsageError(f"--function: no registry Function {name!r}; known: {', '.join(sorted(registry.REGISTRY))}")
-    out = _folder(args.out, names)
+    out = _folder(args.out, names, args.build)
     sources = []
     for name in names:
         opts = {"dt": args.dt} if args.dt is not None and name in _STEP_FUNCTIONS else {}
         if name == "car_rollout":
             opts["n_steps"] = 250
         sources.append(generate(registry.get(name, **opts), math=args.math))
-    with StagingFolder(out, kind=CODEGEN_KIND, names=codegen_files(names), merge=True) as staging:
+    with StagingFolder(out, kind=CODEGEN_KIND, names=codegen_files(names, args.build), merge=True) as staging:
         runs = {}
         for src in sources:
             src.write(staging.path)
