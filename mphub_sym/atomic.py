@@ -148,10 +148,10 @@ def _owned(folder: Path, kind: str | None, names) -> list[str]:
     """Relative paths of the files of the result in ``folder`` that a new result of ``kind``
     replaces: those its manifest lists, the manifest itself, and the same of its sub-results of
     ``kind`` in the sub-folders ``names`` has (``unconverged/``); none in a folder that holds no
-    result. A result without a
-    manifest (written before manifests): with ``names`` (glob patterns of what the command
-    writes), its top-level entries that match them (a folder entirely, unless it holds a result
-    of its own); without, every entry (the old rule: the result replaces its folder as a whole)."""
+    result. A result without a manifest (written before manifests): with ``names`` (glob
+    patterns of what the command writes), its top-level entries that match them (a folder
+    entirely, unless it holds a result of its own). Without ``names``, every entry (the old rule:
+    the result replaces its folder as a whole)."""
     if not folder.is_dir() or folder.is_symlink():
         return []
     entries = [e for e in sorted(os.listdir(folder)) if not _ours(e)]
@@ -163,7 +163,7 @@ def _owned(folder: Path, kind: str | None, names) -> list[str]:
         out, listed = [], set()
         for e in entries:
             p = folder / e
-            if (names is None or _matches(e, names)) and not (p.is_dir() and result_kind(p) is not None):
+            if names is None or (_matches(e, names) and not (p.is_dir() and result_kind(p) is not None)):
                 out += [f"{e}/{f}" for f in _files_below(p)] if p.is_dir() and not p.is_symlink() else [e]
                 listed.add(e)
     else:
@@ -339,6 +339,8 @@ def _publish_into(staging: Path, target: Path, old: list[str]) -> None:
     """Move the files of ``staging`` (inside ``target``) into ``target``, replacing the files
     ``old`` of the previous result (see the module docstring)."""
     new = _files_below(staging) + ([MANIFEST] if (staging / MANIFEST).is_file() else [])
+    if os.path.lexists(target / MANIFEST) and MANIFEST not in old:
+        old = [*old, MANIFEST]   # a damaged manifest: still ours to replace
     conflicts = _conflicts(target, new, set(old))
     if conflicts:
         raise ResultFolderError(f"{target / conflicts[0]} is not a file of the earlier result (not in its "

@@ -185,6 +185,7 @@ def test_an_unconverged_line_is_refused_unless_allowed_and_then_marked(tmp_path)
     code, out, err = _mphub("compare", a, b, "--out", tmp_path / "out", "--no-plots", "--allow-unconverged")
     assert code == 0, err
     assert "UNCONVERGED (Maximum_Iterations_Exceeded)" in out
+    assert "wrote compare.json, summary.json to" in out and "(no plots: --no-plots)" in out
     table = out[out.index("where the time goes"):]
     assert "B*" in table and "* B: UNCONVERGED" in table
     doc = json.loads((tmp_path / "out" / "compare.json").read_text())

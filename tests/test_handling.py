@@ -461,3 +461,5 @@ def test_cli_refuses_a_trim_beyond_the_steering_limit_before_any_work(tmp_path):
     assert res.returncode == 0, res.stderr
     summary = json.loads((out / "summary.json").read_text())
     assert summary["delta_max_rad"] == 0.5 and summary["trim_within_delta_max"] is True
+    steer = summary["handling_diagram_max_steer_rad"]
+    assert set(steer) == {"0.4", "0.6"} and all(v > abs(trim.delta) for v in steer.values())   # out to the limit

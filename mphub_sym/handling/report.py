@@ -149,6 +149,7 @@ def summary_json(report: HandlingReport, plots: bool = True) -> dict:
         "step_response_time_s": s.response_time, "step_peak_response_time_s": s.peak_response_time,
         "step_overshoot": s.overshoot, "step_final_yaw_rate_rel_error": s.final_error, "step_engine": s.engine,
         "delta_max_rad": report.car.delta_max, "trim_within_delta_max": bool(abs(t.delta) <= report.car.delta_max),
+        "handling_diagram_max_steer_rad": {f"{d.tllt_f:g}": float(np.max(np.abs(d.delta))) for d in report.diagrams},
         "files": _files(report, plots),
     })
 
