@@ -162,3 +162,17 @@ def test_a_folder_made_by_another_run_meanwhile_receives_the_result_as_a_re_run_
         slow.commit()
     assert contents(out) == {"a.txt": "slow", "notes.txt": "mine"}
     assert [p.name for p in tmp_path.iterdir()] == ["out"]
+
+
+def test_staging_folders_of_killed_runs_are_removed_and_those_of_live_runs_kept(tmp_path):
+    out = tmp_path / "out"
+    publish(out, {"summary.json": "1"})
+    dead = out / ".mphub-staging-dead"          # a run killed mid-solve left it (no lock held)
+    dead.mkdir()
+    (dead / "summary.json").write_text("half")
+    with StagingFolder(out, kind=KIND, names=NAMES) as live:
+        (live.path / "summary.json").write_text("2")
+        check_result_folder(out, kinds=(KIND,), names=NAMES)   # another command checks meanwhile
+        assert not dead.exists() and live.path.is_dir()
+        live.commit()
+    assert contents(out) == {"summary.json": "2"}
