@@ -186,6 +186,9 @@ def test_mphub_lap_sensitivities_writes_the_files_and_prints_the_top_ten(tmp_pat
     assert csv_rows[0].startswith("parameter,unit,value,dT_dp") and len(csv_rows) == 1 + len(doc["parameters"])
     summary = json.loads((out / "summary.json").read_text())
     assert summary["sensitivities"]["reliable"] is True
+    from ocp.output import LAP_FILES                            # the names a lap claims in its folder
+    files = json.loads((out / ".mphub_manifest.json").read_text())["files"]
+    assert "sensitivity_map.png" in files and set(files) <= set(LAP_FILES)
 
 
 def test_an_unknown_map_parameter_is_refused_before_any_work(tmp_path, capsys):
