@@ -46,7 +46,8 @@ import threading
 from pathlib import Path
 
 __all__ = ["ResultFolderError", "atomic_write_bytes", "atomic_write_text", "StagingFolder",
-           "check_result_folder", "check_can_create", "read_summary", "read_manifest", "result_kind",
+           "check_result_folder", "check_can_create", "read_summary", "read_manifest", "result_kind", "recover",
+           "describe_kind",
            "SUMMARY", "MANIFEST", "MANIFEST_SCHEMA", "JOURNAL", "KIND_COMMANDS"]
 
 SUMMARY = "summary.json"

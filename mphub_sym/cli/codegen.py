@@ -22,7 +22,7 @@ from pathlib import Path
 
 from .rules import UsageError, real, say
 
-__all__ = ["add_arguments", "run"]
+__all__ = ["add_arguments", "run", "codegen_files", "CODEGEN_KIND"]
 
 _STEP_FUNCTIONS = ("car_step", "bicycle_step", "bridge_step", "coupled_step", "car_ocp_step", "car_rollout")
 

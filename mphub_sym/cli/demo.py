@@ -26,7 +26,7 @@ from .rules import (EXIT_INTERRUPTED, EXIT_NOT_CONVERGED, EXIT_OK, Interrupts, U
                     output_folder, port, say, warn)
 
 __all__ = ["add_arguments", "run", "racing_line_for", "write_demo", "screenshot", "CHROMIUM",
-           "DEMO_SUMMARY_SCHEMA"]
+           "DEMO_SUMMARY_SCHEMA", "DEMO_KINDS", "demo_files", "publish_demo"]
 
 CHROMIUM = "/usr/bin/chromium"
 DEMO_SUMMARY_SCHEMA = "mphub.demo_summary/1"
