@@ -176,3 +176,13 @@ def test_staging_folders_of_killed_runs_are_removed_and_those_of_live_runs_kept(
         assert not dead.exists() and live.path.is_dir()
         live.commit()
     assert contents(out) == {"summary.json": "2"}
+
+
+def test_a_result_written_before_manifests_owns_the_files_named_like_the_commands(tmp_path):
+    out = tmp_path / "old"
+    out.mkdir()
+    (out / "summary.json").write_text(json.dumps({"schema": KIND}))
+    (out / "a.txt").write_text("old")
+    (out / "notes.txt").write_text("mine")
+    publish(out, {"summary.json": json.dumps({"schema": KIND}), "b.txt": "new"})
+    assert contents(out) == {"summary.json": json.dumps({"schema": KIND}), "b.txt": "new", "notes.txt": "mine"}

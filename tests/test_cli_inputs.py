@@ -115,7 +115,7 @@ def world(tmp_path_factory):
     (f / "clash" / "racing_line.csv").write_text("my own line")
     (f / "clash_dir" / "summary.json").mkdir(parents=True)  # a folder named like a file we write
     (f / "clash_link").mkdir()
-    os.symlink("/etc/hostname", f / "clash_link" / "racing_line.json")
+    os.symlink(f / "a_file", f / "clash_link" / "racing_line.json")
     (f / "clash_unconverged").mkdir()
     (f / "clash_unconverged" / "unconverged").write_text("a file where our sub-folder goes")
     (f / "mine.fmu").write_text("my own file, not an FMU")
