@@ -211,6 +211,7 @@ DEMO_CASES = [
     ("demo screenshot folder missing", ["demo", "--screenshot", F + "/nowhere/shot.png"], "does not exist"),
     ("demo chromium missing", ["demo", "--screenshot", F + "/shot.png", "--chromium", "/no/chromium"], "--chromium"),
     ("demo screenshot unwritable", ["demo", "--screenshot", "/proc/mphub-shot.png"], "cannot be written"),
+    ("demo screenshot over its index", ["demo", "--screenshot", "{demo}/index.html"], "would overwrite the demo's own"),
     ("codegen dt nan", ["codegen", "--out", F + "/c", "--dt", "nan"], "--dt"),
     ("codegen dt negative", ["codegen", "--out", F + "/c", "--dt", "-1"], "--dt"),
     ("codegen dt zero", ["codegen", "--out", F + "/c", "--dt", "0"], "--dt"),

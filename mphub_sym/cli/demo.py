@@ -218,6 +218,8 @@ def run(args) -> int:
     except ValueError as exc:
         raise UsageError(str(exc)) from None
     png = _check_screenshot(args.screenshot, args.chromium) if args.screenshot else None
+    if png is not None and png.parent in (out, out / "unconverged") and png.name in demo_files():
+        raise UsageError(f"--screenshot {args.screenshot} would overwrite the demo's own {png.name}; name another file")
     server = None
     if args.serve:
         from .serve import bind_server
