@@ -26,15 +26,41 @@ __all__ = [
     "car_by_name",
     "car_toml",
     "CAR_NAMES",
+    "named_car",
+    "field_suggestion",
+    "KINDS",
 ]
 
 _INF = float("inf")
 
 
-def _p(unit: str, doc: str, lo: float = -_INF, hi: float = _INF, *, lo_open: bool = False,
+KINDS = ("setup", "environment", "model")
+"""The kinds of a parameter, named in every field's metadata (``kind``), by one rule:
+
+* ``setup``: a property of the car that its team chooses, at the track or in its design: mass and
+  its distribution (``m``, ``Iz``, ``a``, ``b``, ``h``), track widths, the aero coefficients
+  ``Cd``, ``Cl`` and ``aero_balance``, the roll-moment split ``tllt_f``, the brake and drive
+  splits, the power, force and steering limits, the car's width with its margin;
+* ``environment``: what the car meets and no one on the team changes: gravity ``g``, air density
+  ``rho``, the structure it crosses (a viaduct's span, stiffness, mass and damping);
+* ``model``: a coefficient of how the model describes the car, fitted or chosen by the modeller
+  rather than set on the car: the tyre's Magic Formula and friction (``B``, ``C``, ``E``, ``mu``,
+  ``k_load``, ``Fz0``, ``c_roll``; ``mu`` is the tyre-road friction, which a team cannot set at
+  the track and a tyre model fits), the aero reference area ``A`` (a convention: a wing changes the
+  products ``Cl A`` and ``Cd A``, and ``Cl``, ``Cd`` carry the change), the slip-angle floor
+  ``vx_min_slip``, the handbrake's loss, the friction ellipse's load sensitivity, the actuators'
+  and driver's rate limits, and the lap-time problem's speed bounds.
+"""
+
+
+def _p(unit: str, doc: str, lo: float = -_INF, hi: float = _INF, *, kind: str, lo_open: bool = False,
        allow_inf: bool = False, default: float | None = None):
-    """A parameter field with its unit, documentation and admissible range."""
-    meta = {"unit": unit, "doc": doc, "lo": lo, "hi": hi, "lo_open": lo_open, "allow_inf": allow_inf}
+    """A parameter field with its unit, documentation, admissible range and ``kind`` (one of
+    :data:`KINDS`; no default, so a new field must name its kind)."""
+    if kind not in KINDS:
+        raise ValueError(f"a parameter's kind must be one of {KINDS}, got {kind!r}")
+    meta = {"unit": unit, "doc": doc, "lo": lo, "hi": hi, "lo_open": lo_open, "allow_inf": allow_inf,
+            "kind": kind}
     if default is None:
         return field(metadata=meta)
     return field(default=default, metadata=meta)
@@ -54,7 +80,7 @@ def field_table(cls) -> str:
     lines = ["Parameters", "----------"]
     for f in fields(cls):
         m = f.metadata
-        lines.append(f"{f.name} : float, {m['unit']}, {range_text(m)}")
+        lines.append(f"{f.name} : float, {m['unit']}, {range_text(m)}, {m['kind']}")
         lines.append(f"    {m['doc']}")
     return "\n".join(lines)
 
@@ -107,8 +133,14 @@ class _ParamSet:
 
     @classmethod
     def field_docs(cls) -> dict[str, dict]:
-        """Every field's metadata by name: ``unit``, ``doc``, ``lo``, ``hi``, ``lo_open``, ``allow_inf``."""
+        """Every field's metadata by name: ``unit``, ``doc``, ``lo``, ``hi``, ``lo_open``, ``allow_inf``,
+        ``kind``."""
         return {f.name: dict(f.metadata) for f in fields(cls)}
+
+    @classmethod
+    def kinds(cls) -> dict[str, str]:
+        """Every field's kind by name (``setup``, ``environment`` or ``model``: :data:`KINDS`)."""
+        return {f.name: f.metadata["kind"] for f in fields(cls)}
 
     @classmethod
     def check_vectors(cls, P) -> None:
@@ -191,55 +223,62 @@ class ParamView:
 class CarParams(_ParamSet):
     """Double-track race car: body, tyres, aero, load transfer and actuator limits (SI units).
 
-    The demo's actuator layer (``thr``, ``hb``) uses only the friction ellipse; the lap-time
-    actuator layer (drive and brake forces) also uses the force, power and rate limits.
+    One actuator and powertrain layer (:mod:`mphub_sym.powertrain`) reads the force and power
+    limits, splits, rolling resistance and the friction ellipse for every consumer; the rate,
+    steering and speed limits and ``width`` bound the lap-time problem. Each field's kind (last in
+    its line below: ``setup``, ``environment`` or ``model``) follows the rule of :data:`KINDS`: what
+    the team sets on the car, what the car meets, what the model fits.
     """
 
-    m: float = _p("kg", "vehicle mass", 0, lo_open=True)
-    Iz: float = _p("kg m^2", "yaw moment of inertia", 0, lo_open=True)
-    a: float = _p("m", "CoG to front axle", 0, lo_open=True)
-    b: float = _p("m", "CoG to rear axle", 0, lo_open=True)
-    h: float = _p("m", "CoG height", 0)
-    track_f: float = _p("m", "front track width", 0, lo_open=True)
-    track_r: float = _p("m", "rear track width", 0, lo_open=True)
-    g: float = _p("m/s^2", "gravitational acceleration", 0, lo_open=True)
+    m: float = _p("kg", "vehicle mass", 0, lo_open=True, kind="setup")
+    Iz: float = _p("kg m^2", "yaw moment of inertia", 0, lo_open=True, kind="setup")
+    a: float = _p("m", "CoG to front axle", 0, lo_open=True, kind="setup")
+    b: float = _p("m", "CoG to rear axle", 0, lo_open=True, kind="setup")
+    h: float = _p("m", "CoG height", 0, kind="setup")
+    track_f: float = _p("m", "front track width", 0, lo_open=True, kind="setup")
+    track_r: float = _p("m", "rear track width", 0, lo_open=True, kind="setup")
+    g: float = _p("m/s^2", "gravitational acceleration", 0, lo_open=True, kind="environment")
     # tyres (Magic Formula, per axle) and load-sensitive friction
-    B_f: float = _p("1/rad", "front Magic Formula stiffness factor B", 0, lo_open=True)
-    C_f: float = _p("-", "front Magic Formula shape factor C", 0, 2.5 + 1e-12, lo_open=True)
-    E_f: float = _p("-", "front Magic Formula curvature factor E", -10, 1)
-    B_r: float = _p("1/rad", "rear Magic Formula stiffness factor B", 0, lo_open=True)
-    C_r: float = _p("-", "rear Magic Formula shape factor C", 0, 2.5 + 1e-12, lo_open=True)
-    E_r: float = _p("-", "rear Magic Formula curvature factor E", -10, 1)
-    mu: float = _p("-", "peak friction coefficient at the nominal load Fz0", 0, lo_open=True)
-    k_load: float = _p("-", "load sensitivity: mu_eff = mu (1 - k_load (Fz/Fz0 - 1))", 0, 1)
-    Fz0: float = _p("N", "nominal wheel load of the load sensitivity", 0, lo_open=True)
+    B_f: float = _p("1/rad", "front Magic Formula stiffness factor B", 0, lo_open=True, kind="model")
+    C_f: float = _p("-", "front Magic Formula shape factor C", 0, 2.5 + 1e-12, lo_open=True, kind="model")
+    E_f: float = _p("-", "front Magic Formula curvature factor E", -10, 1, kind="model")
+    B_r: float = _p("1/rad", "rear Magic Formula stiffness factor B", 0, lo_open=True, kind="model")
+    C_r: float = _p("-", "rear Magic Formula shape factor C", 0, 2.5 + 1e-12, lo_open=True, kind="model")
+    E_r: float = _p("-", "rear Magic Formula curvature factor E", -10, 1, kind="model")
+    mu: float = _p("-", "peak friction coefficient at the nominal load Fz0", 0, lo_open=True, kind="model")
+    k_load: float = _p("-", "load sensitivity: mu_eff = mu (1 - k_load (Fz/Fz0 - 1))", 0, 1, kind="model")
+    Fz0: float = _p("N", "nominal wheel load of the load sensitivity", 0, lo_open=True, kind="model")
     # aero
-    rho: float = _p("kg/m^3", "air density", 0, lo_open=True)
-    Cd: float = _p("-", "drag coefficient (on area A)", 0)
-    Cl: float = _p("-", "downforce (negative lift) coefficient (on area A)", 0)
-    A: float = _p("m^2", "aerodynamic reference area", 0, lo_open=True)
-    aero_balance: float = _p("-", "front share of the downforce", 0, 1)
+    rho: float = _p("kg/m^3", "air density", 0, lo_open=True, kind="environment")
+    Cd: float = _p("-", "drag coefficient (on area A)", 0, kind="setup")
+    Cl: float = _p("-", "downforce (negative lift) coefficient (on area A)", 0, kind="setup")
+    A: float = _p("m^2", "aerodynamic reference area", 0, lo_open=True, kind="model")
+    aero_balance: float = _p("-", "front share of the downforce", 0, 1, kind="setup")
     # load transfer and handbrake
-    tllt_f: float = _p("-", "front share of the lateral load transfer (roll-moment split)", 0, 1)
-    hb_lat_loss: float = _p("-", "fraction of rear lateral force lost with the handbrake fully on", 0, 1)
-    vx_min_slip: float = _p("m/s", "floor of the wheel's forward speed in the slip angle", 0, lo_open=True)
+    tllt_f: float = _p("-", "front share of the lateral load transfer (roll-moment split)", 0, 1, kind="setup")
+    hb_lat_loss: float = _p("-", "fraction of rear lateral force lost with the handbrake fully on", 0, 1, kind="model")
+    vx_min_slip: float = _p("m/s", "floor of the wheel's forward speed in the slip angle", 0, lo_open=True, kind="model")
     # lap-time actuator layer (defaults keep the reference car's behaviour)
-    P_max: float = _p("W", "maximum drive power", 0, lo_open=True, allow_inf=True)
-    F_drive_max: float = _p("N", "maximum total drive force", 0, lo_open=True, allow_inf=True)
-    F_brake_max: float = _p("N", "maximum total brake force", 0, lo_open=True, allow_inf=True)
-    brake_split_f: float = _p("-", "front share of the brake force", 0, 1)
-    drive_split_f: float = _p("-", "front share of the drive force (0 = rear-wheel drive)", 0, 1)
-    c_roll: float = _p("-", "rolling resistance coefficient (force / normal load)", 0, 0.1)
-    delta_max: float = _p("rad", "steering angle limit", 0, 1.2, lo_open=True)
-    delta_rate_max: float = _p("rad/s", "steering rate limit", 0, lo_open=True, allow_inf=True)
-    F_drive_rate_max: float = _p("N/s", "rate limit of the drive force", 0, lo_open=True, allow_inf=True)
-    F_brake_rate_max: float = _p("N/s", "rate limit of the brake force", 0, lo_open=True, allow_inf=True)
-    v_min: float = _p("m/s", "lowest speed allowed in the lap-time problem", 0, lo_open=True)
-    v_max: float = _p("m/s", "highest speed allowed in the lap-time problem", 0, lo_open=True)
-    width: float = _p("m", "vehicle width including the margin kept to each track edge", 0, lo_open=True)
+    P_max: float = _p("W", "maximum drive power", 0, lo_open=True, allow_inf=True, kind="setup")
+    F_drive_max: float = _p("N", "maximum total drive force", 0, lo_open=True, allow_inf=True, kind="setup")
+    F_brake_max: float = _p("N", "maximum total brake force", 0, lo_open=True, allow_inf=True, kind="setup")
+    brake_split_f: float = _p("-", "front share of the brake force", 0, 1, kind="setup")
+    drive_split_f: float = _p("-", "front share of the drive force (0 = rear-wheel drive)", 0, 1, kind="setup")
+    c_roll: float = _p("-", "rolling resistance coefficient (force / normal load)", 0, 0.1, kind="model")
+    delta_max: float = _p("rad", "steering angle limit", 0, 1.2, lo_open=True, kind="setup")
+    delta_rate_max: float = _p("rad/s", "steering rate limit", 0, lo_open=True, allow_inf=True, kind="model")
+    F_drive_rate_max: float = _p("N/s", "rate limit of the drive force", 0, lo_open=True, allow_inf=True, kind="model")
+    F_brake_rate_max: float = _p("N/s", "rate limit of the brake force", 0, lo_open=True, allow_inf=True, kind="model")
+    v_min: float = _p("m/s", "lowest speed allowed in the lap-time problem", 0, lo_open=True, kind="model")
+    v_max: float = _p("m/s", "highest speed allowed in the lap-time problem", 0, lo_open=True, kind="model")
+    width: float = _p("m", "vehicle width including the margin kept to each track edge", 0, lo_open=True, kind="setup")
     ellipse_load_sensitivity: float = _p(
         "-", "share of the tyre's load sensitivity in the radius of the lap-time friction ellipse: "
-        "1 = the peak force mu_eff(Fz) Fz, 0 = mu_eff(0) Fz (TUM's mu Fz)", 0, 1, default=1.0)
+        "1 = the peak force mu_eff(Fz) Fz, 0 = mu_eff(0) Fz (TUM's mu Fz)", 0, 1, default=1.0, kind="model")
+    steer_track_yaw: float = _p(
+        "-", "weight of the steered front wheels' lateral forces across the front track, "
+        "(track_f/2)(Fy_FL - Fy_FR) sin(delta), in the yaw moment: 1 = the full moment of the four wheel "
+        "forces, 0 = the seed application's moment without it", 0, 1, default=1.0, kind="model")
 
     def _check_consistency(self) -> None:
         if self.v_min >= self.v_max:
@@ -260,10 +299,10 @@ class CarParams(_ParamSet):
 class BridgeParams(_ParamSet):
     """Simply-supported Euler–Bernoulli span (one span of a viaduct), SI units."""
 
-    L: float = _p("m", "span length", 0, lo_open=True)
-    EI: float = _p("N m^2", "bending stiffness", 0, lo_open=True)
-    mbar: float = _p("kg/m", "mass per unit length", 0, lo_open=True)
-    zeta: float = _p("-", "modal damping ratio (all modes)", 0, 1, lo_open=False)
+    L: float = _p("m", "span length", 0, lo_open=True, kind="environment")
+    EI: float = _p("N m^2", "bending stiffness", 0, lo_open=True, kind="environment")
+    mbar: float = _p("kg/m", "mass per unit length", 0, lo_open=True, kind="environment")
+    zeta: float = _p("-", "modal damping ratio (all modes)", 0, 1, lo_open=False, kind="environment")
 
     def omega(self, n: int) -> float:
         """Circular frequency of mode n in rad/s: (n pi / L)^2 sqrt(EI / mbar)."""
@@ -283,9 +322,10 @@ def seed_car() -> CarParams:
 
     Source: the Multiphysics Hub seed application (a 1,300 kg road-racing car, rear-wheel drive,
     Pacejka B = 10, C = 1.9, E = 0.97, mu = 1.3 with 10 % load sensitivity, aero Cd = 0.9,
-    Cl = 1.0 on 1.8 m^2 with 45 % front balance). The lap-time layer is unlimited in force and
-    power and brakes on the rear wheels only, so its only limit is the rear friction ellipse, as
-    with the demo's throttle (whose front Fx is 0): the demo car can drive the optimal line.
+    Cl = 1.0 on 1.8 m^2 with 45 % front balance). Its powertrain and brakes are unlimited in force
+    and power and act on the rear wheels only, so the pedal is a share of the rear tyres'
+    friction-ellipse headroom, and its yaw moment leaves out the steered front wheels' track term
+    (``steer_track_yaw = 0``): the seed application's relations.
     """
     m, g = 1300.0, 9.81
     return CarParams(
@@ -296,7 +336,7 @@ def seed_car() -> CarParams:
         tllt_f=0.50, hb_lat_loss=0.85, vx_min_slip=0.5,
         P_max=_INF, F_drive_max=_INF, F_brake_max=_INF, brake_split_f=0.0, drive_split_f=0.0,
         c_roll=0.0, delta_max=0.6, delta_rate_max=_INF, F_drive_rate_max=_INF, F_brake_rate_max=_INF,
-        v_min=1.0, v_max=90.0, width=2.0, ellipse_load_sensitivity=1.0,
+        v_min=1.0, v_max=90.0, width=2.0, ellipse_load_sensitivity=1.0, steer_track_yaw=0.0,
     )
 
 
@@ -305,24 +345,25 @@ def tum_racecar() -> CarParams:
     ``racecar.ini``), for a head-to-head on the same problem.
 
     Its peak friction ``mu Fz (1 - 0.1 Fz / 3000 N)`` with mu = 1.0 is written in this model's form
-    ``mu' (1 - k (Fz/Fz0 - 1))`` with Fz0 = 3000 N, mu' = 0.9, k = 1/9 (identical up to rounding).
-    Drag 0.75 v^2 N and downforce 0.45 / 0.75 v^2 N front / rear become 1/2 rho Cd A = 0.75,
-    1/2 rho Cl A = 1.2 and an aero balance of 0.375 with rho = 1.225, A = 1 m^2. Its friction
-    ellipse has radius ``mu Fz`` while its Magic Formula peaks lower: ``ellipse_load_sensitivity
+    ``mu' (1 - k (Fz/Fz0 - 1))`` with mu' = 0.8, k = 0.25, Fz0 = 6000 N: ``mu' (1 + k) = 1.0`` and
+    ``mu' k / Fz0 = 0.1 / 3000 N``. Drag 0.75 v^2 N and downforce 0.45 / 0.75 v^2 N front / rear
+    become 1/2 rho A = 0.75 kg/m with rho = 1.2 kg/m^3 and A = 1.25 m^2, so Cd = 1.0, Cl = 1.6 and
+    an aero balance of 0.45 / 1.2 = 0.375. Steer rate 0.35 rad in 0.2 s = 1.75 rad/s, force rates
+    7 kN and 20 kN in 0.05 s = 140 kN/s and 400 kN/s. Every value is the decimal written here (the
+    TOML file of ``mphub car --show tum-racecar`` prints them as they are). Its friction ellipse
+    has radius ``mu' (1 + k) Fz`` while its Magic Formula peaks lower: ``ellipse_load_sensitivity
     = 0``.
     """
-    rho, A = 1.225, 1.0
-    q = 0.5 * rho * A
     return CarParams(
         m=1200.0, Iz=1200.0, a=1.6, b=1.4, h=0.38, track_f=1.6, track_r=1.6, g=9.81,
         B_f=10.0, C_f=2.5, E_f=1.0, B_r=10.0, C_r=2.5, E_r=1.0,
-        mu=0.9, k_load=1.0 / 9.0, Fz0=3000.0,
-        rho=rho, Cd=0.75 / q, Cl=1.2 / q, A=A, aero_balance=0.45 / 1.2,
+        mu=0.8, k_load=0.25, Fz0=6000.0,
+        rho=1.2, Cd=1.0, Cl=1.6, A=1.25, aero_balance=0.375,
         tllt_f=0.5, hb_lat_loss=0.85, vx_min_slip=0.5,
         P_max=230e3, F_drive_max=7e3, F_brake_max=20e3, brake_split_f=0.6, drive_split_f=0.0,
-        c_roll=0.013, delta_max=0.35, delta_rate_max=0.35 / 0.2,
-        F_drive_rate_max=7e3 / 0.05, F_brake_rate_max=20e3 / 0.05,
-        v_min=1.0, v_max=70.0, width=3.4, ellipse_load_sensitivity=0.0,
+        c_roll=0.013, delta_max=0.35, delta_rate_max=1.75,
+        F_drive_rate_max=140e3, F_brake_rate_max=400e3,
+        v_min=1.0, v_max=70.0, width=3.4, ellipse_load_sensitivity=0.0, steer_track_yaw=1.0,
     )
 
 
@@ -335,6 +376,40 @@ def seed_bridge() -> BridgeParams:
 _CAR_SETS = {"seed": seed_car, "tum-racecar": tum_racecar}
 CAR_NAMES = tuple(_CAR_SETS)
 """The named cars."""
+
+_FIELD_SYNONYMS = {
+    "mass": ("m",), "weight": ("m",), "inertia": ("Iz",), "yaw_inertia": ("Iz",), "moment_of_inertia": ("Iz",),
+    "cog_height": ("h",), "cg_height": ("h",), "height": ("h",), "wheelbase": ("a", "b"), "lf": ("a",),
+    "lr": ("b",), "track": ("track_f", "track_r"), "track_width": ("track_f", "track_r"), "gravity": ("g",),
+    "friction": ("mu",), "grip": ("mu",), "load_sensitivity": ("k_load",), "drag": ("Cd",), "cx": ("Cd",),
+    "downforce": ("Cl",), "lift": ("Cl",), "cz": ("Cl",), "area": ("A",), "frontal_area": ("A",),
+    "density": ("rho",), "air_density": ("rho",), "power": ("P_max",), "max_power": ("P_max",),
+    "balance": ("aero_balance",), "brake_balance": ("brake_split_f",), "steer_max": ("delta_max",),
+    "max_steer": ("delta_max",), "top_speed": ("v_max",), "rolling_resistance": ("c_roll",),
+}
+"""Names a newcomer may write for a car field (``mass`` for ``m``), lower case, for the hint of
+an unknown key."""
+
+
+def named_car(name) -> str | None:
+    """The named car that ``name`` stands for in any case (``"SEED"`` is ``"seed"``), or None."""
+    key = str(name).lower()
+    return key if key in _CAR_SETS else None
+
+
+def field_suggestion(key: str) -> str:
+    """``"; did you mean 'm'?"`` for an unknown car field ``key``: its common synonyms (``mass``)
+    and the field names closest to it in spelling, in any case; ``""`` when none is close."""
+    import difflib
+    names = CarParams.names()
+    lower = {n.lower(): n for n in names}
+    k = str(key).lower().replace("-", "_").replace(" ", "_")
+    if k in lower:
+        return f"; did you mean {lower[k]!r}?"
+    close = list(_FIELD_SYNONYMS.get(k, ()))
+    close += [lower[c] for c in difflib.get_close_matches(k, list(lower), n=2, cutoff=0.6)]
+    close = list(dict.fromkeys(c for c in close if c != key))
+    return f"; did you mean {' or '.join(repr(c) for c in close)}?" if close else ""
 
 
 def toml_key_line(text: str, key: str) -> int | None:
@@ -382,7 +457,6 @@ def load_car_toml(path) -> CarParams:
     ``ValueError`` naming the file, the line and the key (``mphub car --show seed`` prints a
     complete file to start from).
     """
-    import difflib
     from pathlib import Path
 
     path = Path(path)
@@ -408,38 +482,41 @@ def load_car_toml(path) -> CarParams:
             raise ValueError(f"{where(nested[0])}: unknown table [car.{nested[0]}]")
     data = dict(data)
     base = data.pop("base", "seed")
-    if not isinstance(base, str) or base not in _CAR_SETS:
+    if not isinstance(base, str) or named_car(base) is None:
         raise ValueError(f"{where('base')}: unknown base car {base!r}; choose one of {sorted(_CAR_SETS)}")
     names = CarParams.names()
     for key, value in data.items():
         if key not in names:
-            close = difflib.get_close_matches(key, names, n=1)
-            hint = f" (did you mean {close[0]}?)" if close else ""
-            raise ValueError(f"{where(key)}: unknown car parameter {key!r}{hint}; mphub car --show seed lists them")
+            raise ValueError(f"{where(key)}: unknown car parameter {key!r}{field_suggestion(key)} "
+                             f"(mphub car --show seed lists them)")
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             unit = CarParams.field_docs()[key]["unit"]
             raise ValueError(f"{where(key)}: {key} must be a number in {unit}, got {value!r}")
     try:
-        return _CAR_SETS[base]().replace(**data)
+        return _CAR_SETS[named_car(base)]().replace(**data)
     except ValueError as exc:
         bad = next((k for k in data if f"CarParams.{k} " in str(exc) or f"CarParams.{k} =" in str(exc)), None)
         raise ValueError(f"{where(bad) if bad else path}: {exc}") from None
 
 
 def car_by_name(name: str) -> CarParams:
-    """A named car (``seed``, ``tum-racecar``) or a TOML file path."""
+    """A named car (``seed``, ``tum-racecar``, in any case) or a TOML file path."""
     from pathlib import Path
     text = str(name)
-    if text in _CAR_SETS:
-        return _CAR_SETS[text]()
+    if named_car(text):
+        return _CAR_SETS[named_car(text)]()
     if text.endswith(".toml") or "/" in text or Path(text).exists():
         return load_car_toml(text)
     raise ValueError(f"unknown car {text!r}: use one of {sorted(_CAR_SETS)} or a .toml file")
 
 
 def car_toml(name: str = "seed") -> str:
-    """A complete TOML file of a named car, every field with its unit, range and meaning as a
-    comment, ready to edit and load with ``load_car_toml`` (``mphub car --show NAME``)."""
+    """A complete TOML file of a named car, every field with its unit, range, meaning and kind as
+    a comment, ready to edit and load with ``load_car_toml`` (``mphub car --show NAME``, in any
+    case)."""
+    if named_car(name) is None:
+        raise ValueError(f"unknown car {name!r}: use one of {sorted(_CAR_SETS)}")
+    name = named_car(name)
     car = _CAR_SETS[name]()
     docs = CarParams.field_docs()
     lines = [f"# mphub-sym car: {name} (every field of mphub_sym.CarParams, SI units).",
@@ -449,6 +526,6 @@ def car_toml(name: str = "seed") -> str:
         m = docs[key]
         v = getattr(car, key)
         value = "inf" if v == _INF else repr(float(v))
-        lines.append(f"# {m['doc']} [{m['unit']}], range {range_text(m)}")
+        lines.append(f"# {m['doc']} [{m['unit']}], range {range_text(m)}, {m['kind']}")
         lines.append(f"{key} = {value}")
     return "\n".join(lines) + "\n"

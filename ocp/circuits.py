@@ -95,9 +95,11 @@ def corner_spans(track, radius_m: float = CORNER_RADIUS_M,
     """``(s_start, s_end)`` (m) of each corner of a closed track's centre line: a maximal stretch
     tighter than ``radius_m`` whose curvature keeps one sign and that turns by at least
     ``turn_rad`` (a chicane is two corners, a slight kink none). A corner across the start line
-    has ``s_end < s_start``. ``track``: a ``Track`` or a circuit's name."""
-    from .track import as_track
-    track = as_track(track)
+    has ``s_end < s_start``. ``track``: a ``Track`` (or anything with its ``curvature``, ``s`` and
+    ``length``), or a circuit's name."""
+    if isinstance(track, str):
+        from .track import load_track
+        track = load_track(track)
     k = np.asarray(track.curvature, dtype=float)
     s = np.asarray(track.s, dtype=float)
     n, ds = k.size, track.length / k.size

@@ -142,6 +142,14 @@ LAP_CASES = [
     ("step huge", ["lap", "--step", "1e6"], "between 0.5 m and 20 m"),
     ("step tiny", ["lap", "--step", "0.01"], "between 0.5 m and 20 m"),
     ("step word", ["lap", "--step", "abc"], "must be a number"),
+    ("rate zero", ["lap", "--rate", "0"], "between 1 Hz and 10000 Hz"),
+    ("rate negative", ["lap", "--rate", "-100"], "between 1 Hz and 10000 Hz"),
+    ("rate absurd", ["lap", "--rate", "1e6"], "between 1 Hz and 10000 Hz"),
+    ("rate inf", ["lap", "--rate", "inf"], "finite"),
+    ("rate nan", ["lap", "--rate", "nan"], "must be a number"),
+    ("rate word", ["lap", "--rate", "fast"], "must be a number"),
+    ("kinds unknown", ["lap", "--sensitivities", "--kinds", "setup,weather"], "unknown parameter kind 'weather'"),
+    ("kinds without sensitivities", ["lap", "--kinds", "setup"], "needs --sensitivities"),
     ("max-iter negative", ["lap", "--max-iter", "-1"], "--max-iter"),
     ("max-iter fraction", ["lap", "--max-iter", "1.5"], "whole number"),
     ("smoothing negative", ["lap", "--smoothing", "-1"], "--smoothing"),
@@ -258,7 +266,8 @@ def test_screenshot_without_playwright_is_refused_up_front(world):
     env = dict(world["env"], PYTHONPATH=os.pathsep.join([str(world["files"] / "no_playwright"),
                                                         os.environ.get("PYTHONPATH", "")]))
     res = mphub(["demo", "--out", world["demo"], "--screenshot", world["files"] / "shot.png"], env)
-    assert res.returncode == 2 and "Playwright" in res.stderr and "Traceback" not in res.stderr
+    assert res.returncode == 2 and "Traceback" not in res.stderr
+    assert res.stderr.count("\n") == 1 and "Playwright" in res.stderr and "'.[browser]'" in res.stderr, res.stderr
     assert snapshot(world["demo"]) == world["demo_before"]
 
 

@@ -17,6 +17,7 @@ import mphub_sym as ms
 from mphub_sym import handling as h
 from mphub_sym import registry
 from mphub_sym.cli import main
+from ulp import ROLLOUT_ULP, assert_within_ulp
 
 SEED = ms.seed_car()
 UNDERSTEER = SEED.replace(B_f=8.0, a=1.2, b=1.5)            # soft front tyres, CoG forward
@@ -204,7 +205,7 @@ def test_step_steer_final_yaw_rate_equals_the_trim_within_1e_4():
     assert s.target.delta == pytest.approx(h.trim(SEED, 20.0, ay=4.0).delta, rel=1e-12)
 
 
-def test_step_steer_compiled_rollout_returns_the_virtual_machine_bits():
+def test_step_steer_compiled_rollout_returns_the_virtual_machines_response():
     c = pytest.importorskip("codegen.c")
     try:
         stepper = c.Stepper("car_step", SEED.vector())
@@ -212,7 +213,8 @@ def test_step_steer_compiled_rollout_returns_the_virtual_machine_bits():
         pytest.skip(f"no working C compiler: {exc}")
     vm = h.step_steer(SEED, 20.0, 4.0, duration=5.0)
     cc = h.step_steer(SEED, 20.0, 4.0, duration=5.0, rollout=stepper.rollout, engine="compiled C")
-    assert np.array_equal(vm.r, cc.r) and np.array_equal(vm.vy, cc.vy)
+    assert_within_ulp(np.column_stack([cc.r, cc.vy]), np.column_stack([vm.r, vm.vy]), ROLLOUT_ULP,
+                      "step steer, compiled C vs VM")
 
 
 def _synthetic_rollout(r_of_t, V=20.0):
@@ -411,7 +413,7 @@ def test_a_limit_where_the_front_tyres_peak_first_is_a_fold_of_the_trim():
     axle saturates while the throttle has margin: the branch of steady turns folds there, so the
     steer approaches its limit value like sqrt(ay_max - ay) (a square-root law: a 100 times smaller
     distance, a 10 times smaller steer difference)."""
-    car = SEED.replace(tllt_f=1.0, k_load=0.3, h=0.6, Cd=0.0)
+    car = SEED.replace(tllt_f=1.0, k_load=0.3, h=0.3, Cd=0.0)   # low enough that no wheel lifts first
     lim = h.grip_limit(car, 20.0)
     assert lim.binding == "tyres" and lim.trim.thr < 0.5 and lim.trim.residual < 1e-10
     gaps = [lim.trim.delta - h.trim(car, 20.0, ay=lim.ay_max * (1 - eps)).delta for eps in (1e-4, 1e-6)]

@@ -153,11 +153,9 @@ def test_a_planted_library_is_not_loaded(tmp_path, monkeypatch):
 
 @pytest.mark.parametrize("track", [42, None, ["rounded_rectangle"], b"rounded_rectangle"])
 def test_entry_points_that_take_a_track_refuse_other_types_naming_the_accepted_ones(track):
-    from ocp.circuits import corner_spans
     for call in (lambda: ocp.solve_lap(track, ms.seed_car(), step_m=10),
                  lambda: ocp.check_lap_inputs(track, ms.seed_car(), 10),
-                 lambda: ocp.LapProblem(track, ms.seed_car()),
-                 lambda: corner_spans(track)):
+                 lambda: ocp.LapProblem(track, ms.seed_car())):
         with pytest.raises(TypeError, match=r"track must be a Track or a circuit's name \(str"):
             call()
 

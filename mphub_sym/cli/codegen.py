@@ -4,6 +4,7 @@ Example::
 
     mphub codegen --out build/c                      # car_step: RK4 at 250 Hz
     mphub codegen --out build/c --function car_diagnostics --function bridge_step
+    mphub codegen --out build/c --car tum-racecar    # the example program set to that car
     sh build/c/mphub_car_step_build.sh && build/c/mphub_car_step_example
 
 The files of a run are published as one set into ``--out`` with a manifest (``mphub_sym.atomic``):
@@ -37,6 +38,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "vector (glibc libmvec, AVX2)")
     parser.add_argument("--dt", type=real("--dt", 0, MAX_DT, lo_open=True, unit="s"), default=None,
                         help=f"step in s for the step Functions, in (0, {MAX_DT:g}] (default 0.004)")
+    parser.add_argument("--car", default="seed",
+                        help="car whose parameter values the example program sets: seed, tum-racecar or a .toml file")
     parser.add_argument("--build", action="store_true", help="also run the build line and the example")
 
 
@@ -64,6 +67,8 @@ def run(args) -> int:
 
     from codegen.c import generate
 
+    from .lap import load_car_arg
+    car, label, _source = load_car_arg(args.car)
     names = args.function or ["car_step"]
     for name in names:
         if name not in registry.REGISTRY:
@@ -74,7 +79,7 @@ def run(args) -> int:
         opts = {"dt": args.dt} if args.dt is not None and name in _STEP_FUNCTIONS else {}
         if name == "car_rollout":
             opts["n_steps"] = 250
-        sources.append(generate(registry.get(name, **opts), math=args.math))
+        sources.append(generate(registry.get(name, **opts), math=args.math, car=car, car_label=label))
     with StagingFolder(out, kind=CODEGEN_KIND, names=codegen_files(names, args.build), merge=True) as staging:
         runs = {}
         for src in sources:
