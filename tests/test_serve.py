@@ -48,7 +48,8 @@ class Served:
         web.build(folder, LINE)
         self.folder = folder
         self.results = []
-        real = demo._server_solver(folder, step_m, quiet=True)
+        from mphub_sym import seed_car
+        real = demo._server_solver(folder, step_m, True, seed_car(), "seed")
 
         def solve(text, should_stop):
             out = real(text, should_stop)
