@@ -9,8 +9,9 @@
   track editor saves an edited track, the lap is re-solved and the served demo rebuilt.
 
 Every input is checked before any work (the track, the step, the output folder, the port, the
-screenshot's needs). The demo folder is written as one set; a demo built from a line that did not
-converge goes to ``OUT/unconverged/`` and the command exits 1; Ctrl-C during the solve writes
+screenshot's needs). The demo folder is written as one set (the previous demo's files replaced,
+every other file in the folder kept, the same for each ``--serve`` re-solve); a demo built from a
+line that did not converge goes to ``OUT/unconverged/`` and the command exits 1; Ctrl-C during the solve writes
 nothing and exits 130. A line that did not converge is never stored for reuse.
 """
 from __future__ import annotations
@@ -25,16 +26,16 @@ from .rules import (EXIT_INTERRUPTED, EXIT_NOT_CONVERGED, EXIT_OK, Interrupts, U
                     output_folder, port, say, warn)
 
 __all__ = ["add_arguments", "run", "racing_line_for", "write_demo", "screenshot", "CHROMIUM",
-           "DEMO_SUMMARY_SCHEMA"]
+           "DEMO_SUMMARY_SCHEMA", "DEMO_KINDS", "demo_files", "publish_demo"]
 
 CHROMIUM = "/usr/bin/chromium"
 DEMO_SUMMARY_SCHEMA = "mphub.demo_summary/1"
-_CONVERGED = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
 
 
 def _converged(doc: dict) -> bool:
     """Whether the racing line ``doc`` is a converged solve (by its IPOPT status)."""
-    return doc.get("status") in _CONVERGED
+    from ocp.racing_line import CONVERGED_STATUSES
+    return doc.get("status") in CONVERGED_STATUSES
 
 
 def add_arguments(parser) -> None:
@@ -92,6 +93,16 @@ def racing_line_for(track, car, step_m: float, resolve: bool = False, should_sto
     return doc, result
 
 
+def demo_files() -> tuple[str, ...]:
+    """Every name a demo may write in its folder (the web app, ``racing_line.csv``,
+    ``summary.json``, the ``unconverged/`` sub-folder)."""
+    from codegen.web import BUILD_FILES
+    return BUILD_FILES + ("racing_line.csv", "summary.json", "unconverged/")
+
+
+DEMO_KINDS = (DEMO_SUMMARY_SCHEMA, "legacy-demo")
+
+
 def write_demo(folder: Path, doc: dict, step_m: float) -> Path:
     """Build the demo from the racing line ``doc`` into the (staging) ``folder``: the web app,
     ``racing_line.csv`` and ``summary.json``. Returns the ``index.html`` path."""
@@ -113,7 +124,7 @@ def publish_demo(out: Path, doc: dict, step_m: float) -> Path:
     from mphub_sym.atomic import StagingFolder
     from ocp.output import result_target
     target = result_target(out, _converged(doc))
-    with StagingFolder(target) as staging:
+    with StagingFolder(target, kind=DEMO_SUMMARY_SCHEMA, names=demo_files()) as staging:
         write_demo(staging.path, doc, step_m)
         staging.commit()
     return target / "index.html"
@@ -170,6 +181,7 @@ def _server_solver(out: Path, step_m: float, quiet: bool, car, label: str):
     """The re-solve of an edited track for ``DemoServer``: ``(text, should_stop) -> (doc, None)`` or
     ``(None, (http status, message))``; a converged line rebuilds the served folder."""
     import ocp
+    from mphub_sym.atomic import ResultFolderError
     from ocp.track import load_track_file
 
     def solve(text: str, should_stop):
@@ -185,7 +197,12 @@ def _server_solver(out: Path, step_m: float, quiet: bool, car, label: str):
         if not _converged(doc):
             return None, (422, f"the lap on the edited track did not converge ({doc.get('status')}); "
                                f"the served demo keeps its line")
-        publish_demo(out, doc, step_m)
+        try:
+            publish_demo(out, doc, step_m)
+        except (ResultFolderError, OSError) as exc:
+            first = exc.strerror if isinstance(exc, OSError) and exc.strerror else "a file there is in the way"
+            return None, (409, f"the new demo could not be written into its folder ({first}); the served demo "
+                               f"keeps its line")
         return doc, None
 
     return solve
@@ -194,7 +211,7 @@ def _server_solver(out: Path, step_m: float, quiet: bool, car, label: str):
 def run(args) -> int:
     """Solve the lap if needed, build the demo folder, print the page's address; with ``--serve``
     serve it until interrupted. Exit status: see the module docstring."""
-    out = output_folder(args.out, kinds=(DEMO_SUMMARY_SCHEMA, "legacy-demo"))
+    out = output_folder(args.out, kinds=DEMO_KINDS, names=demo_files())
     track = load_track_arg(args)
     import ocp
     from .lap import load_car_arg
@@ -204,6 +221,8 @@ def run(args) -> int:
     except ValueError as exc:
         raise UsageError(str(exc)) from None
     png = _check_screenshot(args.screenshot, args.chromium) if args.screenshot else None
+    if png is not None and png.parent in (out, out / "unconverged") and png.name in demo_files():
+        raise UsageError(f"--screenshot {args.screenshot} would overwrite the demo's own {png.name}; name another file")
     server = None
     if args.serve:
         from .serve import bind_server
