@@ -27,8 +27,9 @@ import numpy as np
 
 __all__ = ["STEP_ULP", "DIAGNOSTIC_ULP", "ROLLOUT_ULP", "ulp_error", "assert_within_ulp", "bit_identical", "SLOPPY_MATH_JS"]
 
-STEP_ULP = 16
-"""Largest error of one evaluation, in ulp of each component's magnitude over the comparison."""
+STEP_ULP = 64
+"""Largest error of one evaluation, in ulp of each component's magnitude over the comparison (the
+one actuator layer's step measured 28 ulp in node with every Math result one ulp off)."""
 DIAGNOSTIC_ULP = 2 ** 12
 """Largest error of one evaluation of an ill-conditioned output (the friction-ellipse headroom
 near the ellipse's edge, a residual that is a difference of nearly equal terms)."""
