@@ -242,3 +242,36 @@ def test_the_racing_lines_pedal_channels_stay_in_0_1_one_at_a_time_and_ask_for_t
     gentle = (net > 100) & (net < 0.5 * pt)
     assert gentle.sum() > 3
     np.testing.assert_allclose(line.throttle[gentle], net[gentle] / pt[gentle], rtol=1e-9)
+
+
+SELF_DRIVE_JS = r"""
+const fs = require('fs'), vm = require('vm');
+globalThis.window = globalThis;
+for (const f of ['physics.js', 'data.js', 'racing_line.js', 'sim.js']) vm.runInThisContext(fs.readFileSync(process.argv[1] + '/' + f, 'utf8'));
+const sim = new MphubSim.Sim(window.mphubPhysics, MPHUB_DATA, MPHUB_RACING_LINE, {stale: MPHUB_DATA.line_stale});
+while (sim.lapTimes.length < 1 && sim.t < 300) sim.step();
+process.stdout.write(JSON.stringify({laps: sim.lapTimes, limits: sim.lapLimits, optimal: sim.optimalLap,
+                                     onTrack: sim.lapsOnTrack}));
+"""
+
+
+def test_the_demo_self_drives_tum_racecars_berlin_line_within_half_a_percent_on_track(tmp_path):
+    """The generated physics and the page's driver layer (sim.js, in node) lap Berlin with
+    tum-racecar within 0.5 % of the optimiser's lap, its centre never more than 1 m past the
+    optimiser's margin (the margin is half the car's 3.4 m width: it stays on the track)."""
+    import json
+    import shutil
+    import subprocess
+
+    from codegen import web
+    from mphub_sym.cli.demo import racing_line_for
+    node = shutil.which("node")
+    if node is None:
+        pytest.fail("node is needed for the demo's JavaScript (the README's test command installs it)")
+    doc, _ = racing_line_for(ocp.load_track("berlin_2018"), CARS["tum-racecar"], 3.0, label="tum-racecar")
+    site = web.build(tmp_path / "demo", doc).parent
+    out = subprocess.run([node, "-e", SELF_DRIVE_JS, str(site)], capture_output=True, text=True, timeout=600, check=True)
+    res = json.loads(out.stdout)
+    assert len(res["laps"]) == 1, res
+    assert res["laps"][0] <= 1.005 * doc["lap_time_s"], (res["laps"][0], doc["lap_time_s"])
+    assert res["limits"][0]["beyondMarginM"] < 1.0, res["limits"]

@@ -212,6 +212,12 @@
       }
       this.Fx = new Float64Array(this.loop.n);
       for (let i = 0; i < this.loop.n; i++) this.Fx[i] = this.F_drive_N[i] - this.F_brake_N[i];
+      // the front tyres' slip on the line (racing_line.json /2 carries it per wheel; 0 for older lines)
+      const af = line.alpha_FL_rad, ar = line.alpha_FR_rad;
+      this.frontSlip = new Float64Array(this.loop.n);
+      if (af && ar && af.length === this.loop.n) {
+        for (let i = 0; i < this.loop.n; i++) this.frontSlip[i] = Math.max(Math.abs(af[i]), Math.abs(ar[i]));
+      }
       // the optimiser's grid step (m): its nodes are equally spaced in s
       this.stepM = line.s_m && line.s_m.length > 1 ? (line.s_m[line.s_m.length - 1] - line.s_m[0]) / (line.s_m.length - 1) : null;
     }
@@ -219,7 +225,7 @@
       const L = this.loop;
       return {psi: L.lerpAngle(this.psi_rad, i, f), vx: L.lerp(this.vx_mps, i, f), vy: L.lerp(this.vy_mps, i, f),
               r: L.lerp(this.r_radps, i, f), delta: L.lerp(this.delta_rad, i, f), Fx: L.lerp(this.Fx, i, f),
-              kappa: L.lerp(this.kappa_radpm, i, f)};
+              kappa: L.lerp(this.kappa_radpm, i, f), frontSlip: L.lerp(this.frontSlip, i, f)};
     }
   }
 
@@ -286,6 +292,11 @@
   // the yaw rate's excess over the yaw rate that steer asks for (v delta / L, at most the grip
   // limit a_lat / v) and on the side-slip beyond betaFree (rad); above vMinMps only, never beyond
   // delta_max. It changes only u[0]: the physics step is the same with the assist on or off.
+  // The self-driving speed margin where the line's front slip exceeds `from` of the tyre's peak slip
+  // angle: the speed asked for falls by up to `cut` (3.5 %) at the peak. Measured: without it
+  // tum-racecar runs wide in Berlin's hairpin (97.9 s against the optimiser's 85.96 s); with it
+  // 86.38 s (docs/demo.md).
+  const SLIP_MARGIN = {from: 0.9, cut: 0.035};
   const ASSIST = {kYaw: 0.12, kBeta: 1.0, betaFree: 0.02, vMinMps: 4.0};
 
   // ---------------------------------------------------------------- the simulation
@@ -426,7 +437,11 @@
       const v = this.speed();
       let delta = ref.delta - 1.0 * epsi - 0.12 * (x[5] - ref.r) - Math.atan(0.9 * e / Math.max(v, 8)) - 0.02 * e;
       delta = clamp(delta, -this.deltaMax, this.deltaMax);
-      const vRef = Math.hypot(ref.vx, ref.vy) * this.speedMargin;
+      // where the line runs the front tyres near their peak slip angle the tracking has no lateral
+      // force left to correct with: aim a little slower there (SLIP_MARGIN)
+      const q = ref.frontSlip / this.data.peak_slip_rad[0];
+      const near = clamp((q - SLIP_MARGIN.from) / (1 - SLIP_MARGIN.from), 0, 1);
+      const vRef = Math.hypot(ref.vx, ref.vy) * this.speedMargin * (1 - SLIP_MARGIN.cut * near);
       const Fx = ref.Fx * this.speedMargin * this.speedMargin + this.mass * 3.0 * (vRef - v);
       this.u[0] = delta; this.u[2] = 0;
       // the pedal's share: the force asked over what a full pedal gives at this state (the one
