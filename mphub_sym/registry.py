@@ -130,17 +130,24 @@ def car_diagnostics() -> ca.Function:
                        ["x", "u", "p"], list(DIAGNOSTIC_NAMES), _OPTS)
 
 
+def _forces_with_load_transfer(name: str, forces) -> ca.Function:
+    """``name(x, u, a_lt, p)``: ``xdot`` and the diagnostics of the actuator form ``forces``
+    (``demo_forces`` or ``ocp_forces``) with the load transfer set by given accelerations
+    ``a_lt = [ax, ay]``; ``lt_residual = 0`` is then the exact load-transfer equation."""
+    x, u, pv, p = _car_symbols()
+    a_lt = ca.SX.sym("a_lt", 2)
+    w = forces(x, u, p, accel=(a_lt[0], a_lt[1]))
+    return ca.Function(name, [x, u, a_lt, pv],
+                       [newton_euler(x, w.ax, w.ay, w.Mz, p)] + _diagnostics_outputs(w, x[3], p),
+                       ["x", "u", "a_lt", "p"], ["xdot"] + list(DIAGNOSTIC_NAMES), _OPTS)
+
+
 @lru_cache(maxsize=None)
 def car_forces() -> ca.Function:
     """``car_forces(x, u, a_lt, p)``: the driver's inputs ``[delta, thr, hb]`` with the load
     transfer set by given accelerations ``a_lt = [ax, ay]`` (as ``car_ocp_forces`` for the lap-time
     inputs). Returns ``xdot`` and the diagnostics."""
-    x, u, pv, p = _car_symbols()
-    a_lt = ca.SX.sym("a_lt", 2)
-    w = demo_forces(x, u, p, accel=(a_lt[0], a_lt[1]))
-    return ca.Function("car_forces", [x, u, a_lt, pv],
-                       [newton_euler(x, w.ax, w.ay, w.Mz, p)] + _diagnostics_outputs(w, x[3], p),
-                       ["x", "u", "a_lt", "p"], ["xdot"] + list(DIAGNOSTIC_NAMES), _OPTS)
+    return _forces_with_load_transfer("car_forces", demo_forces)
 
 
 @lru_cache(maxsize=None)
@@ -177,12 +184,7 @@ def car_ocp_forces() -> ca.Function:
     """``car_ocp_forces(x, u, a_lt, p)``: the lap-time layer with the load transfer set by given
     accelerations ``a_lt = [ax, ay]`` (algebraic variables of an OCP). Returns ``xdot`` and the
     diagnostics; ``lt_residual = 0`` is the exact load-transfer equation."""
-    x, u, pv, p = _car_symbols()
-    a_lt = ca.SX.sym("a_lt", 2)
-    w = ocp_forces(x, u, p, accel=(a_lt[0], a_lt[1]))
-    return ca.Function("car_ocp_forces", [x, u, a_lt, pv],
-                       [newton_euler(x, w.ax, w.ay, w.Mz, p)] + _diagnostics_outputs(w, x[3], p),
-                       ["x", "u", "a_lt", "p"], ["xdot"] + list(DIAGNOSTIC_NAMES), _OPTS)
+    return _forces_with_load_transfer("car_ocp_forces", ocp_forces)
 
 
 @lru_cache(maxsize=None)
