@@ -111,9 +111,9 @@ def workers_ignore_sigint():
     folder = tempfile.mkdtemp(prefix="mphub-sweep-")
     mark = os.path.basename(folder)
     wrapper = os.path.join(folder, "python-ignoring-sigint")
-    with open(wrapper, "w", encoding="utf-8") as fh:
-        fh.write(f"#!{sh}\ntrap '' INT\nMPHUB_SWEEP_WORKER={mark}\nexport MPHUB_SWEEP_WORKER\n"
-                 f"exec {shlex_quote(os.fsdecode(previous or sys.executable))} \"$@\"\n")
+    from mphub_sym.atomic import atomic_write_text
+    atomic_write_text(wrapper, f"#!{sh}\ntrap '' INT\nMPHUB_SWEEP_WORKER={mark}\nexport MPHUB_SWEEP_WORKER\n"
+                               f"exec {shlex_quote(os.fsdecode(previous or sys.executable))} \"$@\"\n")
     os.chmod(wrapper, 0o700)
     multiprocessing.set_executable(wrapper)
     try:
