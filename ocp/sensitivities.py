@@ -33,8 +33,10 @@ import json
 import sys
 import time
 import types
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from functools import lru_cache
+from typing import NamedTuple
 
 import casadi as ca
 import numpy as np
@@ -187,7 +189,20 @@ class Sensitivities:
         return buf.getvalue()
 
 
-def _classify(value, lo, hi, lam):
+class _Activity(NamedTuple):
+    """Where each constraint row (or variable bound) stands at the solution (:func:`_classify`):
+    ``distance`` to the bound its multiplier points at (inf where that bound is infinite),
+    ``sigma = |multiplier| / distance`` (the interior-point weight; inf for an equality, 0 for
+    an infinite bound), ``upper`` whether the multiplier points at the upper bound, ``equality``
+    whether the row is an equality (``lo == hi``)."""
+
+    distance: np.ndarray
+    sigma: np.ndarray
+    upper: np.ndarray
+    equality: np.ndarray
+
+
+def _classify(value, lo, hi, lam) -> _Activity:
     """Distance to the bound a multiplier points at, and ``Sigma = |lam| / distance`` (0 where
     the bound is infinite); equalities (``lo == hi``) get ``Sigma = inf``."""
     upper = lam > 0
@@ -199,7 +214,7 @@ def _classify(value, lo, hi, lam):
         sigma = np.where(finite, np.abs(lam) / np.maximum(dist, _DEAD), 0.0)
     eq = lo == hi
     sigma = np.where(eq, np.inf, sigma)
-    return dist, sigma, upper, eq
+    return _Activity(dist, sigma, upper, eq)
 
 
 def _bound_derivatives(method: RadauCollocation, load_transfer: str, N: int) -> dict:
@@ -222,6 +237,344 @@ def _bound_derivatives(method: RadauCollocation, load_transfer: str, N: int) -> 
     return out
 
 
+@dataclass(frozen=True)
+class _Intervals:
+    """The solved NLP seen interval by interval.
+
+    Attributes
+    ----------
+    funs : assembly.IntervalFunctions
+        One interval's value, gradient, Jacobian and Lagrangian-Hessian Functions.
+    index : ndarray of int, (nv, N)
+        ``index[i, k]``: the position in ``w`` of interval ``k``'s local variable ``i``.
+    w : ndarray, (nv, N)
+        Each interval's variables at the solution, ``w[index]`` (scaled).
+    q : ndarray, (nq, N)
+        Each interval's parameters ``[kappa_k, h, car, alpha_peak]``.
+    lam : ndarray, (rows, N)
+        Each interval's constraint multipliers.
+    """
+
+    funs: assembly.IntervalFunctions
+    index: np.ndarray
+    w: np.ndarray
+    q: np.ndarray
+    lam: np.ndarray
+
+    @property
+    def count(self) -> int:
+        """The number of intervals ``N``."""
+        return self.index.shape[1]
+
+    @property
+    def rows(self) -> int:
+        """Constraint rows per interval."""
+        return self.lam.shape[0]
+
+
+def _solved_intervals(sol, method: RadauCollocation, f_int: ca.Function, load_transfer: str) -> _Intervals:
+    """The solution ``sol`` laid out by interval, with the solve's own interval Functions where
+    this process still has them (``sol.live``), else rebuilt from ``f_int``."""
+    N = sol.s.size
+    if sol.live is not None:
+        funs, index = sol.live["funs"], sol.live["index"]
+    else:
+        funs = assembly.interval_functions(f_int)
+        index = method.local_index(load_transfer, N)
+    rows = sol.bounds["lbg"].size // N
+    return _Intervals(funs=funs, index=index, w=sol.w[index], q=method.interval_parameters(sol.par, N),
+                      lam=sol.lam_g.reshape((rows, N), order="F"))
+
+
+@dataclass(frozen=True)
+class _IntervalDerivatives:
+    """Every interval's derivatives at the solution, one column per interval: ``objective_grad``
+    (nv, N), ``constraints`` (rows, N), ``jacobian_nz`` and ``hessian_nz`` (the nonzeros of
+    ``dg/dv`` and of the Lagrangian's Hessian, in the order of the interval Functions'
+    sparsities), ``regularisation_grad`` (nv, N) the gradient of ``R = obj - dt``."""
+
+    objective_grad: np.ndarray
+    constraints: np.ndarray
+    jacobian_nz: np.ndarray
+    hessian_nz: np.ndarray
+    regularisation_grad: np.ndarray
+
+
+def _interval_derivatives(iv: _Intervals, reg_grad_fun: ca.Function) -> _IntervalDerivatives:
+    """Evaluate the interval Functions (mapped over the ``N`` intervals) at the solution; the
+    Lagrangian's Hessian is that of ``obj + lam' g`` (objective multiplier 1)."""
+    N = iv.count
+    _, objective_grad = iv.funs.grad.map(N)(iv.w, iv.q)
+    constraints, jacobian_nz = iv.funs.jac.map(N)(iv.w, iv.q)
+    hessian_nz = iv.funs.hess.map(N)(iv.w, iv.q, np.ones((1, N)), iv.lam)
+    return _IntervalDerivatives(np.array(objective_grad), np.array(constraints), np.array(jacobian_nz),
+                                np.array(hessian_nz), np.array(reg_grad_fun.map(N)(iv.w, iv.q)))
+
+
+@dataclass(frozen=True)
+class _NlpDerivatives:
+    """The NLP's derivatives at the solution in its scaled variables ``w`` (``n_w`` of them):
+    ``objective_grad`` of ``J = T + R``, ``regularisation_grad`` of ``R``, the ``constraints``
+    ``g``, their ``jacobian`` ``dg/dw`` and the ``hessian`` of the Lagrangian ``J + lam' g``
+    (both triangles)."""
+
+    objective_grad: np.ndarray
+    regularisation_grad: np.ndarray
+    constraints: np.ndarray
+    jacobian: sp.csr_matrix
+    hessian: sp.csr_matrix
+
+
+def _assemble(iv: _Intervals, local: _IntervalDerivatives, n_w: int) -> _NlpDerivatives:
+    """Scatter the intervals' derivatives into the NLP's (a variable shared by two intervals
+    sums their parts), as :mod:`ocp.assembly` does for the solve."""
+    flat = iv.index.ravel(order="F")
+    gather = lambda a: np.bincount(flat, weights=a.ravel(order="F"), minlength=n_w)
+    jacobian = sp.csr_matrix((local.jacobian_nz.ravel(order="F"), assembly.jacobian_entries(iv.funs, iv.index)),
+                             shape=(iv.rows * iv.count, n_w))
+    hessian = sp.csr_matrix((local.hessian_nz.ravel(order="F"), assembly.hessian_entries(iv.funs, iv.index)),
+                            shape=(n_w, n_w))
+    return _NlpDerivatives(gather(local.objective_grad), gather(local.regularisation_grad),
+                           local.constraints.ravel(order="F"), jacobian, hessian)
+
+
+def _optimality(sol, nlp: _NlpDerivatives, rows: _Activity, bounds: _Activity) -> dict:
+    """The optimality measures of the solution: ``stationarity`` (the scaled KKT residual
+    ``|grad J + J' lam + lam_x|_inf / (1 + |grad J|_inf)``), ``max_violation`` of the
+    constraints and bounds, ``complementarity`` (the largest ``|multiplier| distance``)."""
+    w, g = sol.w, nlp.constraints
+    lbx, ubx, lbg, ubg = (sol.bounds[k] for k in ("lbx", "ubx", "lbg", "ubg"))
+    stationarity = nlp.objective_grad + nlp.jacobian.T @ sol.lam_g + sol.lam_x
+    residual = float(np.abs(stationarity).max() / (1 + np.abs(nlp.objective_grad).max()))
+    violation = max(float(np.maximum(np.maximum(lbg - g, g - ubg), 0).max(initial=0)),
+                    float(np.maximum(np.maximum(lbx - w, w - ubx), 0).max(initial=0)))
+    finite_or_0 = lambda a: np.where(np.isfinite(a), a, 0.0)
+    complementarity = max(
+        float(np.max(np.where(rows.equality, 0, np.abs(sol.lam_g) * finite_or_0(rows.distance)), initial=0)),
+        float(np.max(np.abs(sol.lam_x) * finite_or_0(bounds.distance), initial=0)))
+    return {"stationarity": residual, "max_violation": violation, "complementarity": complementarity}
+
+
+def _weakly_active(sol, rows: _Activity, bounds: _Activity, row_names, rows_per_interval: int) -> tuple[int, dict]:
+    """The number of weakly active constraints and bounds (at the bound, distance below
+    :data:`WEAK_DISTANCE`, with a multiplier below :data:`WEAK_MULTIPLIER`) and their count by
+    kind (the constraint row's name, ``bound`` for a variable bound)."""
+    weak_g = ~rows.equality & (rows.distance < WEAK_DISTANCE) & (np.abs(sol.lam_g) < WEAK_MULTIPLIER)
+    weak_x = np.isfinite(bounds.distance) & (bounds.distance < WEAK_DISTANCE) & (np.abs(sol.lam_x) < WEAK_MULTIPLIER)
+    kinds = {}
+    for i in np.flatnonzero(weak_g):
+        kind = row_names[i % rows_per_interval].split(" (")[0]
+        kinds[kind] = kinds.get(kind, 0) + 1
+    if weak_x.any():
+        kinds["bound"] = int(weak_x.sum())
+    return int(weak_g.sum() + weak_x.sum()), kinds
+
+
+@dataclass(frozen=True)
+class _KKTSystem:
+    """The interior-point KKT matrix ``[[H_c, A'], [A, -D]]`` at the solution.
+
+    The rows kept in ``A`` are the equalities and the inequalities and bounds with ``Sigma > 1``
+    (active: their ``-1/Sigma`` in ``D`` is small); the others with ``Sigma > 0`` are condensed
+    into ``H_c = H + Sigma_x + J_c' Sigma_g J_c``.
+
+    Attributes
+    ----------
+    matrix : scipy.sparse.csc_matrix
+        The KKT matrix, ``n_w + kept_rows.sum() + kept_bounds.size`` square.
+    kept_rows, condensed_rows : ndarray of bool
+        The constraint rows in ``A`` and those condensed into ``H_c``.
+    kept_bounds : ndarray of int
+        The variables whose bound is in ``A``, in the order of ``A``'s last rows.
+    condensed_bounds : ndarray of bool
+        The variables whose bound is condensed into ``H_c``.
+    condensed_jacobian : scipy.sparse.csr_matrix
+        ``J_c``, the condensed rows of ``dg/dw``.
+    """
+
+    matrix: sp.csc_matrix
+    kept_rows: np.ndarray
+    condensed_rows: np.ndarray
+    kept_bounds: np.ndarray
+    condensed_bounds: np.ndarray
+    condensed_jacobian: sp.csr_matrix
+
+    @property
+    def n_w(self) -> int:
+        """The number of NLP variables."""
+        return self.matrix.shape[0] - int(self.kept_rows.sum()) - self.kept_bounds.size
+
+
+def _kkt_system(nlp: _NlpDerivatives, rows: _Activity, bounds: _Activity) -> _KKTSystem:
+    """The KKT matrix of the solution (see :class:`_KKTSystem`): no active set is guessed, each
+    inequality and bound enters with its interior-point weight ``Sigma``."""
+    n_w = nlp.hessian.shape[0]
+    kept_rows = rows.equality | (rows.sigma > 1)
+    condensed_rows = ~kept_rows & (rows.sigma > 0)
+    kept_bounds_mask = bounds.sigma > 1
+    condensed_bounds = ~kept_bounds_mask & (bounds.sigma > 0)
+    Jc = nlp.jacobian[np.flatnonzero(condensed_rows)]
+    Hc = (nlp.hessian + sp.diags(np.where(condensed_bounds, bounds.sigma, 0.0))
+          + Jc.T @ sp.diags(rows.sigma[condensed_rows]) @ Jc)
+    Jk = nlp.jacobian[np.flatnonzero(kept_rows)]
+    kept_bounds = np.flatnonzero(kept_bounds_mask)
+    selection = sp.csr_matrix((np.ones(kept_bounds.size), (np.arange(kept_bounds.size), kept_bounds)),
+                              shape=(kept_bounds.size, n_w))
+    with np.errstate(divide="ignore"):
+        row_weights = np.where(rows.equality[kept_rows], 0.0, 1 / rows.sigma[kept_rows])
+    A = sp.vstack([Jk, selection]).tocsr()
+    D = np.concatenate([row_weights, 1 / bounds.sigma[kept_bounds]])
+    matrix = sp.bmat([[Hc, A.T], [A, -sp.diags(D)]], format="csc")
+    return _KKTSystem(matrix, kept_rows, condensed_rows, kept_bounds, condensed_bounds, Jc)
+
+
+def _solve_kkt(K: sp.csc_matrix, rhs: np.ndarray) -> tuple[np.ndarray, float]:
+    """``y`` with ``K y = rhs`` by sparse LU (one step of iterative refinement where the
+    residual is above 1e-12), and the residual ``|K y - rhs|_inf / max(1, |rhs|_inf)``. An
+    exactly singular ``K`` (dependent active constraints) gives ``y = 0`` and an infinite residual;
+    a non-finite ``y`` is replaced by 0 (the regularisation part left out, and warned of)."""
+    try:
+        lu = spla.splu(K, permc_spec="COLAMD", options={"SymmetricMode": False})
+        y = lu.solve(rhs)
+        scale = max(1.0, np.abs(rhs).max())
+        residual = float(np.abs(K @ y - rhs).max() / scale)
+        if residual > 1e-12:
+            y = y + lu.solve(rhs - K @ y)
+            residual = float(np.abs(K @ y - rhs).max() / scale)
+    except RuntimeError:
+        y, residual = np.full(K.shape[0], np.nan), float("inf")
+    if not np.all(np.isfinite(y)):
+        y = np.zeros(K.shape[0])
+    return y, residual
+
+
+@dataclass(frozen=True)
+class _Adjoint:
+    """The adjoint of the regularisation, ``K y = [grad R; 0]``, spread back over the NLP:
+    ``w`` its variable part (n_w), ``lam`` one value per constraint row, ``bound`` one per
+    variable bound (a condensed row or bound gets ``Sigma`` times its row of ``J y_w``)."""
+
+    w: np.ndarray
+    lam: np.ndarray
+    bound: np.ndarray
+
+
+def _regularisation_adjoint(system: _KKTSystem, y: np.ndarray, rows: _Activity, bounds: _Activity) -> _Adjoint:
+    """The solution ``y`` of the KKT system split into its parts (see :class:`_Adjoint`)."""
+    n_w = system.n_w
+    n_kept = int(system.kept_rows.sum())
+    y_w = y[:n_w]
+    y_lam = np.zeros(system.kept_rows.size)
+    y_lam[system.kept_rows] = y[n_w:n_w + n_kept]
+    y_lam[system.condensed_rows] = rows.sigma[system.condensed_rows] * (system.condensed_jacobian @ y_w)
+    y_bound = np.zeros(n_w)
+    y_bound[system.kept_bounds] = y[n_w + n_kept:]
+    cb = system.condensed_bounds
+    y_bound[cb] = bounds.sigma[cb] * y_w[cb]
+    return _Adjoint(y_w, y_lam, y_bound)
+
+
+def _peak_slip_angle_jacobian(car: CarParams, structure: LapStructure) -> np.ndarray:
+    """``(2, n_params)``: the derivatives of the front and rear peak slip angles (interval
+    parameters of the slip limit) with respect to the car's parameters (``B, C, E`` of that
+    axle); zero without a slip limit."""
+    all_names = CarParams.names()
+    dalpha = np.zeros((2, CarParams.size()))
+    if structure.slip_limit:
+        for axle, tyre in ((0, ("B_f", "C_f", "E_f")), (1, ("B_r", "C_r", "E_r"))):
+            for n, dv in zip(tyre, peak_slip_angle_derivatives(*(getattr(car, n) for n in tyre))):
+                dalpha[axle, all_names.index(n)] = dv
+    return dalpha
+
+
+def _car_rows(degree: int) -> tuple[slice, slice]:
+    """Where the car's vector and the peak slip angles sit in the interval parameters
+    ``q = [kappa (degree), h, car, alpha_peak (2)]``."""
+    start = degree + 1 + CarParams.size()
+    return slice(degree + 1, start), slice(start, start + 2)
+
+
+def _interval_shares(param_fun: ca.Function, iv: _Intervals, adjoint: _Adjoint, dalpha: np.ndarray,
+                     degree: int) -> tuple[np.ndarray, np.ndarray]:
+    """Each interval's share (n_params, N) of ``dJ*/dp`` (``dL_k/dq_k dq_k/dp``, the envelope
+    theorem) and of ``dR*/dp`` (``-d/dp [y_w' grad_w L + y_lam' g]`` of the interval), from the
+    intervals' parameter Jacobians; the bound terms are added by :func:`_with_bound_shares`."""
+    adjoint_w = adjoint.w[iv.index]
+    adjoint_lam = adjoint.lam.reshape((iv.rows, iv.count), order="F")
+    dL_dq, dphi_dq = (np.array(a) for a in param_fun.map(iv.count)(iv.w, iv.q, iv.lam, adjoint_w, adjoint_lam))
+    car, alpha = _car_rows(degree)
+    envelope = dL_dq[car] + dalpha.T @ dL_dq[alpha]
+    regularisation = -(dphi_dq[car] + dalpha.T @ dphi_dq[alpha])
+    return envelope, regularisation
+
+
+def _with_bound_shares(envelope: np.ndarray, regularisation: np.ndarray, bound_derivs: dict, sol,
+                       adjoint: _Adjoint, bounds: _Activity) -> tuple[np.ndarray, np.ndarray]:
+    """The interval shares with the bound-type parameters' terms added: ``-lam_x db/dp``
+    (envelope) and ``+ y_bound db/dp`` (regularisation), ``b`` the bound on the side its
+    multiplier points at (copies; the arguments are left as they are)."""
+    envelope, regularisation = envelope.copy(), regularisation.copy()
+    N = envelope.shape[1]
+    lam_x = sol.lam_x.reshape((-1, N), order="F")
+    y_bound = adjoint.bound.reshape((-1, N), order="F")
+    upper = bounds.upper.reshape((-1, N), order="F")
+    all_names = CarParams.names()
+    for name, (dlo, dhi) in bound_derivs.items():
+        db = np.where(upper, dhi, dlo)
+        i = all_names.index(name)
+        envelope[i] -= np.sum(lam_x * db, axis=0)
+        regularisation[i] += np.sum(y_bound * db, axis=0)
+    return envelope, regularisation
+
+
+def _casadi_interval_part(sol, dalpha: np.ndarray, degree: int) -> np.ndarray | None:
+    """The interval part of ``dJ*/dp`` from CasADi's own ``lam_p`` of the whole NLP (reverse AD
+    through the mapped NLP, not this assembly): an independent total, None without ``lam_p``."""
+    if sol.lam_p is None:
+        return None
+    start = degree * sol.s.size + 1                  # after the curvatures and h
+    minus_lam_p = -np.asarray(sol.lam_p)
+    npar = CarParams.size()
+    return minus_lam_p[start:start + npar] + dalpha.T @ minus_lam_p[start + npar:]
+
+
+def _reliability_warnings(result, kkt: dict) -> list[str]:
+    """What makes the sensitivities doubtful: no convergence, a KKT residual above
+    :data:`KKT_RESIDUAL_LIMIT`, a constraint violation, a singular KKT matrix."""
+    warnings = []
+    if not result.success:
+        warnings.append(f"the solve did not converge ({result.status}): the envelope theorem needs an optimum, "
+                        "these derivatives may be wrong")
+    if kkt["stationarity"] > KKT_RESIDUAL_LIMIT:
+        warnings.append(f"KKT stationarity residual {kkt['stationarity']:.1e} above {KKT_RESIDUAL_LIMIT:g}: "
+                        "not at an optimum")
+    if kkt["max_violation"] > 1e-5:
+        warnings.append(f"constraint violation {kkt['max_violation']:.1e}: not at a feasible point")
+    if not kkt["kkt_solve_residual"] <= 1e-6:
+        warnings.append(f"the KKT matrix is singular or ill-conditioned (solve residual "
+                        f"{kkt['kkt_solve_residual']:.1e}): the active constraints may be dependent (the "
+                        "multipliers not unique), and the regularisation part is doubtful or left out")
+    return warnings
+
+
+def _checked_names(params) -> tuple:
+    """The parameter names asked for (every car parameter by default); raises ``ValueError``
+    naming an unknown one."""
+    names = tuple(CarParams.names()) if params is None else tuple(params)
+    unknown = [n for n in names if n not in CarParams.names()]
+    if unknown:
+        raise ValueError(f"unknown car parameter(s) {', '.join(unknown)}; the car has {', '.join(CarParams.names())}")
+    return names
+
+
+@contextmanager
+def _timed(timings: dict, key: str):
+    """Add the wall time of the block to ``timings[key]`` (s)."""
+    t0 = time.perf_counter()
+    yield
+    timings[key] = timings.get(key, 0.0) + time.perf_counter() - t0
+
+
 def sensitivities(result, params=None) -> Sensitivities:
     """Derivatives of the lap time of a solved lap with respect to the car's parameters.
 
@@ -238,8 +591,13 @@ def sensitivities(result, params=None) -> Sensitivities:
         interval's share, the optimality measures and warnings. A parameter whose limit is
         infinite (no constraint row, or an infinite bound) reports 0 with the reason.
 
-    Raises ``TypeError`` for another type than ``LapResult``, ``ValueError`` when the result carries no multipliers (a failed solve's best iterate
-    that was not IPOPT's last one) or names an unknown parameter.
+    Raises
+    ------
+    TypeError
+        For another type than ``LapResult``.
+    ValueError
+        When the result carries no multipliers (a failed solve's best iterate that was not
+        IPOPT's last one) or names an unknown parameter.
     """
     from .lap import LapResult
     if not isinstance(result, LapResult):
@@ -247,190 +605,67 @@ def sensitivities(result, params=None) -> Sensitivities:
     t0 = time.perf_counter()
     timings = {}
     sol = result.nlp
-    names = tuple(CarParams.names()) if params is None else tuple(params)
-    unknown = [n for n in names if n not in CarParams.names()]
-    if unknown:
-        raise ValueError(f"unknown car parameter(s) {', '.join(unknown)}; the car has {', '.join(CarParams.names())}")
+    names = _checked_names(params)
     if sol.lam_g is None or sol.lam_x is None or sol.par is None:
         raise ValueError("this result carries no multipliers (the best iterate of a failed solve): "
                          "sensitivities need IPOPT's final primal-dual point")
+    with _timed(timings, "setup_s"):
+        structure = LapStructure.of(result.car, result.load_transfer, bool(getattr(result, "slip_limit", True)))
+        param_fun, reg_grad_fun, method, f_int, row_names = _sensitivity_functions(structure, sol.degree,
+                                                                                   tuple(sol.regularisation))
+        iv = _solved_intervals(sol, method, f_int, result.load_transfer)
+    with _timed(timings, "evaluate_s"):
+        local = _interval_derivatives(iv, reg_grad_fun)
+    with _timed(timings, "assemble_s"):
+        nlp = _assemble(iv, local, sol.w.size)
+        rows = _classify(nlp.constraints, sol.bounds["lbg"], sol.bounds["ubg"], sol.lam_g)
+        bounds = _classify(sol.w, sol.bounds["lbx"], sol.bounds["ubx"], sol.lam_x)
+        kkt = _optimality(sol, nlp, rows, bounds)
+        system = _kkt_system(nlp, rows, bounds)
+    with _timed(timings, "kkt_solve_s"):
+        y, kkt["kkt_solve_residual"] = _solve_kkt(system.matrix, np.concatenate(
+            [nlp.regularisation_grad, np.zeros(system.matrix.shape[0] - sol.w.size)]))
+    adjoint = _regularisation_adjoint(system, y, rows, bounds)
+    with _timed(timings, "param_jacobian_s"):
+        dalpha = _peak_slip_angle_jacobian(result.car, structure)
+        interval_envelope, interval_regularisation = _interval_shares(param_fun, iv, adjoint, dalpha, method.degree)
+    shares_J, shares_R = _with_bound_shares(interval_envelope, interval_regularisation,
+                                            _bound_derivatives(method, result.load_transfer, iv.count),
+                                            sol, adjoint, bounds)
+    kkt["weakly_active"], kkt["weakly_active_kinds"] = _weakly_active(sol, rows, bounds, row_names, iv.rows)
+    kkt["active_inequalities"] = int((~rows.equality & system.kept_rows).sum())
+    kkt["active_bounds"] = int(system.kept_bounds.size)
+    casadi_part = _casadi_interval_part(sol, dalpha, method.degree)
+    if casadi_part is not None:
+        kkt["interval_part_vs_casadi_lam_p"] = float(np.max(np.abs(interval_envelope.sum(axis=1) - casadi_part))
+                                                     / max(1e-30, np.max(np.abs(casadi_part))))
+    return _result(result, names, shares_J, shares_R, kkt, structure, timings, t0)
+
+
+def _result(result, names: tuple, shares_J: np.ndarray, shares_R: np.ndarray, kkt: dict,
+            structure: LapStructure, timings: dict, t0: float) -> Sensitivities:
+    """The :class:`Sensitivities` of ``names`` from all the car parameters' interval shares of
+    ``dJ*/dp`` and ``dR*/dp`` (``dT*/dp = dJ*/dp - dR*/dp``); a parameter with an infinite
+    limit reports 0 (:func:`_zero_reasons`)."""
     car = result.car
-    structure = LapStructure.of(car, result.load_transfer, bool(getattr(result, "slip_limit", True)))
-    param_fun, reg_grad_fun, method, f_int, row_names = _sensitivity_functions(structure, sol.degree,
-                                                                               tuple(sol.regularisation))
-    N = sol.s.size
-    live = sol.live
-    if live is not None:
-        funs, index = live["funs"], live["index"]
-    else:
-        funs = assembly.interval_functions(f_int)
-        index = method.local_index(result.load_transfer, N)
-    w, lam_x, lam_g = sol.w, sol.lam_x, sol.lam_g
-    lbx, ubx, lbg, ubg = (sol.bounds[k] for k in ("lbx", "ubx", "lbg", "ubg"))
-    n_w = w.size
-    V = w[index]
-    Q = method.interval_parameters(sol.par, N)
-    ng1 = lbg.size // N
-    LAM = lam_g.reshape((ng1, N), order="F")
-    timings["setup_s"] = time.perf_counter() - t0
-
-    # --- the interval evaluations at the solution ------------------------------------------
-    t1 = time.perf_counter()
-    _, GO = funs.grad.map(N)(V, Q)
-    G, JNZ = funs.jac.map(N)(V, Q)
-    HNZ = funs.hess.map(N)(V, Q, np.ones((1, N)), LAM)
-    GO, G, JNZ, HNZ = (np.array(a) for a in (GO, G, JNZ, HNZ))
-    RG = np.array(reg_grad_fun.map(N)(V, Q))
-    timings["evaluate_s"] = time.perf_counter() - t1
-
-    # global vectors and sparse matrices (scaled variables)
-    t1 = time.perf_counter()
-    flat = index.ravel(order="F")
-    grad_J = np.bincount(flat, weights=GO.ravel(order="F"), minlength=n_w)
-    grad_R = np.bincount(flat, weights=RG.ravel(order="F"), minlength=n_w)
-    g = G.ravel(order="F")
-    J = sp.csr_matrix((JNZ.ravel(order="F"), assembly.jacobian_entries(funs, index)), shape=(ng1 * N, n_w))
-    H = sp.csr_matrix((HNZ.ravel(order="F"), assembly.hessian_entries(funs, index)), shape=(n_w, n_w))
-
-    # --- optimality measures -----------------------------------------------------------------
-    stationarity = grad_J + J.T @ lam_g + lam_x
-    kkt_res = float(np.abs(stationarity).max() / (1 + np.abs(grad_J).max()))
-    viol = max(float(np.maximum(np.maximum(lbg - g, g - ubg), 0).max(initial=0)),
-               float(np.maximum(np.maximum(lbx - w, w - ubx), 0).max(initial=0)))
-    gd, g_sigma, g_upper, g_eq = _classify(g, lbg, ubg, lam_g)
-    xd, x_sigma, x_upper, _ = _classify(w, lbx, ubx, lam_x)
-    finite_or_0 = lambda a: np.where(np.isfinite(a), a, 0.0)
-    comp = max(float(np.max(np.where(g_eq, 0, np.abs(lam_g) * finite_or_0(gd)), initial=0)),
-               float(np.max(np.abs(lam_x) * finite_or_0(xd), initial=0)))
-    weak_g = ~g_eq & (gd < WEAK_DISTANCE) & (np.abs(lam_g) < WEAK_MULTIPLIER)
-    weak_x = np.isfinite(xd) & (xd < WEAK_DISTANCE) & (np.abs(lam_x) < WEAK_MULTIPLIER)
-
-    # --- the adjoint of the regularisation: K y = [grad R; 0] --------------------------------
-    # rows kept in K: equalities, inequalities and bounds with Sigma > 1 (active: their
-    # -1/Sigma is small); the others condensed into the Hessian (Sigma <= 1)
-    keep_g = g_eq | (g_sigma > 1)
-    cond_g = ~keep_g & (g_sigma > 0)
-    keep_x = x_sigma > 1
-    cond_x = ~keep_x & (x_sigma > 0)
-    Jc = J[np.flatnonzero(cond_g)]
-    Hc = H + sp.diags(np.where(cond_x, x_sigma, 0.0)) + Jc.T @ sp.diags(g_sigma[cond_g]) @ Jc
-    Jk = J[np.flatnonzero(keep_g)]
-    kx = np.flatnonzero(keep_x)
-    E = sp.csr_matrix((np.ones(kx.size), (np.arange(kx.size), kx)), shape=(kx.size, n_w))
-    with np.errstate(divide="ignore"):
-        Dg = np.where(g_eq[keep_g], 0.0, 1 / g_sigma[keep_g])
-    A = sp.vstack([Jk, E]).tocsr()
-    Dm = np.concatenate([Dg, 1 / x_sigma[kx]])
-    K = sp.bmat([[Hc, A.T], [A, -sp.diags(Dm)]], format="csc")
-    timings["assemble_s"] = time.perf_counter() - t1
-    t1 = time.perf_counter()
-    rhs = np.concatenate([grad_R, np.zeros(A.shape[0])])
-    try:
-        lu = spla.splu(K, permc_spec="COLAMD", options={"SymmetricMode": False})
-        y = lu.solve(rhs)
-        scale = max(1.0, np.abs(rhs).max())
-        kkt_solve_res = float(np.abs(K @ y - rhs).max() / scale)
-        if kkt_solve_res > 1e-12:              # one step of iterative refinement where it helps
-            y = y + lu.solve(rhs - K @ y)
-            kkt_solve_res = float(np.abs(K @ y - rhs).max() / scale)
-    except RuntimeError:                       # exactly singular: dependent active constraints
-        y, kkt_solve_res = np.full(K.shape[0], np.nan), float("inf")
-    if not np.all(np.isfinite(y)):
-        y = np.zeros(K.shape[0])               # the regularisation part left out (warned below)
-    timings["kkt_solve_s"] = time.perf_counter() - t1
-    y_w = y[:n_w]
-    y_lam = np.zeros(lam_g.size)
-    y_lam[keep_g] = y[n_w:n_w + Jk.shape[0]]
-    y_lam[cond_g] = g_sigma[cond_g] * (Jc @ y_w)
-    y_bound = np.zeros(n_w)
-    y_bound[kx] = y[n_w + Jk.shape[0]:]
-    y_bound[cond_x] = x_sigma[cond_x] * y_w[cond_x]
-
-    # --- parameter derivatives per interval ---------------------------------------------------
-    t1 = time.perf_counter()
-    YV = y_w[index]
-    YL = y_lam.reshape((ng1, N), order="F")
-    dL_dq, dphi_dq = (np.array(a) for a in param_fun.map(N)(V, Q, LAM, YV, YL))
-    timings["param_jacobian_s"] = time.perf_counter() - t1
-    d = method.degree
-    npar = CarParams.size()
-    all_names = CarParams.names()
-    p_rows = slice(d + 1, d + 1 + npar)
-    a_rows = slice(d + 1 + npar, d + 3 + npar)
-    dalpha = np.zeros((2, npar))                         # peak slip angles' derivatives
-    if structure.slip_limit:
-        for axle, tyre in ((0, ("B_f", "C_f", "E_f")), (1, ("B_r", "C_r", "E_r"))):
-            vals = [getattr(car, n) for n in tyre]
-            for n, dv in zip(tyre, peak_slip_angle_derivatives(*vals)):
-                dalpha[axle, all_names.index(n)] = dv
-    shares_J = dL_dq[p_rows] + dalpha.T @ dL_dq[a_rows]          # (npar, N)
-    interval_total = shares_J.sum(axis=1)
-    shares_R = -(dphi_dq[p_rows] + dalpha.T @ dphi_dq[a_rows])
-    # bound-type parameters: -lam_x db/dp (envelope), + y_bound db/dp (regularisation)
-    bd = _bound_derivatives(method, result.load_transfer, N)
-    LX = lam_x.reshape((-1, N), order="F")
-    YB = y_bound.reshape((-1, N), order="F")
-    UP = x_upper.reshape((-1, N), order="F")
-    for name, (dlo, dhi) in bd.items():
-        db = np.where(UP, dhi, dlo)
-        i = all_names.index(name)
-        shares_J[i] -= np.sum(LX * db, axis=0)
-        shares_R[i] += np.sum(YB * db, axis=0)
-    shares_T = shares_J - shares_R
-
-    # the interval part of the envelope derivative from CasADi's own lam_p of the whole NLP
-    # (reverse AD through the mapped NLP, not this assembly): an independent total
-    lam_p_total = None
-    if sol.lam_p is not None:
-        lp = -np.asarray(sol.lam_p)
-        lam_p_total = lp[d * N + 1:d * N + 1 + npar] + dalpha.T @ lp[d * N + 1 + npar:]
-
-    sel = [all_names.index(n) for n in names]
+    sel = [CarParams.names().index(n) for n in names]
     values = car.vector()[sel]
-    dT = shares_T[sel].sum(axis=1)
-    zero_reason = _zero_reasons(car, structure, names)
-    for n, why in zero_reason.items():
-        i = names.index(n)
-        dT[i] = 0.0
-    per = shares_T[sel].copy()
+    per = (shares_J - shares_R)[sel]
+    dT = per.sum(axis=1)
+    zero_reason = _zero_reasons(car, names)
     for n in zero_reason:
+        dT[names.index(n)] = 0.0
         per[names.index(n)] = 0.0
     with np.errstate(invalid="ignore"):
         pct = np.where(np.isfinite(values), dT * np.where(np.isfinite(values), values, 0) / 100, 0.0)
-
-    warnings = []
-    if not result.success:
-        warnings.append(f"the solve did not converge ({result.status}): the envelope theorem needs an optimum, "
-                        "these derivatives may be wrong")
-    if kkt_res > KKT_RESIDUAL_LIMIT:
-        warnings.append(f"KKT stationarity residual {kkt_res:.1e} above {KKT_RESIDUAL_LIMIT:g}: not at an optimum")
-    if viol > 1e-5:
-        warnings.append(f"constraint violation {viol:.1e}: not at a feasible point")
-    if not kkt_solve_res <= 1e-6:
-        warnings.append(f"the KKT matrix is singular or ill-conditioned (solve residual {kkt_solve_res:.1e}): "
-                        "the active constraints may be dependent (the multipliers not unique), and the "
-                        "regularisation part is doubtful or left out")
-    n_weak = int(weak_g.sum() + weak_x.sum())
-    kinds = {}
-    if n_weak:
-        for i in np.flatnonzero(weak_g):
-            kind = row_names[i % ng1].split(" (")[0]
-            kinds[kind] = kinds.get(kind, 0) + 1
-        for i in np.flatnonzero(weak_x):
-            kinds["bound"] = kinds.get("bound", 0) + 1
-    kkt = {"stationarity": kkt_res, "max_violation": viol, "complementarity": comp,
-           "kkt_solve_residual": kkt_solve_res, "weakly_active": n_weak, "weakly_active_kinds": kinds,
-           "active_inequalities": int((~g_eq & keep_g).sum()), "active_bounds": int(kx.size)}
-    if lam_p_total is not None:
-        kkt["interval_part_vs_casadi_lam_p"] = float(np.max(np.abs(interval_total - lam_p_total))
-                                                     / max(1e-30, np.max(np.abs(lam_p_total))))
-    reliable = not warnings
+    warnings = _reliability_warnings(result, kkt)
     out = Sensitivities(
         lap_time_s=float(result.lap_time_s), names=names, values=values,
-        units={n: CarParams.units()[n] for n in names}, kinds={n: CarParams.kinds()[n] for n in names}, dT_dp=dT, dT_per_percent_s=pct, per_interval=per,
-        s_m=sol.s.copy(), dJ_dp=shares_J[sel].sum(axis=1), regularisation=shares_R[sel].sum(axis=1),
-        zero_reason=zero_reason, notes=_notes(structure, names), kkt=kkt, warnings=warnings, reliable=reliable, track=result.track.name,
-        car=result.car_name, timings=timings)
+        units={n: CarParams.units()[n] for n in names}, kinds={n: CarParams.kinds()[n] for n in names},
+        dT_dp=dT, dT_per_percent_s=pct, per_interval=per, s_m=result.nlp.s.copy(),
+        dJ_dp=shares_J[sel].sum(axis=1), regularisation=shares_R[sel].sum(axis=1), zero_reason=zero_reason,
+        notes=_notes(structure, names), kkt=kkt, warnings=warnings, reliable=not warnings,
+        track=result.track.name, car=result.car_name, timings=timings)
     out.cost_s = time.perf_counter() - t0
     return out
 
@@ -448,7 +683,7 @@ def _notes(structure: LapStructure, names) -> dict:
     return notes
 
 
-def _zero_reasons(car: CarParams, structure: LapStructure, names) -> dict:
+def _zero_reasons(car: CarParams, names) -> dict:
     """Why a parameter's derivative is zero by construction: an infinite limit has no constraint."""
     reasons = {}
     inf = {"P_max": "P_max = inf: no power constraint",
