@@ -30,7 +30,8 @@ from mphub_sym.params import CarParams
 from .problem import STATE_NAMES, lap_model
 
 __all__ = ["interval_defects", "time_domain_defects", "geometric_lap_time", "limit_report", "resimulate",
-           "Resimulation", "demo_rear_headroom"]
+           "Resimulation", "demo_rear_headroom", "projection_window",
+           "PROJECTION_SPEED_MARGIN"]
 
 
 def interval_defects(result, substeps: int = 16) -> dict:
@@ -263,6 +264,73 @@ def _ocp_tracking_step() -> ca.Function:
     return ca.Function("ocp_tracking_step", [x, delta, F, thr_prev, pv], [xn, 0 * thr_prev])
 
 
+PROJECTION_SPEED_MARGIN = 2.0
+"""How many times faster than the optimal line the resimulated car may move along the centre
+line before :func:`resimulate`'s projection could lose it (:func:`projection_window`). The
+tracking controller holds the car within a few per cent of the line's speed; the margin also
+covers the car straying from the line."""
+
+
+def projection_window(track, line, dt: float = DT) -> np.ndarray:
+    """Offsets, in centre-line samples, around the previous projection that :func:`resimulate`
+    searches for the car's nearest centre-line sample in the next step.
+
+    Along the centre line the car moves at ``ds/dt = v cos(xi + beta) / (1 - n kappa)``; on the
+    optimal line that is at most ``v / (1 - n kappa)`` (``kappa`` the centre line's curvature at
+    the node: faster on the inside of a corner). In one step ``dt`` the car passes at most
+    :data:`PROJECTION_SPEED_MARGIN` times that, in samples of the finest spacing, rounded up;
+    one more sample either way holds the rounding to the nearest sample (the projection moves
+    back by at most that). A window that covers one step and no more cannot jump to another
+    part of the track that passes close by.
+
+    Parameters
+    ----------
+    track : ocp.track.Track
+        The track (its samples ``s``, curvature at the nodes).
+    line : ocp.racing_line.RacingLine
+        The optimal line: ``s_m``, speeds and lateral offset ``n_m``.
+    dt : float
+        The step in s (default the stepper's 250 Hz).
+
+    Returns
+    -------
+    ndarray of int
+        ``-reach .. reach``.
+    """
+    kappa = track.at(line.s_m)["curvature"]
+    rate = np.max(line.speed_mps / (1 - line.n_m * kappa))               # m/s along the centre line
+    reach = int(np.ceil(PROJECTION_SPEED_MARGIN * rate * dt / np.diff(track.s).min())) + 1
+    return np.arange(-reach, reach + 1)
+
+
+def _periodic_interpolant(s_m: np.ndarray, length: float, values: np.ndarray):
+    """``f(s)``: linear interpolation of a lap's node ``values`` at ``s`` (m), from the last
+    node back to the first at ``length``."""
+    s_closed, v_closed = np.append(s_m, length), np.append(values, values[0])
+    return lambda s: np.interp(s, s_closed, v_closed)
+
+
+def _held(s_m: np.ndarray, values: np.ndarray, s: float) -> float:
+    """The value of the interval holding ``s``: the transcription's controls are constant over
+    each interval ``[s_k, s_k+1)`` (interpolating them would shift the feed-forward by half an
+    interval)."""
+    k = np.searchsorted(s_m, s, side="right") - 1
+    return values[k % values.size]
+
+
+def _project(track, position, near: int, window: np.ndarray) -> tuple[int, float, float]:
+    """The car's ``position`` (X, Y) on the centre line: the nearest sample ``j`` among
+    ``near + window``, the arc length ``s`` (m, in ``[0, L)``) and lateral offset ``n`` (m, left
+    positive) of the position in that sample's frame."""
+    tx, ty, th = track.x, track.y, track.heading
+    candidates = (near + window) % track.s.size
+    dx, dy = position[0] - tx[candidates], position[1] - ty[candidates]
+    j = candidates[np.argmin(dx * dx + dy * dy)]
+    ex, ey = position[0] - tx[j], position[1] - ty[j]
+    along = ex * np.cos(th[j]) + ey * np.sin(th[j])
+    return j, (track.s[j] + along) % track.length, -ex * np.sin(th[j]) + ey * np.cos(th[j])
+
+
 def resimulate(result, k_xi: float = 1.0, k_n: float = 1.5, k_r: float = 0.05, k_v: float = 2.0,
                max_factor: float = 1.5, layer: str = "auto") -> Resimulation:
     """Drive one lap with ``mphub_sym.car_step`` (RK4, 250 Hz, demo inputs ``[delta, thr, hb]``).
@@ -273,7 +341,7 @@ def resimulate(result, k_xi: float = 1.0, k_n: float = 1.5, k_r: float = 0.05, k
     in the transcription; the state references interpolated linearly)
     on the rear wheels, converted to the demo's ``thr = F / H`` with the rear headroom ``H``
     (:func:`demo_rear_headroom`), clipped to [-1, 1]. References are interpolated at the car's
-    projection on the centre line.
+    projection on the centre line, searched near the previous one (:func:`projection_window`).
 
     ``layer``: ``"demo"`` drives the demo's stepper (rear-driven, rear-braked cars only, e.g.
     ``seed_car()``: the demo layer has no front longitudinal force); ``"ocp"`` the lap-time
@@ -292,42 +360,19 @@ def resimulate(result, k_xi: float = 1.0, k_n: float = 1.5, k_r: float = 0.05, k
     L = tr.length
     pvec = car.vector()
     step = _tracking_step() if layer == "demo" else _ocp_tracking_step()
-    s_ext = np.append(line.s_m, L)
-
-    closed = {}
-
-    def ref(v, s):
-        key = id(v)
-        if key not in closed:
-            closed[key] = np.append(v, v[0])
-        return np.interp(s, s_ext, closed[key])
-
+    n_ref_at, xi_ref_at, r_ref_at, vx_ref_at = (_periodic_interpolant(line.s_m, L, v) for v in
+                                                (line.n_m, line.xi_rad, line.r_radps, line.vx_mps))
     F_net = line.F_drive_N - line.F_brake_N
-
-    def held(v, s):
-        # the transcription's controls are constant over each interval [s_k, s_k+1): held, not
-        # interpolated (interpolating them shifts the feed-forward by half an interval)
-        k = np.searchsorted(line.s_m, s, side="right") - 1
-        return v[k % v.size]
+    window = projection_window(tr, line)
     x = np.array([line.x_m[0], line.y_m[0], line.psi_rad[0], line.vx_mps[0], line.vy_mps[0], line.r_radps[0]])
     ts, ss, ns, vs = [], [], [], []
     s_prev, travelled, thr, t = 0.0, 0.0, 0.0, 0.0
     lap_time, max_err, min_margin = None, 0.0, np.inf
-    tx, ty, th = tr.x, tr.y, tr.heading
-    n_samples = tr.s.size
-    idx = 0
+    j = 0
     t_max = max_factor * result.lap_time_s
     while t < t_max:
-        # projection on the centre line near the previous position
-        window = (idx + np.arange(-20, 60)) % n_samples
-        dx, dy = x[0] - tx[window], x[1] - ty[window]
-        j = window[np.argmin(dx * dx + dy * dy)]
-        idx = j
-        ex, ey = x[0] - tx[j], x[1] - ty[j]
-        along = ex * np.cos(th[j]) + ey * np.sin(th[j])
-        s = (tr.s[j] + along) % L
-        n = -ex * np.sin(th[j]) + ey * np.cos(th[j])
-        xi = np.mod(x[2] - th[j] + np.pi, 2 * np.pi) - np.pi
+        j, s, n = _project(tr, x, j, window)
+        xi = np.mod(x[2] - tr.heading[j] + np.pi, 2 * np.pi) - np.pi
         step_s = (s - s_prev + L / 2) % L - L / 2
         travelled += step_s
         s_prev = s
@@ -335,15 +380,14 @@ def resimulate(result, k_xi: float = 1.0, k_n: float = 1.5, k_r: float = 0.05, k
             # interpolate the crossing of the start line within the last step
             lap_time = t - DT * (travelled - L) / max(step_s, 1e-9)
             break
-        n_ref = ref(line.n_m, s)
-        err = n - n_ref
+        err = n - n_ref_at(s)
         max_err = max(max_err, abs(err))
         min_margin = min(min_margin, tr.w_left[j] - n - car.width / 2, tr.w_right[j] + n - car.width / 2)
         vx = x[3]
-        delta = (held(line.delta_rad, s) - k_xi * (xi - ref(line.xi_rad, s))
-                 - np.arctan(k_n * err / max(vx, 1.0)) - k_r * (x[5] - ref(line.r_radps, s)))
+        delta = (_held(line.s_m, line.delta_rad, s) - k_xi * (xi - xi_ref_at(s))
+                 - np.arctan(k_n * err / max(vx, 1.0)) - k_r * (x[5] - r_ref_at(s)))
         delta = float(np.clip(delta, -car.delta_max, car.delta_max))
-        F = held(F_net, s) + car.m * k_v * (ref(line.vx_mps, s) - vx)
+        F = _held(line.s_m, F_net, s) + car.m * k_v * (vx_ref_at(s) - vx)
         ts.append(t), ss.append(travelled), ns.append(n), vs.append(vx)
         xn, thr = step(x, delta, F, thr, pvec)
         x, thr = np.array(xn).ravel(), float(thr)

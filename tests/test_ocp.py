@@ -12,7 +12,8 @@ import ocp
 from mphub_sym import seed_car
 from mphub_sym.cli import main as mphub_main
 from mphub_sym import tum_racecar
-from ocp.checks import geometric_lap_time, interval_defects, limit_report, resimulate, time_domain_defects
+from ocp.checks import (geometric_lap_time, interval_defects, limit_report, projection_window, resimulate,
+                        time_domain_defects)
 from ocp.problem import COS_FLOOR, D_FLOOR_N, HEADROOM_EPS
 from ocp.racing_line import JSON_LINE_FIELDS, OPTIONAL_LINE_FIELDS, WHEELS, wheel_columns
 
@@ -155,6 +156,20 @@ def test_250hz_lap_time_layer_step_drives_the_line_too(lap):
     assert sim.lap_time_s == pytest.approx(lap.lap_time_s, rel=1e-3)
     assert sim.max_offset_error_m < 0.3
     assert sim.min_edge_margin_m > -0.12
+
+
+def test_projection_window_covers_one_step_along_the_centre_line_by_hand():
+    """Two nodes: 40 m/s at n = 3 m inside a 5 m-radius turn moves along the centre line at
+    40 / (1 - 3 / 5) = 100 m/s; 60 m/s at n = -2 m outside a 10 m one at 60 / 1.2 = 50 m/s. In one
+    4 ms step, twice 100 m/s is 0.8 m: 3.2 samples of the finest spacing 0.25 m, 4 rounded up, one
+    more for the rounding: -5 .. 5 (the faster node's own speed would give 3, ``1 + n kappa`` 4)."""
+    from types import SimpleNamespace
+    from ocp.checks import PROJECTION_SPEED_MARGIN
+    assert PROJECTION_SPEED_MARGIN == 2.0
+    track = SimpleNamespace(s=np.array([0.0, 0.25, 1.0, 2.0]),
+                            at=lambda s: {"curvature": np.where(np.asarray(s) < 1, 0.2, 0.1)})
+    line = SimpleNamespace(s_m=np.array([0.5, 1.5]), speed_mps=np.array([40.0, 60.0]), n_m=np.array([3.0, -2.0]))
+    assert projection_window(track, line, dt=1 / 250).tolist() == list(range(-5, 6))
 
 
 def test_tum_racecar_lap_keeps_every_limit_where_it_binds(limited_lap):
