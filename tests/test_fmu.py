@@ -718,7 +718,16 @@ def test_fmu_benchmark_runs_and_its_fmu_rows_have_the_rollouts_bits(car_fmu, rep
     rows = {r["path"]: r for r in json.loads(out.stdout)}
     assert set(rows) == {"c_rollout", "c_rollout_held", "fmu_inside", "fmpy_dostep", "fmpy_cosim", "fmpy_simulate"}
     assert [rows[p]["max_abs_vs_rollout"] for p in ("fmu_inside", "fmpy_dostep", "fmpy_cosim")] == [0.0, 0.0, 0.0]
-    assert all(r["ns_per_step"] > 0 and r["ratio_to_rollout"] > 0 for r in rows.values())
+    # each row's bookkeeping: the steps and repeats asked for, the baseline its docstring names,
+    # with one repeat the median time is the only one, and the ratio is over the baseline's row
+    assert {p: r["baseline"] for p, r in rows.items()} == {
+        "c_rollout": "c_rollout", "c_rollout_held": "c_rollout_held", "fmu_inside": "c_rollout_held",
+        "fmpy_dostep": "c_rollout_held", "fmpy_cosim": "c_rollout", "fmpy_simulate": "c_rollout"}
+    for r in rows.values():
+        assert (r["n_steps"], r["repeats"]) == (40, 1)
+        assert r["best_ns_per_step"] == r["ns_per_step"]
+        assert r["ratio_to_rollout"] == pytest.approx(r["ns_per_step"] / rows[r["baseline"]]["ns_per_step"], rel=1e-15)
+    assert rows["c_rollout"]["ratio_to_rollout"] == rows["c_rollout_held"]["ratio_to_rollout"] == 1.0
 
 
 def test_an_fmu_with_a_2_ms_internal_step_takes_10_ms_communication_steps(tmp_path):

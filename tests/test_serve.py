@@ -187,11 +187,20 @@ def test_missing_content_length_and_a_body_shorter_than_announced(served):
     head = (f"POST /solve HTTP/1.1\r\nHost: {served.host}\r\nOrigin: {served.origin}\r\n"
             f"{TOKEN_HEADER}: {served.server.token}\r\n")
     assert served.raw((head + "\r\n").encode()).startswith(b"HTTP/1.0 411")
-    t0 = time.monotonic()
     reply = served.raw((head + "Content-Length: 5000\r\n\r\n").encode() + b"1,2,3,4\n")   # then waits
-    assert reply.startswith(b"HTTP/1.0 408") and time.monotonic() - t0 < 10
+    assert reply.startswith(b"HTTP/1.0 408")
     # the server still answers afterwards (no thread left blocked)
     assert served.request("GET", "/index.html")[0] == 200
+
+
+@pytest.mark.perf
+def test_a_body_shorter_than_announced_is_answered_within_10_s(served):
+    """The 408 comes after the served body timeout (1 s here), not after the client's."""
+    head = (f"POST /solve HTTP/1.1\r\nHost: {served.host}\r\nOrigin: {served.origin}\r\n"
+            f"{TOKEN_HEADER}: {served.server.token}\r\nContent-Length: 5000\r\n\r\n")
+    t0 = time.monotonic()
+    assert served.raw(head.encode() + b"1,2,3,4\n").startswith(b"HTTP/1.0 408")
+    assert time.monotonic() - t0 < 10
 
 
 def test_oversize_body_is_refused_before_it_is_read(served):
@@ -215,22 +224,33 @@ def test_invalid_utf8_and_a_malformed_track_get_400_naming_no_server_path(served
         assert str(served.folder) not in t and "/tmp" not in t
 
 
+HANG_GUARD_S = 300.0
+"""How long a default test waits for a solve to start or stop before it calls the server hung (a
+guard against a hang, not a claim about speed: the speed is the ``perf`` tests')."""
+
+
+def _leave_mid_solve(s, wait_s: float = HANG_GUARD_S) -> float:
+    """POST an edited track to ``s``, close the connection once the solve holds the lock, and
+    wait for the solve to stop; returns the seconds from leaving to the stop."""
+    body = _edited_csv(8.0).encode()
+    head = (f"POST /solve HTTP/1.1\r\nHost: {s.host}\r\nOrigin: {s.origin}\r\n"
+            f"{TOKEN_HEADER}: {s.server.token}\r\nContent-Type: text/csv\r\n"
+            f"Content-Length: {len(body)}\r\n\r\n").encode()
+    sk = socket.create_connection(("127.0.0.1", s.port), timeout=30)
+    sk.sendall(head + body)
+    _wait(s.server.lock.locked, wait_s, "the solve to start")
+    t_left = time.monotonic()
+    sk.close()                                    # the client goes away mid-solve
+    _wait(lambda: not s.server.lock.locked(), wait_s, "the abandoned solve to stop")
+    return time.monotonic() - t_left
+
+
 def test_a_client_that_leaves_stops_its_solve_and_the_next_post_succeeds(tmp_path, monkeypatch):
     monkeypatch.setenv("MPHUB_CACHE_DIR", str(tmp_path / "cache"))
     s = Served(tmp_path / "served", step_m=3.0)       # a solve long enough to leave in the middle
     try:
-        body = _edited_csv(8.0).encode()
-        head = (f"POST /solve HTTP/1.1\r\nHost: {s.host}\r\nOrigin: {s.origin}\r\n"
-                f"{TOKEN_HEADER}: {s.server.token}\r\nContent-Type: text/csv\r\n"
-                f"Content-Length: {len(body)}\r\n\r\n").encode()
-        sk = socket.create_connection(("127.0.0.1", s.port), timeout=30)
-        sk.sendall(head + body)
-        _wait(s.server.lock.locked, 30, "the solve to start")
-        t_left = time.monotonic()
-        sk.close()                                    # the client goes away mid-solve
-        _wait(lambda: not s.server.lock.locked(), 20, "the abandoned solve to stop")
+        _leave_mid_solve(s)
         assert s.results and s.results[0][0] is None and s.results[0][1][0] == 503, s.results
-        assert time.monotonic() - t_left < 20
         before = json.loads((s.folder / "racing_line.json").read_text())
         status, text = s.post(_edited_csv(8.0).encode())
         assert status == 200, text
@@ -239,6 +259,16 @@ def test_a_client_that_leaves_stops_its_solve_and_the_next_post_succeeds(tmp_pat
         served_line = json.loads((s.folder / "racing_line.json").read_text())
         assert served_line["lap_time_s"] == pytest.approx(line["lap_time_s"]) != before["lap_time_s"]
         assert json.loads((s.folder / "summary.json").read_text())["converged"] is True
+    finally:
+        s.close()
+
+
+@pytest.mark.perf
+def test_an_abandoned_solve_stops_within_20_s(tmp_path, monkeypatch):
+    monkeypatch.setenv("MPHUB_CACHE_DIR", str(tmp_path / "cache"))
+    s = Served(tmp_path / "served", step_m=3.0)
+    try:
+        assert _leave_mid_solve(s, wait_s=20.0) < 20
     finally:
         s.close()
 
