@@ -12,16 +12,20 @@ after an interrupt or a lost scheduler.
 Faults: a solve that fails or does not converge is a result with its status; a worker process that
 dies has its task run again on another worker by the scheduler (Dask's ``allowed-failures``, 3 by
 default; a point that kills more workers is recorded as ``worker lost`` and retried by the next
-run); a lost scheduler cancels the futures, which ends the run with :class:`SchedulerLostError`
+run). The run watches the scheduler's ``all`` event topic (:class:`_ClusterWatch`): a worker that
+leaves unexpectedly is reported with the points it had (a ``worker lost`` progress event), each
+such point's result says that it ran again and where, and ``summary.json`` lists the workers
+seen, the workers lost and the points run again; a lost scheduler cancels the futures, which ends the run with :class:`SchedulerLostError`
 after the table of the finished points is written.
 """
 from __future__ import annotations
 
 import contextlib
 import logging
+import queue
 import time
 import uuid
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from shlex import quote as shlex_quote
 
@@ -64,6 +68,9 @@ class SweepOutcome:
     pending: int
     state: str
     dashboard: str | None = None
+    workers: dict = field(default_factory=dict)
+    """The cluster's workers during the run (:meth:`_Run.worker_report`): ``at_start``, ``seen``
+    (their addresses), ``lost`` (each with the points it had) and ``rerun_points``."""
 
 
 def local_cluster(workers: int | None = None, dashboard_address: str = "127.0.0.1:8787"):
@@ -192,6 +199,38 @@ def _first_line(exc: BaseException) -> str:
     return (str(exc).splitlines() or [type(exc).__name__])[0]
 
 
+class _ClusterWatch:
+    """The scheduler's ``all`` event topic for the length of a run: ``add-worker`` and
+    ``remove-worker`` (with the tasks the worker was processing, and whether its leaving was
+    ``expected``: retired or closed, not lost). The client's event loop delivers the events; the
+    run's loop takes them with :meth:`events`. A handler of the client's own for that topic is
+    replaced while the run lasts."""
+
+    TOPIC = "all"
+
+    def __init__(self, client) -> None:
+        self.client = client
+        self._queue: queue.SimpleQueue = queue.SimpleQueue()
+        client.subscribe_topic(self.TOPIC, self._queue.put)
+
+    def events(self) -> list[dict]:
+        """The event messages delivered since the last call, oldest first."""
+        out = []
+        while True:
+            try:
+                _, msg = self._queue.get_nowait()
+            except queue.Empty:
+                return out
+            if isinstance(msg, dict):
+                out.append(msg)
+
+    def close(self) -> None:
+        try:
+            self.client.unsubscribe_topic(self.TOPIC)
+        except Exception:   # no scheduler to tell, or the client closed
+            pass
+
+
 class _Run:
     """The state of one run (the client side)."""
 
@@ -206,7 +245,12 @@ class _Run:
         self.settled: set[int] = set()      # finished (before or now), or given up in this run
         self.converged: set[int] = set()
         self.futures: dict = {}             # future -> point index
+        self.point_of_key: dict[str, int] = {}
         self.submitted: set[int] = set()
+        self.workers_at_start = 0
+        self.workers_seen: dict[str, None] = {}     # addresses, in the order they were seen
+        self.lost: list[dict] = []                  # {"worker", "t_s", "points"}
+        self.rerun: dict[int, list[str]] = {}       # point index -> the lost workers it was on
         self.skipped = self.solved = self.failed_now = 0
         self.t_start = None
         self._scan(retry_failed)
@@ -248,6 +292,7 @@ class _Run:
         fut = self.client.submit(solve_point, task, key=f"mphub-sweep-{i}-{p.key[:8]}-{uuid.uuid4().hex[:8]}",
                                  priority=-p.depth, pure=False)
         self.futures[fut] = i
+        self.point_of_key[str(fut.key)] = i
         self.submitted.add(i)
 
     def submit_children(self, i: int, fresh: WarmStart | None) -> None:
@@ -262,6 +307,7 @@ class _Run:
             return
         store.write_point(self.out, p, res)
         self.rows[i] = store.result_row(p, res)
+        self.workers_seen.setdefault(res["worker"])
         self.settled.add(i)
         self.solved += 1
         fresh = None
@@ -282,6 +328,41 @@ class _Run:
         self.submit_children(i, None)
         self.report(i)
 
+    # --- the cluster's workers ------------------------------------------------------------------
+    def on_cluster_event(self, msg: dict) -> None:
+        """Note a worker that joins; report one that is lost (removed, not expected) with the
+        points of this run it had, which the scheduler runs again elsewhere."""
+        worker = msg.get("worker")
+        if worker is None:
+            return
+        if msg.get("action") == "add-worker":
+            self.workers_seen.setdefault(worker)
+        elif msg.get("action") == "remove-worker" and not msg.get("expected"):
+            self.workers_seen.setdefault(worker)
+            running = set(self.futures.values())
+            had = {self.point_of_key.get(str(k)) for k in msg.get("processing-tasks", ())}
+            points = sorted(i for i in had if i in running)
+            elapsed = time.perf_counter() - self.t_start if self.t_start is not None else 0.0
+            self.lost.append({"worker": worker, "t_s": round(elapsed, 3), "points": points})
+            for i in points:
+                self.rerun.setdefault(i, []).append(worker)
+            if self.progress is not None:
+                self.progress({"event": "worker lost", "worker": worker, "points": [self.points[i] for i in points],
+                               "t_s": elapsed})
+
+    def worker_report(self) -> dict:
+        """The workers of this run for ``summary.json``: ``at_start`` (as the start said),
+        ``seen`` (every address that joined, ran a point or was lost), ``lost`` (each worker with
+        the folders of the points it had), ``rerun_points`` (each point run again: its folder,
+        the lost workers it was on and the worker whose result it has, empty if none yet)."""
+        folder = lambda i: self.points[i].folder
+        return {"at_start": self.workers_at_start, "seen": list(self.workers_seen),
+                "lost": [{"worker": e["worker"], "t_s": e["t_s"], "points": [folder(i) for i in e["points"]]}
+                         for e in self.lost],
+                "rerun_points": [{"index": i, "folder": folder(i), "lost_on": list(on),
+                                  "ran_on": self.rows[i]["worker"] if i in self.rows else ""}
+                                 for i, on in sorted(self.rerun.items())]}
+
     # --- progress -----------------------------------------------------------------------------
     def running(self) -> int:
         try:
@@ -300,7 +381,8 @@ class _Run:
         eta = elapsed / self.solved * remaining if self.solved else None
         failed = sum(1 for r in self.rows.values() if not r["converged"])
         self.progress({"event": "point", "row": self.rows[i], "done": len(self.settled), "total": total,
-                       "running": self.running(), "failed": failed, "eta_s": eta})
+                       "running": self.running(), "failed": failed, "eta_s": eta,
+                       "rerun_after": list(self.rerun.get(i, ()))})
 
     # --- the loop -----------------------------------------------------------------------------
     def loop(self, should_stop) -> str:
@@ -310,12 +392,22 @@ class _Run:
         through the client's event loop: with many workers starting on few cores that loop can be
         busy for tens of seconds, and a stop request must not wait for it."""
         self.t_start = time.perf_counter()
+        watch = _ClusterWatch(self.client)
+        try:
+            return self._collect(should_stop, watch)
+        finally:
+            watch.close()
+
+    def _collect(self, should_stop, watch: _ClusterWatch) -> str:
         for i in self.runnable():
             self.submit(i)
         while self.futures:
             if should_stop is not None and should_stop():
                 return "interrupted"
             done = [fut for fut in self.futures if fut.done()]
+            # then the events: all that the scheduler sent before those results are in by now
+            for msg in watch.events():
+                self.on_cluster_event(msg)
             if not done:
                 time.sleep(WAIT_S)
             for fut in done:
@@ -387,9 +479,11 @@ def run_sweep(plan, out, client=None, *, workers: int | None = None, dashboard_a
                 scope.enter_context(_workers_killed_on_stop(cluster, mark, should_stop))
             dashboard = cluster.dashboard_link
         run.client = client
+        if client is not None:
+            run.workers_at_start = (local_workers(workers) if cluster is not None else
+                                    len(client.scheduler_info()["workers"]))
+        n_workers = run.workers_at_start
         if progress is not None:
-            n_workers = (local_workers(workers) if cluster is not None else
-                         len(client.scheduler_info()["workers"]) if client is not None else 0)
             progress({"event": "start", "total": len(plan.points), "skipped": run.skipped,
                       "to_solve": len(plan.points) - run.skipped, "dashboard": dashboard,
                       "scheduler": getattr(getattr(client, "scheduler", None), "address", None),
@@ -411,7 +505,8 @@ def run_sweep(plan, out, client=None, *, workers: int | None = None, dashboard_a
         write_plots(out, plan, df)
     outcome = SweepOutcome(table=df, out=out, solved=run.solved, skipped=run.skipped,
                            failed=int((~df["converged"] & (df["status"] != "pending")).sum()),
-                           pending=int((df["status"] == "pending").sum()), state=state, dashboard=dashboard)
+                           pending=int((df["status"] == "pending").sum()), state=state, dashboard=dashboard,
+                           workers=run.worker_report())
     if progress is not None:
         progress({"event": "end", "outcome": outcome})
     if state == "scheduler lost":
@@ -496,7 +591,8 @@ def _kill(procs: list) -> None:
 def _write_tables(run: _Run, state: str):
     df = store.table(run.plan, run.rows)
     # the summary first: it marks the folder as a sweep's (check_result_folder) from the first moment
-    store.write_summary(run.out, run.plan, df, state, {"solved_this_run": run.solved, "skipped_this_run": run.skipped})
+    store.write_summary(run.out, run.plan, df, state, {"solved_this_run": run.solved, "skipped_this_run": run.skipped,
+                                                       "workers": run.worker_report()})
     store.write_table(run.out, df)
     return df
 

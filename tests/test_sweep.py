@@ -228,38 +228,73 @@ def test_a_point_that_fails_is_recorded_with_its_status_and_the_sweep_goes_on(tm
     assert json.loads((tmp_path / "out" / "summary.json").read_text())["not_converged"] == 3
 
 
-def _die_while_solving(note: str, dask_worker=None) -> None:
-    """Run on a worker (``Client.run``, in its event loop while its task thread solves): if a
-    point is executing there, write its key and the worker's address to ``note`` and SIGKILL the
-    worker process at once, so that point cannot have finished on it."""
-    keys = [ts.key for ts in dask_worker.state.executing if str(ts.key).startswith("mphub-sweep-")]
-    if keys:
-        Path(note).write_text(json.dumps({"key": keys[0], "worker": dask_worker.address}))
+class _DieOnFirstPoint(distributed.WorkerPlugin):
+    """On every worker: the first sweep point of the cluster to start executing kills its worker
+    (SIGKILL, in the worker's event loop as the task enters ``executing``, before the task's
+    thread is given it: the point cannot finish there). Which worker that is, and its point's
+    key, go to ``note``; the claim of ``note`` (created exclusively) makes it one kill in all,
+    also on the worker the nanny starts in the killed one's place."""
+
+    def __init__(self, note: str) -> None:
+        self.note = note
+
+    def setup(self, worker) -> None:
+        self.worker = worker
+
+    def transition(self, key, start, finish, **kwargs) -> None:
+        if finish != "executing" or not str(key).startswith("mphub-sweep-"):
+            return
+        try:
+            fd = os.open(self.note + ".claim", os.O_CREAT | os.O_EXCL | os.O_WRONLY)
+        except FileExistsError:          # a point has killed its worker already
+            return
+        os.close(fd)
+        from mphub_sym.atomic import atomic_write_text
+        atomic_write_text(self.note, json.dumps({"key": str(key), "worker": self.worker.address}))
         os.kill(os.getpid(), signal.SIGKILL)
 
 
-def test_killed_worker_has_its_point_run_again_on_another_worker(tmp_path):
-    spec = {"tracks": ["handling_track"], "step_m": STEP, "vary": {"Cl": [0.9, 1.0, 1.1]}}
+def test_killed_worker_has_its_point_run_again_and_the_sweep_says_which_and_where(tmp_path):
+    """A worker dies as its point starts (no sleep, no polling: :class:`_DieOnFirstPoint`); the
+    point runs again on another worker, and the progress (a ``worker lost`` event, the point's
+    ``rerun_after``), the printed lines and ``summary.json`` name the point, the lost worker
+    and where the point ran."""
+    from mphub_sym.cli.sweep import _printer
+    spec = {"tracks": [TRACK], "step_m": STEP, "vary": {"Cl": [0.9, 1.0, 1.1]}}
     note = tmp_path / "killed.json"
+    events = []
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
                                   dashboard_address="127.0.0.1:0") as cluster, distributed.Client(cluster) as c:
-        result = {}
-        runner = threading.Thread(target=lambda: result.update(df=ocp.sweep(spec, c, out=tmp_path / "out",
-                                                                            plots=False)))
-        runner.start()
-
-        def killed() -> bool:   # the first worker found solving a point dies in the middle of it
-            c.run(_die_while_solving, str(note), on_error="return")   # the killed worker's: an error
-            return note.exists()
-
-        _wait_for(killed, "a worker killed while it solves a point", every=0.01)
-        runner.join(timeout=DEADLINE_S)
-        assert not runner.is_alive()
+        c.register_plugin(_DieOnFirstPoint(str(note)))
+        df = ocp.sweep(spec, c, out=tmp_path / "out", plots=False, progress=events.append)
     killed = json.loads(note.read_text())
     index = int(killed["key"].split("-")[2])     # mphub-sweep-<index>-...
-    df = result["df"]
     assert df["converged"].all() and len(df) == 3
-    assert df.loc[index, "worker"] != killed["worker"]    # run again elsewhere
+    ran_on = df.loc[index, "worker"]
+    assert ran_on != killed["worker"]            # run again elsewhere
+    lost = [e for e in events if e["event"] == "worker lost"]
+    assert [(e["worker"], [p.index for p in e["points"]]) for e in lost] == [(killed["worker"], [index])]
+    reruns = {e["row"]["folder"]: e["rerun_after"] for e in events if e["event"] == "point"}
+    folder = df.loc[index, "folder"]
+    assert reruns == {f: ([killed["worker"]] if f == folder else []) for f in df["folder"]}
+    summary = json.loads((tmp_path / "out" / "summary.json").read_text())["workers"]
+    assert summary["at_start"] == 2 and killed["worker"] in summary["seen"] and ran_on in summary["seen"]
+    assert [(e["worker"], e["points"]) for e in summary["lost"]] == [(killed["worker"], [folder])]
+    assert summary["rerun_points"] == [{"index": index, "folder": folder, "lost_on": [killed["worker"]],
+                                        "ran_on": ran_on}]
+    # what the command prints of it: the lost worker with its point, the point's line where it ran
+    lines = []
+    printer = _printer(False, ("Cl",))
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr("mphub_sym.cli.sweep.say", lines.append)
+        mp.setattr("mphub_sym.cli.sweep.warn", lines.append)
+        for e in events:
+            if e["event"] in ("worker lost", "point"):
+                printer(e)
+    cl = df.loc[index, "Cl"]
+    assert f"lost worker {killed['worker']}" in lines[0] and f"point {index} ({TRACK} Cl={cl:g})" in lines[0]
+    again = [ln for ln in lines if "run again: lost on" in ln]
+    assert len(again) == 1 and f"Cl={cl:g}" in again[0] and f"on {ran_on} (run again: lost on {killed['worker']})" in again[0]
 
 
 def _run_cli(args, **kw):

@@ -143,15 +143,24 @@ def _printer(quiet: bool, names):
             if ev["to_solve"] and not ev["dashboard"] and ev["workers"] == 0:
                 warn("mphub sweep: the scheduler has no workers yet; the points wait for them (start some with "
                      "dask worker)")
+        elif ev["event"] == "worker lost":
+            had = ", ".join(f"point {p.index} ({_point_label(p.track, p.values, names)})" for p in ev["points"])
+            warn(f"mphub sweep: lost worker {ev['worker']} after {_fmt_s(ev['t_s'])}"
+                 + (f" while it had {had}: run again on another worker" if had else " (it had no point)"))
         elif ev["event"] == "point" and not quiet:
             r = ev["row"]
-            values = " ".join(f"{n}={r[n]:g}" for n in names)
             lap = f"lap {r['lap_time_s']:.3f} s" if r["lap_time_s"] == r["lap_time_s"] else "no lap"
             it = f"{r['iterations']} it ({r['warm_start']})" if r["warm_start"] else ""
-            say(f"[{ev['done']:>{len(str(ev['total']))}}/{ev['total']}] {r['track']} {values}: {lap}  {r['status']}  "
-                f"{it}  on {r['worker'] or '-'}  | running {ev['running']}, failed {ev['failed']}, "
+            again = (f" (run again: lost on {', '.join(ev['rerun_after'])})" if ev.get("rerun_after") else "")
+            say(f"[{ev['done']:>{len(str(ev['total']))}}/{ev['total']}] {_point_label(r['track'], r, names)}: {lap}  "
+                f"{r['status']}  {it}  on {r['worker'] or '-'}{again}  | running {ev['running']}, failed {ev['failed']}, "
                 f"ETA {_fmt_s(ev['eta_s'])}")
     return progress
+
+
+def _point_label(track: str, values, names) -> str:
+    """``track name=value ...`` of a point (``values`` by parameter name)."""
+    return " ".join([track] + [f"{n}={values[n]:g}" for n in names])
 
 
 def _dashboard_note() -> str:
@@ -167,6 +176,12 @@ def _report(outcome, t0: float, wrote_plots: bool) -> None:
     say(f"solved {outcome.solved}, skipped {outcome.skipped} finished before, not converged {outcome.failed}, "
         f"pending {outcome.pending}; median iterations cold {fmt(med['cold'])}, warm {fmt(med['warm'])}{ratio}; "
         f"wall {time.perf_counter() - t0:.1f} s")
+    lost = outcome.workers.get("lost", [])
+    if lost:
+        rerun = outcome.workers["rerun_points"]
+        where = "; ".join(f"point {r['index']} ran again on {r['ran_on'] or '- (not finished)'}" for r in rerun)
+        say(f"workers: {outcome.workers['at_start']} at the start, {len(outcome.workers['seen'])} in all, "
+            f"{len(lost)} lost ({', '.join(e['worker'] for e in lost)})" + (f"; {where}" if where else ""))
     plots = ", plots/" if wrote_plots and outcome.state == "finished" else ""
     say(f"wrote sweep.csv, sweep.json, summary.json, points/{plots} to {outcome.out}")
 
