@@ -444,7 +444,12 @@ def run_sweep(plan, out, client=None, *, workers: int | None = None, dashboard_a
         per core by default, one thread each, dashboard at ``dashboard_address``) and closes it at
         the end.
     retry_failed : solve again the finished points that did not converge.
-    progress : callable receiving ``{"event": "start" | "point" | "end", ...}`` dicts.
+    progress : callable receiving ``{"event": "start" | "point" | "worker lost" | "end", ...}``
+        dicts: ``start`` with the counts and the ``workers`` at the start; ``point`` with its
+        ``row``, the counts, the ETA and ``rerun_after`` (the lost workers the point was on, empty
+        unless it ran again); ``worker lost`` with the ``worker``, the ``points``
+        (:class:`~ocp.sweep_spec.SweepPoint`) it had and the time ``t_s`` into the run; ``end``
+        with the :class:`SweepOutcome`.
     should_stop : callable checked every :data:`WAIT_S` s; when true the run stops: queued and
         running points are cancelled (their folders are not written), the table is written.
     compile : solve each point's NLP in compiled C (cached); else in CasADi's virtual machine. For
