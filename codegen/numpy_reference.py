@@ -17,6 +17,7 @@ import numpy as np
 from mphub_sym.car import N_LOAD_ITER
 from mphub_sym.integrate import DT
 from mphub_sym.params import CarParams
+from mphub_sym.powertrain import SPLIT_BLEND_N
 
 __all__ = ["car_rhs", "car_step", "car_rollout"]
 
@@ -54,6 +55,12 @@ def car_rhs(x: np.ndarray, u: np.ndarray, p: CarParams) -> np.ndarray:
     drive_cap, brake_cap = _pedal_totals(vx, p)
     drive_share = _axle_shares(p.drive_split_f)
     brake_share = _axle_shares(p.brake_split_f)
+    # a limited powertrain's or brake's net force, split by a front share that blends from the
+    # brake split to the drive split through 0 over SPLIT_BLEND_N
+    net = (max(thr, 0.0) * drive_cap if np.isfinite(drive_cap) else 0.0) + (
+        min(thr, 0.0) * brake_cap if np.isfinite(brake_cap) else 0.0)
+    d, b = p.drive_split_f, p.brake_split_f
+    net_split = net * _axle_shares(0.5 * ((d + b) + (d - b) * np.tanh(net / SPLIT_BLEND_N)))
 
     def mu_eff(Fz):
         return np.maximum(0.0, p.mu * (1 - p.k_load * (Fz / p.Fz0 - 1)))
@@ -73,12 +80,11 @@ def car_rhs(x: np.ndarray, u: np.ndarray, p: CarParams) -> np.ndarray:
         Fy = D * np.sin(C * np.arctan(Ba - E * (Ba - np.arctan(Ba))))
         Fy = np.where(_FRONT, Fy, Fy * (1 - p.hb_lat_loss * hb))
         headroom = np.sqrt(np.maximum(0.0, R * R - Fy * Fy))
-        cap_d = headroom * (drive_share > 0) if np.isinf(drive_cap) else drive_cap * drive_share
-        cap_b = headroom * (brake_share > 0) if np.isinf(brake_cap) else brake_cap * brake_share
+        drive = max(thr, 0.0) * headroom * (drive_share > 0) if np.isinf(drive_cap) else np.maximum(net_split, 0.0)
+        brake = min(thr, 0.0) * headroom * (brake_share > 0) if np.isinf(brake_cap) else np.minimum(net_split, 0.0)
         rolling = p.c_roll * Fz * min(max(vx / p.vx_min_slip, -1.0), 1.0)
         # the pedal's force, with the rolling resistance, within the headroom
-        pedal = (np.minimum(max(thr, 0.0) * cap_d, headroom + rolling)
-                 + np.maximum(min(thr, 0.0) * cap_b, rolling - headroom))
+        pedal = np.minimum(drive, headroom + rolling) + np.maximum(brake, rolling - headroom)
         Fx = np.where(_FRONT, pedal, (1 - hb) * pedal - np.sign(vx) * hb * R) - rolling
         resultant = np.hypot(Fx, Fy)
         scale = np.where(resultant > R, R / np.maximum(resultant, 1e-300), 1.0)

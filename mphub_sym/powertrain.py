@@ -7,7 +7,9 @@ ordered ``[FL, FR, RL, RR]``.
 * ``thr > 0`` is the accelerator: a share of the drive force the powertrain gives at this speed,
   :func:`drive_force_limit` ``min(F_drive_max, P_max / v)`` (none above ``v_max``: the rev
   limiter), split by ``drive_split_f``.
-* ``thr < 0`` is the brake pedal: a share of ``F_brake_max``, split by ``brake_split_f``. It pushes
+* ``thr < 0`` is the brake pedal: a share of ``F_brake_max``, split by ``brake_split_f``. (The
+  split is a smooth function of the net pedal force, :func:`front_share`, the same in the
+  lap-time problem, whose drive and brake forces act through their net.) It pushes
   backwards (towards -x) whichever way the car rolls, as the seed application's throttle does
   (the demo's driver layer turns the brake key into the sign that opposes the motion).
 * An unlimited powertrain or brake (``P_max = F_drive_max = inf``, ``F_brake_max = inf``) has no
@@ -31,7 +33,8 @@ import casadi as ca
 
 from .tyre import friction_headroom
 
-__all__ = ["UNLIMITED_N", "UNLIMITED_W", "axle_shares", "power_limited_force", "drive_force_limit", "rolling_resistance", "pedal_capacities",
+__all__ = ["UNLIMITED_N", "UNLIMITED_W", "SPLIT_BLEND_N", "axle_shares", "front_share", "pedal_split",
+           "power_limited_force", "drive_force_limit", "rolling_resistance", "pedal_requests",
            "pedal_forces", "friction_limit", "actuator_forces", "requested_forces", "pedals_of_forces"]
 
 UNLIMITED_N = 1e12
@@ -72,31 +75,63 @@ def rolling_resistance(Fz, vx, p):
     return p.c_roll * Fz * ca.fmin(ca.fmax(vx / p.vx_min_slip, -1), 1)
 
 
-def _pedal_capacity(total, shares, H):
-    """Per-wheel force of a full pedal before the tyre limit: ``total`` times each wheel's share,
-    or (``total`` unlimited) the headroom ``H`` of each wheel with a share."""
+SPLIT_BLEND_N = 700.0
+"""Net pedal force (N) over which the front share passes from the brake split to the drive split
+(:func:`front_share`): the share is within 1 % of the drive (brake) split's beyond +-1.9 kN,
+about 0.15 g of braking for a 1.2 t car. Narrower blends cost the lap-time problem iterations
+(docs/model.md has the measurements)."""
+
+
+def front_share(F_net, p):
+    """The front axle's share of a net pedal force ``F_net`` (N, > 0 drives, < 0 brakes):
+    ``drive_split_f`` when driving, ``brake_split_f`` when braking, blended smoothly through 0,
+    ``((d + b) + (d - b) tanh(F_net / SPLIT_BLEND_N)) / 2``. A function of the net force alone, so
+    that the lap-time problem's drive and brake forces, and the one pedal that asks for their net,
+    give the same wheel forces."""
+    d, b = p.drive_split_f, p.brake_split_f
+    return 0.5 * ((d + b) + (d - b) * ca.tanh(F_net / SPLIT_BLEND_N))
+
+
+def pedal_split(F_net, p):
+    """Per-wheel shares of a net pedal force ``F_net`` (N): ``F_net`` times :func:`axle_shares` of
+    :func:`front_share`."""
+    return [F_net * share for share in axle_shares(front_share(F_net, p))]
+
+
+def _headroom_pedal(pedal, total, shares, H):
+    """Per-wheel force of the pedal share ``pedal`` of an unlimited ``total`` (N): the pedal times
+    the headroom ``H`` of each wheel with a share (the seed application's throttle); 0 where the
+    total is limited."""
     unlimited = total >= UNLIMITED_N
-    return [ca.if_else(unlimited, ca.if_else(shares[i] > 0, H[i], 0), total * shares[i]) for i in range(4)]
+    return [ca.if_else(unlimited, ca.if_else(shares[i] > 0, pedal * H[i], 0), 0) for i in range(4)]
 
 
-def pedal_capacities(vx, H, p):
-    """Per-wheel ``(drive, brake)`` forces (N, >= 0) of a full accelerator and a full brake pedal
-    before the tyre limit, given each wheel's headroom ``H`` (N)."""
-    drive = _pedal_capacity(drive_force_limit(vx, p), axle_shares(p.drive_split_f), H)
-    brake = _pedal_capacity(ca.fmin(p.F_brake_max, UNLIMITED_N), axle_shares(p.brake_split_f), H)
-    return drive, brake
+def pedal_requests(thr, vx, H, p):
+    """Per-wheel ``(drive, brake)`` requests (N, drive >= 0 >= brake) of the pedal ``thr`` in
+    [-1, 1] before the tyre limit, given each wheel's headroom ``H`` (N).
+
+    A limited powertrain or brake gives the net force ``thr min(F_drive_max, P_max / v)`` or
+    ``thr F_brake_max``, split by :func:`pedal_split`; an unlimited one a share of the headroom of
+    each wheel its split drives or brakes."""
+    thr = ca.fmin(ca.fmax(thr, -1), 1)
+    on, off = ca.fmax(thr, 0), ca.fmin(thr, 0)
+    drive_total, brake_total = drive_force_limit(vx, p), ca.fmin(p.F_brake_max, UNLIMITED_N)
+    net = (ca.if_else(drive_total < UNLIMITED_N, on * drive_total, 0)
+           + ca.if_else(brake_total < UNLIMITED_N, off * brake_total, 0))
+    limited = pedal_split(net, p)
+    drive = _headroom_pedal(on, drive_total, axle_shares(p.drive_split_f), H)
+    brake = _headroom_pedal(off, brake_total, axle_shares(p.brake_split_f), H)
+    return ([ca.fmax(limited[i], 0) + drive[i] for i in range(4)],
+            [ca.fmin(limited[i], 0) + brake[i] for i in range(4)])
 
 
 def pedal_forces(thr, vx, H, p, resistance=(0, 0, 0, 0)):
     """Per-wheel longitudinal force (N) of the pedal ``thr`` in [-1, 1] (clipped), each limited so
     that with the wheel's rolling resistance ``resistance`` (N, subtracted afterwards) it stays
-    within its headroom ``H``: ``min(thr C_drive, H + resistance)`` for ``thr > 0``,
-    ``max(thr C_brake, resistance - H)`` for ``thr < 0``, with the capacities of
-    :func:`pedal_capacities`."""
-    thr = ca.fmin(ca.fmax(thr, -1), 1)
-    drive, brake = pedal_capacities(vx, H, p)
-    on, off = ca.fmax(thr, 0), ca.fmin(thr, 0)
-    return [ca.fmin(on * drive[i], H[i] + resistance[i]) + ca.fmax(off * brake[i], resistance[i] - H[i])
+    within its headroom ``H``: ``min(drive, H + resistance) + max(brake, resistance - H)`` of the
+    requests of :func:`pedal_requests`."""
+    drive, brake = pedal_requests(thr, vx, H, p)
+    return [ca.fmin(drive[i], H[i] + resistance[i]) + ca.fmax(brake[i], resistance[i] - H[i])
             for i in range(4)]
 
 
@@ -141,13 +176,11 @@ def actuator_forces(utilisation, D, R, Fz, vx, thr, hb, p):
 
 
 def requested_forces(F_drive, F_brake, Fz, vx, p):
-    """The lap-time problem's wheel forces: per-wheel ``Fx`` (N) of total drive and brake forces
-    ``F_drive, F_brake >= 0`` split by :func:`axle_shares`, minus :func:`rolling_resistance`. Its
-    friction ellipse, force bounds and power row keep them where :func:`actuator_forces` gives
-    the same forces for the pedal :func:`pedals_of_forces` wherever one of the two is 0 (one
-    pedal), and wherever the two splits are equal (then only the net force acts)."""
-    drive, brake = axle_shares(p.drive_split_f), axle_shares(p.brake_split_f)
-    return [drive[i] * F_drive - brake[i] * F_brake - rolling_resistance(Fz[i], vx, p) for i in range(4)]
+    """The lap-time problem's wheel forces: per-wheel ``Fx`` (N) of the net force
+    ``F_drive - F_brake`` (drive and brake forces >= 0) split by :func:`pedal_split`, minus
+    :func:`rolling_resistance`. Its friction ellipse, force bounds and power row keep them where
+    :func:`actuator_forces` gives the same forces for the pedal :func:`pedals_of_forces`."""
+    return [f - rolling_resistance(Fz[i], vx, p) for i, f in enumerate(pedal_split(F_drive - F_brake, p))]
 
 
 def pedals_of_forces(F_drive, F_brake, vx, p):

@@ -22,10 +22,11 @@ REFERENCE_LAP_S = 60.139120
 machine (recorded 2026-12-19 with the one actuator layer, the wheel-lift rows and the smooth inner
 friction ellipse; 60.125051 before; CasADi 3.8.2, IPOPT 3.14, MUMPS 5.8)."""
 LIMITED_STEP_M = 3.0
-LIMITED_LAP_S = 68.617148
+LIMITED_LAP_S = 68.624804
 """tum-racecar with limits that bind (:func:`limited_tum_racecar`) on the default circuit at 3 m,
-compiled (recorded 2026-12-19, same versions; 68.593147 before the full yaw moment and the
-wheel-lift rows)."""
+compiled (recorded 2026-12-20, same versions, with the split blended through coasting; 68.617148
+with separate drive and brake splits, 68.593147 before the full yaw moment and the wheel-lift
+rows)."""
 REGRESSION_REL = 1e-5
 """The regression laps are the converged optimum to IPOPT's tolerance 1e-6: they may change only
 with the model (``mphub_sym``'s relations, ``ocp.problem``), the transcription (degree, step,
@@ -83,8 +84,9 @@ def test_a_lifted_wheel_gives_finite_ellipse_terms():
     assert Fz[0] == 0 and Fz[2] == 0                       # FL and RL lifted
     for name in ("dz_ds", "dt_ds", "grip2", "fx", "headroom", "alpha", "lt_residual", "a"):
         assert np.all(np.isfinite(np.array(out[name]))), name
-    # front-left: brake share 0.6 / 2 of 3000 N, no rolling resistance without load
-    assert float(out["fx"][0]) == pytest.approx(-0.3 * 3000.0 / D_FLOOR_N)
+    # front-left: half the brakes' front share 0.3 + 0.3 tanh(3000 / 700) = 0.3 + 0.3 * 0.99962119
+    # of 3000 N, no rolling resistance without load
+    assert float(out["fx"][0]) == pytest.approx(-899.8295346505573 / D_FLOOR_N)
     assert float(out["fx"][0]) == pytest.approx(Fx[0] / D_FLOOR_N)
 
 

@@ -20,13 +20,16 @@ REL = 1e-12
 # TUM's car (tum_racecar): m = 1200 kg, Iz = 1200 kg m^2, a = 1.6, b = 1.4, h = 0.38 m, tracks 1.6 m,
 # tyres B = 10, C = 2.5, E = 1 (peak force D = Fz (1 - Fz / 30000)), ellipse radius mu (1 + k) Fz = Fz
 # (ellipse_load_sensitivity = 0), aero 0.75 v^2 drag, 1.2 v^2 downforce (37.5 % front), rear-wheel
-# drive, brakes 60 % front, rolling resistance 0.013 Fz, P_max = 230 kW.
+# drive, brakes on the rear here (CAR: so the front share of any net force is 0; its blend from the
+# drive to the brake split has its own hand test in test_references.py), rolling resistance 0.013 Fz,
+# P_max = 230 kW.
 # State: vx = 25, vy = 0.3 m/s, r = 0.35 rad/s, n = 1.5 m, xi = 0.05 rad on kappa = 0.02 1/m;
 # controls delta = 0.06 rad, F_drive = 4000 N, F_brake = 0; loads set by ax = 2, ay = 8 m/s^2.
 Z = [25.0, 0.3, 0.35, 1.5, 0.05]
 U = [0.06, 4000.0, 0.0]
 A_LT = [2.0, 8.0]
 KAPPA = 0.02
+CAR = tum_racecar().replace(brake_split_f=0.0)
 HAND = {
     # loads: axles 5493.6 + 281.2905 - 1200 * 2 * 0.38 / 3 (= 304) front, 6278.4 + 468.8175 + 304 rear,
     # 1140 N lateral transfer a side
@@ -65,7 +68,7 @@ def test_time_per_distance_at_an_offset_slipping_state_matches_hand_value():
 
 
 def test_lap_model_outputs_at_one_state_match_hand_values():
-    out = ocp.lap_model("exact")(z=Z, u=U, a_lt=A_LT, kappa=KAPPA, p=tum_racecar().vector())
+    out = ocp.lap_model("exact")(z=Z, u=U, a_lt=A_LT, kappa=KAPPA, p=CAR.vector())
     for key in ("dz_ds", "dt_ds", "grip2", "fx", "headroom", "alpha", "lt_residual", "a"):
         assert np.array(out[key]).ravel() == pytest.approx(np.atleast_1d(HAND[key]), rel=REL, abs=1e-15), key
 
@@ -74,7 +77,7 @@ def test_lap_model_outputs_at_one_state_match_hand_values():
 def interval_rows():
     """Every interval of the default track (20 m steps, TUM's car) at the hand state: the NLP's
     constraint rows by name, one column per interval (the collocation points all at the state)."""
-    problem = ocp.LapProblem(ocp.default_track(), tum_racecar())
+    problem = ocp.LapProblem(ocp.default_track(), CAR)
     transcription = RadauCollocation(step_m=20.0, compile=False)
     nlp = transcription.build(problem)
     Sz, Su, Sa = transcription.scales(problem)

@@ -163,34 +163,30 @@ def tum_lap():
 
 
 def test_a_solved_laps_controls_as_pedals_give_the_laps_wheel_forces_back(tum_lap):
-    """At every collocation point of an interval that uses one pedal, the lap's per-wheel forces
-    (the lap-time layer, drive and brake forces) equal the time-domain car's (car_step's force
-    layer) under the pedal of those forces. (The lap-time problem still lets tum-racecar drive and
-    brake at once on a few intervals, where its brake split differs from its drive split: no single
-    pedal gives those; see docs/model.md.)"""
+    """At every collocation point, the lap's per-wheel forces (the lap-time layer, drive and brake
+    forces) equal the time-domain car's (car_step's force layer) under the pedal of their net
+    force, also where the lap drives and brakes at once (tum-racecar's splits differ)."""
     assert tum_lap.success and tum_lap.max_violation <= 1e-9, (tum_lap.status, tum_lap.max_violation)
     sol, car = tum_lap.nlp, CARS["tum-racecar"]
     N, d = sol.s.size, sol.degree
     Z = np.concatenate([sol.zc[:, :, j] for j in range(d - 1)] + [np.roll(sol.z, -1, axis=1)], axis=1)
-    one = np.tile(np.minimum(sol.u[1], sol.u[2]) <= 1e-6, d)
-    assert one.mean() > 0.25
-    U = np.tile(sol.u, (1, d))[:, one]
-    Z = Z[:, one]
-    A = np.concatenate([sol.a_lt[:, :, j] for j in range(d)], axis=1)[:, one]
+    U = np.tile(sol.u, (1, d))
+    A = np.concatenate([sol.a_lt[:, :, j] for j in range(d)], axis=1)
     X = np.vstack([np.zeros((3, Z.shape[1])), Z[:3]])
     n = X.shape[1]
     P = np.tile(car.vector()[:, None], (1, n))
-    lap = registry.car_ocp_forces().map(n)(x=X, u=U, a_lt=A, p=P)
-    thr = np.array([float(pedals_of_forces(U[1, k], U[2, k], X[3, k], car)) for k in range(n)])
-    assert np.abs(thr).max() <= 1 + 1e-9
-    pedal = np.vstack([U[0], np.clip(thr, -1, 1), np.zeros(n)])
-    drive = registry.car_forces().map(n)(x=X, u=pedal, a_lt=A, p=P)
-    for key in ("Fx", "Fy", "Fz"):
-        a, b = np.array(drive[key]), np.array(lap[key])
+    for both in (0.0, 500.0):   # the lap's controls, and 500 N more of both (the same net force)
+        Ub = U + np.array([[0.0], [both], [both]])
+        lap = registry.car_ocp_forces().map(n)(x=X, u=Ub, a_lt=A, p=P)
+        thr = np.array([float(pedals_of_forces(Ub[1, k], Ub[2, k], X[3, k], car)) for k in range(n)])
+        assert np.abs(thr).max() <= 1 + 1e-9
+        pedal = np.vstack([U[0], np.clip(thr, -1, 1), np.zeros(n)])
+        drive = registry.car_forces().map(n)(x=X, u=pedal, a_lt=A, p=P)
         scale = np.abs(np.array(lap["R"])).max()
-        assert np.abs(a - b).max() <= 1e-9 * scale, key
-    # and the body derivative with it
-    np.testing.assert_allclose(np.array(drive["xdot"]), np.array(lap["xdot"]), rtol=0, atol=1e-9 * 50)
+        for key in ("Fx", "Fy", "Fz"):
+            assert np.abs(np.array(drive[key]) - np.array(lap[key])).max() <= 1e-9 * scale, (key, both)
+        # and the body derivative with it
+        np.testing.assert_allclose(np.array(drive["xdot"]), np.array(lap["xdot"]), rtol=0, atol=1e-9 * 50)
 
 
 def test_every_wheel_of_a_solved_lap_stays_on_the_ground(tum_lap):

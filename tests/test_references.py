@@ -26,7 +26,7 @@ from mphub_sym import registry, verify
 from mphub_sym.aero import downforce, downforce_split, drag_force
 from mphub_sym.bridge_reference import fryba_dynamic_amplification
 from mphub_sym.car import double_track, ocp_forces, static_axle_loads, steer_track_yaw_moment, wheel_loads
-from mphub_sym.powertrain import actuator_forces, requested_forces
+from mphub_sym.powertrain import actuator_forces, front_share, requested_forces
 from mphub_sym.integrate import rk4
 from mphub_sym.tyre import (ellipse_radius, friction_headroom, magic_formula, magic_formula_shape,
                             mu_effective, peak_force, peak_slip_angle)
@@ -143,7 +143,8 @@ def test_static_axle_loads_match_m_g_b_over_L_and_m_g_a_over_L():
 # Car (tum_racecar): m = 1200 kg, Iz = 1200 kg m^2, a = 1.6, b = 1.4 (L = 3), h = 0.38, tracks 1.6 m,
 # tyres B = 10, C = 2.5, E = 1, mu = 0.8, k = 0.25, Fz0 = 6000 N (so D = Fz (1 - Fz / 30000)),
 # 1/2 rho Cd A = 0.75, 1/2 rho Cl A = 1.2, aero balance 0.375, front share of lateral transfer 0.5,
-# brakes 60 % front, rear-wheel drive, rolling resistance 0.013.
+# brakes 60 % front, rear-wheel drive (the front share blended between them over 700 N of net force),
+# rolling resistance 0.013.
 # State vx = 25, vy = 0.3 m/s, r = 0.35 rad/s; delta = 0.06 rad, F_drive = 0, F_brake = 6000 N;
 # loads at ax = -5, ay = 8 m/s^2.
 STATE_A = {"x": [0.0, 0.0, 0.0, 25.0, 0.3, 0.35], "u": [0.06, 0.0, 6000.0], "a_lt": (-5.0, 8.0)}
@@ -158,17 +159,18 @@ HAND_A = {
     "D": [1976.577806941748, 3759.9261289417477, 1739.079903397448, 3564.051373397448],
     # Fy = D sin(2.5 atan(atan(10 alpha)))  (E = 1)
     "Fy": [1125.1670783415705, 2192.551338502667, 330.82526495540327, 663.2613832235376],
-    # Fx = -(0.3, 0.3, 0.2, 0.2) * 6000 - 0.013 Fz
-    "Fx": [-1827.65678825, -1857.29678825, -1224.09691375, -1253.73691375],
+    # Fx = -(f, f, 1 - f, 1 - f) / 2 * 6000 - 0.013 Fz, the brakes' front share f = 0.3 + 0.3 tanh(60 / 7)
+    # = 0.5999999784670776 (the blend from the drive split 0 to the brake split 0.6 over 700 N)
+    "Fx": [-1827.656723651233, -1857.296723651233, -1224.0969783487672, -1253.736978348767],
     # ax = (sum of body-frame x forces - drag) / m, ay = sum of body-frame y forces / m, the front
     # wheels' (Fx, Fy) turned by delta
-    "ax": -5.686541804869235, "ay": 3.4040586525734424,
-    # sum of r x F over the wheels at (1.6, +-0.8), (-1.4, +-0.8): 3454.9476278473585 N m (the full
+    "ax": -5.686541805062974, "ay": 3.4040586590294435,
+    # sum of r x F over the wheels at (1.6, +-0.8), (-1.4, +-0.8): 3454.9476402428813 N m (the full
     # moment, steer_track_yaw = 1); without the steer-track term 0.8 (Fy_FL - Fy_FR) sin 0.06 =
-    # -51.203709353885735 N m it would be 3506.151337201244 N m
-    "Mz": 3454.9476278473585, "Mz_seed": 3506.151337201244,
-    # vx' = ax + vy r, vy' = ay - vx r, r' = Mz / Iz = 3454.9476278473585 / 1200
-    "xdot": [-5.581541804869235, -5.345941347426558, 2.879123023206132],
+    # -51.203709353885735 N m it would be 3506.151349596767 N m
+    "Mz": 3454.9476402428813, "Mz_seed": 3506.151349596767,
+    # vx' = ax + vy r, vy' = ay - vx r, r' = Mz / Iz = 3454.9476402428813 / 1200
+    "xdot": [-5.581541805062973, -5.3459413409705565, 2.8791230335357345],
 }
 
 
@@ -239,13 +241,24 @@ def test_demo_layer_loads_forces_and_yaw_moment_with_handbrake_match_hand_values
     assert float(w.Mz + steer_track_yaw_moment(w.Fy, STATE_B["u"][0], car)) == pytest.approx(HAND_B["Mz_full"], rel=REL)
 
 
-def test_lap_time_layer_fx_splits_drive_and_brake_per_axle_less_rolling_resistance():
+def test_lap_time_layer_fx_splits_the_net_force_per_axle_less_rolling_resistance():
     """drive_split_f = 0.3, brake_split_f = 0.6, c_roll = 0.015; F_drive = 2000 N, F_brake = 500 N,
-    Fz = [3000, 3500, 2800, 3300] N: Fx = [0.15 * 2000 - 0.3 * 500 - 45, 300 - 150 - 52.5,
-    0.35 * 2000 - 0.2 * 500 - 42, 700 - 100 - 49.5] = [105, 97.5, 558, 550.5] N."""
+    Fz = [3000, 3500, 2800, 3300] N: the net 1500 N drives, front share f = 0.45 - 0.15 tanh(15 / 7)
+    = 0.3040730750831233 (tanh = 0.972846), Fx = [f / 2 * 1500 - 45, f / 2 * 1500 - 52.5,
+    (1 - f) / 2 * 1500 - 42, (1 - f) / 2 * 1500 - 49.5]."""
     car = ms.seed_car().replace(drive_split_f=0.3, brake_split_f=0.6, c_roll=0.015)
     Fx = requested_forces(2000.0, 500.0, [3000.0, 3500.0, 2800.0, 3300.0], 20.0, car)
-    assert floats(Fx) == pytest.approx([105.0, 97.5, 558.0, 550.5], rel=REL)
+    assert floats(Fx) == pytest.approx(
+        [183.0548063123425, 175.5548063123425, 479.9451936876575, 472.4451936876575], rel=REL)
+
+
+def test_the_front_share_blends_from_the_brake_to_the_drive_split_through_zero_net_force():
+    """drive_split_f = 0.3, brake_split_f = 0.6, blend over 700 N: at a net 50 N, front share
+    = 0.45 - 0.15 tanh(1 / 14) = 0.45 - 0.15 * 0.07130734166794317 = 0.4393038987498085; at -50 N,
+    0.4606961012501915; at 0, the mean 0.45; at -5 kN 0.45 + 0.15 tanh(50 / 7) = 0.5999998125."""
+    car = ms.seed_car().replace(drive_split_f=0.3, brake_split_f=0.6)
+    assert [float(front_share(F, car)) for F in (50.0, -50.0, 0.0, -5000.0)] == pytest.approx(
+        [0.4393038987498085, 0.4606961012501915, 0.45, 0.5999998125376318], rel=REL)
 
 
 def test_handbrake_on_a_reversing_car_pushes_forwards_and_cuts_rear_grip_within_the_friction_circle():

@@ -22,8 +22,10 @@ from ocp.sensitivities import SCHEMA, sensitivities
 
 sens_mod = importlib.import_module("ocp.sensitivities")      # the module (ocp.sensitivities is also the function)
 
-FD_REL = 1e-3
-"""Relative step of the finite differences."""
+FD_REL = 1e-4
+"""Relative step of the finite differences. (At 1e-3 the truncation error of the central
+difference reaches 3e-3 of dT/dm on the short lap, where the drive/brake split's blend through
+coasting bends the lap time; at 1e-4 and 1e-5 the difference agrees with dT/dm to 4e-6 and 1e-7.)"""
 FD_TOL = 1e-9
 """IPOPT tolerance of the base and the re-solved laps."""
 TIGHT_REL, TIGHT_PER_PERCENT_S = 2e-3, 1e-6
