@@ -10,6 +10,7 @@ Public API::
     ocp.write_outputs(result, "out/")                # racing_line.csv/.json, summary.json, plots
     table = ocp.sweep("study.toml")                  # a setup sweep on Dask (docs/sweep.md)
     sens = ocp.sensitivities(result)                 # dT/dp of every car parameter, per interval
+    ggv = ocp.ggv_envelope(seed_car(), [20.0, 40.0])  # the g-g-V envelope (docs/ggv.md)
 
 The names are loaded on first use, so that the data modules (``ocp.track``, ``ocp.racing_line``,
 ``ocp.circuits``) can be imported without the solver.
@@ -37,6 +38,7 @@ _NAMES = {
     "SweepSpec": "sweep_spec", "SweepSpecError": "sweep_spec",
     "sensitivities": "sensitivities", "Sensitivities": "sensitivities",
     "compare_lines": "compare",
+    "ggv_envelope": "studies.ggv", "write_ggv": "studies.ggv", "GGV": "studies.ggv", "GGVError": "studies.ggv",
 }
 
 __all__ = sorted([*_NAMES, "default_track", "sweep"])

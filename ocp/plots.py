@@ -1,5 +1,6 @@
 """Plots of a solved lap (the line on the track coloured by speed, the speed, lateral offset,
-steer and forces over distance, the g-g diagram with the car's grip envelope), of its lap-time
+steer and forces over distance, the g-g diagram with the car's g-g-V envelope; a car's
+g-g-V envelope on its own), of its lap-time
 sensitivities (ranked bars, cumulative shares over distance, a track map of one parameter's local
 share) and of a comparison of racing lines (time delta, speed and offset overlays).
 
@@ -16,7 +17,7 @@ from types import SimpleNamespace
 
 import numpy as np
 
-__all__ = ["plot_all", "plot_line", "plot_profiles", "plot_gg", "grip_envelope", "plot_sensitivity_bars",
+__all__ = ["plot_all", "plot_line", "plot_profiles", "plot_gg", "plot_ggv", "write_ggv_plot", "plot_sensitivity_bars",
            "plot_sensitivity_distance", "plot_sensitivity_map", "plot_sensitivities", "plot_comparison",
            "corner_labels", "map_marks", "place_labels", "centre_line_corners", "TRACK_EDGE", "CAR_LIMIT"]
 
@@ -184,48 +185,65 @@ def plot_profiles(result, axes) -> None:
                       f"(lap {result.lap_time_s:.3f} s)", pad=_title_pad(rows))
 
 
-def grip_envelope(car, v, n: int = 181) -> tuple[np.ndarray, np.ndarray]:
-    """The car's g-g envelope at speed ``v`` (m/s) as ``(ay, ax)`` in m/s^2: the friction of four
-    wheels at the mean load with downforce (``4 ellipse_radius(Fz)``, ``Fz = (m g + F_down(v))/4``,
-    the lap-time problem's ellipse radius), laterally and under braking (less drag's help); under
-    drive also the drive-force and power limits (``min(F_drive_max, P_max / v)``) less drag. No
-    load transfer: the envelope of a car whose wheels share the load equally."""
-    from mphub_sym.aero import downforce, drag_force
-    from mphub_sym.tyre import ellipse_radius
-    down = float(downforce(v, 0.0, car.rho, car.Cl, car.A))
-    drag = float(drag_force(v, car.rho, car.Cd, car.A))
-    Fz = (car.m * car.g + down) / 4
-    grip = 4 * float(ellipse_radius(Fz, car.mu, car.k_load, car.Fz0, car.ellipse_load_sensitivity)) / car.m
-    drive = min(grip, car.F_drive_max / car.m, car.P_max / (car.m * max(v, 1e-6))) - drag / car.m
-    brake = min(grip, car.F_brake_max / car.m) + drag / car.m
-    th = np.linspace(0, 2 * np.pi, n)
-    ay = grip * np.cos(th)
-    ax = np.where(np.sin(th) >= 0, drive, brake) * np.sin(th)
-    return ay, ax
+def _draw_envelope(ax, envelope, g: float, colour, label: str) -> None:
+    """One speed's g-g envelope (:class:`ocp.studies.ggv.Envelope`) as a closed outline, in g."""
+    ay = np.concatenate([envelope.ay_mps2, envelope.ay_mps2[::-1], envelope.ay_mps2[:1]])
+    ax_ = np.concatenate([envelope.ax_max_mps2, envelope.ax_min_mps2[::-1], envelope.ax_max_mps2[:1]])
+    ax.plot(ay / g, ax_ / g, color=colour, lw=1.2, label=label)
+
+
+def _gg_axes(ax) -> None:
+    ax.set_xlabel("lateral acceleration ay (g, left +)")
+    ax.set_ylabel("longitudinal acceleration ax (g, along the velocity)")
+    ax.set_aspect("equal")
+    ax.grid(alpha=0.3)
 
 
 def plot_gg(result, ax) -> None:
-    """Body-frame accelerations ay vs ax in g, coloured by speed, with the car's grip envelope
-    (:func:`grip_envelope`) at the lap's lowest, median and highest speed."""
+    """The lap's accelerations along and across the velocity (:func:`ocp.studies.ggv.path_accelerations`)
+    in g, coloured by speed, with the car's quasi-steady g-g-V envelope
+    (:func:`ocp.studies.ggv.ggv_envelope`) at the lap's lowest, median and highest speed."""
     import matplotlib.cm as cm
     import matplotlib.colors as mcolors
+
+    from .studies.ggv import GGVError, ggv_envelope, path_accelerations
     line, car = result.racing_line, result.car
     g = car.g
-    speed = 3.6 * line.speed_mps
-    norm = mcolors.Normalize(vmin=speed.min(), vmax=speed.max())
-    sc = ax.scatter(line.ay_mps2 / g, line.ax_mps2 / g, c=speed, norm=norm, s=4, cmap="viridis", zorder=3)
+    v, along, across = path_accelerations(line)
+    norm = mcolors.Normalize(vmin=3.6 * v.min(), vmax=3.6 * v.max())
+    sc = ax.scatter(across / g, along / g, c=3.6 * v, norm=norm, s=4, cmap="viridis", zorder=3)
     ax.figure.colorbar(sc, ax=ax, label="speed (km/h)", shrink=0.8)
-    for v in np.quantile(line.speed_mps, [0.0, 0.5, 1.0]):
-        ay, axx = grip_envelope(car, float(v))
-        ax.plot(ay / g, axx / g, color=cm.viridis(norm(3.6 * v)), lw=1.2,
-                label=f"grip envelope at {3.6 * v:.0f} km/h")
-    ax.set_xlabel("lateral acceleration ay (g, left +)")
-    ax.set_ylabel("longitudinal acceleration ax (g)")
-    ax.set_aspect("equal")
-    ax.grid(alpha=0.3)
+    note = "envelope: quasi-steady states of the same model"
+    try:
+        ggv = ggv_envelope(car, np.unique(np.quantile(v, [0.0, 0.5, 1.0])))
+        for e in ggv.envelopes:
+            _draw_envelope(ax, e, g, cm.viridis(norm(3.6 * e.v_mps)), f"g-g-V envelope at {3.6 * e.v_mps:.0f} km/h")
+    except GGVError as exc:
+        note = f"no envelope: {exc}"
+    _gg_axes(ax)
     ax.legend(loc="upper left", bbox_to_anchor=(0.0, -0.12), fontsize=8, ncol=1, frameon=False)
-    ax.set_title(f"g-g diagram: {result.track.name}, {result.car_name}\n"
-                 "(envelope: equal wheel loads with downforce, drive and power limits)", fontsize=10)
+    ax.set_title(f"g-g diagram: {result.track.name}, {result.car_name}\n({note})", fontsize=10)
+
+
+def plot_ggv(ggv, ax, g: float) -> None:
+    """A car's g-g-V envelope (:class:`ocp.studies.ggv.GGV`): one outline per speed, in g."""
+    import matplotlib.cm as cm
+    import matplotlib.colors as mcolors
+    speeds = 3.6 * ggv.speeds
+    norm = mcolors.Normalize(vmin=speeds.min(), vmax=max(speeds.max(), speeds.min() + 1e-9))
+    for e in ggv.envelopes:
+        _draw_envelope(ax, e, g, cm.viridis(norm(3.6 * e.v_mps)), f"{3.6 * e.v_mps:.0f} km/h")
+    _gg_axes(ax)
+    ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8, title="speed", frameon=False)
+    ax.set_title(f"g-g-V envelope of {ggv.car} (quasi-steady)", fontsize=10)
+
+
+def write_ggv_plot(ggv, path, g: float) -> Path:
+    """``ggv.png``: :func:`plot_ggv` written to ``path``."""
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(8, 7))
+    plot_ggv(ggv, ax, g)
+    return _save(fig, Path(path))
 
 
 def plot_all(result, out_dir) -> dict[str, Path]:

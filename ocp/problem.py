@@ -36,7 +36,7 @@ from mphub_sym.tyre import ellipse_radius, peak_slip_angle, smooth_headroom_frac
 from .track import Track, as_track, validate_track
 
 __all__ = ["STATE_NAMES", "CONTROL_NAMES", "LOAD_TRANSFER_MODES", "LapProblem", "LapStructure",
-           "time_per_distance", "body_state", "lap_model", "COS_FLOOR", "D_FLOOR_N", "HEADROOM_EPS", "LIFT_MARGIN"]
+           "time_per_distance", "body_state", "lap_model", "peak_slip_angles", "COS_FLOOR", "D_FLOOR_N", "HEADROOM_EPS", "LIFT_MARGIN"]
 
 STATE_NAMES = ("vx", "vy", "r", "n", "xi")
 CONTROL_NAMES = ("delta", "F_drive", "F_brake")
@@ -135,6 +135,22 @@ def lap_model(load_transfer: str = "exact") -> ca.Function:
                        {"cse": True})
 
 
+def peak_slip_angles(car: CarParams) -> np.ndarray:
+    """Slip angle (rad) of the Magic Formula's peak, front and rear axle: the lap-time problem keeps
+    the tyres at or below it (``|alpha| <= alpha_peak``), so the lateral force rises with slip over
+    the whole admissible range; beyond the peak the friction-ellipse model would hand out
+    longitudinal headroom while the lateral force barely drops (a drifting lap that the model, not
+    the tyre, allows). ``ValueError`` naming the axle for a curve without a peak."""
+    out = []
+    for axle, (B, C, E) in (("front", (car.B_f, car.C_f, car.E_f)), ("rear", (car.B_r, car.C_r, car.E_r))):
+        try:
+            out.append(peak_slip_angle(B, C, E))
+        except ValueError as exc:
+            raise ValueError(f"the {axle} tyre's {exc}; the lap-time problem keeps the tyres at or "
+                             f"below their peak (slip_limit), so it needs a curve with a peak") from None
+    return np.array(out)
+
+
 @dataclass(frozen=True)
 class LapStructure:
     """The structural choices of the lap-time NLP: which constraint rows exist.
@@ -224,20 +240,8 @@ class LapProblem:
         return np.array([-c.delta_max, 0.0, 0.0]), np.array([c.delta_max, c.F_drive_max, c.F_brake_max])
 
     def peak_slip_angles(self) -> np.ndarray:
-        """Slip angle (rad) of the Magic Formula's peak, front and rear axle: the tyres are kept
-        at or below it (``|alpha| <= alpha_peak``), so the lateral force rises with slip over the
-        whole admissible range; beyond the peak the friction-ellipse model would hand out
-        longitudinal headroom while the lateral force barely drops (a drifting lap that the
-        model, not the tyre, allows)."""
-        c = self.car
-        out = []
-        for axle, (B, C, E) in (("front", (c.B_f, c.C_f, c.E_f)), ("rear", (c.B_r, c.C_r, c.E_r))):
-            try:
-                out.append(peak_slip_angle(B, C, E))
-            except ValueError as exc:
-                raise ValueError(f"the {axle} tyre's {exc}; the lap-time problem keeps the tyres at or "
-                                 f"below their peak (slip_limit), so it needs a curve with a peak") from None
-        return np.array(out)
+        """:func:`peak_slip_angles` of the problem's car."""
+        return peak_slip_angles(self.car)
 
     def rate_limits(self) -> np.ndarray:
         """``[delta_rate_max, F_drive_rate_max, F_brake_rate_max]`` (rad/s, N/s, N/s; inf = none)."""
