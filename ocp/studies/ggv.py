@@ -38,7 +38,7 @@ from mphub_sym.params import CarParams, ParamView
 from ..problem import LIFT_MARGIN, lap_model, peak_slip_angles
 
 __all__ = ["SCHEMA", "N_LATERAL", "N_SPEEDS", "Envelope", "GGV", "GGVError", "ggv_envelope", "default_speeds",
-           "check_speeds", "check_car", "path_accelerations", "write_ggv", "GGV_FILES", "envelope_at", "distance_outside"]
+           "check_speeds", "check_car", "steady_state", "SteadyState", "path_accelerations", "write_ggv", "GGV_FILES", "envelope_at", "distance_outside"]
 
 SCHEMA = "mphub.ggv/1"
 N_LATERAL = 40
@@ -193,6 +193,51 @@ def _solve(car, alpha_peak, v, target, weights, start: _Point | None) -> _Point:
             return _Point(x, np.array(sol["lam_x"]).ravel(), np.array(sol["lam_g"]).ravel(), a)
     what = "the cornering limit" if free else f"ay = {target:.4g} m/s^2"
     raise GGVError(f"no quasi-steady state found at {v:g} m/s ({what}): IPOPT {solver.stats()['return_status']}")
+
+
+@dataclass(frozen=True)
+class SteadyState:
+    """A quasi-steady state of the car at speed ``v_mps``: side-slip ``beta_rad``, yaw rate
+    ``r_radps``, steer ``delta_rad``, drive and brake forces ``F_drive_N``, ``F_brake_N`` (the
+    lap-time inputs), the path-frame accelerations ``ax_mps2``, ``ay_mps2`` and the body-frame
+    accelerations ``a_body_mps2`` that set the load transfer."""
+
+    v_mps: float
+    beta_rad: float
+    r_radps: float
+    delta_rad: float
+    F_drive_N: float
+    F_brake_N: float
+    ax_mps2: float
+    ay_mps2: float
+    a_body_mps2: tuple
+
+    @property
+    def state(self) -> np.ndarray:
+        """The registry's car state ``[X, Y, psi, vx, vy, r]`` (position and heading 0)."""
+        return np.array([0.0, 0.0, 0.0, self.v_mps * np.cos(self.beta_rad), self.v_mps * np.sin(self.beta_rad),
+                         self.r_radps])
+
+    @property
+    def inputs(self) -> np.ndarray:
+        """The lap-time inputs ``[delta, F_drive, F_brake]``."""
+        return np.array([self.delta_rad, self.F_drive_N, self.F_brake_N])
+
+
+def steady_state(car: CarParams, v: float, ay: float | None = None, extreme: str = "max") -> SteadyState:
+    """The quasi-steady state at speed ``v`` (m/s) of the largest (``extreme = "max"``) or smallest
+    (``"min"``) longitudinal acceleration at the lateral acceleration ``ay`` (m/s^2), or with
+    ``ay = None`` the cornering limit (the largest ``ay``). :class:`GGVError` for a speed outside
+    the car's range or where there is none."""
+    alpha_peak = check_car(car)
+    v = float(check_speeds(car, [v])[0])
+    if extreme not in ("max", "min"):
+        raise GGVError(f"extreme must be 'max' or 'min', got {extreme!r}")
+    weights = (0.0, 1.0) if ay is None else (1.0 if extreme == "max" else -1.0, 0.0)
+    point = _solve(car, alpha_peak, v, None if ay is None else float(ay), weights, None)
+    beta, r, delta, fd, fb, axl, ayl = point.x
+    mg = car.m * car.g
+    return SteadyState(v, beta, r, delta, fd * mg, fb * mg, point.a[0], point.a[1], (car.g * axl, car.g * ayl))
 
 
 def _lateral_shares(n_lateral: int) -> np.ndarray:
