@@ -24,8 +24,8 @@ import pytest
 
 import ocp
 from mphub_sym import car_ocp_forces, tum_racecar
-from ocp.studies.ggv import (GGVError, distance_outside, ggv_envelope, path_accelerations, steady_state,
-                             write_ggv)
+from ocp.studies.ggv import (GGVError, distance_outside, ggv_envelope, lap_transients, path_accelerations,
+                             steady_state, write_ggv)
 
 
 def _rho_area(car):
@@ -137,6 +137,23 @@ def test_a_solved_laps_points_lie_inside_the_envelope(short_lap):
     ggv = ggv_envelope(car, np.linspace(v.min(), v.max(), 15), n_lateral=40)
     outside = distance_outside(ggv, v, ax, ay) > 0.02 * car.g
     assert outside.mean() <= 0.03, (outside.sum(), v.size)
+
+
+@pytest.mark.slow
+def test_berlin_quasi_steady_nodes_lie_inside_the_envelope():
+    """tum-racecar on berlin_2018 (step 8 m): of the nodes in a quasi-steady state (yaw acceleration
+    below 0.5 rad/s^2, side-slip rate below 0.05 g / v), at most 3 % lie more than 2 % of g outside,
+    and no node more than 5 % of g (the transients: docs/ggv.md)."""
+    car = tum_racecar()
+    lap = ocp.solve_lap("berlin_2018", car, step_m=8.0)
+    v, ax, ay = path_accelerations(lap.racing_line)
+    ggv = ggv_envelope(car, np.linspace(v.min(), v.max(), 25))
+    d = distance_outside(ggv, v, ax, ay) / car.g
+    r_dot, slip_rate = lap_transients(lap.racing_line, car)
+    steady = (np.abs(r_dot) < 0.5) & (np.abs(slip_rate) < 0.05 * car.g)
+    assert steady.mean() > 0.5
+    assert np.mean(d[steady] > 0.02) <= 0.03
+    assert d.max() <= 0.05
 
 
 def test_gg_png_draws_the_envelope_at_the_laps_speeds(short_lap):

@@ -38,7 +38,7 @@ from mphub_sym.params import CarParams, ParamView
 from ..problem import LIFT_MARGIN, lap_model, peak_slip_angles
 
 __all__ = ["SCHEMA", "N_LATERAL", "N_SPEEDS", "Envelope", "GGV", "GGVError", "ggv_envelope", "default_speeds",
-           "check_speeds", "check_car", "steady_state", "SteadyState", "path_accelerations", "write_ggv", "GGV_FILES", "envelope_at", "distance_outside"]
+           "check_speeds", "check_car", "steady_state", "SteadyState", "path_accelerations", "lap_transients", "write_ggv", "GGV_FILES", "envelope_at", "distance_outside"]
 
 SCHEMA = "mphub.ggv/1"
 N_LATERAL = 40
@@ -339,6 +339,21 @@ def path_accelerations(line) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     c, s = np.cos(beta), np.sin(beta)
     return (np.hypot(line.vx_mps, line.vy_mps), line.ax_mps2 * c + line.ay_mps2 * s,
             line.ay_mps2 * c - line.ax_mps2 * s)
+
+
+def lap_transients(line, car: CarParams) -> tuple[np.ndarray, np.ndarray]:
+    """How far each node of a solved lap is from a quasi-steady state: its yaw acceleration
+    ``r_dot`` (rad/s^2, from the registry's ``car_ocp_forces`` at the node's state, inputs and
+    accelerations) and ``v beta_dot = ay - v r`` (m/s^2, the part of the lateral acceleration
+    that turns the side-slip rather than the car). Both are 0 in the envelope's states."""
+    from mphub_sym import car_ocp_forces
+    n = line.s_m.size
+    zero = np.zeros(n)
+    x = np.vstack([zero, zero, zero, line.vx_mps, line.vy_mps, line.r_radps])
+    u = np.vstack([line.delta_rad, line.F_drive_N, line.F_brake_N])
+    xdot = np.array(car_ocp_forces().map(n)(x, u, np.vstack([line.ax_mps2, line.ay_mps2]), car.vector())[0])
+    v, _, ay = path_accelerations(line)
+    return xdot[5], ay - v * line.r_radps
 
 
 def envelope_at(ggv: GGV, v: float) -> Envelope:
