@@ -1,8 +1,8 @@
 """Plots of a solved lap (the line on the track coloured by speed, the speed, lateral offset,
-steer and forces over distance, the g-g diagram with the car's g-g-V envelope; a car's
-g-g-V envelope on its own), of its lap-time
-sensitivities (ranked bars, cumulative shares over distance, a track map of one parameter's local
-share) and of a comparison of racing lines (time delta, speed and offset overlays).
+steer and forces over distance, the g-g diagram with the car's g-g-V envelope), of a car's g-g-V
+envelope on its own, of a lap's sensitivities (ranked bars, cumulative shares over distance, a
+track map of one parameter's local share) and of a comparison of racing lines (time delta, speed
+and offset overlays).
 
 What a race engineer looks for on every plot over distance or on the map: the corners numbered
 T1, T2, ... (:func:`ocp.circuits.corner_spans`, the corners ``mphub tracks`` counts; labels that

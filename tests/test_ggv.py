@@ -237,3 +237,12 @@ def test_bad_input_is_one_line_exit_2_and_nothing_written(tmp_path, args, needle
     assert res.returncode == 2, (res.stdout, res.stderr)
     assert len(lines) == 1 and lines[0].startswith("mphub ggv: ") and needle in lines[0], lines
     assert not out.exists() and a_file.read_text() == "mine"
+
+
+def test_a_users_ggv_json_in_out_is_refused_and_kept(tmp_path):
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "ggv.json").write_text("mine")
+    res = _mphub(["--speeds", "20:20:1", "--points", "3", "--out", out], tmp_path)
+    assert res.returncode == 2 and "holds ggv.json, which is not" in res.stderr, res.stderr
+    assert [p.name for p in out.iterdir()] == ["ggv.json"] and (out / "ggv.json").read_text() == "mine"
