@@ -97,6 +97,12 @@ class GGV:
         return "\n".join(rows) + "\n"
 
 
+def _turned(a_x, a_y, cos_beta, sin_beta):
+    """Body-frame accelerations ``(a_x, a_y)`` turned onto the velocity at side-slip ``beta``:
+    ``(a_x cos beta + a_y sin beta, a_y cos beta - a_x sin beta)`` (along it, across it)."""
+    return a_x * cos_beta + a_y * sin_beta, a_y * cos_beta - a_x * sin_beta
+
+
 def _rows(model, w, q):
     """Objective and constraint rows of one quasi-steady point (see the module docstring)."""
     npar = CarParams.size()
@@ -108,8 +114,7 @@ def _rows(model, w, q):
     cb, sb = ca.cos(beta), ca.sin(beta)
     z = ca.vertcat(v * cb, v * sb, r, 0, 0)
     out = model(z=z, u=ca.vertcat(delta, fd * mg, fb * mg), a_lt=p.g * ca.vertcat(axl, ayl), kappa=0, p=pv)
-    a_t = axl * cb + ayl * sb          # in g: the body accelerations turned onto the velocity
-    a_n = ayl * cb - axl * sb
+    a_t, a_n = _turned(axl, ayl, cb, sb)   # in g
     # dz_ds[2] = r_dot / (v cos beta): the yaw acceleration, in g per wheelbase
     yaw = out["dz_ds"][2] * v * cb * p.Iz / (mg * (p.a + p.b))
     g = ca.vertcat(out["lt_residual"] / p.g, yaw, v * r / p.g - a_n, a_n - target, a_t,
@@ -139,8 +144,6 @@ def _solver(warm: bool) -> ca.Function:
     neighbour's solution: one expression graph, built once per process."""
     opts = {"print_time": False, "ipopt": {**_IPOPT, **(_WARM if warm else {})}}
     return ca.nlpsol("ggv_point_warm" if warm else "ggv_point", "ipopt", _point_nlp(), opts)
-
-
 
 
 def _parameters(car: CarParams, alpha_peak, v: float, target: float, c_t: float, c_n: float) -> np.ndarray:
@@ -188,8 +191,7 @@ def _solve(car, alpha_peak, v, target, weights, start: _Point | None) -> _Point:
         sol = solver(p=q, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg, **guess)
         if solver.stats()["success"]:
             x = np.array(sol["x"]).ravel()
-            beta, axl, ayl = x[0], x[5], x[6]
-            a = (car.g * (axl * np.cos(beta) + ayl * np.sin(beta)), car.g * (ayl * np.cos(beta) - axl * np.sin(beta)))
+            a = _turned(car.g * x[5], car.g * x[6], np.cos(x[0]), np.sin(x[0]))
             return _Point(x, np.array(sol["lam_x"]).ravel(), np.array(sol["lam_g"]).ravel(), a)
     what = "the cornering limit" if free else f"ay = {target:.4g} m/s^2"
     raise GGVError(f"no quasi-steady state found at {v:g} m/s ({what}): IPOPT {solver.stats()['return_status']}")
@@ -336,9 +338,7 @@ def path_accelerations(line) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     the speed (m/s) and its body-frame accelerations turned by the side-slip
     ``beta = atan2(vy, vx)`` onto the velocity (``ax = dv/dt``) and normal to it (m/s^2)."""
     beta = np.arctan2(line.vy_mps, line.vx_mps)
-    c, s = np.cos(beta), np.sin(beta)
-    return (np.hypot(line.vx_mps, line.vy_mps), line.ax_mps2 * c + line.ay_mps2 * s,
-            line.ay_mps2 * c - line.ax_mps2 * s)
+    return (np.hypot(line.vx_mps, line.vy_mps), *_turned(line.ax_mps2, line.ay_mps2, np.cos(beta), np.sin(beta)))
 
 
 def lap_transients(line, car: CarParams) -> tuple[np.ndarray, np.ndarray]:
