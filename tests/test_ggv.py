@@ -157,6 +157,7 @@ def test_berlin_quasi_steady_nodes_lie_inside_the_envelope():
 
 
 def test_gg_png_draws_the_envelope_at_the_laps_speeds(short_lap):
+    """The lap's points in the envelope's frame, and the outlines at its lowest, median and highest speed."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -165,10 +166,11 @@ def test_gg_png_draws_the_envelope_at_the_laps_speeds(short_lap):
     fig, ax = plt.subplots()
     plot_gg(short_lap, ax)
     lines = {ln.get_label(): ln for ln in ax.get_lines() if ln.get_label().startswith("g-g-V envelope at")}
-    v, _, _ = path_accelerations(short_lap.racing_line)
+    v, along, across = path_accelerations(short_lap.racing_line)
+    g = short_lap.car.g
+    np.testing.assert_allclose(ax.collections[0].get_offsets(), np.column_stack([across, along]) / g)
     speeds = np.quantile(v, [0.0, 0.5, 1.0])
     assert sorted(lines) == sorted(f"g-g-V envelope at {3.6 * s:.0f} km/h" for s in speeds)
-    g = short_lap.car.g
     for e in ggv_envelope(short_lap.car, speeds).envelopes:
         line = lines[f"g-g-V envelope at {3.6 * e.v_mps:.0f} km/h"]
         np.testing.assert_allclose(line.get_xdata()[:e.ay_mps2.size], e.ay_mps2 / g, atol=1e-9)
