@@ -37,7 +37,7 @@ def single_track_closed_form(car, u):
     B = [Cf / m, a Cf / Iz]  for the states (vy, r) and the steer;
     K = m/L (b/Cf - a/Cr);  r/delta = u / (L + K u^2);  beta/delta = (b - m a u^2/(L Cr)) / (L + K u^2);
     wn^2 = Cf Cr L^2 / (m Iz u^2) + (b Cr - a Cf) / Iz;  2 zeta wn = (Cf+Cr)/(m u) + (a^2 Cf + b^2 Cr)/(Iz u);
-    eigenvalues -zeta wn +- sqrt((zeta wn)^2 - wn^2).
+    eigenvalues -zeta wn +- sqrt((zeta wn)^2 - wn^2): complex (a natural frequency wn) only for zeta < 1.
     """
     m, Iz, a, b, g = car.m, car.Iz, car.a, car.b, car.g
     L = a + b
@@ -57,7 +57,7 @@ def single_track_closed_form(car, u):
     eig = np.array([-0.5 * two_zeta_wn - disc, -0.5 * two_zeta_wn + disc])
     return {"A": A, "B": B, "K": K, "yaw_rate_gain": u / (L + K * u ** 2),
             "sideslip_gain": (b - m * a * u ** 2 / (L * Cr)) / (L + K * u ** 2),
-            "wn": math.sqrt(wn2), "zeta": two_zeta_wn / (2 * math.sqrt(wn2)), "eig": eig, "Cf": Cf, "Cr": Cr}
+            "wn2": wn2, "zeta": two_zeta_wn / (2 * math.sqrt(wn2)), "eig": eig, "Cf": Cf, "Cr": Cr}
 
 
 def _rel(a, b):
@@ -82,8 +82,12 @@ def test_linear_bicycle_equals_single_track_closed_forms_with_C_BCD_at_static_lo
         assert _rel(_sorted(f.lateral_eigenvalues), _sorted(ref["eig"])) < 1e-9
         assert f.yaw_rate_gain == pytest.approx(ref["yaw_rate_gain"], rel=1e-9)
         assert f.sideslip_gain == pytest.approx(ref["sideslip_gain"], rel=1e-9)
-        assert f.natural_frequency == pytest.approx(ref["wn"], rel=1e-9)
         assert f.damping == pytest.approx(ref["zeta"], rel=1e-9)
+        if ref["zeta"] < 1:
+            assert f.natural_frequency == pytest.approx(math.sqrt(ref["wn2"]), rel=1e-9)
+            assert f.natural_frequency_hz == pytest.approx(math.sqrt(ref["wn2"]) / (2 * math.pi), rel=1e-9)
+        else:
+            assert f.natural_frequency is None and f.natural_frequency_hz is None
         # K is 0 for the seed car (a = b, equal tyres): compare on the scale of the understeering car's K
         scale = abs(single_track_closed_form(UNDERSTEER, u)["K"])
         assert abs(f.understeer_gradient - ref["K"]) < 1e-9 * scale
@@ -100,7 +104,9 @@ def test_double_track_without_load_sensitivity_and_cg_height_equals_bicycle_to_1
             b = h.linear_figures(car, u, model="bicycle")
             worst = max(worst, _rel(_sorted(d.eigenvalues), _sorted(b.eigenvalues)),
                         *(abs(getattr(d, k) / getattr(b, k) - 1) for k in
-                          ("understeer_gradient", "yaw_rate_gain", "sideslip_gain", "natural_frequency", "damping")))
+                          ("understeer_gradient", "yaw_rate_gain", "sideslip_gain", "damping")))
+            if d.natural_frequency is not None and b.natural_frequency is not None:   # both underdamped
+                worst = max(worst, abs(d.natural_frequency / b.natural_frequency - 1))
         return worst
 
     assert worst_difference(0.0) < 1e-6
@@ -306,15 +312,15 @@ def test_grip_limit_is_where_the_throttle_to_hold_the_speed_reaches_1():
     assert 0 < gaps[1] < gaps[0] / 5
 
 
-def test_handling_diagram_slope_approaches_the_linear_understeer_gradient_as_the_radius_grows():
-    """ISO 4138's constant-radius slope at low ay includes the steer geometry (L/R = 0.07 rad on
-    40 m): within 5 % of the linear K there, within 1e-3 on 1000 m."""
+def test_constant_radius_slope_at_low_ay_approaches_the_closed_form_K_as_the_radius_grows():
+    """ISO 4138's constant-radius slope at 0.1 m/s^2 includes the steer geometry (L/R = 0.07 rad
+    on 40 m): within 5 % of the linear K = m/L (b/Cf - a/Cr) there, within 1e-3 on 1000 m."""
     car = UNDERSTEER.replace(Cl=0.0)
     errors = []
     for R in (40.0, 1000.0):
-        d = h.handling_diagram(car, R, 100, model="bicycle")
-        K = single_track_closed_form(car, d.speed[0])["K"]
-        errors.append(abs(d.understeer_gradient / K - 1))
+        t = h.trim(car, math.sqrt(0.1 * R), radius=R, model="bicycle")
+        K = single_track_closed_form(car, t.speed)["K"]
+        errors.append(abs(h.understeer_gradient_at(t, car) / K - 1))
     assert errors[0] < 0.05 and errors[1] < 1e-3 and errors[1] < errors[0] / 10
 
 
@@ -465,3 +471,157 @@ def test_cli_refuses_a_trim_beyond_the_steering_limit_before_any_work(tmp_path):
     assert summary["delta_max_rad"] == 0.5 and summary["trim_within_delta_max"] is True
     steer = summary["handling_diagram_max_steer_rad"]
     assert set(steer) == {"0.4", "0.6"} and all(v > abs(trim.delta) for v in steer.values())   # out to the limit
+
+
+# ---------------------------------------------------------------- the double-track car in a steady turn
+CORNERING = SEED.replace(a=1.25, b=1.45, track_f=1.7, track_r=1.5, tllt_f=0.6, steer_track_yaw=1.0)
+"""Front and rear differ in every track term: lever arms, track widths, the roll-moment split; the
+full yaw moment of the four wheel forces (the steered wheels' track term included)."""
+
+
+def four_wheel_steady_turn(car, V, kappa, beta, delta, thr):
+    """The steady turn of the four-wheel car written out by hand from rigid-body mechanics, given
+    the trim's speed V, curvature kappa, side-slip beta, steer delta and pedal thr (SI units).
+
+    Body axes x forward, y left, z up; the CoG moves on its circle at constant speed:
+    ``v = (vx, vy) = V (cos beta, sin beta)``, yaw rate ``r = V kappa``, so the acceleration of
+    the CoG is ``omega x v = (-r vy, r vx)`` (``ax``, ``ay``: centripetal, no tangential part).
+
+    Wheel loads. Moments about the rear and front contact lines give the axle loads
+    ``Fz_front = m g b/L + bal F_down - m ax h/L``, ``Fz_rear = m g a/L + (1 - bal) F_down
+    + m ax h/L``, ``F_down = 1/2 rho Cl A V^2``. The roll moment ``m ay h`` is carried by the two
+    axles in the ratio ``tllt_f : 1 - tllt_f``; an axle of track t carries its share as a couple
+    ``dF t``, so its outer (right, for ``ay > 0``) wheel gains ``dF_f = tllt_f m ay h / t_f`` and
+    the inner one loses it (rear ``(1 - tllt_f) m ay h / t_r``).
+
+    Slip angles. The wheel at ``rho_i = (x_i, y_i)``: FL ``(a, t_f/2)``, FR ``(a, -t_f/2)``,
+    RL ``(-b, t_r/2)``, RR ``(-b, -t_r/2)`` moves with ``v + omega x rho_i = (vx - r y_i,
+    vy + r x_i)``: the inner wheels roll slower than the outer by ``r t``. Its slip angle is its
+    steer (``delta`` front, 0 rear: parallel steer) minus the direction of that velocity,
+    ``alpha_i = delta_i - atan((vy + r x_i) / (vx - r y_i))``.
+
+    Tyre forces, wheel frame. Lateral: the Magic Formula
+    ``Fy = D sin(C atan(B alpha - E (B alpha - atan(B alpha))))`` with the load-sensitive peak
+    ``D = mu (1 - k_load (Fz/Fz0 - 1)) Fz``. Longitudinal (the seed's powertrain: unlimited, rear
+    drive, no rolling resistance, the pedal a share of each rear tyre's headroom on its friction
+    circle of radius D): ``Fx_rear = thr sqrt(D^2 - Fy^2)``, ``Fx_front = 0``.
+
+    Balance. Each wheel force turned into body axes by its steer, ``F_i = Rot(delta_i) (Fx, Fy)``;
+    with the drag ``-1/2 rho Cd A vx^2`` along x, Newton's law ``sum F_i + drag = m (ax, ay)`` and
+    the moment about the CoG ``sum rho_i x F_i = sum (x_i F_iy - y_i F_ix) = 0``. The track enters
+    the moment through ``y_i``: ``(t_f/2)(Fx_FR - Fx_FL) cos delta + (t_f/2)(Fy_FL - Fy_FR) sin delta
+    + (t_r/2)(Fx_RR - Fx_RL)``, nonzero because the outer wheels carry more load.
+
+    Returns the wheel loads, slip angles, forces and the residuals of Newton's law (N) and of the
+    moment balance (N m).
+    """
+    m, g, h0, L = car.m, car.g, car.h, car.a + car.b
+    vx, vy, r = V * math.cos(beta), V * math.sin(beta), V * kappa
+    ax, ay = -r * vy, r * vx
+    F_down = 0.5 * car.rho * car.Cl * car.A * V ** 2
+    front = m * g * car.b / L + car.aero_balance * F_down - m * ax * h0 / L
+    rear = m * g * car.a / L + (1 - car.aero_balance) * F_down + m * ax * h0 / L
+    dF_f = car.tllt_f * m * ay * h0 / car.track_f
+    dF_r = (1 - car.tllt_f) * m * ay * h0 / car.track_r
+    Fz = np.array([front / 2 - dF_f, front / 2 + dF_f, rear / 2 - dF_r, rear / 2 + dF_r])
+    pos = np.array([[car.a, car.track_f / 2], [car.a, -car.track_f / 2],
+                    [-car.b, car.track_r / 2], [-car.b, -car.track_r / 2]])
+    steer = np.array([delta, delta, 0.0, 0.0])
+    v_wheel = np.array([np.cross([0, 0, r], [x, y, 0])[:2] + [vx, vy] for x, y in pos])
+    alpha = steer - np.arctan(v_wheel[:, 1] / v_wheel[:, 0])
+    B = np.array([car.B_f, car.B_f, car.B_r, car.B_r])
+    C = np.array([car.C_f, car.C_f, car.C_r, car.C_r])
+    E = np.array([car.E_f, car.E_f, car.E_r, car.E_r])
+    D = car.mu * (1 - car.k_load * (Fz / car.Fz0 - 1)) * Fz
+    Fy = D * np.sin(C * np.arctan(B * alpha - E * (B * alpha - np.arctan(B * alpha))))
+    Fx = np.array([0.0, 0.0, *(thr * np.sqrt(D[2:] ** 2 - Fy[2:] ** 2))])
+    c, s = np.cos(steer), np.sin(steer)
+    F_body = np.column_stack([c * Fx - s * Fy, s * Fx + c * Fy])
+    drag = np.array([-0.5 * car.rho * car.Cd * car.A * vx ** 2, 0.0])
+    force_residual = F_body.sum(axis=0) + drag - m * np.array([ax, ay])
+    moment_residual = float(np.sum(pos[:, 0] * F_body[:, 1] - pos[:, 1] * F_body[:, 0]))
+    track_moment = float(np.sum(-pos[:, 1] * F_body[:, 0]))
+    return {"Fz": Fz, "alpha": alpha, "Fx": Fx, "Fy": Fy, "force_residual": force_residual,
+            "moment_residual": moment_residual, "track_moment": track_moment, "ay": ay}
+
+
+@pytest.mark.parametrize("ay_g", [0.4, -0.4, 0.3], ids=["left-0.4g", "right-0.4g", "left-0.3g"])
+def test_double_track_cornering_trim_meets_the_hand_derived_four_wheel_steady_turn(ay_g):
+    """The trim of a steady turn at 20 m/s and 0.3-0.4 g, left and right, against the four-wheel
+    steady turn written out by hand (:func:`four_wheel_steady_turn`): its loads with the lateral
+    transfer on the outer wheels, its slip angles with the wheels' track offsets, its tyre forces,
+    and the trim's steer, side-slip and pedal balance the forces and the yaw moment with the track
+    terms to round-off."""
+    car = CORNERING
+    t = h.trim(car, 20.0, ay=ay_g * car.g)
+    ref = four_wheel_steady_turn(car, t.speed, t.kappa, t.beta, t.delta, t.thr)
+    weight = car.m * car.g
+    assert np.allclose(t.Fz, ref["Fz"], rtol=0, atol=1e-9 * weight)
+    assert np.allclose(t.alpha, ref["alpha"], rtol=0, atol=1e-12)
+    assert np.allclose(t.Fy, ref["Fy"], rtol=0, atol=1e-9 * weight)
+    assert np.allclose(t.Fx, ref["Fx"], rtol=0, atol=1e-9 * weight)
+    assert np.abs(ref["force_residual"]).max() < 1e-9 * weight
+    assert abs(ref["moment_residual"]) < 1e-9 * weight * car.L
+    # the test sees the track: the outer wheels carry more, the track moment is far above round-off
+    outer = (1, 3) if ay_g > 0 else (0, 2)
+    assert all(ref["Fz"][i] > ref["Fz"][i ^ 1] for i in outer)
+    assert abs(ref["track_moment"]) > 1e-4 * weight * car.L
+
+
+def test_mirrored_turns_are_mirror_images_wheel_for_wheel():
+    """A right turn is the left turn seen in a mirror: steer, side-slip and yaw change sign, the
+    throttle stays, and each wheel's load, slip angle and forces are its mirror wheel's."""
+    left, right = h.trim(CORNERING, 20.0, ay=4.0), h.trim(CORNERING, 20.0, ay=-4.0)
+    mirror = [1, 0, 3, 2]
+    assert (right.delta, right.beta, right.kappa) == pytest.approx((-left.delta, -left.beta, -left.kappa), rel=1e-10)
+    assert right.thr == pytest.approx(left.thr, rel=1e-10)
+    assert np.allclose(np.array(right.Fz), np.array(left.Fz)[mirror], rtol=1e-10)
+    assert np.allclose(np.array(right.Fx), np.array(left.Fx)[mirror], rtol=1e-10)
+    assert np.allclose(np.array(right.alpha), -np.array(left.alpha)[mirror], rtol=1e-10)
+    assert np.allclose(np.array(right.Fy), -np.array(left.Fy)[mirror], rtol=1e-10)
+
+
+# ---------------------------------------------------------------- the understeer gradient at a stated ay
+@pytest.mark.parametrize("share", [0.0, 1.0])
+def test_understeer_gradient_is_stated_at_0_4_g_whatever_the_number_of_points(share):
+    """K of a handling curve is the slope d delta / d ay on its radius at 0.4 g (3.924 m/s^2 here),
+    the same for 5, 20, 50 or 200 points (it was the slope at ay_max / points, whose sign changed
+    with the points), and equal to the central difference of the steers of the trims at
+    0.4 g +- 0.01 g on that radius (a second-order difference: error of order (0.01 g)^2 times
+    the third derivative)."""
+    car = SEED.replace(tllt_f=share)
+    R = 40.0
+    curves = [h.handling_diagram(car, R, n) for n in (5, 20, 50, 200)]
+    K = np.array([d.understeer_gradient for d in curves])
+    assert all(d.understeer_gradient_ay == pytest.approx(0.4 * car.g, rel=1e-12) for d in curves)
+    assert np.ptp(K) <= 1e-12 * np.max(np.abs(K))
+    ay, step = 0.4 * car.g, 0.01 * car.g
+    up, down = (h.trim(car, math.sqrt(a * R), radius=R) for a in (ay + step, ay - step))
+    assert K[0] == pytest.approx((up.delta - down.delta) / (2 * step), rel=2e-3)
+
+
+def test_understeer_gradient_rises_with_the_front_share_of_load_transfer_at_0_4_g():
+    """Load sensitivity: the axle that takes more of the lateral load transfer loses grip, so all
+    the transfer at the rear oversteers (K < 0) and all at the front understeers (K > 0)."""
+    K = [h.handling_diagram(SEED.replace(tllt_f=s), 40.0, 5).understeer_gradient for s in (0.0, 0.5, 1.0)]
+    assert K[0] < 0 < K[2] and K[0] < K[1] < K[2]
+
+
+# ---------------------------------------------------------------- steady_state (verify's steady turns)
+@pytest.mark.parametrize("half_wheelbase", [0.4, 5.0], ids=["L-0.8m", "L-10m"])
+def test_steady_turns_of_a_short_and_a_long_car_start_from_their_own_wheelbase(half_wheelbase):
+    """At walking pace the slip angles vanish, so the single-track car steers the kinematic
+    ``atan(L/R)`` on a radius R, and the four-wheel car at the steer delta turns on ``L/tan delta``
+    (its track moves that by less than 1e-3 for L = 10 m). Newton starts from the car's own ``a + b``,
+    not from a fixed 2.7 m (from which it finds no turn on 8 m for the 0.8 m car, and none at
+    0.1 rad for the 10 m car)."""
+    from mphub_sym.steady_state import steady_steer_at_radius, steady_turn_at_steer
+    car = SEED.replace(a=half_wheelbase, b=half_wheelbase, Iz=SEED.Iz * (half_wheelbase / SEED.a) ** 2)
+    L = car.L
+    for R in (5 * L, 10 * L):
+        _, delta, _ = steady_steer_at_radius(registry.bicycle_rhs_function(), 1.0, R, car.vector())
+        assert delta == pytest.approx(math.atan(L / R), rel=1e-3)
+    if L > 5:
+        for delta in (0.05, 0.1, 0.2):
+            *_, R = steady_turn_at_steer(registry.car_rhs(), 1.0, delta, car.vector())
+            assert R == pytest.approx(L / math.tan(delta), rel=1e-3)

@@ -11,25 +11,27 @@ frozen dataclass::
     car = ms.seed_car()
     t = handling.trim(car, 20.0, ay=4.0)            # Trim: delta, beta, thr, wheel loads, ...
     lim = handling.grip_limit(car, 20.0)            # GripLimit: ay_max at 20 m/s
-    d = handling.handling_diagram(car, radius=40.0)  # HandlingDiagram: delta - L/R against ay
+    d = handling.handling_diagram(car, radius=40.0)  # HandlingDiagram: delta - L/R against ay, K at 0.4 g
     f = handling.linear_figures(car, 20.0)          # LinearFigures: eigenvalues, wn, zeta, gains
     s = handling.step_steer(car, 20.0, 4.0)         # StepSteer: response time, overshoot
 
 ``mphub handling`` runs all of it and writes ``handling.json`` (schema ``mphub.handling/1``),
 CSVs and plots (docs/handling.md).
 """
-from .diagram import HandlingDiagram, handling_diagram, handling_diagrams, understeer_gradient_at
+from .diagram import (K_AY_G, HandlingDiagram, deg_per_g, handling_diagram, handling_diagrams, understeer_ay,
+                      understeer_gradient_at)
 from .linear import LinearFigures, Linearisation, SpeedSweep, linear_figures, linearise, speed_sweep
 from .model import MODELS, Model, car_model
 from .report import SCHEMA, SUMMARY_SCHEMA, HandlingReport, analyse, report_json, summary_table, write_report
 from .step import STEP_FUNCTIONS, StepSteer, step_steer, vm_rollout
 from .trim import (MIN_SPEED, TRIM_TOL, BeyondGripLimit, GripLimit, Trim, TrimError, grip_limit, radius_limit,
-                   trim, trim_at_steer)
+                   trim, trim_at_steer, trims_on_radius)
 
 __all__ = [
-    "BeyondGripLimit", "GripLimit", "HandlingDiagram", "HandlingReport", "LinearFigures", "Linearisation",
+    "BeyondGripLimit", "GripLimit", "K_AY_G", "HandlingDiagram", "HandlingReport", "LinearFigures", "Linearisation",
     "MIN_SPEED", "MODELS", "Model", "car_model", "SCHEMA", "STEP_FUNCTIONS", "SUMMARY_SCHEMA", "SpeedSweep", "StepSteer",
-    "TRIM_TOL", "Trim", "TrimError", "analyse", "grip_limit", "handling_diagram", "handling_diagrams",
+    "TRIM_TOL", "Trim", "TrimError", "analyse", "deg_per_g", "grip_limit", "handling_diagram", "handling_diagrams",
     "linear_figures", "linearise", "radius_limit", "report_json", "speed_sweep", "step_steer",
-    "summary_table", "trim", "trim_at_steer", "understeer_gradient_at", "vm_rollout", "write_report",
+    "summary_table", "trim", "trim_at_steer", "trims_on_radius", "understeer_ay", "understeer_gradient_at",
+    "vm_rollout", "write_report",
 ]

@@ -3,12 +3,14 @@
 On a circle of radius R the speed rises from walking pace to the grip limit; at each speed the
 trim gives the steer. The diagram plots ``delta - L/R`` (steer minus Ackermann) against the lateral
 acceleration ``ay = V^2/R``; its slope is the understeer gradient (positive: understeer). The
-slope at the lowest lateral acceleration is computed exactly by implicit differentiation of the
-trim (``d delta/d ay = (d delta/dV) / (2 V / R)`` with ``dw/dV = -G_w^-1 G_V`` from the residual's
-AD Jacobian), not by differences of neighbouring points.
+gradient is stated at one lateral acceleration on the linear range, 0.4 g (ISO 4138 gives the
+gradient at a stated ``ay``), whatever the points of the curve: the slope of the trim there,
+computed exactly by implicit differentiation (``d delta/d ay = (d delta/dV) / (2 V / R)`` with
+``dw/dV = -G_w^-1 G_V`` from the residual's AD Jacobian), not by differences of neighbouring points.
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from functools import lru_cache
 
@@ -17,11 +19,15 @@ import numpy as np
 
 from ..params import CarParams
 from .linear import linearise
-from .model import car_model
-from .trim import (MIN_SPEED, GripLimit, Trim, TrimError, _continue, _free, _make_trim, _straight, _vector,
-                   radius_limit)
+from .model import car_model, car_vector, free_indices
+from .trim import MIN_SPEED, GripLimit, Trim, TrimError, radius_limit, trim, trims_on_radius
 
-__all__ = ["HandlingDiagram", "handling_diagram", "handling_diagrams", "understeer_gradient_at"]
+__all__ = ["HandlingDiagram", "handling_diagram", "handling_diagrams", "understeer_gradient_at", "understeer_ay",
+           "deg_per_g", "K_AY_G"]
+
+K_AY_G = 0.4
+"""The lateral acceleration of the stated understeer gradient, in units of g: on the linear range
+of a car whose limit is above 0.8 g (:func:`understeer_ay`)."""
 
 
 @dataclass(frozen=True)
@@ -33,8 +39,10 @@ class HandlingDiagram:
     ``understeer_angle`` (delta - L/R), ``beta`` (side-slip), ``thr``, the axle-mean slip angles
     ``alpha_front``, ``alpha_rear``, the trim ``residual`` and ``max_eig_real``, the largest real
     part of the linearisation's eigenvalues (1/s; positive: the steady turn with steer and throttle
-    held is unstable); the last point is the grip limit (``limit``). ``understeer_gradient`` is the slope ``d delta / d ay`` at the first point
-    (rad per m/s^2), at ``understeer_gradient_ay``.
+    held is unstable); the last point is the grip limit (``limit``). ``understeer_gradient`` is the
+    slope ``d delta / d ay`` (rad per m/s^2) of the steady turn on this radius at the lateral
+    acceleration ``understeer_gradient_ay`` (:func:`understeer_ay`: 0.4 g on the linear range),
+    independent of the number of points.
     """
 
     model: str
@@ -87,8 +95,8 @@ def _residual_jacobian(model: str) -> ca.Function:
 def understeer_gradient_at(t: Trim, car: CarParams) -> float:
     """``d delta / d ay`` at constant radius through the trim ``t`` (rad per m/s^2), by implicit
     differentiation of the trim residual: ``dz/dV = -G_z^-1 G_V`` in the free variables z."""
-    J = np.array(_residual_jacobian(t.model)(np.array(t.w), _vector(car)))
-    free = _free(J.shape[1], (0, 1))
+    J = np.array(_residual_jacobian(t.model)(np.array(t.w), car_vector(car)))
+    free = free_indices(J.shape[1], (0, 1))
     dz_dV = -np.linalg.solve(J[:, free], J[:, 0])
     d_delta_dV = dz_dV[free.index(3)]
     return float(d_delta_dV / (2.0 * t.speed * t.kappa))
@@ -100,11 +108,25 @@ def _axle_mean(alpha: tuple) -> tuple[float, float]:
     return alpha[0], alpha[1]
 
 
+def deg_per_g(K: float, g: float) -> float:
+    """An understeer gradient ``K`` in rad per m/s^2 in deg/g, the unit of the printed table and
+    the plots (``g`` the car's gravitational acceleration, m/s^2)."""
+    return math.degrees(K) * g
+
+
+def understeer_ay(car: CarParams, ay_max: float) -> float:
+    """The lateral acceleration (m/s^2) at which the understeer gradient is stated: ``K_AY_G g``
+    (0.4 g), or half the limit ``ay_max`` where that is lower (0.4 g is then not on the linear
+    range)."""
+    return min(K_AY_G * car.g, 0.5 * ay_max)
+
+
 def handling_diagram(car: CarParams, radius: float = 40.0, n_points: int = 50, *,
                      model: str = "double-track") -> HandlingDiagram:
     """The constant-radius handling curve of ``car`` on ``radius`` (m) with ``n_points`` points
     evenly spaced in ``ay`` from ``ay_max / n_points`` (or the lateral acceleration at
-    ``MIN_SPEED``, whichever is larger) to the grip limit ``ay_max`` on that radius."""
+    ``MIN_SPEED``, whichever is larger) to the grip limit ``ay_max`` on that radius, and the
+    understeer gradient at :func:`understeer_ay`."""
     if isinstance(n_points, bool) or not isinstance(n_points, (int, np.integer)) or n_points < 2:
         raise ValueError(f"n_points must be a whole number of at least 2, got {n_points!r}")
     limit = radius_limit(car, radius, model=model)
@@ -112,18 +134,13 @@ def handling_diagram(car: CarParams, radius: float = 40.0, n_points: int = 50, *
     kappa = 1.0 / R
     ay_lo = max(limit.ay_max / n_points, MIN_SPEED ** 2 * kappa)
     ays = np.linspace(ay_lo, limit.ay_max, n_points)
-    speeds = np.sqrt(ays * R)
-    w_straight = _straight(model, float(speeds[0]), car)
-    w, _ = _continue(model, (0, 1), w_straight, np.array([speeds[0], kappa]), car)
-    trims: list[Trim] = []
-    for k, V in enumerate(speeds[:-1]):
-        if k:
-            w, _ = _continue(model, (0, 1), w, np.array([V, kappa]), car)
-        if w is None:
-            raise TrimError(f"the handling diagram on {R:g} m lost the trim at {V:.4g} m/s "
-                            f"(ay {ays[k]:.4g} m/s^2, the limit is {limit.ay_max:.4g} m/s^2)")
-        trims.append(_make_trim(model, w, car))
+    try:
+        trims = trims_on_radius(car, R, np.maximum(np.sqrt(ays[:-1] * R), MIN_SPEED), model=model)
+    except TrimError as exc:
+        raise TrimError(f"the handling diagram: {exc}; the limit is {limit.ay_max:.4g} m/s^2") from None
     trims.append(limit.trim)
+    ay_k = understeer_ay(car, limit.ay_max)
+    at_k = trim(car, float(np.sqrt(ay_k * R)), radius=R, model=model)
     alpha = np.array([_axle_mean(t.alpha) for t in trims])
     return HandlingDiagram(
         model=model, radius=R, tllt_f=car.tllt_f, ay=np.array([t.ay for t in trims]),
@@ -132,7 +149,7 @@ def handling_diagram(car: CarParams, radius: float = 40.0, n_points: int = 50, *
         thr=np.array([t.thr for t in trims]), alpha_front=alpha[:, 0], alpha_rear=alpha[:, 1],
         residual=np.array([t.residual for t in trims]),
         max_eig_real=np.array([float(np.max(linearise(car, t).eigenvalues.real)) for t in trims]),
-        understeer_gradient=understeer_gradient_at(trims[0], car), understeer_gradient_ay=float(trims[0].ay),
+        understeer_gradient=understeer_gradient_at(at_k, car), understeer_gradient_ay=float(at_k.ay),
         limit=limit)
 
 

@@ -8,8 +8,9 @@ theorem, ``A = f_x - f_a g_a^-1 g_x`` (and likewise B), so the linear model is t
 load transfer.
 
 At straight running the car's left-right symmetry decouples ``vx`` from the lateral pair
-``(vy, r)`` exactly, and the lateral block gives the textbook figures: yaw natural frequency
-``wn = sqrt(det A_lat)``, damping ``zeta = -tr(A_lat) / (2 wn)``, the steady-state gains
+``(vy, r)`` exactly, and the lateral block gives the textbook figures: damping ``zeta = -tr(A_lat) / (2 sqrt(det A_lat))``, the
+yaw natural frequency ``wn = sqrt(det A_lat)`` where the mode oscillates (``zeta < 1``: complex
+eigenvalues; an overdamped mode has two real time constants and no frequency), the steady-state gains
 ``r/delta`` and ``beta/delta = (vy/V)/delta`` from ``-A_lat^-1 B_lat`` (throttle held), and the
 understeer gradient from the yaw-rate gain, ``K = (V / (r/delta) - L) / V^2``. The characteristic
 speed (understeer) is where ``K V^2 = L`` (the yaw-rate gain is ``V / 2L``; ``sqrt(L/K)`` for a
@@ -27,8 +28,8 @@ import numpy as np
 from scipy.optimize import brentq
 
 from ..params import CarParams
-from .model import BODY_INPUTS, BODY_STATES, car_model
-from .trim import Trim, _check_car, _check_speed, _make_trim, _straight
+from .model import BODY_INPUTS, BODY_STATES, car_model, car_vector
+from .trim import Trim, trim
 
 __all__ = ["Linearisation", "LinearFigures", "SpeedSweep", "linearise", "linear_figures", "speed_sweep"]
 
@@ -55,9 +56,11 @@ class LinearFigures:
     """The linear car at straight running at ``speed`` (m/s).
 
     ``eigenvalues`` (1/s) of the full A (3: vx, vy, r); ``lateral_eigenvalues`` of the (vy, r)
-    block; ``natural_frequency`` (rad/s) and ``damping`` (-) of that block (None where
-    ``det A_lat <= 0``, beyond the critical speed); ``yaw_rate_gain`` ``r/delta`` (1/s) and
-    ``sideslip_gain`` ``beta/delta`` (-) in steady state; ``understeer_gradient`` (rad per m/s^2).
+    block; ``damping`` (-) of that block (None where ``det A_lat <= 0``, beyond the critical
+    speed) and its undamped ``natural_frequency`` (rad/s; :attr:`natural_frequency_hz` in Hz),
+    given only where the mode is underdamped (``damping < 1``, None otherwise);
+    ``yaw_rate_gain`` ``r/delta`` (1/s) and ``sideslip_gain`` ``beta/delta`` (-) in steady
+    state; ``understeer_gradient`` (rad per m/s^2).
     """
 
     speed: float
@@ -69,6 +72,11 @@ class LinearFigures:
     sideslip_gain: float
     understeer_gradient: float
     linearisation: Linearisation
+
+    @property
+    def natural_frequency_hz(self) -> float | None:
+        """The natural frequency in Hz (``wn / 2 pi``), None where the mode is not underdamped."""
+        return None if self.natural_frequency is None else self.natural_frequency / (2 * math.pi)
 
 
 @dataclass(frozen=True)
@@ -83,20 +91,25 @@ class SpeedSweep:
     critical_speed: float | None
 
     COLUMNS = ("speed_m_s", "eig1_re", "eig1_im", "eig2_re", "eig2_im", "eig3_re", "eig3_im",
-               "natural_frequency_rad_s", "damping", "yaw_rate_gain_1_s", "sideslip_gain",
+               "natural_frequency_rad_s", "natural_frequency_hz", "damping", "yaw_rate_gain_1_s", "sideslip_gain",
                "understeer_gradient_rad_per_m_s2")
 
     @property
     def speeds(self) -> np.ndarray:
         return np.array([f.speed for f in self.figures])
 
+    def poles(self) -> np.ndarray:
+        """The eigenvalues (1/s) as a (speeds, 3) complex array, each row ordered by real part,
+        then imaginary part: a column follows one pole (or one of a conjugate pair) as the speed
+        varies, the root locus."""
+        return np.array([_sorted_eigenvalues(f.eigenvalues) for f in self.figures])
+
     def table(self) -> np.ndarray:
         rows = []
-        for f in self.figures:
-            eig = _sorted_eigenvalues(f.eigenvalues)
+        for f, eig in zip(self.figures, self.poles()):
             rows.append([f.speed, *[v for e in eig for v in (e.real, e.imag)],
-                         _nan(f.natural_frequency), _nan(f.damping), f.yaw_rate_gain, f.sideslip_gain,
-                         f.understeer_gradient])
+                         _nan(f.natural_frequency), _nan(f.natural_frequency_hz), _nan(f.damping), f.yaw_rate_gain,
+                         f.sideslip_gain, f.understeer_gradient])
         return np.array(rows)
 
     def as_dict(self) -> dict:
@@ -136,7 +149,7 @@ def _body_jacobians(model: str) -> ca.Function:
 def linearise(car: CarParams, t: Trim) -> Linearisation:
     """A and B of the body states at the trim ``t`` of ``car`` (the load transfer eliminated
     exactly for the double-track car)."""
-    pv = _check_car(car)
+    pv = car_vector(car)
     xb = [t.vx, t.vy, t.yaw_rate]
     u = [t.delta, t.thr, 0.0]
     a = list(t.accel_lt) if t.accel_lt is not None else [0.0, 0.0]
@@ -153,8 +166,8 @@ def _figures_of(lin: Linearisation, car: CarParams) -> LinearFigures:
     V = lin.trim.speed
     A_lat, B_lat = A[1:, 1:], B[1:, 0]
     det, tr = float(np.linalg.det(A_lat)), float(np.trace(A_lat))
-    wn = math.sqrt(det) if det > 0 else None
-    zeta = -tr / (2 * wn) if wn else None
+    zeta = -tr / (2 * math.sqrt(det)) if det > 0 else None
+    wn = math.sqrt(det) if zeta is not None and zeta < 1 else None
     vy_gain, r_gain = -np.linalg.solve(A_lat, B_lat)
     return LinearFigures(speed=V, eigenvalues=lin.eigenvalues, lateral_eigenvalues=np.linalg.eigvals(A_lat),
                          natural_frequency=wn, damping=zeta, yaw_rate_gain=float(r_gain),
@@ -164,8 +177,7 @@ def _figures_of(lin: Linearisation, car: CarParams) -> LinearFigures:
 
 def linear_figures(car: CarParams, speed: float, *, model: str = "double-track") -> LinearFigures:
     """The linear figures of ``car`` at straight running at ``speed`` (m/s)."""
-    _check_car(car)
-    t = _make_trim(model, _straight(model, _check_speed(speed), car), car)
+    t = trim(car, speed, ay=0.0, model=model)
     return _figures_of(linearise(car, t), car)
 
 

@@ -26,6 +26,7 @@ from dataclasses import dataclass
 from functools import lru_cache
 
 import casadi as ca
+import numpy as np
 
 from .. import registry
 from ..bicycle import axle_slip_angles, bicycle_axle_forces, bicycle_wheel_loads
@@ -33,7 +34,7 @@ from ..aero import downforce
 from ..car import WHEELS, demo_forces, free_wheel_loads, newton_euler
 from ..params import CarParams
 
-__all__ = ["MODELS", "Model", "car_model", "W_NAMES", "BODY_STATES", "BODY_INPUTS"]
+__all__ = ["MODELS", "Model", "car_model", "car_vector", "free_indices", "W_NAMES", "BODY_STATES", "BODY_INPUTS"]
 
 MODELS = ("double-track", "bicycle")
 W_NAMES = ("V", "kappa", "beta", "delta", "thr", "ax_lt", "ay_lt")
@@ -42,6 +43,26 @@ BODY_STATES = ("vx", "vy", "r")
 BODY_INPUTS = ("delta", "thr")
 
 _OPTS = {"cse": True}
+
+
+def free_indices(n_w: int, fixed: tuple) -> list[int]:
+    """Indices of the trim variables that are not ``fixed`` (in the order of :data:`W_NAMES`)."""
+    return [i for i in range(n_w) if i not in fixed]
+
+
+@lru_cache(maxsize=64)
+def _cached_vector(car: CarParams) -> np.ndarray:
+    v = car.vector()
+    v.setflags(write=False)
+    return v
+
+
+def car_vector(car: CarParams) -> np.ndarray:
+    """``car.vector()``, read-only and built once per parameter set (every solve asks for it);
+    ``TypeError`` unless ``car`` is a :class:`~mphub_sym.params.CarParams`."""
+    if not isinstance(car, CarParams):
+        raise TypeError(f"car must be a CarParams, got {type(car).__name__}")
+    return _cached_vector(car)
 
 
 @dataclass(frozen=True)

@@ -18,7 +18,7 @@ import numpy as np
 
 from ..atomic import atomic_write_text
 from ..params import CarParams
-from .diagram import HandlingDiagram, handling_diagrams
+from .diagram import HandlingDiagram, deg_per_g, handling_diagrams
 from .linear import Linearisation, LinearFigures, SpeedSweep, linear_figures, linearise, speed_sweep
 from .step import StepSteer, step_steer
 from .trim import GripLimit, Trim, grip_limit, trim
@@ -92,7 +92,8 @@ def _finite(obj):
 
 def _linear_dict(f: LinearFigures) -> dict:
     return {"speed_m_s": f.speed, "eigenvalues": [[float(e.real), float(e.imag)] for e in f.eigenvalues],
-            "natural_frequency_rad_s": f.natural_frequency, "damping": f.damping,
+            "natural_frequency_rad_s": f.natural_frequency, "natural_frequency_hz": f.natural_frequency_hz,
+            "damping": f.damping,
             "yaw_rate_gain_1_s": f.yaw_rate_gain, "sideslip_gain": f.sideslip_gain,
             "understeer_gradient_rad_per_m_s2": f.understeer_gradient}
 
@@ -142,7 +143,9 @@ def summary_json(report: HandlingReport, plots: bool = True) -> dict:
         "speed_m_s": t.speed, "ay_m_s2": t.ay, "delta_rad": t.delta, "beta_rad": t.beta, "thr": t.thr,
         "ay_max_m_s2": lim.ay_max, "limit_binding": lim.binding,
         "understeer_gradient_rad_per_m_s2": {f"{d.tllt_f:g}": d.understeer_gradient for d in report.diagrams},
-        "natural_frequency_rad_s": report.linear.natural_frequency, "damping": report.linear.damping,
+        "understeer_gradient_at_ay_m_s2": {f"{d.tllt_f:g}": d.understeer_gradient_ay for d in report.diagrams},
+        "natural_frequency_rad_s": report.linear.natural_frequency,
+        "natural_frequency_hz": report.linear.natural_frequency_hz, "damping": report.linear.damping,
         "yaw_rate_gain_1_s": report.linear.yaw_rate_gain, "sideslip_gain": report.linear.sideslip_gain,
         "characteristic_speed_m_s": report.sweep.characteristic_speed,
         "critical_speed_m_s": report.sweep.critical_speed,
@@ -209,16 +212,19 @@ def summary_table(report: HandlingReport) -> str:
         (f"grip limit at {lim.speed:g} m/s (limited by the {lim.binding})", _fmt(lim.ay_max), "m/s^2"),
     ]
     for d in report.diagrams:
-        rows.append((f"understeer gradient, R = {d.radius:g} m, tllt_f = {d.tllt_f:g}",
-                     _fmt(deg(d.understeer_gradient) * report.car.g), "deg/g"))
+        rows.append((f"understeer gradient at ay {d.understeer_gradient_ay:.4g} m/s^2, R = {d.radius:g} m, "
+                     f"tllt_f = {d.tllt_f:g}", _fmt(deg_per_g(d.understeer_gradient, report.car.g)), "deg/g"))
         rows.append((f"  limit on R = {d.radius:g} m", f"{d.limit.ay_max:.4g} at {d.limit.speed:.4g} m/s",
                      "m/s^2"))
     rows += [
-        (f"yaw natural frequency at {lf.speed:g} m/s", _fmt(lf.natural_frequency), "rad/s"),
-        ("  damping ratio", _fmt(lf.damping), "-"),
+        (f"yaw damping ratio at {lf.speed:g} m/s", _fmt(lf.damping), "-"),
+        ("  natural frequency" + ("" if lf.natural_frequency is not None else " (none: overdamped)"),
+         _fmt(lf.natural_frequency), "rad/s"),
+        ("  natural frequency", _fmt(lf.natural_frequency_hz), "Hz"),
         ("  yaw-rate gain r/delta", _fmt(lf.yaw_rate_gain), "1/s"),
         ("  side-slip gain beta/delta", _fmt(lf.sideslip_gain), "-"),
-        ("  understeer gradient (linear)", _fmt(deg(lf.understeer_gradient) * report.car.g), "deg/g"),
+        ("  understeer gradient (linear, straight running)", _fmt(deg_per_g(lf.understeer_gradient, report.car.g)),
+         "deg/g"),
         (f"characteristic speed ({sw.speeds[0]:g}-{sw.speeds[-1]:g} m/s)", _fmt(sw.characteristic_speed), "m/s"),
         (f"critical speed ({sw.speeds[0]:g}-{sw.speeds[-1]:g} m/s)", _fmt(sw.critical_speed), "m/s"),
         (f"step steer at {st.speed:g} m/s to {st.target.ay:.4g} m/s^2: response time (90 %)",

@@ -24,7 +24,8 @@ import numpy as np
 from .. import registry
 from ..integrate import DT
 from ..params import CarParams
-from .trim import Trim, _check_car, _make_trim, _straight, _vector, trim
+from .model import car_vector
+from .trim import Trim, trim
 
 __all__ = ["StepSteer", "step_steer", "vm_rollout", "STEP_FUNCTIONS"]
 
@@ -100,7 +101,7 @@ def vm_rollout(model: str, car: CarParams):
     (N, 6) the state after each step (the signature of ``codegen.c.Stepper.rollout``). The steps
     run one second at a time (a mapaccum of ``N`` steps takes seconds to build for a minute)."""
     chunk = _vm_chunk(model)
-    P = np.tile(_vector(car)[:, None], (1, _CHUNK))
+    P = np.tile(car_vector(car)[:, None], (1, _CHUNK))
 
     def rollout(x0, U):
         U = np.asarray(U, float)
@@ -134,7 +135,7 @@ def step_steer(car: CarParams, speed: float, ay: float, *, ramp: float = 0.1, du
     ``rollout`` is ``(x0, U) -> X`` as ``codegen.c.Stepper(step, car.vector()).rollout`` (the
     compiled C path) with ``engine`` naming it; by default the SX virtual machine
     (:func:`vm_rollout`). Raises ``BeyondGripLimit`` for an ``ay`` beyond the grip limit."""
-    _check_car(car)
+    car_vector(car)
     if not (isinstance(ay, (int, float)) and math.isfinite(ay) and ay > 0):
         raise ValueError(f"ay must be a positive number of m/s^2, got {ay!r}")
     if not (math.isfinite(ramp) and DT <= ramp <= 10.0):
@@ -142,7 +143,7 @@ def step_steer(car: CarParams, speed: float, ay: float, *, ramp: float = 0.1, du
     if not (math.isfinite(duration) and ramp + 1.0 <= duration <= 3600.0):
         raise ValueError(f"duration must be between ramp + 1 s and 3600 s, got {duration!r}")
     target = trim(car, speed, ay=ay, model=model)
-    straight = _make_trim(model, _straight(model, target.speed, car), car)
+    straight = trim(car, target.speed, ay=0.0, model=model)
     n = int(round(duration / DT))
     t_mid = (np.arange(n) + 0.5) * DT                  # each step holds the ramp's value at its middle
     share = np.clip(t_mid / ramp, 0.0, 1.0)

@@ -25,10 +25,10 @@ import numpy as np
 
 from ..params import CarParams
 from ..tyre import peak_slip_angle
-from .model import car_model
+from .model import car_model, car_vector, free_indices
 
-__all__ = ["Trim", "GripLimit", "BeyondGripLimit", "TrimError", "trim", "trim_at_steer", "grip_limit",
-           "radius_limit", "MIN_SPEED", "TRIM_TOL"]
+__all__ = ["Trim", "GripLimit", "BeyondGripLimit", "TrimError", "trim", "trim_at_steer", "trims_on_radius",
+           "grip_limit", "radius_limit", "MIN_SPEED", "TRIM_TOL"]
 
 MIN_SPEED = 1.0
 """Lowest trim speed in m/s (the slip angles floor the wheel's forward speed at ``vx_min_slip``)."""
@@ -148,14 +148,10 @@ class GripLimit:
 
 
 # ---------------------------------------------------------------- solvers (built once)
-def _free(n_w: int, fixed: tuple) -> list[int]:
-    return [i for i in range(n_w) if i not in fixed]
-
-
 def _assemble(n_w: int, fixed: tuple, z, q):
     """The trim vector ``w`` from the free unknowns z and the fixed values q (symbolic)."""
     parts = [None] * n_w
-    for k, i in enumerate(_free(n_w, fixed)):
+    for k, i in enumerate(free_indices(n_w, fixed)):
         parts[i] = z[k]
     for k, i in enumerate(fixed):
         parts[i] = q[k]
@@ -179,7 +175,7 @@ def _limit_nlp(model: str, fixed: tuple, objective: int):
     and every wheel on the ground (its load, as if it could not lift, >= 0), ``w[fixed] = q``
     given. Parameters ``[q; p]``."""
     m = car_model(model)
-    free = _free(m.n_w, fixed)
+    free = free_indices(m.n_w, fixed)
     z = ca.SX.sym("z", len(free))
     q = ca.SX.sym("q", len(fixed))
     pv = ca.SX.sym("p", CarParams.size())
@@ -192,20 +188,6 @@ def _limit_nlp(model: str, fixed: tuple, objective: int):
 
 
 # ---------------------------------------------------------------- checks and construction
-@lru_cache(maxsize=64)
-def _vector(car: CarParams) -> np.ndarray:
-    """``car.vector()``, read-only, built once per parameter set (it is asked for at every solve)."""
-    v = car.vector()
-    v.setflags(write=False)
-    return v
-
-
-def _check_car(car) -> np.ndarray:
-    if not isinstance(car, CarParams):
-        raise TypeError(f"car must be a CarParams, got {type(car).__name__}")
-    return _vector(car)
-
-
 def _check_speed(speed) -> float:
     if isinstance(speed, bool) or not isinstance(speed, (int, float, np.floating, np.integer)):
         raise ValueError(f"speed must be a number in m/s, got {speed!r}")
@@ -226,7 +208,7 @@ def _check_real(value, what: str) -> float:
 
 def _make_trim(model: str, w: np.ndarray, car: CarParams) -> Trim:
     m = car_model(model)
-    pv = _vector(car)
+    pv = car_vector(car)
     res = float(np.abs(np.array(m.residual(w, pv))).max())
     Fz, alpha, Fx, Fy = (tuple(float(v) for v in np.array(o).ravel()) for o in m.forces(w, pv))
     return Trim(model=model, speed=float(w[0]), kappa=float(w[1]), beta=float(w[2]), delta=float(w[3]),
@@ -260,7 +242,7 @@ def _acceptable(model: str, w: np.ndarray, car: CarParams, res: float) -> bool:
         return False
     if _lifted(model, w, car):
         return False
-    alpha = np.abs(np.array(car_model(model).forces(w, _vector(car))[1]).ravel())
+    alpha = np.abs(np.array(car_model(model).forces(w, car_vector(car))[1]).ravel())
     front, rear = _peak_slip(car.B_f, car.C_f, car.E_f), _peak_slip(car.B_r, car.C_r, car.E_r)
     peaks = np.array([front, rear] if len(alpha) == 2 else [front, front, rear, rear])
     return bool(np.all(alpha <= SLIP_MARGIN * peaks))
@@ -272,15 +254,15 @@ steady turns stop there (the grip limit of a tall car is its wheel lift)."""
 
 
 def _lifted(model: str, w: np.ndarray, car: CarParams) -> bool:
-    free = np.array(car_model(model).lift(w, _vector(car))).ravel()
+    free = np.array(car_model(model).lift(w, car_vector(car))).ravel()
     return bool(free.min() < -LIFT_TOL * 0.25 * car.m * car.g)
 
 
 def _newton(model: str, fixed: tuple, q, w_guess: np.ndarray, car: CarParams) -> np.ndarray | None:
     """One rootfinder solve from ``w_guess``; the full trim vector, or None if not acceptable."""
     m = car_model(model)
-    free = _free(m.n_w, fixed)
-    pv = _vector(car)
+    free = free_indices(m.n_w, fixed)
+    pv = car_vector(car)
     z = np.array(_rootfinder(model, fixed)(w_guess[free], q, pv)).ravel()
     w = np.array(w_guess, dtype=float)
     w[free] = z
@@ -345,7 +327,7 @@ def trim(car: CarParams, speed: float, *, radius: float | None = None, ay: float
     Raises :class:`BeyondGripLimit` (a ``ValueError`` naming the largest lateral acceleration at
     that speed) when no steady turn exists there, ``ValueError`` for a bad argument, and
     :class:`TrimError` if the rootfinder fails within the limit."""
-    _check_car(car)
+    car_vector(car)
     V = _check_speed(speed)
     if (radius is None) == (ay is None):
         raise ValueError("give exactly one of radius (m) and ay (m/s^2)")
@@ -376,7 +358,7 @@ def trim(car: CarParams, speed: float, *, radius: float | None = None, ay: float
 def trim_at_steer(car: CarParams, speed: float, delta: float, *, model: str = "double-track") -> Trim:
     """Steady turn at ``speed`` (m/s) with the road-wheel steer ``delta`` (rad) held: side-slip,
     curvature and throttle unknown (reached by continuation in the steer from straight running)."""
-    _check_car(car)
+    car_vector(car)
     V = _check_speed(speed)
     d = _check_real(delta, "delta (rad)")
     w_straight = _straight(model, V, car)
@@ -387,11 +369,31 @@ def trim_at_steer(car: CarParams, speed: float, delta: float, *, model: str = "d
     return _make_trim(model, w, car)
 
 
+def trims_on_radius(car: CarParams, radius: float, speeds, *, model: str = "double-track") -> list[Trim]:
+    """Steady turns on the circle of ``radius`` (m) at each of ``speeds`` (m/s, increasing), each
+    reached by continuation in the speed from the last (the first from straight running at its
+    speed): the points of a constant-radius handling diagram. Raises :class:`TrimError` naming
+    the speed where the continuation loses the branch."""
+    car_vector(car)
+    R = _check_real(radius, "radius (m)")
+    kappa = 1.0 / R
+    speeds = [_check_speed(v) for v in speeds]
+    trims: list[Trim] = []
+    w = _straight(model, speeds[0], car) if speeds else None
+    for V in speeds:
+        w, _ = _continue(model, (0, 1), w, np.array([V, kappa]), car)
+        if w is None:
+            raise TrimError(f"the steady turns on {R:g} m lost the branch at {V:.4g} m/s "
+                            f"(ay {V ** 2 * kappa:.4g} m/s^2)")
+        trims.append(_make_trim(model, w, car))
+    return trims
+
+
 def _binding(model: str, w: np.ndarray, car: CarParams) -> str:
     """What limits the turn ``w``: the throttle at 1, an inner wheel lifted, or the tyres."""
     if w[4] >= 1 - 1e-6:
         return "throttle"
-    free = np.array(car_model(model).lift(w, _vector(car))).ravel()
+    free = np.array(car_model(model).lift(w, car_vector(car))).ravel()
     if free.min() <= 1e-6 * 0.25 * car.m * car.g:
         return "wheel lift (an inner wheel's load reaches 0)"
     return "tyres"
@@ -405,12 +407,12 @@ def _solve_limit(model: str, fixed: tuple, q, objective: int, w0: np.ndarray, ca
     n_res = car_model(model).n_w - 2
     lbg = np.zeros(n_res + 4)
     ubg = np.concatenate([np.zeros(n_res), np.full(4, np.inf)])
-    sol = solver(x0=np.clip(w0[free], lb, ub), p=np.concatenate([q, _vector(car)]), lbx=lb, ubx=ub, lbg=lbg, ubg=ubg)
+    sol = solver(x0=np.clip(w0[free], lb, ub), p=np.concatenate([q, car_vector(car)]), lbx=lb, ubx=ub, lbg=lbg, ubg=ubg)
     stats = solver.stats()
     w = np.array(w0, float)
     w[free] = np.array(sol["x"]).ravel()
     w[list(fixed)] = q
-    res = float(np.abs(np.array(car_model(model).residual(w, _vector(car)))).max())
+    res = float(np.abs(np.array(car_model(model).residual(w, car_vector(car)))).max())
     if not stats["success"] or res > _LIMIT_TOL * 10:
         raise TrimError(f"the grip-limit search did not converge ({stats['return_status']}, residual {res:.2g})")
     return w
@@ -457,7 +459,7 @@ def grip_limit(car: CarParams, speed: float, *, model: str = "double-track") -> 
     Continuation in the curvature from straight running until no trim is found; from the last
     trim, the limit is the trim with the throttle at 1 just beyond it (Newton) or, where the tyre
     forces peak first, the largest curvature with the throttle in [-1, 1] (IPOPT)."""
-    _check_car(car)
+    car_vector(car)
     V = _check_speed(speed)
     w0 = _approach(model, _straight(model, V, car), np.array([V, _far_ay(car) / V ** 2]), car)
     w = _limit_from(model, 0, V, 1, w0, car)
@@ -469,7 +471,7 @@ def radius_limit(car: CarParams, radius: float, *, model: str = "double-track") 
     """The largest steady lateral acceleration (and speed) on a circle of ``radius`` (m): the end
     of the constant-radius handling diagram (ISO 4138). Continuation in the speed from
     ``MIN_SPEED`` on that circle until no trim is found, then as :func:`grip_limit`."""
-    _check_car(car)
+    car_vector(car)
     R = _check_real(radius, "radius (m)")
     if R <= 0.5 * max(car.track_f, car.track_r):
         raise ValueError(f"radius must exceed half the track, got {R:g} m")
