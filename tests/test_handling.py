@@ -205,10 +205,44 @@ def test_unstable_trim_is_left_by_the_simulation_as_its_positive_eigenvalue_says
 
 
 def test_step_steer_final_yaw_rate_equals_the_trim_within_1e_4():
+    """The 250 Hz rollout (load transfer by 4 fixed-point iterations) settles on the trim's yaw
+    rate (exact load transfer, Newton)."""
     s = h.step_steer(SEED, 20.0, 4.0, ramp=0.1, duration=60.0)
     assert abs(s.final_error) < 1e-4
     assert s.final_yaw_rate == pytest.approx(s.target.yaw_rate, rel=1e-4)
-    assert s.target.delta == pytest.approx(h.trim(SEED, 20.0, ay=4.0).delta, rel=1e-12)
+
+
+def _linear_yaw_response(ref, delta):
+    """Yaw rate of the closed-form single-track model ``x' = A x + B delta`` (x = (vy, r), from 0)
+    under the steer ``delta`` held over each 250 Hz step: exactly ``x_k+1 = e^(A dt) x_k
+    + A^-1 (e^(A dt) - I) B delta_k``."""
+    from scipy.linalg import expm
+    Phi = expm(ref["A"] * ms.DT)
+    Gamma = np.linalg.solve(ref["A"], (Phi - np.eye(2)) @ ref["B"])
+    x, r = np.zeros(2), [0.0]
+    for d in delta:
+        x = Phi @ x + Gamma * d
+        r.append(x[1])
+    return np.array(r)
+
+
+def test_bicycle_step_steer_in_the_linear_range_follows_the_closed_form_single_track_model():
+    """At 0.2 m/s^2 the single-track car is linear: its step steer (ramp 0.1 s at 20 m/s, the
+    understeering car, zeta = 0.946) follows the closed-form model's response to the same steer
+    within 1e-4 of the steady yaw rate, settles on the closed-form gain ``r/delta = u/(L + K u^2)``,
+    and its ISO 7401 figures are those of the closed-form response (response time to one step,
+    overshoot to 1e-4)."""
+    car, u = UNDERSTEER.replace(Cl=0.0), 20.0
+    ref = single_track_closed_form(car, u)
+    s = h.step_steer(car, u, 0.2, ramp=0.1, duration=10.0, model="bicycle")
+    r_lin = _linear_yaw_response(ref, s.delta[:-1])
+    r_ss = ref["yaw_rate_gain"] * s.target.delta
+    assert np.abs(s.r - r_lin).max() < 1e-4 * r_ss
+    assert s.final_yaw_rate == pytest.approx(r_ss, rel=1e-4)
+    k = int(np.argmax(r_lin >= 0.9 * r_ss))
+    t90 = s.t[k - 1] + (0.9 * r_ss - r_lin[k - 1]) / (r_lin[k] - r_lin[k - 1]) * ms.DT
+    assert s.response_time == pytest.approx(t90 - 0.05, abs=ms.DT)
+    assert s.overshoot == pytest.approx(r_lin.max() / r_ss - 1, abs=1e-4)
 
 
 def test_step_steer_compiled_rollout_returns_the_virtual_machines_response():
@@ -283,13 +317,27 @@ def test_understeering_car_characteristic_speed_is_sqrt_L_over_K():
     assert sweep.critical_speed is None
 
 
+def rear_tyres_on_their_friction_circles(car, Fz, Fx, Fy):
+    """Relative distance of each rear tyre's force from its friction circle, ``|F| / D - 1`` with
+    ``D = mu (1 - k_load (Fz/Fz0 - 1)) Fz``: 0 where the pedal uses all the headroom (thr = 1)."""
+    return [math.hypot(Fx[i], Fy[i]) / (car.mu * (1 - car.k_load * (Fz[i] / car.Fz0 - 1)) * Fz[i]) - 1
+            for i in (2, 3)]
+
+
 def test_a_point_beyond_the_grip_limit_is_refused_naming_the_largest_lateral_acceleration():
-    lim = h.grip_limit(SEED, 20.0)
+    """The message names a limit whose steady turn uses the rear tyres' whole friction circles
+    (|F| = D by hand from the loads: no headroom is left for the drive that holds the speed); a
+    turn 0.1 % inside the named figure is trimmed, one 0.1 % beyond it is refused."""
+    import re
     with pytest.raises(h.BeyondGripLimit) as exc:
-        h.trim(SEED, 20.0, ay=1.01 * lim.ay_max)
-    assert exc.value.limit.ay_max == pytest.approx(lim.ay_max, rel=1e-9)
-    assert f"largest lateral acceleration at 20 m/s is {lim.ay_max:.4g} m/s^2" in str(exc.value)
-    assert h.trim(SEED, 20.0, radius=1.001 * lim.radius).residual < 1e-10
+        h.trim(SEED, 20.0, ay=13.0)
+    named = float(re.search(r"largest lateral acceleration at 20 m/s is ([0-9.]+) m/s\^2", str(exc.value)).group(1))
+    t = exc.value.limit.trim
+    assert named == pytest.approx(t.speed ** 2 * t.kappa, rel=1e-3) and t.speed == 20.0
+    assert np.abs(rear_tyres_on_their_friction_circles(SEED, t.Fz, t.Fx, t.Fy)).max() < 1e-9
+    assert h.trim(SEED, 20.0, ay=0.999 * named).residual < 1e-10
+    with pytest.raises(h.BeyondGripLimit):
+        h.trim(SEED, 20.0, ay=1.001 * named)
 
 
 @pytest.mark.parametrize("speed", [0.0, -5.0, 0.5, math.nan, math.inf, True, "20"])
@@ -352,9 +400,20 @@ def test_cli_writes_the_documented_files_with_the_api_numbers(tmp_path):
     assert doc["schema"] == "mphub.handling/1"
     assert {"model", "load_transfer", "car", "trim", "grip_limit", "linearisation", "linear_at_speed",
             "handling_diagram", "linear_vs_speed", "step_steer", "files"} <= set(doc)
-    t = h.trim(SEED, 20.0, ay=4.0)
-    assert doc["trim"]["delta_rad"] == t.delta and doc["trim"]["thr"] == t.thr
-    assert doc["grip_limit"]["ay_max_m_s2"] == pytest.approx(h.grip_limit(SEED, 20.0).ay_max, rel=1e-9)
+    # the numbers against closed forms: the trim's circle, its loads' transfer, the limit's tyres
+    t = doc["trim"]
+    assert t["radius_m"] == pytest.approx(100.0, rel=1e-12) and t["yaw_rate_rad_s"] == pytest.approx(0.2, rel=1e-12)
+    assert t["ackermann_rad"] == pytest.approx(SEED.L / 100.0, rel=1e-12)
+    FL, FR, RL, RR = t["Fz_N"]
+    ay = t["load_transfer_accel_m_s2"][1]
+    assert FR - FL == pytest.approx(2 * SEED.tllt_f * SEED.m * ay * SEED.h / SEED.track_f, rel=1e-9)
+    assert FL + FR + RL + RR == pytest.approx(SEED.m * SEED.g + 0.5 * SEED.rho * SEED.Cl * SEED.A * 400.0, rel=1e-12)
+    lim = doc["grip_limit"]
+    assert lim["binding"] == "throttle" and lim["ay_max_m_s2"] == lim["trim"]["ay_m_s2"]
+    assert np.abs(rear_tyres_on_their_friction_circles(SEED, lim["trim"]["Fz_N"], lim["trim"]["Fx_N"],
+                                                       lim["trim"]["Fy_N"])).max() < 1e-9
+    assert doc["step_steer"]["yaw_rate_ss_rad_s"] == t["yaw_rate_rad_s"]
+    assert doc["linear_at_speed"]["natural_frequency_rad_s"] is None and doc["linear_at_speed"]["damping"] > 1
     assert [c["tllt_f"] for c in doc["handling_diagram"]["curves"]] == [0.4, 0.6]
     assert doc["step_steer"]["engine"] == "SX virtual machine"
     summary = json.loads((out / "summary.json").read_text())
@@ -364,6 +423,28 @@ def test_cli_writes_the_documented_files_with_the_api_numbers(tmp_path):
     rows = np.loadtxt(out / "handling_diagram_tllt_f_0.40.csv", delimiter=",", skiprows=1)
     assert rows.shape == (8, len(header)) and rows[-1, 0] == pytest.approx(doc["handling_diagram"]["curves"][0]
                                                                             ["limit"]["ay_max_m_s2"])
+
+
+def test_cli_bicycle_writes_and_prints_the_closed_form_single_track_figures(tmp_path, capsys):
+    """``--model bicycle``: the linear figures in handling.json are the textbook single-track
+    numbers (the seed car's yaw mode is overdamped, zeta >= 1: no natural frequency), and the table
+    prints each curve's K in deg/g at 0.4 g."""
+    out = tmp_path / "h"
+    assert main(["handling", "--out", str(out), "--model", "bicycle", *FAST, "--no-plots", "--no-compile"]) == 0
+    table = capsys.readouterr().out
+    doc = json.loads((out / "handling.json").read_text())
+    ref = single_track_closed_form(SEED, 20.0)
+    lin = doc["linear_at_speed"]
+    assert lin["yaw_rate_gain_1_s"] == pytest.approx(ref["yaw_rate_gain"], rel=1e-9)
+    assert lin["sideslip_gain"] == pytest.approx(ref["sideslip_gain"], rel=1e-9)
+    assert lin["damping"] == pytest.approx(ref["zeta"], rel=1e-9) and ref["zeta"] > 1
+    assert lin["natural_frequency_rad_s"] is None and lin["natural_frequency_hz"] is None
+    assert lin["understeer_gradient_rad_per_m_s2"] == pytest.approx(ref["K"], abs=1e-9)
+    for c in doc["handling_diagram"]["curves"]:
+        assert c["understeer_gradient_at_ay_m_s2"] == pytest.approx(0.4 * SEED.g, rel=1e-12)
+        K = math.degrees(c["understeer_gradient_rad_per_m_s2"]) * SEED.g
+        row = next(ln for ln in table.splitlines() if f"tllt_f = {c['tllt_f']:g}" in ln and "understeer" in ln)
+        assert "at ay 3.924 m/s^2 (0.4 g)" in row and row.split()[-2:] == [f"{K:.4g}", "deg/g"]
 
 
 def test_cli_refuses_a_turn_beyond_the_grip_limit_with_exit_2_naming_the_limit(tmp_path, capsys):
@@ -625,3 +706,69 @@ def test_steady_turns_of_a_short_and_a_long_car_start_from_their_own_wheelbase(h
         for delta in (0.05, 0.1, 0.2):
             *_, R = steady_turn_at_steer(registry.car_rhs(), 1.0, delta, car.vector())
             assert R == pytest.approx(L / math.tan(delta), rel=1e-3)
+
+
+# ---------------------------------------------------------------- the plots say what was measured
+def _axes(n=1):
+    import matplotlib
+    matplotlib.use("Agg", force=False)
+    import matplotlib.pyplot as plt
+    fig, axes = plt.subplots(n, 1, squeeze=False)
+    return fig, axes[:, 0]
+
+
+def test_step_steer_plot_marks_the_response_time_where_it_was_measured_and_labels_it_so():
+    """The marker of the response time sits at the number its label gives, on the time axis from
+    the 50 % steer instant, where the plotted yaw rate crosses 90 % of the steady state."""
+    import matplotlib.pyplot as plt
+    from mphub_sym.handling.plots import plot_step_steer
+    s = h.step_steer(SEED, 20.0, 4.0, duration=3.0)
+    fig, axes = _axes(2)
+    plot_step_steer(s, axes)
+    lines = {ln.get_label(): ln for ln in axes[1].get_lines()}
+    marker = next(ln for name, ln in lines.items() if name.startswith("response time"))
+    x = float(np.asarray(marker.get_xdata())[0])
+    assert marker.get_label() == f"response time {x:.3g} s" and x == s.response_time
+    yaw = lines["yaw rate (rollout)"]
+    assert np.interp(x, yaw.get_xdata(), yaw.get_ydata()) == pytest.approx(0.9 * s.yaw_rate_ss, rel=1e-9)
+    assert "50 % steer" in axes[1].get_xlabel()
+    plt.close(fig)
+
+
+def test_root_locus_is_drawn_in_the_complex_plane_with_the_poles_as_the_speed_varies():
+    """The understeering car's lateral poles leave the real axis above about 10 m/s: the plot
+    shows them at their imaginary parts (the closed-form eigenvalues), one line per pole across
+    the speeds, with both axes; the seed car's real poles keep an open imaginary axis."""
+    import matplotlib.pyplot as plt
+    from mphub_sym.handling.plots import plot_root_locus
+    car = UNDERSTEER.replace(Cl=0.0)
+    speeds = np.array([10.0, 20.0, 35.0])
+    sweep = h.speed_sweep(car, speeds, model="bicycle")
+    fig, (ax,) = _axes()
+    plot_root_locus(sweep, ax)
+    points = np.concatenate([c.get_offsets() for c in ax.collections[:3]])
+    for u in speeds:
+        for e in single_track_closed_form(car, u)["eig"]:
+            assert np.min(np.abs(points[:, 0] + 1j * points[:, 1] - e)) < 1e-9 * abs(e)
+    assert len([ln for ln in ax.get_lines() if len(ln.get_xdata()) == len(speeds)]) == 3
+    lo, hi = ax.get_ylim()
+    assert lo == -hi and hi > np.max(np.abs(points[:, 1])) > 1.0
+    assert "imaginary" in ax.get_ylabel() and "real" in ax.get_xlabel()
+    plt.close(fig)
+    fig, (ax,) = _axes()
+    plot_root_locus(h.speed_sweep(SEED, speeds), ax)
+    assert ax.get_ylim()[1] > 0.2 * abs(ax.get_xlim()[0]) and "overdamped" in ax.get_title()
+    plt.close(fig)
+
+
+def test_handling_diagram_plot_gives_K_in_deg_per_g_at_its_lateral_acceleration():
+    """One unit for K in the table and the plot: deg/g, at the stated ay."""
+    import matplotlib.pyplot as plt
+    from mphub_sym.handling.plots import plot_handling_diagram
+    d = h.handling_diagram(SEED, 40.0, 5)
+    fig, (ax,) = _axes()
+    plot_handling_diagram([d], ax, SEED.g)
+    K_deg_g = math.degrees(d.understeer_gradient) * SEED.g
+    label = ax.get_legend().get_texts()[0].get_text()
+    assert f"K = {K_deg_g:.3g} deg/g at {0.4 * SEED.g:.3g} m/s²" in label
+    plt.close(fig)

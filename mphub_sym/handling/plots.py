@@ -83,7 +83,7 @@ def plot_linear_vs_speed(sweep, axes) -> None:
     cols = sweep.COLUMNS
     for ax, name, label in zip(axes.ravel(),
                                ("natural_frequency_rad_s", "damping", "yaw_rate_gain_1_s", "sideslip_gain"),
-                               ("yaw natural frequency ωn (rad/s)", "damping ratio ζ (-)",
+                               ("natural frequency ωn (rad/s)", "damping ratio ζ (-)",
                                 "yaw-rate gain r/δ (1/s)", "side-slip gain β/δ (-)")):
         y = tab[:, cols.index(name)]
         ax.plot(V, y)
@@ -92,13 +92,14 @@ def plot_linear_vs_speed(sweep, axes) -> None:
         for v, ls in ((sweep.characteristic_speed, "--"), (sweep.critical_speed, ":")):
             if v is not None:
                 ax.axvline(v, color="0.4", ls=ls, lw=0.8)
-        if name == "natural_frequency_rad_s":
+        if name == "natural_frequency_rad_s" and np.isfinite(y).any():
             two_pi = 2 * math.pi
             ax.secondary_yaxis("right", functions=(lambda w: w / two_pi, lambda f: f * two_pi)).set_ylabel(
                 "ωn / 2π (Hz)")
-            if not np.isfinite(y).any():
-                ax.text(0.5, 0.5, "overdamped at every speed:\nno natural frequency", transform=ax.transAxes,
-                        ha="center", va="center", fontsize=9)
+        elif name == "natural_frequency_rad_s":
+            ax.set_yticks([])
+            ax.text(0.5, 0.5, "overdamped at every speed:\nno natural frequency", transform=ax.transAxes,
+                    ha="center", va="center", fontsize=9)
     for ax in axes[-1]:
         ax.set_xlabel("speed (m/s)")
 
@@ -152,7 +153,7 @@ def plot_all(report, out_dir) -> list[Path]:
     fig, ax = plt.subplots(figsize=(8, 6))
     plot_root_locus(report.sweep, ax)
     save(fig, "root_locus.png")
-    fig, axes = plt.subplots(2, 2, figsize=(10, 7), sharex=True)
+    fig, axes = plt.subplots(2, 2, figsize=(10, 7), sharex=True, layout="constrained")
     plot_linear_vs_speed(report.sweep, axes)
     save(fig, "linear_vs_speed.png")
     fig, axes = plt.subplots(2, 1, figsize=(8, 6), sharex=True)

@@ -212,7 +212,8 @@ def summary_table(report: HandlingReport) -> str:
         (f"grip limit at {lim.speed:g} m/s (limited by the {lim.binding})", _fmt(lim.ay_max), "m/s^2"),
     ]
     for d in report.diagrams:
-        rows.append((f"understeer gradient at ay {d.understeer_gradient_ay:.4g} m/s^2, R = {d.radius:g} m, "
+        rows.append((f"understeer gradient at ay {d.understeer_gradient_ay:.4g} m/s^2 "
+                     f"({d.understeer_gradient_ay / report.car.g:.3g} g), R = {d.radius:g} m, "
                      f"tllt_f = {d.tllt_f:g}", _fmt(deg_per_g(d.understeer_gradient, report.car.g)), "deg/g"))
         rows.append((f"  limit on R = {d.radius:g} m", f"{d.limit.ay_max:.4g} at {d.limit.speed:.4g} m/s",
                      "m/s^2"))
