@@ -8,11 +8,12 @@ theorem, ``A = f_x - f_a g_a^-1 g_x`` (and likewise B), so the linear model is t
 load transfer.
 
 At straight running the car's left-right symmetry decouples ``vx`` from the lateral pair
-``(vy, r)`` exactly, and the lateral block gives the textbook figures: damping ``zeta = -tr(A_lat) / (2 sqrt(det A_lat))``, the
-yaw natural frequency ``wn = sqrt(det A_lat)`` where the mode oscillates (``zeta < 1``: complex
-eigenvalues; an overdamped mode has two real time constants and no frequency), the steady-state gains
-``r/delta`` and ``beta/delta = (vy/V)/delta`` from ``-A_lat^-1 B_lat`` (throttle held), and the
-understeer gradient from the yaw-rate gain, ``K = (V / (r/delta) - L) / V^2``. The characteristic
+``(vy, r)`` exactly, and the lateral block gives the textbook figures: the damping
+``zeta = -tr(A_lat) / (2 sqrt(det A_lat))``, the yaw natural frequency ``wn = sqrt(det A_lat)``
+where the mode oscillates (``zeta < 1``: complex eigenvalues; an overdamped mode has two real time
+constants and no frequency), the steady-state gains ``r/delta`` and ``beta/delta = (vy/V)/delta``
+from ``-A_lat^-1 B_lat`` (throttle held), and the understeer gradient from the yaw-rate gain,
+``K = (V / (r/delta) - L) / V^2``. The characteristic
 speed (understeer) is where ``K V^2 = L`` (the yaw-rate gain is ``V / 2L``; ``sqrt(L/K)`` for a
 constant K); the critical speed (oversteer) is where an eigenvalue of ``A_lat`` crosses zero.
 Both are bracketed on the speed grid and refined by Brent's method.
