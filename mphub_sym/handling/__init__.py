@@ -28,10 +28,10 @@ from .trim import (MIN_SPEED, TRIM_TOL, BeyondGripLimit, GripLimit, Trim, TrimEr
                    trim, trim_at_steer, trims_on_radius)
 
 __all__ = [
-    "BeyondGripLimit", "GripLimit", "K_AY_G", "HandlingDiagram", "HandlingReport", "LinearFigures",
-    "Linearisation", "MIN_SPEED", "MODELS", "Model", "car_model", "SCHEMA", "STEP_FUNCTIONS", "SUMMARY_SCHEMA", "SpeedSweep", "StepSteer",
-    "TRIM_TOL", "Trim", "TrimError", "analyse", "deg_per_g", "grip_limit", "handling_diagram", "handling_diagrams",
-    "linear_figures", "linearise", "radius_limit", "report_json", "speed_sweep", "step_steer",
-    "summary_table", "trim", "trim_at_steer", "trims_on_radius", "understeer_ay", "understeer_gradient_at",
-    "vm_rollout", "write_report",
+    "BeyondGripLimit", "GripLimit", "HandlingDiagram", "HandlingReport", "K_AY_G", "LinearFigures",
+    "Linearisation", "MIN_SPEED", "MODELS", "Model", "SCHEMA", "STEP_FUNCTIONS", "SUMMARY_SCHEMA", "SpeedSweep",
+    "StepSteer", "TRIM_TOL", "Trim", "TrimError", "analyse", "car_model", "deg_per_g", "grip_limit",
+    "handling_diagram", "handling_diagrams", "linear_figures", "linearise", "radius_limit", "report_json",
+    "speed_sweep", "step_steer", "summary_table", "trim", "trim_at_steer", "trims_on_radius", "understeer_ay",
+    "understeer_gradient_at", "vm_rollout", "write_report",
 ]
