@@ -8,7 +8,7 @@
 Each solve runs in its own process, so the wall time (and the process's CPU time, which a loaded
 machine does not inflate) includes Python start-up, imports, building
 (and, on a cache miss, compiling) the NLP, and the peak RSS is that solve's alone. The compiled
-interval functions are cached per model structure, whatever the grid (see ``ocp.compiled``);
+interval functions are cached per model structure, whatever the grid (see ``ocp.solver.compiled``);
 ``--fresh-cache`` uses an empty cache folder to time a first run; ``--repeat K`` runs every solve
 K times and prints the medians (a shared machine is noisy). Tracks are the shipped circuits by
 name (their manifests carry the loading options) or CSV files. Reference (TUM's own optimiser on
@@ -91,7 +91,7 @@ def main() -> int:
     if args.fresh_cache:
         env["MPHUB_CACHE_DIR"] = tempfile.mkdtemp(prefix="mphub-bench-cache-")
     if args.all:
-        from ocp.circuits import circuits
+        from ocp.formats.circuits import circuits
         tracks = list(circuits())
     else:
         tracks = [args.track]

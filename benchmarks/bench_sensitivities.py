@@ -34,7 +34,7 @@ def main() -> int:
 
     import ocp
     from mphub_sym.params import car_by_name
-    from ocp.sensitivities import sensitivities
+    from ocp.studies.sensitivities import sensitivities
 
     track = ocp.load_track(args.track)
     car = car_by_name(args.car)

@@ -8,7 +8,7 @@ warm-started, peak memory per worker.
 
 Every configuration solves the same 16 points in the same warm-start order (the sweep's tree:
 each point from a solved neighbour, primal-dual on the same grid). The serial loop calls the
-worker's task (``ocp.sweep_worker.solve_point``) in this process and writes each point's folder
+worker's task (``ocp.studies.sweep.worker.solve_point``) in this process and writes each point's folder
 as the sweep does; the clusters run ``ocp.sweep`` into a fresh folder after each worker has made
 a zero-iteration solve (imports, model Functions, the compiled library loaded: what this process
 has done in the cold pass); the cluster start-up and that warm-up are reported apart. A cold pass (every point from the
@@ -34,15 +34,15 @@ def _peak_rss_gb() -> float:
 
 
 def _tasks(plan, warm_of):
-    from ocp.sweep_worker import PointTask
+    from ocp.studies.sweep.worker import PointTask
     for p in sorted(plan.points, key=lambda q: (q.depth, q.index)):
         yield p, PointTask.of(plan, p, warm_of(p))
 
 
 def serial(plan, warm: bool) -> dict:
     """The points one after the other in this process (warm: from the parent's result)."""
-    from ocp import sweep_store as store
-    from ocp.sweep_worker import WarmStart, solve_point
+    from ocp.studies.sweep import store
+    from ocp.studies.sweep.worker import WarmStart, solve_point
     solved = {}
     with tempfile.TemporaryDirectory(prefix="bench-sweep-") as tmp:
         out = Path(tmp)
@@ -98,9 +98,9 @@ def main() -> int:
     ap.add_argument("--json", default=None, help="also write the figures to this JSON file")
     args = ap.parse_args()
     import ocp
-    from ocp.sweep_spec import plan as make_plan
+    from ocp.studies.sweep.spec import plan as make_plan
     spec = {**SPEC, "tracks": [args.track], "step_m": args.step}
-    plan = make_plan(ocp.sweep_spec.spec_from_dict(spec))
+    plan = make_plan(ocp.studies.sweep.spec.spec_from_dict(spec))
     n = len(plan.points)
     print(f"{n} points on {args.track} at {args.step:g} m: {', '.join(f'{k} {v}' for k, v in spec['vary'].items())}")
     cold = serial(plan, warm=False)

@@ -3,7 +3,7 @@
     python3 benchmarks/bench_telemetry.py                      # berlin_2018, tum-racecar (86 s lap), 100 Hz
     python3 benchmarks/bench_telemetry.py --rate 1000 --repeats 5
 
-Solves one lap (its time is not the benchmark's), then times ``ocp.telemetry.write_telemetry``
+Solves one lap (its time is not the benchmark's), then times ``ocp.output.telemetry.write_telemetry``
 (interpolation onto the time grid, the CSV and the MDF 4 file) ``--repeats`` times into a
 temporary folder and prints the median; asammdf's first import, a once-a-process cost, is timed
 apart. Timings on a shared machine are noisy.
@@ -30,7 +30,7 @@ def main() -> int:
     import_s = time.perf_counter() - t0
     import ocp
     from mphub_sym.params import car_by_name
-    from ocp.telemetry import DEFAULT_RATE_HZ, write_telemetry
+    from ocp.output.telemetry import DEFAULT_RATE_HZ, write_telemetry
 
     rate = args.rate or DEFAULT_RATE_HZ
     lap = ocp.solve_lap(ocp.load_track(args.track), car_by_name(args.car), step_m=args.step, car_name=args.car)

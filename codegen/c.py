@@ -5,7 +5,7 @@
 kernel, and for a step ``(x, u, p) -> x_next`` an N-step rollout with the loop in C (both printed
 from the same Function's instruction list by ``codegen.c_emit``). ``compile_function(fn)`` builds
 the shared library with the system C compiler (``cc``, or ``$CC``) at ``-Wall -Wextra -Werror``,
-caches it (``codegen.c_build``), and loads it with ctypes.
+caches it (``mphub_sym.c_build``), and loads it with ctypes.
 
 By default the arithmetic is bit-faithful IEEE (``-ffp-contract=off``, no fast math): the compiled
 step, rollout and batch return the SX virtual machine's numbers. ``math="vector"`` lets the batch
@@ -29,7 +29,7 @@ import os
 import casadi as ca
 import numpy as np
 
-from .c_build import (BuildOptions, CacheError, CodegenError, CompileError, CompilerNotFoundError,
+from mphub_sym.c_build import (BuildOptions, CacheError, CodegenError, CompileError, CompilerNotFoundError,
                       cache_dir, compile_cached, load_library)
 from .c_emit import MATH_MODES
 from .c_source import CSource, generate_source
@@ -115,7 +115,7 @@ class CompiledFunction:
     math : batch math mode, ``"exact"`` (default) or ``"vector"`` (glibc libmvec).
     fast_math : compile with ``-ffast-math`` (changes results; off by default).
     threads : OpenMP threads of the batch kernel (``None``: OpenMP's default, all cores).
-    cache : cache folder (default ``codegen.c_build.cache_dir()``).
+    cache : cache folder (default ``mphub_sym.c_build.cache_dir()``).
     options : override the ``BuildOptions`` entirely.
 
     Attributes

@@ -15,7 +15,7 @@ import casadi as ca
 from mphub_sym.car import INPUT_NAMES, INPUT_UNITS, OCP_INPUT_NAMES, OCP_INPUT_UNITS, STATE_NAMES, STATE_UNITS
 from mphub_sym.params import BridgeParams, CarParams, range_text
 
-from .c_build import BuildOptions
+from mphub_sym.c_build import BuildOptions
 from .c_emit import _SCALAR_HELPERS, MATH_MODES, check_step_function, kernels
 
 __all__ = ["CSource", "VectorField", "generate_source", "c_identifier", "vector_fields", "index_macro"]

@@ -19,11 +19,11 @@ returns an object of ``Float64Array`` outputs keyed by the Function's output nam
 from __future__ import annotations
 
 import math
-from typing import Iterable, Sequence
+from typing import Sequence
 
 import casadi as ca
 
-__all__ = ["emit_function", "emit_module", "js_number", "registry_functions", "UnknownOpcodeError"]
+__all__ = ["emit_function", "emit_module", "js_number", "UnknownOpcodeError"]
 
 
 class UnknownOpcodeError(ValueError):
@@ -230,11 +230,3 @@ def emit_module(functions: Sequence[ca.Function] | dict, style: str = "esm",
     indented = "".join("  " + line + "\n" if line else "\n" for line in body.splitlines())
     return (top + "(function () {\n  'use strict';\n" + indented
             + f"  globalThis.{_js_identifier(global_name)} = {{{exported}}};\n}})();\n")
-
-
-def registry_functions(names: Iterable[str] = ("car_step", "car_diagnostics", "bridge_step",
-                                               "bridge_response", "coupled_step")) -> dict:
-    """Registry Functions by name (default set of the browser demo), for ``emit_module``."""
-    from mphub_sym import registry
-    return {n: registry.get(n) for n in names}
-

@@ -11,35 +11,41 @@ Public API::
     table = ocp.sweep("study.toml")                  # a setup sweep on Dask (docs/sweep.md)
     sens = ocp.sensitivities(result)                 # dT/dp of every car parameter, per interval
 
-The names are loaded on first use, so that the data modules (``ocp.track``, ``ocp.racing_line``,
-``ocp.circuits``) can be imported without the solver.
+The package is in four layers, each importing only those before it:
+
+* :mod:`ocp.formats`: the data formats (tracks, the shipped circuits, racing lines); no solver;
+* :mod:`ocp.solver`: the lap-time problem, its transcription and IPOPT solve, its checks;
+* :mod:`ocp.output`: a solved lap's files, plots and telemetry;
+* :mod:`ocp.studies`: what is built on many laps or on one lap's solution (sensitivities,
+  comparisons, setup sweeps).
+
+The public names below are loaded on first use, so ``import ocp`` loads none of them (nor
+CasADi, SciPy or Dask) and the formats can be imported without the solver.
 """
 from __future__ import annotations
 
 import importlib
 
-from .default_track import default_track   # the function (same name as its module)
-from .sweep import sweep                   # the function (same name as its light module)
-
 _NAMES = {
-    "LapResult": "lap", "solve_lap": "lap", "check_lap_inputs": "lap", "STEP_RANGE_M": "lap", "wheel_channels": "lap",
-    "MAX_INTERVALS": "lap",
-    "LapProblem": "problem", "lap_model": "problem", "time_per_distance": "problem",
-    "SCHEMA": "racing_line", "RacingLine": "racing_line", "RacingLineError": "racing_line",
-    "load_racing_line": "racing_line",
-    "DEFAULT_SMOOTHING": "track", "Track": "track", "TrackError": "track", "load_track": "track",
-    "read_track_csv": "track", "track_from_points": "track",
-    "find_circuit": "circuits",
-    "RadauCollocation": "transcription",
-    "write_outputs": "output",
-    "write_telemetry": "telemetry", "time_channels": "telemetry",
-    "interval_defects": "checks", "resimulate": "checks",
-    "SweepSpec": "sweep_spec", "SweepSpecError": "sweep_spec",
-    "sensitivities": "sensitivities", "Sensitivities": "sensitivities",
-    "compare_lines": "compare",
+    "LapResult": "solver.lap", "solve_lap": "solver.lap", "check_lap_inputs": "solver.lap",
+    "STEP_RANGE_M": "solver.lap", "wheel_channels": "solver.lap", "MAX_INTERVALS": "solver.lap",
+    "LapProblem": "solver.problem", "lap_model": "solver.problem", "time_per_distance": "solver.problem",
+    "SCHEMA": "formats.racing_line", "RacingLine": "formats.racing_line", "RacingLineError": "formats.racing_line",
+    "load_racing_line": "formats.racing_line",
+    "DEFAULT_SMOOTHING": "formats.track", "Track": "formats.track", "TrackError": "formats.track",
+    "read_track_csv": "formats.track", "track_from_points": "formats.track",
+    "load_track": "formats.circuits", "find_circuit": "formats.circuits",
+    "default_track": "formats.default_circuit",
+    "RadauCollocation": "solver.transcription",
+    "write_outputs": "output.lap_files",
+    "write_telemetry": "output.telemetry", "time_channels": "output.telemetry",
+    "interval_defects": "solver.checks", "resimulate": "solver.checks",
+    "sweep": "studies.sweep", "SweepSpec": "studies.sweep.spec", "SweepSpecError": "studies.sweep.spec",
+    "sensitivities": "studies.sensitivities", "Sensitivities": "studies.sensitivities",
+    "compare_lines": "studies.compare",
 }
 
-__all__ = sorted([*_NAMES, "default_track", "sweep"])
+__all__ = sorted(_NAMES)
 
 
 def __getattr__(name: str):

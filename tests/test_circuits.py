@@ -3,15 +3,15 @@ are those of the loaded track, every circuit loads by name (any case) with its o
 licence and attribution travel with the data, and no test reads outside the repository.
 
 References: the manifests' recorded figures (written once from the TUM files, see
-ocp/track_data/README.md), recomputed here from the spline fit; a circle's single corner."""
+ocp/formats/track_data/README.md), recomputed here from the spline fit; a circle's single corner."""
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
 import ocp
-from ocp.circuits import DATA_DIR, circuits, corner_spans, count_corners, find_circuit
-from ocp.track import TrackError, load_track_file
+from ocp.formats.circuits import DATA_DIR, circuits, corner_spans, count_corners, find_circuit
+from ocp.formats.track import TrackError, load_track_file
 
 NAMES = sorted(circuits())
 

@@ -523,7 +523,7 @@ def test_the_names_a_lap_and_a_demo_claim_cover_every_file_they_wrote(world):
     from fnmatch import fnmatchcase
 
     from mphub_sym.cli.demo import demo_files
-    from ocp.output import LAP_FILES
+    from ocp.output.lap_files import LAP_FILES
     for folder, names in ((world["lap"], LAP_FILES), (world["demo"], demo_files())):
         files = _manifest(folder)["files"]
         assert files and all(any(fnmatchcase(f.split("/")[0], n.rstrip("/")) for n in names) for f in files), files

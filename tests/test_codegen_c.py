@@ -25,7 +25,7 @@ import pytest
 import mphub_sym as ms
 from codegen import c as cc
 from codegen.bench import demanding_inputs
-from codegen.c_build import BuildOptions, compile_cached
+from mphub_sym.c_build import BuildOptions, compile_cached
 from ulp import DIAGNOSTIC_ULP, ROLLOUT_ULP, STEP_ULP, assert_within_ulp
 
 N_STEPS = 10_000
@@ -345,7 +345,7 @@ def test_compile_error_carries_the_compiler_message(tmp_path):
 
 
 def test_cache_folder_follows_mphub_cache_dir_then_xdg(monkeypatch, tmp_path):
-    from codegen.c_build import cache_dir
+    from mphub_sym.c_build import cache_dir
     monkeypatch.setenv("MPHUB_CACHE_DIR", str(tmp_path / "explicit"))
     assert cache_dir() == tmp_path / "explicit"
     monkeypatch.delenv("MPHUB_CACHE_DIR")

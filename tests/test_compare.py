@@ -1,4 +1,4 @@
-"""Comparison of racing lines (ocp.compare, mphub compare) against closed forms of constant-speed
+"""Comparison of racing lines (ocp.studies.compare, mphub compare) against closed forms of constant-speed
 laps, and on the outputs of two TOML cars."""
 from __future__ import annotations
 
@@ -9,8 +9,8 @@ import pytest
 
 import ocp
 from mphub_sym.cli import main as mphub_main
-from ocp.compare import TrackMismatch, compare_lines, load_line_record
-from ocp.racing_line import READ_SCHEMAS
+from ocp.studies.compare import TrackMismatch, compare_lines, load_line_record
+from ocp.formats.racing_line import READ_SCHEMAS
 
 TRACK = "rounded_rectangle"
 
@@ -110,8 +110,8 @@ def test_compare_on_the_outputs_of_two_toml_cars(tmp_path, capsys):
 
 
 def test_corner_spans_are_the_corners_mphub_tracks_counts():
-    from ocp.circuits import circuits, count_corners
-    from ocp.compare import corner_spans
+    from ocp.formats.circuits import circuits, count_corners
+    from ocp.studies.compare import corner_spans
     for name in ("default", *list(circuits())[:6]):
         track = ocp.load_track(name)
         assert len(corner_spans(track)) == count_corners(track), name
@@ -178,7 +178,7 @@ def test_an_unconverged_line_is_refused_unless_allowed_and_then_marked(tmp_path)
     bad = constant_speed_line(tr, 25.0, 100, "B")
     bad["status"] = "Maximum_Iterations_Exceeded"
     b = _write(tmp_path, "b", bad)
-    with pytest.raises(ocp.compare.UnconvergedLine, match="Maximum_Iterations_Exceeded"):
+    with pytest.raises(ocp.studies.compare.UnconvergedLine, match="Maximum_Iterations_Exceeded"):
         compare_lines([a, b])
     code, _, err = _mphub("compare", a, b, "--out", tmp_path / "out", "--no-plots")
     assert code == 2 and str(b) in err and "Maximum_Iterations_Exceeded" in err and "--allow-unconverged" in err

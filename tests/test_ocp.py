@@ -12,9 +12,9 @@ import ocp
 from mphub_sym import seed_car
 from mphub_sym.cli import main as mphub_main
 from mphub_sym import tum_racecar
-from ocp.checks import geometric_lap_time, interval_defects, limit_report, resimulate, time_domain_defects
-from ocp.problem import COS_FLOOR, D_FLOOR_N, HEADROOM_EPS
-from ocp.racing_line import JSON_LINE_FIELDS, OPTIONAL_LINE_FIELDS, WHEELS, wheel_columns
+from ocp.solver.checks import geometric_lap_time, interval_defects, limit_report, resimulate, time_domain_defects
+from ocp.solver.problem import COS_FLOOR, D_FLOOR_N, HEADROOM_EPS
+from ocp.formats.racing_line import JSON_LINE_FIELDS, OPTIONAL_LINE_FIELDS, WHEELS, wheel_columns
 
 STEP_M = 8.0
 REFERENCE_LAP_S = 60.139120
@@ -28,7 +28,7 @@ compiled (recorded 2026-12-19, same versions; 68.593147 before the full yaw mome
 wheel-lift rows)."""
 REGRESSION_REL = 1e-5
 """The regression laps are the converged optimum to IPOPT's tolerance 1e-6: they may change only
-with the model (``mphub_sym``'s relations, ``ocp.problem``), the transcription (degree, step,
+with the model (``mphub_sym``'s relations, ``ocp.solver.problem``), the transcription (degree, step,
 scaling, regularisation, curvature) or IPOPT's options, and each such change re-records them in
 the same commit, saying why. A drift above 1e-5 without one is a bug: the side-slip term of
 ``dn/ds`` scaled by 0.9 moves the seed lap by 1.7e-3, ``1 - n kappa`` by 0.9 in ``dt/ds`` 1.0e-3."""
@@ -78,7 +78,7 @@ def test_a_lifted_wheel_gives_finite_ellipse_terms():
     car = tum_racecar()                     # front brakes and rolling resistance: Fx on every wheel
     z, u = [30.0, 0.0, 0.0, 0.0, 0.0], [0.02, 0.0, 3000.0]
     out = model(z=z, u=u, a_lt=[0.0, 40.0], kappa=0.0, p=car.vector())
-    forces = ocp.problem.car_ocp_forces()(x=ocp.problem.body_state(z), u=u, a_lt=[0.0, 40.0], p=car.vector())
+    forces = ocp.solver.problem.car_ocp_forces()(x=ocp.solver.problem.body_state(z), u=u, a_lt=[0.0, 40.0], p=car.vector())
     Fz, Fx = np.array(forces["Fz"]).ravel(), np.array(forces["Fx"]).ravel()
     assert Fz[0] == 0 and Fz[2] == 0                       # FL and RL lifted
     for name in ("dz_ds", "dt_ds", "grip2", "fx", "headroom", "alpha", "lt_residual", "a"):
@@ -281,7 +281,7 @@ def test_friction_ellipse_radius_follows_the_cars_load_sensitivity():
     for car, unloaded in ((seed_car(), False), (tum_racecar(), True)):
         assert car.ellipse_load_sensitivity == (0.0 if unloaded else 1.0)
         out = model(z=z, u=u, a_lt=a_lt, kappa=0.01, p=car.vector())
-        forces = ocp.problem.car_ocp_forces()(x=ocp.problem.body_state(z), u=u, a_lt=a_lt, p=car.vector())
+        forces = ocp.solver.problem.car_ocp_forces()(x=ocp.solver.problem.body_state(z), u=u, a_lt=a_lt, p=car.vector())
         Fz, Fx = np.array(forces["Fz"]).ravel(), np.array(forces["Fx"]).ravel()
         D = np.array([float(mu_effective(0.0, car.mu, car.k_load, car.Fz0)) * f if unloaded
                       else float(peak_force(f, car.mu, car.k_load, car.Fz0)) for f in Fz])
@@ -291,7 +291,7 @@ def test_friction_ellipse_radius_follows_the_cars_load_sensitivity():
 def test_telemetry_mf4_holds_the_same_channels_and_units_as_telemetry_csv(lap, tmp_path):
     import pandas as pd
     from asammdf import MDF
-    from ocp.telemetry import write_telemetry
+    from ocp.output.telemetry import write_telemetry
     rate = 50.0
     paths = write_telemetry(lap.racing_line, rate, lap.track.length, tmp_path)
     df = pd.read_csv(paths["telemetry.csv"])
@@ -318,7 +318,7 @@ def test_telemetry_mf4_holds_the_same_channels_and_units_as_telemetry_csv(lap, t
 def test_telemetry_holds_the_controls_and_interpolates_the_states_between_nodes(lap):
     """At a node's time each channel is the node's value; half-way to the next, a state is the
     mean of the two nodes' and a control the first node's (held over its interval)."""
-    from ocp.telemetry import time_channels
+    from ocp.output.telemetry import time_channels
     line = lap.racing_line
     k = 10
     mid = 0.5 * (line.t_s[k] + line.t_s[k + 1])

@@ -1,4 +1,4 @@
-"""The NLP's derivatives assembled from one interval's (ocp.assembly) against CasADi's own AD of
+"""The NLP's derivatives assembled from one interval's (ocp.solver.assembly) against CasADi's own AD of
 the whole NLP, and the compiled interval library against the SX Functions."""
 from __future__ import annotations
 
@@ -8,9 +8,9 @@ import pytest
 
 import ocp
 from mphub_sym import seed_car, tum_racecar
-from ocp import assembly, compiled
-from ocp.problem import LapProblem
-from ocp.transcription import RadauCollocation
+from ocp.solver import assembly, compiled
+from ocp.solver.problem import LapProblem
+from ocp.solver.transcription import RadauCollocation
 
 STEP_M = 40.0
 
@@ -78,7 +78,7 @@ def test_one_compiled_library_serves_another_power_limit(tmp_path, monkeypatch):
     """P_max is an NLP parameter: a lower power limit reuses the library compiled for the first
     (same C source, no compile), and its lap equals the virtual machine's lap of that car, with
     the power limit binding at the new value."""
-    from ocp.checks import limit_report
+    from ocp.solver.checks import limit_report
     monkeypatch.setenv("MPHUB_CACHE_DIR", str(tmp_path))
     track = ocp.default_track()
     base, lower = tum_racecar(), tum_racecar().replace(P_max=150e3)
@@ -108,9 +108,9 @@ def test_interval_functions_refuse_mx():
         assembly.interval_functions(ca.Function("f", [v, q], [v[0], v, q]))
 
 
-def test_cache_folder_is_under_the_codegen_cache(tmp_path, monkeypatch):
+def test_interval_library_folder_is_under_the_compile_cache(tmp_path, monkeypatch):
     monkeypatch.setenv("MPHUB_CACHE_DIR", str(tmp_path))
-    assert compiled.cache_dir() == tmp_path / "ocp"
+    assert compiled.library_folder() == tmp_path / "ocp"
 
 
 def test_missing_compiler_is_named_and_points_to_the_virtual_machine(tmp_path, monkeypatch, capsys):

@@ -1,4 +1,4 @@
-"""Hand-derived references for the lap-time problem's relations (``ocp/problem.py`` and the
+"""Hand-derived references for the lap-time problem's relations (``ocp/solver/problem.py`` and the
 constraints the transcription builds from them).
 
 One state of TUM's car, worked out from the formulas alone (plain arithmetic, no call into the
@@ -13,7 +13,7 @@ import pytest
 
 import ocp
 from mphub_sym import tum_racecar
-from ocp.transcription import RadauCollocation
+from ocp.solver.transcription import RadauCollocation
 
 REL = 1e-12
 

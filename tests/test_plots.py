@@ -11,10 +11,12 @@ import pytest
 
 import ocp
 from mphub_sym.params import CarParams, seed_car
-from ocp.circuits import count_corners
-from ocp.plots import CAR_LIMIT, TRACK_EDGE, _pyplot, plot_line, plot_profiles, plot_sensitivity_distance
-from ocp.racing_line import RacingLine
-from ocp.sensitivities import Sensitivities
+from mphub_sym.plotting import pyplot
+from ocp.formats.circuits import count_corners
+from ocp.formats.racing_line import RacingLine
+from ocp.output.plots import CAR_LIMIT, TRACK_EDGE, plot_line, plot_profiles
+from ocp.studies.sensitivities import Sensitivities
+from ocp.studies.sensitivity_plots import plot_sensitivity_distance
 
 DENSE_TRACK = "Austin"
 """The shipped circuit with the most corners (22): labels of neighbouring corners collide on one row."""
@@ -49,7 +51,7 @@ def _synthetic_sensitivities(track, n=400):
 
 
 def test_corner_labels_of_the_sensitivity_distance_plot_do_not_overlap(dense_track):
-    plt = _pyplot()
+    plt = pyplot()
     fig, ax = plt.subplots(figsize=(12, 5))            # the size plot_sensitivities draws it at
     plot_sensitivity_distance(_synthetic_sensitivities(dense_track), SimpleNamespace(track=dense_track), ax)
     fig.canvas.draw()
@@ -76,7 +78,7 @@ def _line_on_centre(track, n=300):
 
 
 def test_track_map_numbers_the_corners_and_marks_start_finish_and_direction(dense_track):
-    plt = _pyplot()
+    plt = pyplot()
     result = SimpleNamespace(track=dense_track, racing_line=_line_on_centre(dense_track), lap_time_s=1.0,
                              car_name="test", car=seed_car())
     fig, ax = plt.subplots(figsize=(8, 7))
@@ -96,7 +98,7 @@ def test_track_map_numbers_the_corners_and_marks_start_finish_and_direction(dens
 
 
 def test_profiles_show_steer_and_forces_and_name_the_edge_and_the_limit(dense_track):
-    plt = _pyplot()
+    plt = pyplot()
     result = SimpleNamespace(track=dense_track, racing_line=_line_on_centre(dense_track), lap_time_s=1.0,
                              car_name="test", car=seed_car())
     fig, axes = plt.subplots(4, 1, figsize=(11, 10), sharex=True)
@@ -118,15 +120,15 @@ def sweep_table():
 
 
 def _captured(monkeypatch):
-    import ocp.sweep_plots as sp
+    import ocp.studies.sweep.plots as sp
     figs = []
-    monkeypatch.setattr(sp, "_save", lambda fig, path: figs.append(fig))
+    monkeypatch.setattr(sp, "save_png", lambda fig, path: figs.append(fig))
     return sp, figs
 
 
 def test_sweep_heatmap_has_units_and_the_lap_time_in_every_cell(monkeypatch, sweep_table):
     sp, figs = _captured(monkeypatch)
-    sp._heatmap(_pyplot(), sweep_table, ("Cl", "m"), "default", None)
+    sp._heatmap(pyplot(), sweep_table, ("Cl", "m"), "default", None)
     ax = figs[0].axes[0]
     assert ax.get_xlabel() == "Cl (-)" and ax.get_ylabel() == "m (kg)"
     cells = sorted(float(t.get_text()) for t in ax.texts)
@@ -136,7 +138,7 @@ def test_sweep_heatmap_has_units_and_the_lap_time_in_every_cell(monkeypatch, swe
 
 def test_sweep_line_plot_tells_the_other_parameters_values_apart(monkeypatch, sweep_table):
     sp, figs = _captured(monkeypatch)
-    sp._vs_parameter(_pyplot(), sweep_table, ("Cl", "m"), "Cl", None)
+    sp._vs_parameter(pyplot(), sweep_table, ("Cl", "m"), "Cl", None)
     ax = figs[0].axes[0]
     labels = [t.get_text() for t in ax.get_legend().get_texts()]
     assert labels == ["default, m = 1200 kg", "default, m = 1300 kg"]

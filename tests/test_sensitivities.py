@@ -9,7 +9,6 @@ measured agreement is 1e-7 to 1e-3, so the tests also hold a tolerance near it (
 """
 from __future__ import annotations
 
-import importlib
 import json
 
 import numpy as np
@@ -18,9 +17,8 @@ import pytest
 import ocp
 from mphub_sym import seed_car, tum_racecar
 from mphub_sym.tyre import peak_slip_angle, peak_slip_angle_derivatives
-from ocp.sensitivities import SCHEMA, sensitivities
-
-sens_mod = importlib.import_module("ocp.sensitivities")      # the module (ocp.sensitivities is also the function)
+import ocp.studies.sensitivities as sens_mod
+from ocp.studies.sensitivities import SCHEMA, sensitivities
 
 FD_REL = 1e-3
 """Relative step of the finite differences."""
@@ -188,7 +186,7 @@ def test_mphub_lap_sensitivities_writes_the_files_and_prints_the_top_ten(tmp_pat
     assert csv_rows[0].startswith("parameter,kind,unit,value,dT_dp") and len(csv_rows) == 1 + len(doc["parameters"])
     summary = json.loads((out / "summary.json").read_text())
     assert summary["sensitivities"]["reliable"] is True
-    from ocp.output import LAP_FILES                            # the names a lap claims in its folder
+    from ocp.output.lap_files import LAP_FILES                            # the names a lap claims in its folder
     files = json.loads((out / ".mphub_manifest.json").read_text())["files"]
     assert "sensitivity_map.png" in files and set(files) <= set(LAP_FILES)
 

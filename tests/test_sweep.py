@@ -19,8 +19,8 @@ import pytest
 
 import ocp
 from mphub_sym.cli import main as mphub_main
-from ocp.racing_line import load_racing_line
-from ocp.sweep_spec import SweepSpec, SweepSpecError, latin_hypercube, plan, warm_start_tree
+from ocp.formats.racing_line import load_racing_line
+from ocp.studies.sweep.spec import SweepSpec, SweepSpecError, latin_hypercube, plan, warm_start_tree
 
 distributed = pytest.importorskip("distributed")
 
@@ -409,7 +409,7 @@ def servers():
 
 @pytest.mark.parametrize("kind", ["http", "silent", "closing"])
 def test_an_address_that_is_not_a_dask_scheduler_is_refused_in_bounded_time(servers, kind):
-    from ocp.sweep_run import NotASchedulerError, connect
+    from ocp.studies.sweep.run import NotASchedulerError, connect
     got = {}
 
     def attempt() -> None:

@@ -9,7 +9,7 @@ import pytest
 from hypothesis import given, settings, strategies as st
 
 import ocp
-from ocp.track import TrackError, read_track_csv, track_from_points
+from ocp.formats.track import TrackError, read_track_csv, track_from_points
 
 def ellipse(n=40, a=120.0, b=70.0):
     t = np.linspace(0, 2 * np.pi, n, endpoint=False)
@@ -55,7 +55,7 @@ class _FailsToFormat(float):
 
 
 def _a_racing_line():
-    from ocp.racing_line import RacingLine
+    from ocp.formats.racing_line import RacingLine
     return RacingLine(**{f.name: np.linspace(0.0, 4.0, 5) for f in fields(RacingLine)
                          if f.name != "lap_time_s" and f.default is MISSING},
                       lap_time_s=4.0)
@@ -116,7 +116,7 @@ def test_figure_eight_is_rejected_as_self_intersecting():
 def test_track_narrower_than_the_car_is_rejected():
     tr = track_from_points(*ellipse(), 1.0, 1.0, smoothing=0)
     with pytest.raises(TrackError, match="not wider than the car"):
-        ocp.LapProblem(tr, ocp.problem.CarParams.from_vector(__import__("mphub_sym").seed_car().vector()))
+        ocp.LapProblem(tr, ocp.solver.problem.CarParams.from_vector(__import__("mphub_sym").seed_car().vector()))
 
 
 def test_missing_file_and_bad_rows_raise(tmp_path):

@@ -3,7 +3,7 @@ vectors, booleans, lap steps and interval counts, and an untrusted compile cache
 
 References: the admitted ranges documented with each check (``registry.check_dt``: (0, 0.1] s;
 ``ocp.check_lap_inputs``: 0.5–20 m and 20,000 intervals; ``CarParams`` field metadata) and the
-ssh-like trust rule of ``codegen.c_build`` (a cache folder or library that another user could
+ssh-like trust rule of ``mphub_sym.c_build`` (a cache folder or library that another user could
 have written is never loaded).
 """
 from __future__ import annotations
@@ -16,7 +16,7 @@ import pytest
 
 import mphub_sym as ms
 import ocp
-from codegen import c_build
+from mphub_sym import c_build
 from codegen.c import Stepper
 from mphub_sym import registry
 
@@ -120,7 +120,7 @@ def test_a_new_cache_folder_is_private(tmp_path, monkeypatch):
     path, _, built = c_build.compile_cached(SOURCE, "probe", c_build.BuildOptions(openmp=False), folder=folder)
     assert built and stat.S_IMODE(folder.stat().st_mode) == 0o700
     assert stat.S_IMODE((tmp_path / "fresh").stat().st_mode) == 0o700       # the parents it made too
-    from ocp import line_cache
+    from ocp.solver import line_cache
     monkeypatch.setenv("MPHUB_CACHE_DIR", str(tmp_path / "user-cache"))
     line_cache.store("k" * 64, {"schema": "x"})
     for p in (tmp_path / "user-cache", tmp_path / "user-cache" / "lines"):
@@ -161,7 +161,7 @@ def test_entry_points_that_take_a_track_refuse_other_types_naming_the_accepted_o
 
 
 def test_a_circuits_name_is_accepted_wherever_a_track_is():
-    from ocp.circuits import corner_spans
+    from ocp.formats.circuits import corner_spans
     track = ocp.load_track("rounded_rectangle")
     assert ocp.check_lap_inputs("rounded_rectangle", ms.seed_car(), 10) == ocp.check_lap_inputs(track, ms.seed_car(), 10)
     assert ocp.LapProblem("rounded_rectangle", ms.seed_car()).track.length == track.length

@@ -819,7 +819,7 @@ def test_racing_line_with_a_missing_field_is_rejected(tmp_path):
     data = json.loads(LINE.read_text())
     data["schema"] = "other/1"
     with pytest.raises(ValueError, match="schema"):
-        web.load_racing_line(data)
+        web.build(tmp_path, data)
     with pytest.raises(ValueError, match="racing line .* or a track"):
         web.build(tmp_path)
 
@@ -876,7 +876,7 @@ def test_mphub_demo_reuses_a_solved_line_for_the_same_track_and_prints_the_page(
     """A line solved once (here: the stored one, put in the cache under its key) is reused for the
     same track and car whatever --out is."""
     from mphub_sym import cli, seed_car
-    from ocp import line_cache
+    from ocp.solver import line_cache
     monkeypatch.setenv("MPHUB_CACHE_DIR", str(tmp_path / "cache"))
     line_cache.store(line_cache.line_key(ocp.default_track(), seed_car(), 3.0), json.loads(LINE.read_text()))
     for out in (tmp_path / "a", tmp_path / "b"):

@@ -16,7 +16,7 @@ from string import Template
 from mphub_sym.integrate import DT
 from mphub_sym.params import BridgeParams, CarParams
 
-from ..c_build import BuildOptions, CompileError, compiler_command, run_compiler
+from mphub_sym.c_build import BuildOptions, CompileError, compiler_command, run_compiler
 from ..c_source import CSource, generate_source
 from .description import model_description
 from .layout import KINDS, Call, Layout, fmu_layout

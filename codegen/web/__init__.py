@@ -18,8 +18,9 @@
 * ``crosscheck.js`` (``window.MPHUB_CROSSCHECK``: inputs and CasADi outputs the page re-checks).
 
 The racing line arrives as data (the lap-time optimiser's JSON). Tracks and racing lines are read
-through the one definition of those formats, the data modules ``ocp.track`` (the CSV reader) and
-``ocp.racing_line`` (the ``mphub.racing_line/2`` schema, ``/1`` still read); this package never imports the solver.
+through the one definition of those formats, ``ocp.formats`` (``ocp.formats.track``, the CSV
+reader; ``ocp.formats.racing_line``, the ``mphub.racing_line/2`` schema, ``/1`` still read, and the
+viaduct's place on a track); this package imports nothing else of ``ocp``.
 """
 from __future__ import annotations
 
@@ -34,16 +35,18 @@ from mphub_sym.aero import downforce
 from mphub_sym.car import static_axle_loads
 from mphub_sym.tyre import magic_formula_shape, peak_force, peak_slip_angle
 
-from .. import js
 from mphub_sym.registry import viaduct_outputs
+from ocp.formats.racing_line import SCHEMA as RACING_LINE_SCHEMA, load_racing_line, track_json, viaduct_of
+from ocp.formats.track import TrackError, read_track_csv, track_from_points
+
+from .. import js
 from .crosscheck import crosscheck_data
 
-__all__ = ["build", "load_racing_line", "read_track_csv", "steer_limit_table", "STATIC_DIR", "RACING_LINE_SCHEMA",
+__all__ = ["build", "steer_limit_table", "STATIC_DIR", "RACING_LINE_SCHEMA",
            "GRASS_MU_FACTOR", "BARRIER_OFFSET_M", "CHROMIUM_ARGS", "STEER_MARGIN", "STATIC_FILES",
            "OPTIONAL_STATIC_FILES", "GENERATED_FILES", "BUILD_FILES"]
 
 STATIC_DIR = Path(__file__).resolve().parent / "static"
-RACING_LINE_SCHEMA = "mphub.racing_line/2"   # ocp.racing_line.SCHEMA
 GRASS_MU_FACTOR = 0.45
 """Grass grip as a share of the tarmac's peak friction mu."""
 BARRIER_OFFSET_M = 12.0
@@ -63,23 +66,14 @@ BUILD_FILES = STATIC_FILES + OPTIONAL_STATIC_FILES + GENERATED_FILES
 """Every file :func:`build` writes."""
 
 
-def read_track_csv(path) -> dict:
+def _csv_track(path) -> dict:
     """A track CSV as the racing-line JSON's ``track`` object, read by the one reader of the format
-    (``ocp.track.read_track_csv``). Raises ``ValueError`` naming the file and the problem."""
-    from ocp.track import read_track_csv as read_csv
+    (``ocp.formats.track.read_track_csv``). Raises ``ValueError`` naming the file and the problem."""
     path = Path(path)
-    x, y, wr, wl = read_csv(path)
+    x, y, wr, wl = read_track_csv(path)
     if x.size < 4:
         raise ValueError(f"{path}: a closed track needs at least 4 points, got {x.size}")
-    return {"name": path.stem, "x_m": x.tolist(), "y_m": y.tolist(), "w_tr_right_m": wr.tolist(),
-            "w_tr_left_m": wl.tolist()}
-
-
-def load_racing_line(path_or_dict) -> dict:
-    """Read and validate a racing line (``ocp.racing_line.load_racing_line``, schema
-    ``mphub.racing_line/2``, ``/1`` still read)."""
-    from ocp.racing_line import load_racing_line as load
-    return load(path_or_dict)
+    return track_json(path.stem, x, y, wr, wl)
 
 
 def _car_of(line: dict | None) -> CarParams:
@@ -200,10 +194,8 @@ def _data_js(car: CarParams, line_info: dict) -> str:
 
 def _default_viaduct(track: dict) -> dict | None:
     """Where the viaduct stands on a track without a solved line: on its straightest stretch, as
-    the optimiser's line places it (``ocp.output.viaduct_of`` on the track fitted as the optimiser
-    fits it), or None when the lap is shorter than twice the viaduct (the demo runs without one)."""
-    from ocp.output import viaduct_of
-    from ocp.track import TrackError, track_from_points
+    the optimiser's line places it (``ocp.formats.racing_line.viaduct_of`` on the track fitted as the
+    optimiser fits it), or None when the lap is shorter than twice the viaduct (the demo runs without one)."""
     try:
         fitted = track_from_points(track["x_m"], track["y_m"], track["w_tr_right_m"], track["w_tr_left_m"],
                                    allow_crossings=True, clip_inner_width=True)
@@ -234,7 +226,7 @@ def _same_track(a: dict, b: dict, tol_m: float = 1.5) -> bool:
 def _line_for(racing_line_json, track_csv) -> tuple[dict, dict]:
     """The racing-line data for the page and whether it is out of date for the track."""
     line = load_racing_line(racing_line_json) if racing_line_json is not None else None
-    track = read_track_csv(track_csv) if track_csv is not None else None
+    track = _csv_track(track_csv) if track_csv is not None else None
     if line is None and track is None:
         raise ValueError("build needs a racing line (racing_line_json) or a track (track_csv)")
     if line is not None and (track is None or _same_track(line["track"], track)):

@@ -31,7 +31,7 @@ def add_arguments(parser) -> None:
 
 def run(args) -> int:
     from codegen import bench
-    from codegen.c_build import CodegenError, check_compiler
+    from mphub_sym.c_build import CodegenError, check_compiler
     if not args.no_compile:
         try:
             check_compiler()

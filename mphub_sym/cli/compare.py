@@ -66,8 +66,8 @@ def _labels(records, given) -> list[str]:
 
 def _records(args):
     """The lines' records, checked: readable, converged (or allowed), of one track."""
-    from ocp.compare import TrackMismatch, check_same_track, load_line_record
-    from ocp.racing_line import RacingLineError
+    from ocp.studies.compare import TrackMismatch, check_same_track, load_line_record
+    from ocp.formats.racing_line import RacingLineError
     records = []
     for text in args.lines:
         path = _line_file(text)
@@ -91,7 +91,7 @@ def run(args) -> int:
     from dataclasses import replace
 
     from mphub_sym.atomic import StagingFolder
-    from ocp.compare import COMPARE_FILES, SUMMARY_SCHEMA, compare_lines, write_comparison
+    from ocp.studies.compare import COMPARE_FILES, SUMMARY_SCHEMA, compare_lines, write_comparison
 
     if len(args.lines) < 2:
         raise UsageError("name at least two racing_line.json files to compare")

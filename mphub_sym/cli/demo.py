@@ -3,7 +3,7 @@
 * ``mphub demo`` solves the minimum-lap-time problem on the default circuit with the seed car (``--car``: another),
   builds the folder (``--out``, default ``./mphub-demo``) and prints where ``index.html`` is; the
   page opens from ``file://``. A line already solved for the same track, car and step is taken
-  from the user cache (``ocp.line_cache``), whatever the output folder; ``--resolve`` solves again.
+  from the user cache (``ocp.solver.line_cache``), whatever the output folder; ``--resolve`` solves again.
 * ``--track NAME|FILE`` uses another track (a shipped circuit, or the editor's export).
 * ``--serve`` also serves the folder on localhost (:mod:`mphub_sym.cli.serve`); when the page's
   track editor saves an edited track, the lap is re-solved and the served demo rebuilt.
@@ -34,7 +34,7 @@ DEMO_SUMMARY_SCHEMA = "mphub.demo_summary/1"
 
 def _converged(doc: dict) -> bool:
     """Whether the racing line ``doc`` is a converged solve (by its IPOPT status)."""
-    from ocp.racing_line import CONVERGED_STATUSES
+    from ocp.formats.racing_line import CONVERGED_STATUSES
     return doc.get("status") in CONVERGED_STATUSES
 
 
@@ -58,7 +58,7 @@ def add_arguments(parser) -> None:
 def _solve(track, car, step_m: float, should_stop, progress, label: str = "seed"):
     """Solve the lap, in compiled C if a compiler works, else in CasADi's virtual machine."""
     import ocp
-    from codegen.c_build import CodegenError
+    from mphub_sym.c_build import CodegenError
     try:
         return ocp.solve_lap(track, car, step_m=step_m, progress=progress, should_stop=should_stop, car_name=label)
     except CodegenError as exc:
@@ -73,8 +73,9 @@ def racing_line_for(track, car, step_m: float, resolve: bool = False, should_sto
     """``(doc, result)``: the ``racing_line.json`` document of ``car`` on ``track`` and the
     ``LapResult`` it was solved in now (None when it came from the cache). A converged line is
     stored in the cache for reuse; an unconverged one never is."""
-    from ocp import line_cache
-    from ocp.output import _finite, racing_line_json
+    from mphub_sym.json_data import json_safe
+    from ocp.formats.racing_line import racing_line_json
+    from ocp.solver import line_cache
     key = line_cache.line_key(track, car, step_m)
     if not resolve:
         doc = line_cache.find(key)
@@ -85,7 +86,7 @@ def racing_line_for(track, car, step_m: float, resolve: bool = False, should_sto
     say(f"solving the minimum-lap-time problem on '{track.name}' ({label} car, {step_m:g} m intervals)...")
     t0 = time.perf_counter()
     result = _solve(track, car, step_m, should_stop, progress, label)
-    doc = _finite(racing_line_json(result))
+    doc = json_safe(racing_line_json(result))
     if result.success:
         line_cache.store(key, doc)
     state = "solved" if result.success else f"NOT solved ({result.status})"
@@ -122,7 +123,7 @@ def publish_demo(out: Path, doc: dict, step_m: float) -> Path:
     """Write the demo as one set: ``out`` when the line converged, else ``out/unconverged``.
     Returns the published ``index.html``."""
     from mphub_sym.atomic import StagingFolder
-    from ocp.output import result_target
+    from ocp.output.lap_files import result_target
     target = result_target(out, _converged(doc))
     with StagingFolder(target, kind=DEMO_SUMMARY_SCHEMA, names=demo_files()) as staging:
         write_demo(staging.path, doc, step_m)
@@ -182,7 +183,7 @@ def _server_solver(out: Path, step_m: float, quiet: bool, car, label: str):
     ``(None, (http status, message))``; a converged line rebuilds the served folder."""
     import ocp
     from mphub_sym.atomic import ResultFolderError
-    from ocp.track import load_track_file
+    from ocp.formats.track import load_track_file
 
     def solve(text: str, should_stop):
         try:

@@ -78,7 +78,7 @@ def _written_by_us(path: Path) -> bool:
 
 
 def _check_build_tools() -> None:
-    from codegen.c_build import CodegenError, compiler_command
+    from mphub_sym.c_build import CodegenError, compiler_command
     from codegen.fmu import platform_folder
     try:
         platform_folder()

@@ -35,7 +35,7 @@ def add_track_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def add_step_argument(parser: argparse.ArgumentParser, *names: str) -> None:
-    from ocp.lap import STEP_RANGE_M
+    from ocp.solver.lap import STEP_RANGE_M
     lo, hi = STEP_RANGE_M
     parser.add_argument(*(names or ("--step",)), dest="step", default=3.0,
                         type=real("--step", lo, hi, unit="m",
@@ -57,7 +57,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--no-compile", action="store_true",
                         help="evaluate the NLP in CasADi's virtual machine instead of compiled C")
     parser.add_argument("--quiet", action="store_true", help="no per-iteration progress")
-    from ocp.telemetry import DEFAULT_RATE_HZ, RATE_RANGE_HZ
+    from ocp.output.telemetry import DEFAULT_RATE_HZ, RATE_RANGE_HZ
     parser.add_argument("--rate", nargs="?", const=DEFAULT_RATE_HZ, default=None, metavar="HZ",
                         type=real("--rate", *RATE_RANGE_HZ, unit="Hz",
                                   why="below 1 Hz a corner is one sample, above 10 kHz the files only grow"),
@@ -85,7 +85,7 @@ def _car_parameter(text: str) -> str:
 
 def _kinds(text: str) -> tuple[str, ...]:
     """``--kinds`` argument: a comma-separated list of parameter kinds, or ``all``."""
-    from ocp.sensitivities import parse_kinds
+    from ocp.studies.sensitivities import parse_kinds
     try:
         return parse_kinds(text)
     except ValueError as exc:
@@ -126,7 +126,7 @@ def load_warm_start(path: str | None, track, out: Path):
     if path is None:
         return None
     import ocp
-    from ocp.racing_line import RacingLineError
+    from ocp.formats.racing_line import RacingLineError
     input_file(path, "--warm-start")
     try:
         line = ocp.RacingLine.from_json(path)
@@ -158,7 +158,7 @@ class LapInputs:
 def lap_inputs(args) -> LapInputs:
     """Check every input of ``mphub lap`` before any work; :class:`UsageError` on the first problem."""
     import ocp
-    from ocp.output import LAP_FILES, LAP_KINDS
+    from ocp.output.lap_files import LAP_FILES, LAP_KINDS
     if args.kinds is not None and args.sensitivities is None:
         raise UsageError("--kinds chooses the sensitivities shown: it needs --sensitivities")
     out = output_folder(args.out, kinds=LAP_KINDS, names=LAP_FILES)
@@ -183,8 +183,8 @@ def run(args) -> int:
     t0 = time.perf_counter()
     inp = lap_inputs(args)
     import ocp
-    from codegen.c_build import CodegenError
-    from ocp.checks import interval_defects
+    from mphub_sym.c_build import CodegenError
+    from ocp.solver.checks import interval_defects
 
     say(f"mphub lap: track {inp.track.name} ({inp.track.length:.0f} m), car {inp.car_label}, step {args.step:g} m "
         f"({inp.n_intervals} intervals)")
@@ -202,7 +202,7 @@ def run(args) -> int:
         if result.stopped:
             extra["stopped_by"] = "Ctrl-C (interrupted by the user)"
         if args.sensitivities is not None:
-            from ocp.sensitivities import DEFAULT_KINDS, report_lines, write_outputs_with_sensitivities
+            from ocp.studies.sensitivities import DEFAULT_KINDS, report_lines, write_outputs_with_sensitivities
             kinds = args.kinds or DEFAULT_KINDS
             paths, sens = write_outputs_with_sensitivities(result, inp.out, plots=not args.no_plots, extra_summary=extra,
                                                            map_parameter=args.sensitivities or None,

@@ -31,7 +31,7 @@ _SPEC_OPTIONS = ("track", "car", "step", "vary", "samples", "seed", "max_iter")
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Options of ``mphub sweep``."""
-    from ocp.lap import STEP_RANGE_M
+    from ocp.solver.lap import STEP_RANGE_M
     parser.add_argument("spec", nargs="?", default=None, metavar="SWEEP.toml",
                         help="sweep file (car, tracks, step_m, [vary], sampling, samples, seed); "
                              "or give the sweep with the options below")
@@ -70,8 +70,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def spec_of_args(args):
-    """The :class:`~ocp.sweep_spec.SweepSpec` of the sweep file or of the options."""
-    from ocp.sweep_spec import SweepSpec, read_spec_file, vary_from_text
+    """The :class:`~ocp.studies.sweep.spec.SweepSpec` of the sweep file or of the options."""
+    from ocp.studies.sweep.spec import SweepSpec, read_spec_file, vary_from_text
     given = [f"--{o.replace('_', '-')}" for o in _SPEC_OPTIONS if getattr(args, o) is not None]
     if args.spec is not None:
         if given:
@@ -97,7 +97,7 @@ def _connect(address: str):
     m = _SCHEDULER.match(address.strip())
     if not m or not (0 < int(m.group(3)) < 65536):
         raise UsageError(f"--scheduler {address!r}: give the scheduler's address as tcp://HOST:PORT")
-    from ocp.sweep_run import NotASchedulerError, connect
+    from ocp.studies.sweep.run import NotASchedulerError, connect
     try:
         return connect(address.strip())
     except NotASchedulerError as exc:
@@ -117,7 +117,7 @@ def _check_workers_compiler(client) -> None:
 
 def _compiler_problem() -> str | None:
     """What is wrong with the C compiler where this runs (a Dask worker), or None."""
-    from codegen.c_build import CodegenError, check_compiler
+    from mphub_sym.c_build import CodegenError, check_compiler
     try:
         check_compiler()
     except CodegenError as exc:
@@ -160,7 +160,7 @@ def _dashboard_note() -> str:
 
 
 def _report(outcome, t0: float, wrote_plots: bool) -> None:
-    from ocp.sweep_store import median_iterations
+    from ocp.studies.sweep.store import median_iterations
     med = median_iterations(outcome.table)
     fmt = lambda v: "-" if v is None else f"{v:g}"
     ratio = f" ({med['warm'] / med['cold']:.0%} of cold)" if med["cold"] and med["warm"] is not None else ""
@@ -174,14 +174,14 @@ def _report(outcome, t0: float, wrote_plots: bool) -> None:
 def run(args) -> int:
     """Check everything, run the sweep, report; see the module docstring for the exit status."""
     t0 = time.perf_counter()
-    from ocp.sweep_spec import SweepSpecError, plan as make_plan
+    from ocp.studies.sweep.spec import SweepSpecError, plan as make_plan
     try:
         plan = make_plan(spec_of_args(args))
     except SweepSpecError as exc:
         raise UsageError(str(exc)) from None
     out = output_folder(args.out)
     from mphub_sym.atomic import ResultFolderError
-    from ocp.sweep_store import check_sweep_folder
+    from ocp.studies.sweep.store import check_sweep_folder
     try:
         check_sweep_folder(out)
     except ResultFolderError as exc:
@@ -199,8 +199,8 @@ def run(args) -> int:
 
 
 def _run_sweep(args, plan, out, client, t0: float) -> int:
-    from codegen.c_build import CompilerNotFoundError
-    from ocp.sweep_run import SchedulerLostError, run_sweep
+    from mphub_sym.c_build import CompilerNotFoundError
+    from ocp.studies.sweep.run import SchedulerLostError, run_sweep
     stop = Interrupts("sweep", "cancelling the running points; the finished ones stay in the folder",
                       signals=(signal.SIGINT, signal.SIGTERM))
     try:

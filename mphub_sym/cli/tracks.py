@@ -1,4 +1,4 @@
-"""``mphub tracks``: the circuits shipped with the package (``ocp.circuits``), by name."""
+"""``mphub tracks``: the circuits shipped with the package (``ocp.formats.circuits``), by name."""
 from __future__ import annotations
 
 import json
@@ -11,8 +11,8 @@ def add_arguments(parser) -> None:
 
 
 def run(args) -> int:
-    from ocp.circuits import circuits
-    from ocp.default_track import default_track
+    from ocp.formats.circuits import circuits
+    from ocp.formats.default_circuit import default_track
     rows = [{"name": "default", "length_m": round(default_track().length, 1), "corners": None,
              "options": "", "source": "designed for mphub-sym (embedded, carries the viaduct)"}]
     for c in circuits().values():
@@ -26,6 +26,6 @@ def run(args) -> int:
     for r in rows:
         corners = "-" if r["corners"] is None else str(r["corners"])
         print(f"{r['name']:<18} {r['length_m'] / 1000:>7.2f} km {corners:>7}  {r['options'] or '-':<17} {r['source']}")
-    print(f"\n{len(rows) - 1} circuits (LGPL-3.0, see ocp/track_data/README.md) and the default circuit; "
+    print(f"\n{len(rows) - 1} circuits (LGPL-3.0, see ocp/formats/track_data/README.md) and the default circuit; "
           "use one with --track NAME (any case)")
     return 0

@@ -7,14 +7,9 @@ from pathlib import Path
 
 import numpy as np
 
+from ..plotting import pyplot
+
 __all__ = ["plot_all", "plot_handling_diagram", "plot_root_locus", "plot_linear_vs_speed", "plot_step_steer"]
-
-
-def _pyplot():
-    import matplotlib
-    matplotlib.use("Agg", force=False)
-    import matplotlib.pyplot as plt
-    return plt
 
 
 def plot_handling_diagram(diagrams, ax) -> None:
@@ -93,7 +88,7 @@ def plot_step_steer(step, axes, window: float | None = None) -> None:
 def plot_all(report, out_dir) -> list[Path]:
     """Write ``handling_diagram.png``, ``root_locus.png``, ``linear_vs_speed.png`` and
     ``step_steer.png`` into ``out_dir``; returns the paths."""
-    plt = _pyplot()
+    plt = pyplot()
     out = Path(out_dir)
     paths = []
 

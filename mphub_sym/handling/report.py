@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from ..atomic import atomic_write_text
+from ..json_data import json_safe
 from ..params import CarParams
 from .diagram import HandlingDiagram, handling_diagrams
 from .linear import Linearisation, LinearFigures, SpeedSweep, linear_figures, linearise, speed_sweep
@@ -77,19 +78,6 @@ def analyse(car: CarParams, *, speed: float = 20.0, ay: float = 4.0, radius: flo
 
 
 # ---------------------------------------------------------------- JSON
-def _finite(obj):
-    """Replace non-finite floats by None (JSON has no NaN or infinity)."""
-    if isinstance(obj, float):
-        return obj if math.isfinite(obj) else None
-    if isinstance(obj, dict):
-        return {k: _finite(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_finite(v) for v in obj]
-    if isinstance(obj, np.generic):
-        return _finite(obj.item())
-    return obj
-
-
 def _linear_dict(f: LinearFigures) -> dict:
     return {"speed_m_s": f.speed, "eigenvalues": [[float(e.real), float(e.imag)] for e in f.eigenvalues],
             "natural_frequency_rad_s": f.natural_frequency, "damping": f.damping,
@@ -131,13 +119,13 @@ def report_json(report: HandlingReport, plots: bool = True) -> dict:
         "step_steer": {"test": "ISO 7401 step steer", **report.step.as_dict()},
         "files": _files(report, plots),
     }
-    return _finite(doc)
+    return json_safe(doc)
 
 
 def summary_json(report: HandlingReport, plots: bool = True) -> dict:
     """The ``summary.json`` of the result folder: the headline figures."""
     s, t, lim = report.step, report.trim, report.grip_limit
-    return _finite({
+    return json_safe({
         "schema": SUMMARY_SCHEMA, "model": report.model, "car": report.car_name,
         "speed_m_s": t.speed, "ay_m_s2": t.ay, "delta_rad": t.delta, "beta_rad": t.beta, "thr": t.thr,
         "ay_max_m_s2": lim.ay_max, "limit_binding": lim.binding,

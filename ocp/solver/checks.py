@@ -5,7 +5,7 @@
   compare with the next node.
 * :func:`time_domain_defects`: the same from an independent model path: the registry's
   time-domain ``car_ocp_rhs`` in global coordinates over each interval's time (neither
-  :func:`~ocp.problem.lap_model` nor ``time_per_distance``), against the next node's position,
+  :func:`~ocp.solver.problem.lap_model` nor ``time_per_distance``), against the next node's position,
   heading and velocities.
 * :func:`geometric_lap_time`: the line's length over its speed, from its positions alone.
 * :func:`limit_report`: every limit of the car and the track on the solution, including the
@@ -36,7 +36,7 @@ __all__ = ["interval_defects", "time_domain_defects", "geometric_lap_time", "lim
 def interval_defects(result, substeps: int = 16) -> dict:
     """Largest mismatch between each node and the integration of the previous interval.
 
-    Integrates ``dz/ds`` of :func:`~ocp.problem.lap_model` (fixed-point load transfer, the
+    Integrates ``dz/ds`` of :func:`~ocp.solver.problem.lap_model` (fixed-point load transfer, the
     explicit model) with classical RK4 over ``substeps`` steps per interval, with the interval's
     mean curvature (as in the transcription), controls held. Returns ``{"max": {state: value}, "argmax_s_m":
     {state: s}, "relative": largest defect / (range of that state over the lap)}``.
@@ -156,7 +156,7 @@ def limit_report(result, samples: int = 8) -> dict:
     and ``v_min`` ``v_min / vx``; ``ellipse`` the largest ``sqrt(Fx^2 + Fy^2) / D`` of any wheel at
     any collocation point, from the registry's ``car_ocp_forces`` with the solution's load-transfer
     accelerations and ``D = ellipse_radius`` (the problem allows ``1 + 1e-4``: the headroom's
-    smoothing); ``cos_min`` the smallest ``cos(xi + beta)`` (compare :data:`~ocp.problem.COS_FLOOR`).
+    smoothing); ``cos_min`` the smallest ``cos(xi + beta)`` (compare :data:`~ocp.solver.problem.COS_FLOOR`).
     An infinite limit gives 0.
 
     ``edge_margin_m``: the smallest distance between the car's side (half its ``width`` from its

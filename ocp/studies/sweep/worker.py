@@ -46,8 +46,8 @@ class WarmStart:
     @classmethod
     def from_result(cls, result: dict, source: str) -> "WarmStart":
         """What a converged :func:`solve_point` ``result`` hands on (its racing line, read
-        through :meth:`~ocp.racing_line.RacingLine.from_json`, and its NLP point)."""
-        from .racing_line import RacingLine
+        through :meth:`~ocp.formats.racing_line.RacingLine.from_json`, and its NLP point)."""
+        from ...formats.racing_line import RacingLine
         return cls(racing_line=RacingLine.from_json(result["racing_line"]), nlp=result["nlp"], source=source)
 
 
@@ -70,7 +70,7 @@ class PointTask:
 
     @classmethod
     def of(cls, plan, point, warm: WarmStart | None, compile: bool = True) -> "PointTask":
-        """The task of ``point`` of a :class:`~ocp.sweep_spec.SweepPlan`, warm-started from ``warm``;
+        """The task of ``point`` of a :class:`~ocp.studies.sweep.spec.SweepPlan`, warm-started from ``warm``;
         ``compile``: the NLP in compiled C (else CasADi's virtual machine, the same problem)."""
         return cls(index=point.index, key=point.key, folder=point.folder, values=point.values,
                    track=plan.tracks[point.track], car_vector=point.car.vector(), car_name=plan.car_label,
@@ -85,10 +85,10 @@ def machine_build_lock():
     try:
         import fcntl
 
-        from codegen.c_build import make_private_folder
+        from mphub_sym.c_build import make_private_folder
 
-        from .compiled import cache_dir
-        folder = cache_dir()
+        from ...solver.compiled import library_folder
+        folder = library_folder()
         make_private_folder(folder)   # as the compile cache makes it (each missing level 0700)
         fd = os.open(folder / ".sweep-build.lock", os.O_CREAT | os.O_RDWR, 0o600)
     except (ImportError, OSError):
@@ -132,9 +132,10 @@ def solve_point(task: PointTask, should_stop=None) -> dict:
     """
     from mphub_sym.params import CarParams
 
-    from .lap import solve_lap
-    from .output import lap_summary, racing_line_json
-    from .sweep_spec import SOLVER
+    from ...solver.lap import solve_lap
+    from ...formats.racing_line import racing_line_json
+    from ...output.lap_files import lap_summary
+    from .spec import SOLVER
 
     t0 = time.perf_counter()
     worker, host = _where()

@@ -25,8 +25,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from shlex import quote as shlex_quote
 
-from . import sweep_store as store
-from .sweep_worker import PointTask, WarmStart, solve_point
+from . import store
+from .worker import PointTask, WarmStart, solve_point
 
 __all__ = ["SchedulerLostError", "NotASchedulerError", "SweepOutcome", "run_sweep", "local_cluster",
            "local_workers", "connect", "WAIT_S", "CONNECT_S", "CLOSE_S"]
@@ -347,7 +347,7 @@ def run_sweep(plan, out, client=None, *, workers: int | None = None, dashboard_a
 
     Parameters
     ----------
-    plan : a checked :class:`~ocp.sweep_spec.SweepPlan`. out : the output folder.
+    plan : a checked :class:`~ocp.studies.sweep.spec.SweepPlan`. out : the output folder.
     client : a ``distributed.Client``; None starts a LocalCluster of ``workers`` processes (one
         per core by default, one thread each, dashboard at ``dashboard_address``) and closes it at
         the end.
@@ -357,7 +357,7 @@ def run_sweep(plan, out, client=None, *, workers: int | None = None, dashboard_a
         running points are cancelled (their folders are not written), the table is written.
     compile : solve each point's NLP in compiled C (cached); else in CasADi's virtual machine. For
         a LocalCluster the C compiler is checked before anything is written
-        (``codegen.c_build.CompilerNotFoundError``); on a given ``client`` a point without one is
+        (``mphub_sym.c_build.CompilerNotFoundError``); on a given ``client`` a point without one is
         recorded as an error.
 
     A LocalCluster started here is closed on every way out, bounded in time (:data:`CLOSE_S`;
@@ -370,7 +370,7 @@ def run_sweep(plan, out, client=None, *, workers: int | None = None, dashboard_a
     out = store.check_sweep_folder(out)
     run = _Run(plan, out, None, progress, retry_failed, compile)
     if compile and client is None and len(run.settled) < len(plan.points):
-        from codegen.c_build import check_compiler
+        from mphub_sym.c_build import check_compiler
         check_compiler()   # CompilerNotFoundError before anything is written
     out.mkdir(parents=True, exist_ok=True)
     _write_tables(run, "running")
@@ -407,7 +407,7 @@ def run_sweep(plan, out, client=None, *, workers: int | None = None, dashboard_a
         scope.close()
         df = _write_tables(run, state)
     if plots and state == "finished":
-        from .sweep_plots import write_plots
+        from .plots import write_plots
         write_plots(out, plan, df)
     outcome = SweepOutcome(table=df, out=out, solved=run.solved, skipped=run.skipped,
                            failed=int((~df["converged"] & (df["status"] != "pending")).sum()),

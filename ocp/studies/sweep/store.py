@@ -25,7 +25,7 @@ import numpy as np
 
 from mphub_sym.atomic import StagingFolder, atomic_write_bytes, atomic_write_text, check_result_folder, read_summary
 
-from .sweep_worker import NLPPoint, WarmStart
+from .worker import NLPPoint, WarmStart
 
 __all__ = ["SWEEP_SCHEMA", "POINT_ERROR_SCHEMA", "COLUMNS", "check_sweep_folder", "finished_point",
            "write_point", "load_warm_start", "table", "write_table", "write_summary", "write_manifest",
@@ -55,7 +55,7 @@ def finished_point(out: Path, point) -> dict | None:
 
 
 def write_point(out: Path, point, result: dict) -> Path:
-    """Publish ``point``'s folder from a :func:`~ocp.sweep_worker.solve_point` result, as a whole."""
+    """Publish ``point``'s folder from a :func:`~ocp.studies.sweep.worker.solve_point` result, as a whole."""
     target = out / point.folder
     with StagingFolder(target) as staging:
         if result["summary"] is not None:
@@ -85,7 +85,7 @@ def write_point(out: Path, point, result: dict) -> Path:
 def load_warm_start(out: Path, point) -> WarmStart | None:
     """The warm start that ``point``'s finished folder hands on (its racing line and NLP point),
     or None if it did not converge or its files are gone."""
-    from .racing_line import RacingLine, RacingLineError
+    from ...formats.racing_line import RacingLine, RacingLineError
     folder = out / point.folder
     summary = finished_point(out, point)
     if summary is None or not summary.get("converged"):

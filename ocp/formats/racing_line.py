@@ -4,10 +4,9 @@
 ``mphub.racing_line/1``, which have no per-wheel channels, are still read); arrays hold one value
 per node of the closed lap, without repeating the first node at the end. This module is the one
 definition of that format: :func:`load_racing_line` validates a document (the optimiser's warm
-start and the demo both read through it), :func:`~ocp.output.racing_line_json` writes it.
+start and the demo both read through it), :func:`racing_line_json` writes it.
 ``racing_line.csv`` holds the same channels, one column each, under a plain header line (the
-units are the names' suffixes, :func:`column_unit`). It is a data module: it imports neither the
-solver nor CasADi.
+units are the names' suffixes, :func:`column_unit`). It is a data module: it imports no solver.
 """
 from __future__ import annotations
 
@@ -20,8 +19,10 @@ from pathlib import Path
 import numpy as np
 
 from mphub_sym.atomic import atomic_write_text
+from mphub_sym.params import seed_bridge
+from mphub_sym.registry import N_SPANS
 
-__all__ = ["RacingLine", "SCHEMA", "READ_SCHEMAS", "CONVERGED_STATUSES", "JSON_LINE_FIELDS", "OPTIONAL_LINE_FIELDS",
+__all__ = ["racing_line_json", "track_json", "viaduct_of", "RacingLine", "SCHEMA", "READ_SCHEMAS", "CONVERGED_STATUSES", "JSON_LINE_FIELDS", "OPTIONAL_LINE_FIELDS",
            "PEDAL_FIELDS", "TRACK_FIELDS", "WHEELS", "WHEEL_FIELDS", "HELD_FIELDS", "wheel_columns", "column_unit",
            "RacingLineError",
            "load_racing_line", "line_curvature"]
@@ -37,7 +38,7 @@ JSON_LINE_FIELDS = ("s_m", "t_s", "x_m", "y_m", "psi_rad", "kappa_radpm", "vx_mp
 """The per-node arrays of ``racing_line.json``'s ``line`` object in every schema."""
 PEDAL_FIELDS = ("throttle", "brake")
 """The pedal shares (0 to 1) of the car's one actuator layer that ask for a node's drive and brake
-forces, one pedal at a time (:func:`ocp.lap.pedal_channels`); read when present."""
+forces, one pedal at a time (:func:`ocp.solver.lap.pedal_channels`); read when present."""
 OPTIONAL_LINE_FIELDS = ("xi_rad",) + PEDAL_FIELDS
 """Arrays written since the schema's first files and read when present (``xi_rad``: the heading
 relative to the centre line, which a warm start needs; the pedals)."""
@@ -171,7 +172,7 @@ class RacingLine:
     ``Fx_N``, ``Fy_N`` the wheel's load and its longitudinal and lateral forces, ``alpha_rad`` its
     slip angle, ``util`` the share of its friction ellipse in use, ``|F| / D`` (``D`` the ellipse's
     radius, the tyre's peak force ``mu_eff(Fz) Fz`` for ``ellipse_load_sensitivity = 1``), as the
-    lap-time problem constrained them at the node (:func:`ocp.lap.racing_line_of`).
+    lap-time problem constrained them at the node (:func:`ocp.solver.lap.racing_line_of`).
     """
 
     s_m: np.ndarray
@@ -260,3 +261,39 @@ def line_curvature(x, y) -> np.ndarray:
     head = np.unwrap(np.arctan2(dy, dx))
     turn = np.mod(head - np.roll(head, 1) + np.pi, 2 * np.pi) - np.pi
     return turn / (0.5 * (seg + np.roll(seg, 1)))
+
+
+def viaduct_of(track, spans: int = N_SPANS, span_m: float | None = None) -> dict | None:
+    """Where the demo's viaduct stands on ``track``: the straightest stretch
+    (``Track.viaduct_start_s``) for ``spans`` spans (the registry's ``N_SPANS``) of ``span_m``
+    each (default the seed span's ``BridgeParams.L``), or None when the lap is too short to carry
+    it (at least twice the viaduct's length)."""
+    span_m = float(seed_bridge().L if span_m is None else span_m)
+    length = spans * span_m
+    if track.length < 2 * length:
+        return None
+    return {"s_start_m": track.viaduct_start_s(length), "n_spans": spans, "span_m": span_m}
+
+
+def track_json(name: str, x, y, w_right, w_left) -> dict:
+    """A racing-line document's ``track`` object (:data:`TRACK_FIELDS`) of a centre line and its widths (m)."""
+    return {"name": name, "x_m": np.asarray(x).tolist(), "y_m": np.asarray(y).tolist(),
+            "w_tr_right_m": np.asarray(w_right).tolist(), "w_tr_left_m": np.asarray(w_left).tolist()}
+
+
+def racing_line_json(result) -> dict:
+    """The ``mphub.racing_line/2`` document of a :class:`~ocp.solver.lap.LapResult` (``/1`` for a line
+    without per-wheel channels, e.g. one read from a ``/1`` file); its non-finite numbers become null
+    in the file (:func:`mphub_sym.json_data.json_safe`)."""
+    tr = result.track
+    d = tr.at(result.racing_line.s_m)
+    return {
+        "schema": SCHEMA if result.racing_line.has_wheels else READ_SCHEMAS[0],
+        "lap_time_s": float(result.lap_time_s),
+        "status": result.status,
+        "car": result.car_name,
+        "car_params": {k: (v if np.isfinite(v) else None) for k, v in result.car.as_dict().items()},
+        "track": track_json(tr.name, d["x"], d["y"], d["w_right"], d["w_left"]),
+        "viaduct": viaduct_of(tr),
+        "line": result.racing_line.json_line(),
+    }

@@ -1,7 +1,7 @@
 """Racing lines of one track side by side: where one car gains or loses time on another.
 
 :func:`compare_lines` takes two or more ``racing_line.json`` documents (``mphub.racing_line/2`` or ``/1``,
-read through :func:`ocp.racing_line.load_racing_line`) of the same track, puts them on the first
+read through :func:`ocp.formats.racing_line.load_racing_line`) of the same track, puts them on the first
 line's arc-length grid and returns the time delta of each to the first over distance, the speed and
 lateral-offset profiles, and a table of where the time goes: the first line split into corners
 (its curvature above :data:`CORNER_CURVATURE`), braking zones (decelerating, on a straight or
@@ -20,13 +20,14 @@ from pathlib import Path
 
 import numpy as np
 
-from .circuits import corner_spans  # noqa: F401  (the corners mphub tracks counts; re-exported here)
-from .racing_line import CONVERGED_STATUSES, RacingLine, load_racing_line
-from .track import periodic_interp
+from ..formats.circuits import corner_spans  # noqa: F401  (the corners mphub tracks counts; re-exported here)
+from ..formats.racing_line import CONVERGED_STATUSES, RacingLine, load_racing_line
+from ..formats.track import periodic_interp
 
 __all__ = ["LineRecord", "Comparison", "compare_lines", "load_line_record", "corner_spans", "segments",
            "SCHEMA", "CORNER_CURVATURE", "BRAKING_DECELERATION", "SAME_TRACK_TOLERANCE_M", "SAME_START_TOLERANCE_M",
-           "TrackMismatch", "UnconvergedLine", "check_same_track", "SUMMARY_SCHEMA", "COMPARE_FILES", "write_comparison"]
+           "TrackMismatch", "UnconvergedLine", "check_same_track", "SUMMARY_SCHEMA", "COMPARE_FILES", "write_comparison",
+           "time_at"]
 
 SCHEMA = "mphub.compare/1"
 SUMMARY_SCHEMA = "mphub.compare_summary/1"
@@ -257,7 +258,7 @@ def _lap_length(line: RacingLine) -> float:
     return float(line.s_m[-1] + (line.s_m[-1] - line.s_m[-2]))
 
 
-def _time_at(line: RacingLine, s) -> np.ndarray:
+def time_at(line: RacingLine, s) -> np.ndarray:
     """Time (s) at arc lengths ``s`` in ``[0, length]`` along a closed lap."""
     return np.interp(s, np.append(line.s_m, _lap_length(line)), np.append(line.t_s, line.lap_time_s))
 
@@ -303,7 +304,7 @@ def compare_lines(records, allow_unconverged: bool = False) -> Comparison:
     L_ref = _lap_length(ref.line)
     s = ref.line.s_m
     scale = {r.label: _lap_length(r.line) / L_ref for r in records}
-    t = {r.label: _time_at(r.line, s * scale[r.label]) for r in records}
+    t = {r.label: time_at(r.line, s * scale[r.label]) for r in records}
     speed = {r.label: _periodic(r.line, r.line.speed_mps, s * scale[r.label]) for r in records}
     n = {r.label: _periodic(r.line, r.line.n_m, s * scale[r.label]) for r in records}
     delta = {lb: t[lb] - t[ref.label] for lb in t}
@@ -313,7 +314,7 @@ def compare_lines(records, allow_unconverged: bool = False) -> Comparison:
         seg["time_s"] = {}
         for r in records:
             k = scale[r.label]
-            ta, tb = _time_at(r.line, seg["s_start_m"] * k), _time_at(r.line, seg["s_end_m"] * k)
+            ta, tb = time_at(r.line, seg["s_start_m"] * k), time_at(r.line, seg["s_end_m"] * k)
             whole = len(segs) == 1
             seg["time_s"][r.label] = float(r.line.lap_time_s if whole else (tb - ta) % r.line.lap_time_s)
         tot = totals.setdefault(seg["kind"], {r.label: 0.0 for r in records})
@@ -335,6 +336,6 @@ def write_comparison(cmp: Comparison, folder, plots: bool = True) -> dict[str, P
                "totals": cmp.totals}
     paths["summary.json"] = atomic_write_text(out / "summary.json", json.dumps(summary, indent=2))
     if plots:
-        from .plots import plot_comparison
+        from ..output.plots import plot_comparison
         paths.update(plot_comparison(cmp, out))
     return paths

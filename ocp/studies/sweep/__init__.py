@@ -6,10 +6,11 @@
     df = ocp.sweep({"car": "seed", "tracks": ["rounded_rectangle"], "step_m": 5.0,
                     "vary": {"m": "1200:1400:3", "Cl": [0.8, 1.2]}}, out="sweep_out")
 
-The spec and its checks are in :mod:`ocp.sweep_spec`, the task a worker runs in
-:mod:`ocp.sweep_worker`, the output folder (also the checkpoint) in :mod:`ocp.sweep_store`, the
-client's loop in :mod:`ocp.sweep_run`, the plots in :mod:`ocp.sweep_plots`. This module imports
-none of them (nor Dask) until :func:`sweep` is called, so ``import ocp`` stays light.
+The spec and its checks are in :mod:`.spec`, the task a worker runs in :mod:`.worker`, the output
+folder (also the checkpoint) in :mod:`.store`, the client's loop in :mod:`.run`, the plots in
+:mod:`.plots`. The package itself (``ocp.sweep`` is its :func:`sweep`) imports none of them, nor
+Dask, until :func:`sweep` is called, so a worker or ``mphub sweep --help`` that needs only the spec
+stays light.
 """
 from __future__ import annotations
 
@@ -17,11 +18,11 @@ __all__ = ["sweep", "as_spec"]
 
 
 def as_spec(spec):
-    """A :class:`~ocp.sweep_spec.SweepSpec` from a spec, a dict of a sweep file's keys, or the
+    """A :class:`~ocp.studies.sweep.spec.SweepSpec` from a spec, a dict of a sweep file's keys, or the
     path of a sweep file (TOML)."""
     from os import PathLike
 
-    from .sweep_spec import SweepSpec, read_spec_file, spec_from_dict
+    from .spec import SweepSpec, read_spec_file, spec_from_dict
     if isinstance(spec, SweepSpec):
         return spec
     if isinstance(spec, dict):
@@ -38,19 +39,19 @@ def sweep(spec, client=None, *, out="sweep_out", workers: int | None = None,
 
     Parameters
     ----------
-    spec : a :class:`~ocp.sweep_spec.SweepSpec`, a dict of a sweep file's keys (``car``,
+    spec : a :class:`~ocp.studies.sweep.spec.SweepSpec`, a dict of a sweep file's keys (``car``,
         ``tracks``, ``step_m``, ``vary``, ``sampling``, ``samples``, ``seed``, ``max_iter``) or a
         sweep file's path. Every point is checked before anything runs
-        (:class:`~ocp.sweep_spec.SweepSpecError`, a ``ValueError``).
+        (:class:`~ocp.studies.sweep.spec.SweepSpecError`, a ``ValueError``).
     client : a ``distributed.Client`` of an existing cluster; None starts a LocalCluster of
         ``workers`` processes (default: one per core, one thread each) for the call.
     out : the output folder; points already finished in it are not solved again.
     retry_failed : also solve again the finished points that did not converge.
-    progress : callable receiving event dicts (see :func:`ocp.sweep_run.run_sweep`).
+    progress : callable receiving event dicts (see :func:`ocp.studies.sweep.run.run_sweep`).
     should_stop : callable; when it returns true the run stops (finished points stay).
     plots : write ``OUT/plots/``.
     compile : solve each point's NLP in compiled C (the compiler is checked before anything runs
-        on a LocalCluster: ``codegen.c_build.CompilerNotFoundError``); False: in CasADi's VM.
+        on a LocalCluster: ``mphub_sym.c_build.CompilerNotFoundError``); False: in CasADi's VM.
 
     Returns
     -------
@@ -61,8 +62,8 @@ def sweep(spec, client=None, *, out="sweep_out", workers: int | None = None,
         ``warm_from``, ``wall_s``, ``compiled``, ``folder``. ``df.attrs["sweep"]`` holds the
         run's counts (solved, skipped, failed, pending, state).
     """
-    from .sweep_run import run_sweep
-    from .sweep_spec import plan as make_plan
+    from .run import run_sweep
+    from .spec import plan as make_plan
     plan = make_plan(as_spec(spec))
     outcome = run_sweep(plan, out, client, workers=workers, dashboard_address=dashboard_address,
                         retry_failed=retry_failed, progress=progress, should_stop=should_stop, plots=plots,

@@ -26,7 +26,7 @@ from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
 
-from mphub_sym.atomic import atomic_write_bytes
+from .atomic import atomic_write_bytes
 
 __all__ = ["CodegenError", "CompilerNotFoundError", "CompileError", "CacheError", "BuildOptions",
            "cache_dir", "compiler_command", "build_key", "key_symbol", "compile_cached", "load_library", "check_trusted",

@@ -2,7 +2,7 @@
 MUMPS fast.
 
 CasADi generates C for one interval's value, Jacobian and Lagrangian-Hessian Functions
-(:mod:`ocp.assembly`); ``codegen.c_build`` compiles it at strict warnings into a shared library in
+(:mod:`ocp.solver.assembly`); ``mphub_sym.c_build`` compiles it at strict warnings into a shared library in
 the user cache folder (``$MPHUB_CACHE_DIR/ocp``), keyed by the SHA-256 of source, compiler and
 flags, written atomically, rebuilt when corrupt. CasADi loads the three as ``external`` Functions,
 which the NLP maps over the intervals. The track, step and car parameters are inputs, so one
@@ -22,21 +22,22 @@ from pathlib import Path
 
 import casadi as ca
 
-from codegen.c_build import BuildOptions, CodegenError, cache_dir as codegen_cache_dir, compile_cached
+from mphub_sym.c_build import BuildOptions, CodegenError, cache_dir, compile_cached
 
 from .assembly import IntervalFunctions
 
-__all__ = ["cache_dir", "compiled_interval_functions", "keep_freed_memory", "single_blas_thread", "BUILD"]
+__all__ = ["library_folder", "compiled_interval_functions", "keep_freed_memory", "single_blas_thread", "BUILD"]
 
 BUILD = BuildOptions(opt="-O2", march=None, openmp=False, extra=("-Wno-unused-parameter",))
 """Compiler options of the interval library: portable target, IEEE semantics, strict warnings
 (except for the work-array parameters that CasADi's generated functions leave unused)."""
 
 
-def cache_dir() -> Path:
-    """The folder of compiled interval libraries: ``ocp`` in ``codegen.c``'s cache folder
-    (``$MPHUB_CACHE_DIR``, else ``$XDG_CACHE_HOME/mphub-sym``, else ``~/.cache/mphub-sym``)."""
-    return codegen_cache_dir() / "ocp"
+def library_folder() -> Path:
+    """The folder of compiled interval libraries: ``ocp`` in the compile cache folder
+    (:func:`mphub_sym.c_build.cache_dir`: ``$MPHUB_CACHE_DIR``, else ``$XDG_CACHE_HOME/mphub-sym``,
+    else ``~/.cache/mphub-sym``)."""
+    return cache_dir() / "ocp"
 
 
 def interval_source(funs: IntervalFunctions) -> str:
@@ -62,7 +63,7 @@ def compiled_interval_functions(funs: IntervalFunctions, progress=None) -> Inter
     source = interval_source(funs)
     t0 = time.perf_counter()
     try:
-        path, _, built = compile_cached(source, "lap_interval", BUILD, folder=cache_dir())
+        path, _, built = compile_cached(source, "lap_interval", BUILD, folder=library_folder())
     except CodegenError as exc:
         raise type(exc)(f"{exc}\n(or solve without compiling: compile=False, mphub lap --no-compile)") from None
     if built and progress is not None:

@@ -11,8 +11,9 @@ from mphub_sym import car_ocp_diagnostics, car_ocp_forces
 from mphub_sym.params import CarParams
 
 from .problem import LapProblem, body_state, lap_model
-from .racing_line import RacingLine, line_curvature
-from .track import Track, as_track
+from ..formats.racing_line import RacingLine, line_curvature
+from ..formats.circuits import as_track
+from ..formats.track import Track
 from .transcription import NLPSolution, RadauCollocation
 
 __all__ = ["LapResult", "solve_lap", "racing_line_of", "pedal_channels", "wheel_channels", "check_lap_inputs", "STEP_RANGE_M", "MAX_INTERVALS",
@@ -20,15 +21,15 @@ __all__ = ["LapResult", "solve_lap", "racing_line_of", "pedal_channels", "wheel_
 
 STEP_RANGE_M = (0.5, 20.0)
 """Admitted collocation step (m): below 0.5 m the grid only costs time and memory; above 20 m the
-intervals are longer than the shortest corners and the lap is wrong (at 1e6 m the default circuit
-solved to 46.8 s instead of 60.06 s) while IPOPT still reports success."""
+intervals are longer than the shortest corners and the lap is wrong while IPOPT still reports
+success (docs/lap-time.md, "Input limits")."""
 MAX_INTERVALS = 20_000
 """Largest admitted number of collocation intervals (about 2.7 GB of memory)."""
 
 
 def memory_estimate_gb(n_intervals: int) -> float:
-    """Peak memory (GB) of a solve with ``n_intervals`` intervals: 0.1 GB plus 0.13 MB an interval
-    (measured on the 29 shipped circuits, 465 to 1,835 intervals, 0.16 to 0.34 GB)."""
+    """Peak memory (GB) of a solve with ``n_intervals`` intervals: 0.1 GB plus 0.13 MB an interval, a
+    fit of the peaks measured on the shipped circuits (docs/lap-time.md, "Input limits")."""
     return 0.1 + 1.3e-4 * n_intervals
 
 
@@ -198,7 +199,7 @@ def solve_lap(track: Track | str, car: CarParams, step_m: float = 3.0, warm_star
 
     Parameters
     ----------
-    track : closed :class:`~ocp.track.Track`, or a circuit's name (``ocp.load_track``; another type
+    track : closed :class:`~ocp.formats.track.Track`, or a circuit's name (``ocp.load_track``; another type
         raises ``TypeError``). car : ``CarParams``.
     step_m : collocation interval length in m.
     warm_start : an earlier ``LapResult`` or ``RacingLine`` (any grid) as the initial guess;
@@ -206,7 +207,7 @@ def solve_lap(track: Track | str, car: CarParams, step_m: float = 3.0, warm_star
     progress : callable receiving a dict per IPOPT iteration (``iteration``, ``objective``,
         ``inf``, ``elapsed_s``) and ``{"stage": text}`` messages; None is silent.
     car_name : name written to the outputs (default: recognised named set or ``"custom"``).
-    load_transfer : ``"exact"`` or ``"fixed_point"`` (see :class:`~ocp.problem.LapProblem`).
+    load_transfer : ``"exact"`` or ``"fixed_point"`` (see :class:`~ocp.solver.problem.LapProblem`).
     slip_limit : keep the tyres at or below their peak slip angle (see ``LapProblem``).
     degree : Radau collocation degree. compile : compile the NLP to C (cached).
     max_iter, tol : IPOPT's iteration limit and tolerance. ipopt_options : extra IPOPT options.

@@ -2,12 +2,12 @@
 
 Data tools (MoTeC i2, ATLAS, CANape, asammdf) read channels over time at a uniform rate, where the
 racing line has them over distance at the collocation nodes. :func:`time_channels` puts every
-channel of :meth:`~ocp.racing_line.RacingLine.channels` on the times ``k / rate`` over the closed
+channel of :meth:`~ocp.formats.racing_line.RacingLine.channels` on the times ``k / rate`` over the closed
 lap (``0 <= t < T``, the lap's end not repeated): linear between nodes, the last node joined to the
-first; the controls (:data:`~ocp.racing_line.HELD_FIELDS`) held from their node to the next; arc
+first; the controls (:data:`~ocp.formats.racing_line.HELD_FIELDS`) held from their node to the next; arc
 length and heading continued across the finish line (``s_m`` reaches the track's length,
 ``psi_rad`` keeps its turn). Both files carry the same channels, named and with units as in
-``racing_line.csv`` (:func:`~ocp.racing_line.column_unit`). A data module: no solver, no CasADi.
+``racing_line.csv`` (:func:`~ocp.formats.racing_line.column_unit`). A data module: no solver, no CasADi.
 """
 from __future__ import annotations
 
@@ -17,7 +17,7 @@ import numpy as np
 
 from mphub_sym.atomic import atomic_write_text
 
-from .racing_line import HELD_FIELDS, RacingLine, column_unit
+from ..formats.racing_line import HELD_FIELDS, RacingLine, column_unit
 
 __all__ = ["time_channels", "write_telemetry_csv", "write_telemetry_mf4", "write_telemetry", "DEFAULT_RATE_HZ",
            "RATE_RANGE_HZ"]

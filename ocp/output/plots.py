@@ -1,10 +1,10 @@
 """Plots of a solved lap (the line on the track coloured by speed, the speed, lateral offset,
-steer and forces over distance, the g-g diagram with the car's grip envelope), of its lap-time
-sensitivities (ranked bars, cumulative shares over distance, a track map of one parameter's local
-share) and of a comparison of racing lines (time delta, speed and offset overlays).
+steer and forces over distance, the g-g diagram with the car's grip envelope) and of a comparison of racing lines (time delta, speed and
+offset overlays); the helpers that every plot of a lap shares (the sensitivities' plots,
+:mod:`ocp.studies.sensitivity_plots`, and the sweep's use them too).
 
 What a race engineer looks for on every plot over distance or on the map: the corners numbered
-T1, T2, ... (:func:`ocp.circuits.corner_spans`, the corners ``mphub tracks`` counts; labels that
+T1, T2, ... (:func:`ocp.formats.circuits.corner_spans`, the corners ``mphub tracks`` counts; labels that
 would overlap go on a second or third row, :func:`place_labels`), and on the maps the start/finish
 line and an arrow in the driving direction. The track's edges are labelled :data:`TRACK_EDGE` and
 the limit of the car's centre :data:`CAR_LIMIT` on every plot that draws them.
@@ -16,9 +16,11 @@ from types import SimpleNamespace
 
 import numpy as np
 
-__all__ = ["plot_all", "plot_line", "plot_profiles", "plot_gg", "grip_envelope", "plot_sensitivity_bars",
-           "plot_sensitivity_distance", "plot_sensitivity_map", "plot_sensitivities", "plot_comparison",
-           "corner_labels", "map_marks", "place_labels", "centre_line_corners", "TRACK_EDGE", "CAR_LIMIT"]
+from mphub_sym.plotting import pyplot, save_png
+
+__all__ = ["plot_all", "plot_line", "plot_profiles", "plot_gg", "grip_envelope", "plot_comparison",
+           "corner_labels", "map_marks", "place_labels", "centre_line_corners", "edges", "title_pad", "TRACK_EDGE",
+           "CAR_LIMIT"]
 
 TRACK_EDGE = "track edge"
 """Legend label of the track's edges, on every plot."""
@@ -30,17 +32,10 @@ _ROW_PT = 9.0
 _BASE_PT = 3.0
 
 
-def _pyplot():
-    import matplotlib
-    matplotlib.use("Agg", force=False)
-    import matplotlib.pyplot as plt
-    return plt
-
-
 def plot_line(result, ax) -> None:
     """Track edges and the racing line coloured by speed (km/h)."""
     tr, line = result.track, result.racing_line
-    _edges(ax, tr, "0.3")
+    edges(ax, tr, "0.3")
     sc = ax.scatter(line.x_m, line.y_m, c=3.6 * line.speed_mps, s=4, cmap="viridis")
     ax.figure.colorbar(sc, ax=ax, label="speed (km/h)")
     ax.set_aspect("equal")
@@ -50,7 +45,7 @@ def plot_line(result, ax) -> None:
     ax.set_title(f"{tr.name}: {result.lap_time_s:.3f} s ({result.car_name})")
 
 
-def _edges(ax, track, colour) -> None:
+def edges(ax, track, colour) -> None:
     """The track's two edges, one legend entry :data:`TRACK_EDGE`."""
     xl, yl, xr, yr = track.edges()
     for i, (xe, ye) in enumerate(((xl, yl), (xr, yr))):
@@ -63,7 +58,7 @@ def map_marks(ax, track) -> None:
     middle, outside where there is room, else further out or inside (:func:`place_labels`), and the
     legend of the edges and these marks. Call it once the
     axes have their final size (after the colour bar)."""
-    from .circuits import corner_spans
+    from ..formats.circuits import corner_spans
     xl, yl, xr, yr = track.edges()
     ax.plot([xl[0], xr[0]], [yl[0], yr[0]], color="k", lw=3, solid_capstyle="butt", zorder=4, label="start/finish")
     ax.plot([xl[0], xr[0]], [yl[0], yr[0]], color="w", lw=1, ls=(0, (1, 1)), zorder=5)
@@ -110,12 +105,12 @@ def place_labels(ax, items, style: dict) -> list:
 
 
 def corner_labels(ax, track, shade: bool = True) -> int:
-    """Number the corners T1, T2, ... (:func:`ocp.circuits.corner_spans` of ``track``) above a
+    """Number the corners T1, T2, ... (:func:`ocp.formats.circuits.corner_spans` of ``track``) above a
     distance axis (``0`` to ``track.length``, set here), each at its corner's middle, on up to
     :data:`LABEL_ROWS` rows so that no two labels overlap; ``shade`` greys the corners, else a
     bar along the top of the axes spans each (the plot shades something else). Returns the rows
     used (to pad the title)."""
-    from .circuits import corner_spans
+    from ..formats.circuits import corner_spans
     spans = corner_spans(track)
     if shade:
         _shade_corners(ax, track)
@@ -133,23 +128,23 @@ def corner_labels(ax, track, shade: bool = True) -> int:
 
 
 def _shade_corners(ax, track) -> None:
-    """Grey the corners of ``track`` (:func:`ocp.circuits.corner_spans`) on a distance axis."""
-    from .circuits import corner_spans
+    """Grey the corners of ``track`` (:func:`ocp.formats.circuits.corner_spans`) on a distance axis."""
+    from ..formats.circuits import corner_spans
     for a, b in corner_spans(track):
         for lo, hi in ([(a, b)] if b > a else [(a, track.length), (0.0, b)]):
             ax.axvspan(lo, hi, color="0.85", zorder=0, lw=0)
 
 
 def centre_line_corners(x, y, s, length_m: float):
-    """What :func:`ocp.circuits.corner_spans` needs of a track (``s``, ``curvature``, ``length``)
+    """What :func:`ocp.formats.circuits.corner_spans` needs of a track (``s``, ``curvature``, ``length``)
     from a centre line given as points (a ``racing_line.json``'s ``track`` at the line's nodes
-    ``s``): its curvature by :func:`ocp.racing_line.line_curvature`."""
-    from .racing_line import line_curvature
+    ``s``): its curvature by :func:`ocp.formats.racing_line.line_curvature`."""
+    from ..formats.racing_line import line_curvature
     return SimpleNamespace(s=np.asarray(s, dtype=float), curvature=line_curvature(np.asarray(x, dtype=float),
                            np.asarray(y, dtype=float)), length=float(length_m))
 
 
-def _title_pad(rows: int) -> float:
+def title_pad(rows: int) -> float:
     return _BASE_PT + 2.0 + _ROW_PT * rows
 
 
@@ -181,7 +176,7 @@ def plot_profiles(result, axes) -> None:
         a.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0, fontsize=8)
         a.grid(alpha=0.3)
     axes[0].set_title(f"{tr.name}, {result.car_name}: speed, lateral offset, steer and forces "
-                      f"(lap {result.lap_time_s:.3f} s)", pad=_title_pad(rows))
+                      f"(lap {result.lap_time_s:.3f} s)", pad=title_pad(rows))
 
 
 def grip_envelope(car, v, n: int = 181) -> tuple[np.ndarray, np.ndarray]:
@@ -230,122 +225,19 @@ def plot_gg(result, ax) -> None:
 
 def plot_all(result, out_dir) -> dict[str, Path]:
     """Write ``racing_line.png``, ``profiles.png`` and ``gg.png`` into ``out_dir``."""
-    plt = _pyplot()
+    plt = pyplot()
     out = Path(out_dir)
     paths = {}
     fig, ax = plt.subplots(figsize=(8, 7))
     plot_line(result, ax)
-    paths["racing_line.png"] = _save(fig, out / "racing_line.png")
+    paths["racing_line.png"] = save_png(fig, out / "racing_line.png")
     fig, axes = plt.subplots(4, 1, figsize=(11, 10), sharex=True)
     plot_profiles(result, axes)
-    paths["profiles.png"] = _save(fig, out / "profiles.png")
+    paths["profiles.png"] = save_png(fig, out / "profiles.png")
     fig, ax = plt.subplots(figsize=(7, 7.5))
     plot_gg(result, ax)
-    paths["gg.png"] = _save(fig, out / "gg.png")
+    paths["gg.png"] = save_png(fig, out / "gg.png")
     return paths
-
-
-def _shown(sens, kinds, top: int) -> list[str]:
-    """The parameters of ``kinds`` (default ``ocp.sensitivities.DEFAULT_KINDS``, setup) kind by
-    kind, each kind's ``top`` non-zero ones by size."""
-    from .sensitivities import DEFAULT_KINDS
-    names = []
-    for kind in kinds or DEFAULT_KINDS:
-        names += [n for n in sens.ranked((kind,)) if sens.dT_per_percent_s[sens.index(n)] != 0][:top]
-    return names
-
-
-def _kinds_text(kinds) -> str:
-    from .sensitivities import DEFAULT_KINDS
-    return ", ".join(kinds or DEFAULT_KINDS) + " parameters"
-
-
-def plot_sensitivity_bars(sens, ax, top: int = 20, kinds=None) -> None:
-    """Ranked horizontal bars: the lap-time change (s) for +1 % of each parameter of ``kinds``
-    (setup by default), kind by kind (the largest ``top`` of each; zero ones left out)."""
-    names = _shown(sens, kinds, top)
-    vals = [sens.dT_per_percent_s[sens.index(n)] for n in names]
-    y = np.arange(len(names))[::-1]
-    ax.barh(y, vals, color=["tab:red" if v > 0 else "tab:blue" for v in vals])
-    several = len({sens.kinds[n] for n in names}) > 1
-    ax.set_yticks(y, [f"{n} ({sens.units[n]})" + (f" [{sens.kinds[n]}]" if several else "") for n in names], fontsize=8)
-    for k in range(1, len(names)):
-        if sens.kinds[names[k]] != sens.kinds[names[k - 1]]:
-            ax.axhline(y[k] + 0.5, color="0.5", lw=0.8, ls="--")
-    ax.axvline(0, color="k", lw=0.6)
-    ax.set_xlabel("lap-time change for +1 % of the parameter (s; red: slower)")
-    ax.grid(axis="x", alpha=0.3)
-    flag = "" if sens.reliable else "  [UNRELIABLE: see warnings]"
-    ax.set_title(f"{sens.track}, {sens.car}: lap {sens.lap_time_s:.3f} s, sensitivities of the "
-                 f"{_kinds_text(kinds)}{flag}", fontsize=10)
-
-
-def plot_sensitivity_distance(sens, result, ax, top: int = 6, kinds=None) -> None:
-    """Cumulative lap-time change for +1 % of the ``top`` parameters of ``kinds`` (setup by
-    default) over distance (each interval's share summed from the start line), corners shaded
-    and numbered."""
-    names = _shown(sens, kinds, top)
-    rows = corner_labels(ax, result.track)
-    s_end = np.append(sens.s_m[1:], result.track.length)
-    for n in names:
-        i = sens.index(n)
-        share = sens.per_interval[i] * sens.values[i] / 100
-        ax.plot(np.append(0.0, s_end), np.append(0.0, np.cumsum(share)), label=f"{n} ({sens.dT_per_percent_s[i]:+.4f} s)")
-    ax.axhline(0, color="k", lw=0.6)
-    ax.set_xlabel("distance along the centre line s (m); corners shaded")
-    ax.set_ylabel("cumulative lap-time change for +1 % (s)")
-    ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0, fontsize=8)
-    ax.grid(alpha=0.3)
-    ax.set_title(f"{sens.track}, {sens.car}: where on the lap each of the {_kinds_text(kinds)} acts", fontsize=10,
-                 pad=_title_pad(rows))
-
-
-def plot_sensitivity_map(sens, result, name: str, ax) -> None:
-    """The racing line on the track coloured by parameter ``name``'s local share: the lap-time
-    change for +1 % per metre of track (ms/m), red where the increase costs time."""
-    tr, line = result.track, result.racing_line
-    i = sens.index(name)
-    h = np.diff(np.append(sens.s_m, tr.length))
-    local = 1e3 * sens.per_interval[i] * sens.values[i] / 100 / h
-    lim = float(np.max(np.abs(local))) or 1.0
-    _edges(ax, tr, "0.4")
-    sc = ax.scatter(line.x_m, line.y_m, c=local, s=6, cmap="coolwarm", vmin=-lim, vmax=lim)
-    ax.figure.colorbar(sc, ax=ax, label=f"lap-time change for +1 % of {name} (ms per m)")
-    ax.set_aspect("equal")
-    ax.set_xlabel("x (m)")
-    ax.set_ylabel("y (m)")
-    map_marks(ax, tr)
-    ax.set_title(f"{tr.name}, {sens.car}: where +1 % {name} gains (blue) or loses (red) time; "
-                 f"total {sens.dT_per_percent_s[i]:+.4f} s", fontsize=10)
-
-
-def plot_sensitivities(sens, result, out_dir, map_parameter: str | None = None, kinds=None) -> dict[str, Path]:
-    """Write ``sensitivities.png`` (ranked bars), ``sensitivities_distance.png`` (cumulative over
-    distance) and ``sensitivity_map.png`` (the track coloured by ``map_parameter``'s local share,
-    default the top-ranked one shown) into ``out_dir``; the parameters of ``kinds`` (default
-    setup), kind by kind."""
-    plt = _pyplot()
-    out = Path(out_dir)
-    paths = {}
-    fig, ax = plt.subplots(figsize=(8, 7))
-    plot_sensitivity_bars(sens, ax, kinds=kinds)
-    paths["sensitivities.png"] = _save(fig, out / "sensitivities.png")
-    fig, ax = plt.subplots(figsize=(12, 5))
-    plot_sensitivity_distance(sens, result, ax, kinds=kinds)
-    paths["sensitivities_distance.png"] = _save(fig, out / "sensitivities_distance.png")
-    fig, ax = plt.subplots(figsize=(9, 7))
-    shown = _shown(sens, kinds, 1) or sens.ranked()
-    plot_sensitivity_map(sens, result, map_parameter or shown[0], ax)
-    paths["sensitivity_map.png"] = _save(fig, out / "sensitivity_map.png")
-    return paths
-
-
-def _save(fig, path: Path) -> Path:
-    """Write ``fig`` as a PNG (110 dpi, tight) to ``path`` and close it."""
-    import matplotlib.pyplot as plt
-    fig.savefig(path, dpi=110, bbox_inches="tight")
-    plt.close(fig)
-    return path
 
 
 def _segment_shading(ax, cmp) -> None:
@@ -361,7 +253,7 @@ def _segment_shading(ax, cmp) -> None:
 def plot_comparison(cmp, out_dir) -> dict[str, Path]:
     """Write ``compare_delta.png`` (time delta to the first line over distance, corners grey and
     braking zones red), ``compare_speed.png`` and ``compare_offset.png`` into ``out_dir``."""
-    plt = _pyplot()
+    plt = pyplot()
     out = Path(out_dir)
     ref = cmp.labels[0]
     title = f"{cmp.track}: " + " vs ".join(f"{r.label} ({r.line.lap_time_s:.3f} s)" for r in cmp.records)
@@ -379,8 +271,8 @@ def plot_comparison(cmp, out_dir) -> dict[str, Path]:
     ax.set_ylabel(f"time delta to {ref} (s; > 0: behind)")
     ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0, fontsize=8)
     ax.grid(alpha=0.3)
-    ax.set_title(title, fontsize=10, pad=_title_pad(rows))
-    paths["compare_delta.png"] = _save(fig, out / "compare_delta.png")
+    ax.set_title(title, fontsize=10, pad=title_pad(rows))
+    paths["compare_delta.png"] = save_png(fig, out / "compare_delta.png")
     for key, ylabel, fname in (("speed_mps", "speed (km/h)", "compare_speed.png"),
                                ("n_m", "lateral offset n (m, left +)", "compare_offset.png")):
         fig, ax = plt.subplots(figsize=(12, 4.5))
@@ -398,6 +290,6 @@ def plot_comparison(cmp, out_dir) -> dict[str, Path]:
         ax.set_ylabel(ylabel)
         ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0, fontsize=8)
         ax.grid(alpha=0.3)
-        ax.set_title(title, fontsize=10, pad=_title_pad(rows))
-        paths[fname] = _save(fig, out / fname)
+        ax.set_title(title, fontsize=10, pad=title_pad(rows))
+        paths[fname] = save_png(fig, out / fname)
     return paths

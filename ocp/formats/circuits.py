@@ -1,6 +1,7 @@
-"""The circuits shipped with the package, by name.
+"""The circuits shipped with the package, by name, and :func:`load_track`, the one way to load a track
+by name (the default circuit, a shipped circuit or a CSV file).
 
-29 real circuits in ``ocp/track_data`` (LGPL-3.0, see ``track_data/README.md`` and its licence
+29 real circuits in ``ocp/formats/track_data`` (LGPL-3.0, see ``track_data/README.md`` and its licence
 file): four from TUM's minimum-time optimiser (``gtro/``) and 25 from TUM's racetrack database
 (``rtdb/``, with that database's racing lines in ``rtdb/racelines/``). Each CSV has a manifest
 beside it (``<name>.toml``: name, source, length, corner count and the loading options the circuit
@@ -17,8 +18,13 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["DATA_DIR", "Circuit", "circuits", "find_circuit", "corner_spans", "count_corners", "CORNER_RADIUS_M",
-           "CORNER_TURN_RAD"]
+from mphub_sym.params import read_toml_file
+
+from .default_circuit import default_track
+from .track import Track, TrackError, load_track_file
+
+__all__ = ["DATA_DIR", "Circuit", "circuits", "find_circuit", "load_track", "as_track", "corner_spans", "count_corners",
+           "CORNER_RADIUS_M", "CORNER_TURN_RAD"]
 
 DATA_DIR = Path(__file__).resolve().parent / "track_data"
 CORNER_RADIUS_M = 300.0
@@ -44,20 +50,15 @@ class Circuit:
     raceline: Path | None
     manifest: Path
 
-    def load(self, smoothing: float | None = None, **options):
-        """The circuit as a :class:`~ocp.track.Track` (``options`` override the manifest's)."""
-        from .track import load_track_file
+    def load(self, smoothing: float | None = None, **options) -> Track:
+        """The circuit as a :class:`~ocp.formats.track.Track` (``options`` override the manifest's)."""
         opts = {"allow_crossings": self.allow_crossings, "clip_inner_width": self.clip_inner_width}
         opts.update({k: v for k, v in options.items() if v is not None})
         return load_track_file(self.path, smoothing=smoothing, name=self.name, **opts)
 
 
 def _read_manifest(path: Path) -> Circuit:
-    try:
-        import tomllib
-    except ModuleNotFoundError:  # Python 3.10
-        import tomli as tomllib
-    data = tomllib.loads(path.read_text(encoding="utf-8"))
+    data, _ = read_toml_file(path, "circuit manifest")
     raceline = data.get("raceline")
     return Circuit(name=data["name"], path=path.with_name(data["file"]), source=data["source"],
                    length_m=float(data["length_m"]), corners=int(data["corners"]),
@@ -98,7 +99,6 @@ def corner_spans(track, radius_m: float = CORNER_RADIUS_M,
     has ``s_end < s_start``. ``track``: a ``Track`` (or anything with its ``curvature``, ``s`` and
     ``length``), or a circuit's name."""
     if isinstance(track, str):
-        from .track import load_track
         track = load_track(track)
     k = np.asarray(track.curvature, dtype=float)
     s = np.asarray(track.s, dtype=float)
@@ -118,3 +118,48 @@ def corner_spans(track, radius_m: float = CORNER_RADIUS_M,
 def count_corners(track, radius_m: float = CORNER_RADIUS_M, turn_rad: float = CORNER_TURN_RAD) -> int:
     """Number of corners of a closed track (:func:`corner_spans`)."""
     return len(corner_spans(track, radius_m, turn_rad))
+
+
+def as_track(track, what: str = "track") -> "Track":
+    """``track`` itself if it is a :class:`Track`, the circuit it names if it is a string
+    (:func:`load_track`: ``"default"``, a shipped circuit, a CSV path); ``TypeError`` naming the
+    accepted types otherwise (``what`` names the argument)."""
+    if isinstance(track, Track):
+        return track
+    if isinstance(track, str):
+        return load_track(track)
+    raise TypeError(f"{what} must be a Track or a circuit's name (str, e.g. 'rounded_rectangle'), "
+                    f"got {type(track).__name__}")
+
+
+def load_track(name_or_path="default", smoothing: float | None = None, *, allow_crossings: bool | None = None,
+               clip_inner_width: bool | None = None) -> Track:
+    """The embedded default circuit (``"default"``), a shipped circuit by name (``"Spa"``,
+    case-insensitive; ``mphub tracks`` lists them) or a track CSV file.
+
+    Parameters
+    ----------
+    name_or_path : ``"default"``, a circuit name, or a path to a ``# x_m,y_m,w_tr_right_m,w_tr_left_m``
+        file. A string with a path separator or a ``.csv`` ending is always a path.
+    smoothing : periodic smoothing spline's ``s`` (m^2, on 1 m resampled points); default
+        :data:`DEFAULT_SMOOTHING` for surveyed tracks, 0 (interpolation) for the designed default circuit.
+    allow_crossings, clip_inner_width : see :func:`track_from_points`; ``None`` takes a shipped
+        circuit's own setting (off for files).
+
+    Raises
+    ------
+    FileNotFoundError, IsADirectoryError, TrackError
+        Naming the file, or the unknown name with the closest circuit names.
+    """
+    text = str(name_or_path)
+    if text.lower() == "default":
+        return default_track() if smoothing is None else default_track(smoothing=smoothing)
+    looks_like_path = isinstance(name_or_path, Path) or "/" in text or "\\" in text or text.lower().endswith(".csv")
+    circuit = None if looks_like_path else find_circuit(text)
+    if circuit is not None:
+        return circuit.load(smoothing=smoothing, allow_crossings=allow_crossings, clip_inner_width=clip_inner_width)
+    if not looks_like_path and not Path(text).exists():
+        raise TrackError(f"no track called {text!r}{suggestion(text)}: give a circuit name "
+                         f"(mphub tracks lists them), 'default' or a CSV file")
+    return load_track_file(text, smoothing=smoothing, allow_crossings=bool(allow_crossings),
+                           clip_inner_width=bool(clip_inner_width))

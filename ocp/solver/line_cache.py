@@ -4,7 +4,7 @@ A converged line is stored under a key made of what determines it: the track's c
 widths, the car's parameters, the step, and a digest of the source of the model and the
 transcription (so a changed model never reuses an old line). ``mphub demo`` reuses a line for the
 same track and car whatever its ``--out``; a line that did not converge is never stored.
-Files are written atomically (``mphub_sym.atomic``) in ``<cache>/lines`` (``codegen.c_build``'s
+Files are written atomically (``mphub_sym.atomic``) in ``<cache>/lines`` (``mphub_sym.c_build``'s
 cache folder, ``$MPHUB_CACHE_DIR`` and so on).
 """
 from __future__ import annotations
@@ -17,26 +17,26 @@ from pathlib import Path
 import numpy as np
 
 from mphub_sym.atomic import atomic_write_text
+from mphub_sym.c_build import cache_dir, make_private_folder
 
-from .racing_line import RacingLineError, load_racing_line
+from ..formats.racing_line import RacingLineError, load_racing_line
 
 __all__ = ["cache_folder", "line_key", "find", "store"]
 
 _MODEL_SOURCES = ("mphub_sym/car.py", "mphub_sym/tyre.py", "mphub_sym/aero.py", "mphub_sym/params.py",
                   "mphub_sym/powertrain.py",
-                  "mphub_sym/registry.py", "mphub_sym/integrate.py", "ocp/problem.py", "ocp/transcription.py",
-                  "ocp/lap.py", "ocp/track.py", "ocp/racing_line.py")
+                  "mphub_sym/registry.py", "mphub_sym/integrate.py", "ocp/solver/problem.py", "ocp/solver/transcription.py",
+                  "ocp/solver/lap.py", "ocp/formats/track.py", "ocp/formats/racing_line.py")
 
 
 def cache_folder() -> Path:
     """``lines`` in the user cache folder (not created here)."""
-    from codegen.c_build import cache_dir
     return cache_dir() / "lines"
 
 
 @lru_cache(maxsize=1)
 def _model_digest() -> str:
-    root = Path(__file__).resolve().parents[1]
+    root = Path(__file__).resolve().parents[2]
     h = hashlib.sha256()
     for rel in _MODEL_SOURCES:
         h.update((root / rel).read_bytes())
@@ -67,7 +67,6 @@ def find(key: str) -> dict | None:
 
 def store(key: str, doc: dict) -> Path:
     """Keep the converged line ``doc`` under ``key``; returns its path."""
-    from codegen.c_build import make_private_folder
     folder = cache_folder()
     make_private_folder(folder)
     return atomic_write_text(folder / f"{key}.json", json.dumps(doc))

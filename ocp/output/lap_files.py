@@ -14,18 +14,14 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-import numpy as np
-
 from mphub_sym.atomic import SUMMARY, StagingFolder, atomic_write_text, check_result_folder
+from mphub_sym.json_data import json_safe
 
-from .racing_line import READ_SCHEMAS, SCHEMA
+from ..formats.racing_line import racing_line_json
 
-__all__ = ["write_outputs", "write_lap_files", "racing_line_json", "viaduct_of", "result_target",
-           "check_lap_folder", "LAP_SUMMARY_SCHEMA", "LAP_KINDS", "LAP_FILES", "VIADUCT_SPANS", "VIADUCT_SPAN_M",
-           "UNCONVERGED"]
+__all__ = ["write_outputs", "write_lap_files", "lap_summary", "result_target", "check_lap_folder",
+           "LAP_SUMMARY_SCHEMA", "LAP_KINDS", "LAP_FILES", "UNCONVERGED"]
 
-VIADUCT_SPANS = 3
-VIADUCT_SPAN_M = 40.0
 LAP_SUMMARY_SCHEMA = "mphub.lap_summary/1"
 UNCONVERGED = "unconverged"
 """Sub-folder of an output folder that receives a result that did not converge."""
@@ -44,50 +40,9 @@ def check_lap_folder(out_dir, what: str = "output folder") -> Path:
     return check_result_folder(out_dir, what, kinds=LAP_KINDS, names=LAP_FILES)
 
 
-def viaduct_of(track) -> dict | None:
-    """Where the demo's viaduct (three 40 m spans) stands on ``track``: the straightest stretch
-    (``Track.viaduct_start_s``), or None when the lap is too short to carry it (at least twice the
-    viaduct's length)."""
-    length = VIADUCT_SPANS * VIADUCT_SPAN_M
-    if track.length < 2 * length:
-        return None
-    return {"s_start_m": track.viaduct_start_s(length), "n_spans": VIADUCT_SPANS, "span_m": VIADUCT_SPAN_M}
-
-
-def racing_line_json(result) -> dict:
-    """The ``mphub.racing_line/2`` document of a :class:`~ocp.lap.LapResult` (``/1`` for a line
-    without per-wheel channels, e.g. one read from a ``/1`` file)."""
-    tr = result.track
-    d = tr.at(result.racing_line.s_m)
-    return {
-        "schema": SCHEMA if result.racing_line.has_wheels else READ_SCHEMAS[0],
-        "lap_time_s": float(result.lap_time_s),
-        "status": result.status,
-        "car": result.car_name,
-        "car_params": {k: (v if np.isfinite(v) else None) for k, v in result.car.as_dict().items()},
-        "track": {"name": tr.name, "x_m": d["x"].tolist(), "y_m": d["y"].tolist(),
-                  "w_tr_right_m": d["w_right"].tolist(), "w_tr_left_m": d["w_left"].tolist()},
-        "viaduct": viaduct_of(tr),
-        "line": result.racing_line.json_line(),
-    }
-
-
-def _finite(obj):
-    """JSON-safe copy: non-finite floats become None, numpy scalars plain numbers."""
-    if isinstance(obj, dict):
-        return {k: _finite(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_finite(v) for v in obj]
-    if isinstance(obj, np.generic):
-        obj = obj.item()
-    if isinstance(obj, float) and not np.isfinite(obj):
-        return None
-    return obj
-
-
 def lap_summary(result, extra: dict | None = None) -> dict:
     """The ``summary.json`` document: the result's figures, whether it converged, the schema."""
-    return _finite({"schema": LAP_SUMMARY_SCHEMA, "converged": bool(result.success), **result.summary(),
+    return json_safe({"schema": LAP_SUMMARY_SCHEMA, "converged": bool(result.success), **result.summary(),
                     **(extra or {})})
 
 
@@ -95,10 +50,10 @@ def write_lap_files(result, folder, plots: bool = True, extra_summary: dict | No
                     telemetry_hz: float | None = None) -> dict[str, Path]:
     """Write the lap's files into the existing ``folder`` (no atomicity of its own: use it on a
     staging folder, as :func:`write_outputs` does); with ``telemetry_hz`` also ``telemetry.csv``
-    and ``telemetry.mf4`` at that rate (:mod:`ocp.telemetry`). Returns the paths by name."""
+    and ``telemetry.mf4`` at that rate (:mod:`ocp.output.telemetry`). Returns the paths by name."""
     out = Path(folder)
     paths = {"racing_line.csv": result.racing_line.to_csv(out / "racing_line.csv")}
-    paths["racing_line.json"] = atomic_write_text(out / "racing_line.json", json.dumps(_finite(racing_line_json(result))))
+    paths["racing_line.json"] = atomic_write_text(out / "racing_line.json", json.dumps(json_safe(racing_line_json(result))))
     paths["summary.json"] = atomic_write_text(out / "summary.json", json.dumps(lap_summary(result, extra_summary), indent=2))
     if telemetry_hz is not None:
         from .telemetry import write_telemetry

@@ -4,7 +4,8 @@ A :class:`Track` is a closed loop sampled uniformly in arc length from a periodi
 its centre line, so heading and curvature are the spline's analytic derivatives, not finite
 differences of noisy points. Tracks come from control points (:func:`track_from_points`, an
 interpolating or smoothing periodic spline) or from the widely used CSV format
-``# x_m,y_m,w_tr_right_m,w_tr_left_m`` (:func:`load_track`).
+``# x_m,y_m,w_tr_right_m,w_tr_left_m`` (:func:`load_track_file`). Loading a track by name (the
+default circuit, a shipped circuit, a file) is the catalogue's: :func:`ocp.formats.circuits.load_track`.
 
 Conventions: the lateral offset ``n`` is positive to the left of the direction of travel,
 curvature ``kappa`` is positive in a left turn, heading is measured from the x axis (rad).
@@ -20,8 +21,7 @@ from scipy.interpolate import splev, splprep
 
 from mphub_sym.atomic import atomic_write_text
 
-__all__ = ["Track", "TrackError", "as_track", "periodic_interp", "track_from_points", "load_track", "load_track_file",
-           "read_track_csv",
+__all__ = ["Track", "TrackError", "periodic_interp", "track_from_points", "load_track_file", "read_track_csv",
            "DEFAULT_SMOOTHING", "MAX_COORDINATE_M", "MAX_LAP_M"]
 
 DEFAULT_SMOOTHING = 10.0
@@ -434,50 +434,3 @@ def load_track_file(path, smoothing: float | None = None, *, name: str | None = 
                                  smoothing=DEFAULT_SMOOTHING if smoothing is None else smoothing)
     except TrackError as exc:
         raise TrackError(f"{path}: {exc}") from None
-
-
-def as_track(track, what: str = "track") -> "Track":
-    """``track`` itself if it is a :class:`Track`, the circuit it names if it is a string
-    (:func:`load_track`: ``"default"``, a shipped circuit, a CSV path); ``TypeError`` naming the
-    accepted types otherwise (``what`` names the argument)."""
-    if isinstance(track, Track):
-        return track
-    if isinstance(track, str):
-        return load_track(track)
-    raise TypeError(f"{what} must be a Track or a circuit's name (str, e.g. 'rounded_rectangle'), "
-                    f"got {type(track).__name__}")
-
-
-def load_track(name_or_path="default", smoothing: float | None = None, *, allow_crossings: bool | None = None,
-               clip_inner_width: bool | None = None) -> Track:
-    """The embedded default circuit (``"default"``), a shipped circuit by name (``"Spa"``,
-    case-insensitive; ``mphub tracks`` lists them) or a track CSV file.
-
-    Parameters
-    ----------
-    name_or_path : ``"default"``, a circuit name, or a path to a ``# x_m,y_m,w_tr_right_m,w_tr_left_m``
-        file. A string with a path separator or a ``.csv`` ending is always a path.
-    smoothing : periodic smoothing spline's ``s`` (m^2, on 1 m resampled points); default
-        :data:`DEFAULT_SMOOTHING` for surveyed tracks, 0 (interpolation) for the designed default circuit.
-    allow_crossings, clip_inner_width : see :func:`track_from_points`; ``None`` takes a shipped
-        circuit's own setting (off for files).
-
-    Raises
-    ------
-    FileNotFoundError, IsADirectoryError, TrackError
-        Naming the file, or the unknown name with the closest circuit names.
-    """
-    from .circuits import find_circuit, suggestion
-    text = str(name_or_path)
-    if text.lower() == "default":
-        from .default_track import default_track
-        return default_track() if smoothing is None else default_track(smoothing=smoothing)
-    looks_like_path = isinstance(name_or_path, Path) or "/" in text or "\\" in text or text.lower().endswith(".csv")
-    circuit = None if looks_like_path else find_circuit(text)
-    if circuit is not None:
-        return circuit.load(smoothing=smoothing, allow_crossings=allow_crossings, clip_inner_width=clip_inner_width)
-    if not looks_like_path and not Path(text).exists():
-        raise TrackError(f"no track called {text!r}{suggestion(text)}: give a circuit name "
-                         f"(mphub tracks lists them), 'default' or a CSV file")
-    return load_track_file(text, smoothing=smoothing, allow_crossings=bool(allow_crossings),
-                           clip_inner_width=bool(clip_inner_width))

@@ -30,9 +30,7 @@ from __future__ import annotations
 import csv
 import io
 import json
-import sys
 import time
-import types
 from dataclasses import dataclass, field
 from functools import lru_cache
 
@@ -41,12 +39,13 @@ import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
+from mphub_sym.json_data import json_safe
 from mphub_sym.params import KINDS, CarParams
 from mphub_sym.tyre import peak_slip_angle_derivatives
 
-from . import assembly
-from .problem import LapStructure
-from .transcription import RadauCollocation
+from ..solver import assembly
+from ..solver.problem import LapStructure
+from ..solver.transcription import RadauCollocation
 
 __all__ = ["Sensitivities", "sensitivities", "SCHEMA", "BOUND_PARAMETERS",
            "KKT_RESIDUAL_LIMIT", "DEFAULT_KINDS", "parse_kinds"]
@@ -169,8 +168,7 @@ class Sensitivities:
                 "kkt": self.kkt}
 
     def to_json(self) -> str:
-        from .output import _finite              # non-finite numbers as null (JSON has none)
-        return json.dumps(_finite(self.as_json()), indent=1)
+        return json.dumps(json_safe(self.as_json()), indent=1)
 
     def to_csv(self) -> str:
         """One row per parameter, ranked kind by kind (:meth:`ranked`, setup first): name, kind,
@@ -227,7 +225,7 @@ def sensitivities(result, params=None) -> Sensitivities:
 
     Parameters
     ----------
-    result : a :class:`~ocp.lap.LapResult` of :func:`ocp.solve_lap` (with its multipliers).
+    result : a :class:`~ocp.solver.lap.LapResult` of :func:`ocp.solve_lap` (with its multipliers).
     params : parameter names (default: every field of ``CarParams``; the track and the step are
         not car parameters).
 
@@ -241,7 +239,7 @@ def sensitivities(result, params=None) -> Sensitivities:
     Raises ``TypeError`` for another type than ``LapResult``, ``ValueError`` when the result carries no multipliers (a failed solve's best iterate
     that was not IPOPT's last one) or names an unknown parameter.
     """
-    from .lap import LapResult
+    from ..solver.lap import LapResult
     if not isinstance(result, LapResult):
         raise TypeError(f"result must be a LapResult of ocp.solve_lap, got {type(result).__name__}")
     t0 = time.perf_counter()
@@ -499,7 +497,7 @@ def write_sensitivity_files(sens: Sensitivities, result, folder, plots: bool = T
     paths = {"sensitivities.json": atomic_write_text(out / "sensitivities.json", sens.to_json()),
              "sensitivities.csv": atomic_write_text(out / "sensitivities.csv", sens.to_csv())}
     if plots:
-        from .plots import plot_sensitivities
+        from .sensitivity_plots import plot_sensitivities
         paths.update(plot_sensitivities(sens, result, out, map_parameter, kinds=kinds))
     return paths
 
@@ -507,11 +505,11 @@ def write_sensitivity_files(sens: Sensitivities, result, folder, plots: bool = T
 def write_outputs_with_sensitivities(result, out_dir, plots: bool = True, extra_summary: dict | None = None,
                                      map_parameter: str | None = None, telemetry_hz: float | None = None,
                                      kinds=DEFAULT_KINDS):
-    """:func:`ocp.output.write_outputs` plus the sensitivity files, published as one set (the
+    """:func:`ocp.output.lap_files.write_outputs` plus the sensitivity files, published as one set (the
     same staging folder and rename). Returns ``(paths, sensitivities)``; the sensitivities are
     None (and not written) when the result carries no multipliers. The summary gains
     ``sensitivities_reliable`` and the KKT measures."""
-    from .output import write_outputs
+    from ..output.lap_files import write_outputs
     sens = sensitivities(result) if result.nlp.lam_g is not None else None
     extra = dict(extra_summary or {})
     if sens is not None:
@@ -520,15 +518,3 @@ def write_outputs_with_sensitivities(result, out_dir, plots: bool = True, extra_
     files = (lambda folder: write_sensitivity_files(sens, result, folder, plots, map_parameter, kinds)) if sens else None
     return (write_outputs(result, out_dir, plots=plots, extra_summary=extra, extra_files=files,
                           telemetry_hz=telemetry_hz), sens)
-
-
-class _CallableModule(types.ModuleType):
-    """``ocp.sensitivities`` is both this module and the function: once the module is imported
-    (``from ocp.sensitivities import ...``) the package attribute is the module, so the module
-    calls :func:`sensitivities`."""
-
-    def __call__(self, result, params=None) -> Sensitivities:
-        return sensitivities(result, params)
-
-
-sys.modules[__name__].__class__ = _CallableModule

@@ -22,7 +22,7 @@ from pathlib import Path
 import numpy as np
 
 __all__ = ["SweepSpec", "Varied", "SweepPoint", "SweepPlan", "SweepSpecError", "plan", "read_spec_file",
-           "vary_from_text", "latin_hypercube", "warm_start_tree", "SAMPLINGS", "SPEC_KEYS", "SOLVER"]
+           "vary_from_text", "latin_hypercube", "warm_start_tree", "slug", "SAMPLINGS", "SPEC_KEYS", "SOLVER"]
 
 SAMPLINGS = ("grid", "lhs")
 """``grid``: every combination of the varied values; ``lhs``: Latin-hypercube samples."""
@@ -366,7 +366,9 @@ def point_key(car, track, step_m: float, max_iter: int) -> str:
     return hashlib.sha256(json.dumps(doc, sort_keys=True).encode()).hexdigest()[:24]
 
 
-def _slug(text: str) -> str:
+def slug(text: str) -> str:
+    """``text`` as one part of a file name: every character but letters, digits and ``._+=-``
+    replaced by ``_`` (``"_"`` for an empty text). The points' folders on disk are named so."""
     return re.sub(r"[^A-Za-z0-9._+=-]", "_", text) or "_"
 
 
@@ -393,7 +395,7 @@ def _load_car(spec: SweepSpec):
 
 
 def _load_tracks(spec: SweepSpec) -> dict:
-    from .track import load_track
+    from ...formats.circuits import load_track
     if not spec.tracks:
         raise SweepSpecError(f"{spec.where('tracks')}: no track: name at least one")
     tracks = {}
@@ -465,7 +467,7 @@ def plan(spec: SweepSpec) -> SweepPlan:
     """
     from mphub_sym.params import CarParams
 
-    from .lap import check_lap_inputs
+    from ...solver.lap import check_lap_inputs
 
     if not isinstance(spec, SweepSpec):
         raise TypeError(f"spec must be a SweepSpec, got {type(spec).__name__}")
@@ -511,7 +513,7 @@ def plan(spec: SweepSpec) -> SweepPlan:
                     raise SweepSpecError(f"{spec.where(key)}: on {tname}, the point {at}: {exc}") from None
             points.append(SweepPoint(
                 index=len(points), track=tname, values={n: float(values[k, j]) for j, n in enumerate(names)},
-                car=c, folder=f"points/{_slug(tname)}/{_slug(_point_name(names, values[k]))}",
+                car=c, folder=f"points/{slug(tname)}/{slug(_point_name(names, values[k]))}",
                 key=point_key(c, tr, spec.step_m, spec.max_iter),
                 parent=None if parent[k] < 0 else base + int(parent[k]), depth=int(depth[k])))
     folders = [p.folder for p in points]

@@ -18,7 +18,7 @@ actuator and powertrain layer (:mod:`mphub_sym.powertrain`).
 Every number of the problem (the car's parameters, its power, force and rate limits included, the
 track's curvature, the step) is an NLP parameter or a bound; what decides which constraint rows
 exist is named by :class:`LapStructure`, and problems of the same structure share one compiled
-interval library (:mod:`ocp.compiled`).
+interval library (:mod:`ocp.solver.compiled`).
 """
 from __future__ import annotations
 
@@ -33,7 +33,8 @@ from mphub_sym.params import CarParams
 from mphub_sym.powertrain import power_limited_force
 from mphub_sym.tyre import ellipse_radius, peak_slip_angle, smooth_headroom_fraction
 
-from .track import Track, as_track, validate_track
+from ..formats.circuits import as_track
+from ..formats.track import Track, validate_track
 
 __all__ = ["STATE_NAMES", "CONTROL_NAMES", "LOAD_TRANSFER_MODES", "LapProblem", "LapStructure",
            "time_per_distance", "body_state", "lap_model", "COS_FLOOR", "D_FLOOR_N", "HEADROOM_EPS", "LIFT_MARGIN"]

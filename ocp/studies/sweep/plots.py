@@ -4,7 +4,7 @@
   values of the other varied parameters (named in the legend);
 * ``heatmap_<track>.png``: lap time over a two-parameter grid, the time written in each cell;
 * ``delta_<track>.png``: the slowest minus the fastest converged point's time over distance, the
-  corners numbered (:func:`ocp.plots.corner_labels`).
+  corners numbered (:func:`ocp.output.plots.corner_labels`).
 
 Axes name each parameter with its unit (``CarParams`` field metadata).
 """
@@ -15,24 +15,22 @@ from pathlib import Path
 import numpy as np
 
 from mphub_sym.atomic import StagingFolder
+from mphub_sym.plotting import pyplot, save_png
 
-from .plots import _pyplot, _save, _title_pad, centre_line_corners, corner_labels
+from ...formats.racing_line import RacingLine, load_racing_line
+from ...output.plots import centre_line_corners, corner_labels, title_pad
+from ..compare import time_at
+from .spec import slug
 
 __all__ = ["write_plots", "time_delta"]
 
 
 def time_delta(fast, slow) -> tuple[np.ndarray, np.ndarray]:
     """``(s, t_slow(s) - t_fast(s))`` of two ``racing_line.json`` files or documents of one track
-    (read through :meth:`~ocp.racing_line.RacingLine.from_json`; the slow line's time on the closed
-    lap, :func:`ocp.compare`'s, interpolated onto the fast line's nodes), in m and s."""
-    from .compare import _time_at
-    from .racing_line import RacingLine
+    (read through :meth:`~ocp.formats.racing_line.RacingLine.from_json`; the slow line's time on the closed
+    lap, :func:`ocp.studies.compare`'s, interpolated onto the fast line's nodes), in m and s."""
     f, s = RacingLine.from_json(fast), RacingLine.from_json(slow)
-    return f.s_m, _time_at(s, f.s_m) - f.t_s
-
-
-def _slug(text: str) -> str:
-    return "".join(c if c.isalnum() or c in "._-" else "_" for c in text)
+    return f.s_m, time_at(s, f.s_m) - f.t_s
 
 
 def _with_unit(name: str) -> str:
@@ -57,7 +55,7 @@ def _vs_parameter(plt, df, names, name: str, path: Path) -> None:
     ax.set_title(f"lap time against {name}")
     ax.grid(alpha=0.3)
     ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0, fontsize=8)
-    _save(fig, path)
+    save_png(fig, path)
 
 
 def _unit(name: str) -> str:
@@ -83,11 +81,10 @@ def _heatmap(plt, rows, names, track: str, path: Path) -> None:
     ax.set_ylabel(_with_unit(b))
     fig.colorbar(im, ax=ax, label="lap time (s)")
     ax.set_title(f"{track}: lap time (s)")
-    _save(fig, path)
+    save_png(fig, path)
 
 
 def _delta(plt, out: Path, rows, track: str, path: Path) -> None:
-    from .racing_line import load_racing_line
     fast = rows.loc[rows["lap_time_s"].idxmin()]
     slow = rows.loc[rows["lap_time_s"].idxmax()]
     fast_json, slow_json = (out / r["folder"] / "racing_line.json" for r in (fast, slow))
@@ -101,22 +98,22 @@ def _delta(plt, out: Path, rows, track: str, path: Path) -> None:
     ax.set_xlabel("distance along the centre line s (m); corners shaded")
     ax.set_ylabel("time delta (s; > 0: the slower point behind)")
     ax.set_title(f"{track}: {slow['folder'].rsplit('/', 1)[-1]} ({slow['lap_time_s']:.3f} s) minus "
-                 f"{fast['folder'].rsplit('/', 1)[-1]} ({fast['lap_time_s']:.3f} s)", pad=_title_pad(rows_used))
-    _save(fig, path)
+                 f"{fast['folder'].rsplit('/', 1)[-1]} ({fast['lap_time_s']:.3f} s)", pad=title_pad(rows_used))
+    save_png(fig, path)
 
 
 def write_plots(out: Path, plan, df) -> Path:
     """Write ``OUT/plots/`` as a whole from the sweep's table (converged points only: with none,
     the folder is empty)."""
-    plt = _pyplot()
+    plt = pyplot()
     conv = df[df["converged"]]
     with StagingFolder(Path(out) / "plots") as staging:
         for name in plan.names if len(conv) else ():
-            _vs_parameter(plt, conv, plan.names, name, staging.path / f"lap_time_vs_{_slug(name)}.png")
+            _vs_parameter(plt, conv, plan.names, name, staging.path / f"lap_time_vs_{slug(name)}.png")
         for track, rows in conv.groupby("track", sort=False):
             if len(plan.names) == 2 and plan.spec.sampling == "grid":
-                _heatmap(plt, rows, plan.names, track, staging.path / f"heatmap_{_slug(track)}.png")
+                _heatmap(plt, rows, plan.names, track, staging.path / f"heatmap_{slug(track)}.png")
             if len(rows) >= 2:
-                _delta(plt, Path(out), rows, track, staging.path / f"delta_{_slug(track)}.png")
+                _delta(plt, Path(out), rows, track, staging.path / f"delta_{slug(track)}.png")
         staging.commit()
     return Path(out) / "plots"

@@ -1,9 +1,9 @@
-"""Direct collocation (Radau IIA) of a :class:`~ocp.problem.LapProblem` and its IPOPT solve.
+"""Direct collocation (Radau IIA) of a :class:`~ocp.solver.problem.LapProblem` and its IPOPT solve.
 
 The NLP is built from one interval's equations, an SX Function of that interval's local
 variables, ``map``-ped over all intervals; its gradient, Jacobian and Lagrangian Hessian are the
-interval's, assembled by :mod:`ocp.assembly` and (by default) compiled once per model structure
-by :mod:`ocp.compiled`, whatever the grid. The track curvature, the step and the car parameters
+interval's, assembled by :mod:`ocp.solver.assembly` and (by default) compiled once per model structure
+by :mod:`ocp.solver.compiled`, whatever the grid. The track curvature, the step and the car parameters
 are NLP parameters. Variables are scaled to order one. Controls are piecewise constant per
 interval; with the exact load transfer the accelerations that set the wheel loads are algebraic
 variables at each collocation point.
@@ -22,7 +22,7 @@ from mphub_sym.params import CarParams, ParamView
 
 from .problem import CONTROL_NAMES, LIFT_MARGIN, STATE_NAMES, LapProblem, LapStructure, lap_model
 from . import assembly, compiled
-from .track import periodic_interp
+from ..formats.track import periodic_interp
 
 __all__ = ["RadauCollocation", "NLPSolution", "collocation_matrices", "STATE_SCALES", "CONTROL_SCALES",
            "ACCEL_SCALES"]
@@ -201,7 +201,7 @@ class RadauCollocation:
         controls from chattering between intervals (the seed car has no rate limits). The force
         weight also multiplies ``F_drive F_brake / S^2``, which removes driving and braking at once.
     compile : compile the interval's Functions to C (cached by their source's hash, see
-        :mod:`ocp.compiled`) instead of evaluating them in CasADi's virtual machine.
+        :mod:`ocp.solver.compiled`) instead of evaluating them in CasADi's virtual machine.
     """
 
     step_m: float = 3.0
@@ -228,7 +228,7 @@ class RadauCollocation:
         collocation states, control and load-transfer accelerations, the next node's state and
         control) and its parameters ``q = [kappa (d), h, car parameters, peak slip angles]``.
 
-        Only the problem's :class:`~ocp.problem.LapStructure` shapes it: every value, the power and
+        Only the problem's :class:`~ocp.solver.problem.LapStructure` shapes it: every value, the power and
         rate limits included, enters through ``q``."""
         return self.interval_function(problem.structure)
 
@@ -314,7 +314,7 @@ class RadauCollocation:
     def local_index(self, problem, N: int) -> np.ndarray:
         """``(nv, N)`` positions in the NLP's variable vector of each interval's local variables:
         column ``k`` of ``W`` (``nw x N``, column-major in ``w``), then the next node's state and
-        control (``problem``: a :class:`~ocp.problem.LapProblem` or its ``load_transfer``)."""
+        control (``problem``: a :class:`~ocp.solver.problem.LapProblem` or its ``load_transfer``)."""
         d = self.degree
         nw = self.node_size(problem)
         node = np.arange(N)
@@ -325,7 +325,7 @@ class RadauCollocation:
 
     def node_size(self, problem) -> int:
         """Variables per node: states at the node and interior points, control, accelerations
-        (``problem``: a :class:`~ocp.problem.LapProblem` or its ``load_transfer``)."""
+        (``problem``: a :class:`~ocp.solver.problem.LapProblem` or its ``load_transfer``)."""
         d = self.degree
         load_transfer = getattr(problem, "load_transfer", problem)
         return 5 * d + 3 + (2 * d if load_transfer == "exact" else 0)
@@ -399,7 +399,7 @@ class RadauCollocation:
     # --- initial guess ----------------------------------------------------------------------
     def initial_guess(self, problem: LapProblem, nlp: dict, warm_start=None) -> np.ndarray:
         """Scaled initial guess: a quasi-steady speed profile on the centre line, or the states and
-        controls of ``warm_start`` (a :class:`~ocp.racing_line.RacingLine` or ``LapResult``)
+        controls of ``warm_start`` (a :class:`~ocp.formats.racing_line.RacingLine` or ``LapResult``)
         interpolated onto this grid."""
         d = self.degree
         N, nw = nlp["N"], nlp["nw"]

@@ -1,0 +1,2 @@
+"""A solved lap's files (:mod:`.lap_files`), plots (:mod:`.plots`) and time-based telemetry
+(:mod:`.telemetry`)."""
