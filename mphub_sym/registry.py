@@ -14,7 +14,7 @@ import casadi as ca
 from . import bridge as _bridge
 from .aero import downforce
 from .bicycle import bicycle_rhs
-from .car import (INPUT_NAMES, OCP_INPUT_NAMES, STATE_NAMES, demo_forces, newton_euler, ocp_forces)
+from .car import demo_forces, newton_euler, ocp_forces
 from .integrate import DT, rk4
 from .params import BridgeParams, CarParams
 from .powertrain import pedal_forces
@@ -326,5 +326,3 @@ def get(name: str, **options) -> ca.Function:
         raise KeyError(f"no registry Function {name!r}; known: {sorted(REGISTRY)}") from None
     return builder(**options)
 
-
-LABELS = {"x": STATE_NAMES, "u": INPUT_NAMES, "u_ocp": OCP_INPUT_NAMES}

@@ -4,10 +4,10 @@ Each check is a function returning one or more ``Row``s (check, reference, value
 sense, passed). ``mphub verify`` prints them as a table (``--json`` as JSON) and exits non-zero if
 any row fails (:mod:`mphub_sym.cli.verify`); the test suite asserts on the same functions.
 
-Every tolerance sits near the error measured on this model with a stated margin (the comment
-beside it, and ``docs/verification.md``): round-off checks allow about 100 times the measured
-round-off, discretisation and truncation checks 2 to 10 times their measured error, so that a
-relation changed by a few percent fails the row. The references are independent of the relation
+Every tolerance sits near the error measured on this model (``docs/verification.md`` gives each
+row's measured value and margin): round-off checks allow about 100 times the measured round-off,
+discretisation and truncation checks 2 to 10 times their measured error, so that a relation
+changed by a few percent fails the row. The references are independent of the relation
 they check (closed forms, a beam FEM, Frýba's series, finite differences); where a check needs a
 model input (the wheel loads of the understeer gradient's linear theory) it takes it from the
 model's own relation (:mod:`mphub_sym.car`, :mod:`mphub_sym.aero`) instead of rewriting it.
@@ -90,7 +90,7 @@ def check_static_wheel_loads() -> list[Row]:
     for label, p in (("seed car", seed_car()), ("asymmetric car", asymmetric_car())):
         Fz = np.array(registry.car_diagnostics()(np.zeros(6), np.zeros(3), p.vector())[0]).ravel()
         ref = p.m * p.g / (2 * p.L) * np.array([p.b, p.b, p.a, p.a])
-        # round-off: measured 1.4e-16 (seed) and 1.3e-16; tolerance 1e-14, margin about 70
+        # round-off of a few operations: tolerance 1e-14
         rows.append(Row.error(f"static wheel loads ({label})", "m g b / 2L front, m g a / 2L rear (rel.)",
                               _rel(Fz, ref), 1e-14))
     return rows
@@ -115,8 +115,8 @@ def check_load_transfer(p: CarParams | None = None, n: int = 200, seed: int = 1)
         err_long = max(err_long, _rel(Fz[2] + Fz[3] - rear_static, p.m * ax * p.h / L))
         err_lat_f = max(err_lat_f, _rel(Fz[1] - Fz[0], 2 * p.tllt_f * p.m * ay * p.h / p.track_f))
         err_lat_r = max(err_lat_r, _rel(Fz[3] - Fz[2], 2 * (1 - p.tllt_f) * p.m * ay * p.h / p.track_r))
-    # round-off: measured 4.3e-16 for the sum (tolerance 1e-14, margin 23) and up to 1.7e-13 for the
-    # transfers, differences of loads of ~3000 N relative to a small transfer (tolerance 1e-11, margin 60)
+    # round-off: of the sum (tolerance 1e-14) and of the transfers, differences of loads of ~3000 N
+    # relative to a small transfer (tolerance 1e-11)
     return [
         Row.error("sum of wheel loads", "m g + F_down", err_sum, 1e-14),
         Row.error("longitudinal load transfer", "m ax h / L", err_long, 1e-11),
@@ -128,7 +128,7 @@ def check_load_transfer(p: CarParams | None = None, n: int = 200, seed: int = 1)
 def check_fixed_point_residual(p: CarParams | None = None) -> list[Row]:
     """Residual of the exact load-transfer equation after the 4 fixed-point iterations, over hard
     manoeuvres (full throttle, braking, 1 g cornering, handbrake turn), in m/s^2. A design figure
-    of the explicit model (measured 0.078 m/s^2; tolerance 0.1 m/s^2, margin 1.3)."""
+    of the explicit model (tolerance 0.1 m/s^2)."""
     p = p or seed_car()
     diag = registry.car_diagnostics()
     cases = [([0, 0, 0, 30, 0, 0], [0, 1, 0]), ([0, 0, 0, 30, -0.5, 0.5], [0.05, 0.5, 0]),
@@ -151,8 +151,8 @@ def parallel_steer_ackermann(R_rear: float, p: CarParams) -> float:
 def check_ackermann(p: CarParams | None = None) -> list[Row]:
     """Low-speed cornering (1 m/s, 0.1 rad) settles on the kinematic radius: the steer equals
     :func:`parallel_steer_ackermann` at the rear-axle radius ``R = vx / r``. The remainder is the
-    tyres' slip at ``ay = 0.037 m/s^2``, growing with ``v^2`` (measured 2.0e-4 deg; the small-angle
-    ``L / R`` alone would be 0.014 deg off). Tolerance 4e-4 deg, margin 2."""
+    tyres' slip at ``ay = 0.037 m/s^2``, growing with ``v^2`` (the small-angle ``L / R`` alone
+    would be off by far more). Tolerance 4e-4 deg, about twice that remainder."""
     p = p or seed_car()
     delta = 0.1
     *_, R = steady_turn_at_steer(registry.car_rhs(), 1.0, delta, p.vector())
@@ -171,7 +171,7 @@ def radius_vs_front_share(shares=(0.3, 0.5, 0.7), vx: float = 20.0, delta: float
 def check_front_share_trend(p: CarParams | None = None) -> list[Row]:
     """More front lateral load transfer loses front grip (load sensitivity): the radius grows.
     The size of the effect has no closed form (a quasi-static axle model gets its sign but only half
-    of it), so the row asks for a smallest step of at least 1.3 m (measured 2.6 m: margin 2)."""
+    of it), so the row asks for a smallest step of at least 1.3 m, about half the measured one."""
     steps = np.diff(radius_vs_front_share(p=p))
     return [Row.at_least("radius grows with front share 0.3 -> 0.5 -> 0.7", "smallest step of R, m (20 m/s, 0.05 rad)",
                          float(steps.min()), 1.3)]
@@ -192,9 +192,8 @@ def check_bicycle_understeer() -> list[Row]:
     slope of delta over ay at R = 1000 m (5, 10, 15 m/s) against K from the cornering stiffness
     ``B C D``, for an understeering (a = 1.0 m, b = 1.7 m, K > 0) and an oversteering car
     (a = 1.7 m, b = 1.0 m, K < 0). Aero is off so the axle loads, and with them K, do not change
-    with speed. The remainder is the Magic Formula's curvature at the largest slip (measured 5.4e-4
-    and 2.3e-4 of K: tolerance 2e-3, margin 3.7; steady steer measured 2.4e-8 and 8.0e-9 rad:
-    tolerance 1e-7 rad, margin 4)."""
+    with speed. The remainder is the Magic Formula's curvature at the largest slip (tolerance 2e-3
+    of K; steady steer 1e-7 rad)."""
     rows = []
     R = 1000.0
     speeds = np.array([5.0, 10.0, 15.0])
@@ -227,7 +226,7 @@ def check_double_track_approaches_bicycle() -> list[Row]:
         Xb = np.array(bstep(xb, U, np.tile(p[:, None], (1, 750))))
         diffs.append(np.abs(Xc[3:, :] - Xb[3:, :]).max())
     ratio_ref = (tracks[1] / tracks[0]) ** 2
-    # measured 4.04e-6 m/s (tolerance 1e-5, margin 2.5) and a ratio 2.6e-3 off (tolerance 5e-3, margin 2)
+    # the remainder of a 0.1 m track (tolerance 1e-5 m/s) and its ratio to the track's square (tolerance 5e-3)
     return [Row.error("double-track -> bicycle (k_load = 0, h = 0)", "max |dv, dr| with 0.1 m track",
                       diffs[1], 1e-5),
             Row.error("double-track -> bicycle: difference ~ track^2", "(0.1 / 1.6)^2 (rel.)",
@@ -236,8 +235,7 @@ def check_double_track_approaches_bicycle() -> list[Row]:
 
 # ---------------------------------------------------------------- derivatives and integrator
 def check_cornering_stiffness_jacobian(p: CarParams | None = None) -> list[Row]:
-    """AD derivative of the Magic Formula at zero slip equals ``B C D`` (measured 0: round-off
-    tolerance 1e-14)."""
+    """AD derivative of the Magic Formula at zero slip equals ``B C D`` (round-off tolerance 1e-14)."""
     p = p or seed_car()
     a = ca.SX.sym("a")
     D = float(peak_force(p.Fz0, p.mu, p.k_load, p.Fz0))
@@ -248,7 +246,7 @@ def check_cornering_stiffness_jacobian(p: CarParams | None = None) -> list[Row]:
 def check_rhs_jacobians(p: CarParams | None = None, n: int = 20, seed: int = 2) -> list[Row]:
     """AD Jacobians of the car rhs w.r.t. state and input against central finite differences at
     random smooth states (relative error of the whole Jacobian). Step ``1e-6 max(1, |z|)``: the
-    finite differences' round-off dominates (measured 1.7e-10; tolerance 2e-9, margin 12)."""
+    finite differences' round-off dominates (tolerance 2e-9)."""
     p = p or seed_car()
     rhs = registry.car_rhs()
     x, u = ca.SX.sym("x", 6), ca.SX.sym("u", 3)
@@ -296,8 +294,7 @@ def check_rk4_order() -> list[Row]:
 
 
 def check_backends_agree(p: CarParams | None = None) -> list[Row]:
-    """The car rhs evaluated as SX, MX and with plain floats agrees (measured 1.9e-17: round-off
-    tolerance 1e-15)."""
+    """The car rhs evaluated as SX, MX and with plain floats agrees (round-off tolerance 1e-15)."""
     p = p or seed_car()
     x0 = [1.0, 2.0, 0.3, 25.0, -0.4, 0.3]
     u0 = [0.05, 0.4, 0.2]
@@ -316,7 +313,7 @@ def check_seed_application_layer(n: int = 400, seed: int = 3) -> list[Row]:
     """With the seed car's parameters the one actuator layer is the seed application's throttle:
     rear ``Fx = thr sqrt(D^2 - Fy^2)`` (a share of each rear tyre's headroom, negative brakes), front
     ``Fx = 0``, at random states and pedals without the handbrake, read from the car's diagnostics
-    (measured 2.8e-13 relative: the round-off of D^2 - Fy^2 near the peak; tolerance 1e-12)."""
+    (relative tolerance 1e-12: the round-off of D^2 - Fy^2 near the peak)."""
     p = seed_car()
     rng = np.random.default_rng(seed)
     X = np.vstack([np.zeros((3, n)), rng.uniform(-5, 60, n), rng.uniform(-3, 3, n), rng.uniform(-1.5, 1.5, n)])
@@ -341,8 +338,8 @@ def _static_modal_state(pb: BridgeParams, P: float, a: float, n_modes: int) -> n
 
 def check_static_midspan_deflection(pb: BridgeParams | None = None, n_modes: int = 6) -> list[Row]:
     """Static mid-span deflection with 6 modes vs the exact truncated series
-    ``(2 P L^3 / pi^4 EI)(1 + 3^-4 + 5^-4)`` (measured 0: round-off tolerance 1e-13), and that
-    series' truncation error against ``P L^3 / 48 EI`` (7.2e-4 with 6 modes) as its own row."""
+    ``(2 P L^3 / pi^4 EI)(1 + 3^-4 + 5^-4)`` (round-off tolerance 1e-13), and that series'
+    truncation error against ``P L^3 / 48 EI`` as its own row."""
     pb = pb or seed_bridge()
     P = seed_car().m * seed_car().g
     z = _static_modal_state(pb, P, pb.L / 2, n_modes)
@@ -356,8 +353,8 @@ def check_static_midspan_deflection(pb: BridgeParams | None = None, n_modes: int
 
 def check_frequencies_vs_fem(pb: BridgeParams | None = None, n_modes: int = 6) -> list[Row]:
     """Modal frequencies ``(n pi/L)^2 sqrt(EI/mbar)`` from the symbolic model vs a 40-element
-    Hermite-cubic FEM (its discretisation error, measured 3.4e-5: tolerance 1e-4, margin 3); and
-    f1 vs the quoted 2.60 Hz (measured 0.0025 Hz off: tolerance 0.005 Hz, the quote's rounding)."""
+    Hermite-cubic FEM (tolerance 1e-4, a few times the FEM's discretisation error); and f1 vs the
+    quoted 2.60 Hz (tolerance 0.005 Hz, the quote's rounding)."""
     pb = pb or seed_bridge()
     sym = np.array([float(modal_frequency(n, pb)) for n in range(1, n_modes + 1)])
     fem = fem_simply_supported_frequencies(pb, 40, n_modes)
@@ -385,7 +382,7 @@ def simulate_crossing(v: float, pb: BridgeParams, P: float, n_modes: int = 6, dt
 def check_fryba_crossings(pb: BridgeParams | None = None, alphas=(0.05, 0.1, 0.2, 0.5)) -> list[Row]:
     """Crossings at several speed parameters ``alpha = pi v / (L w1)`` vs Frýba's closed-form damped
     series with the same 6 modes: largest deviation relative to the peak deflection (RK4 at the
-    crossing time / 20,000, measured 1.0e-10: tolerance 1e-9, margin 10)."""
+    crossing time / 20,000: tolerance 1e-9)."""
     pb = pb or seed_bridge()
     P = seed_car().m * seed_car().g
     worst = 0.0
@@ -410,9 +407,8 @@ def dynamic_amplification(v: float, pb: BridgeParams | None = None, P: float | N
 
 def check_dynamic_amplification() -> list[Row]:
     """DAF of crossings stepped at 250 Hz vs Frýba's series (6 modes, sampled at 200,001
-    instants): 0.5 m/s (quasi-static, 0.99928: the 6-mode truncation; measured 3e-9, tolerance
-    3e-8, margin 10) and 60 m/s (1.35089 vs 1.35097: the 250 Hz samples miss the peak by 6.1e-5;
-    tolerance 2e-4, margin 3)."""
+    instants): 0.5 m/s (quasi-static: the 6-mode truncation; tolerance 3e-8) and 60 m/s (the
+    250 Hz samples miss the peak; tolerance 2e-4)."""
     pb, P = seed_bridge(), seed_car().m * seed_car().g
     rows = []
     for v, tol in ((0.5, 3e-8), (60.0, 2e-4)):
@@ -425,7 +421,7 @@ def check_dynamic_amplification() -> list[Row]:
 def check_bending_moment() -> list[Row]:
     """Sagging moment at mid-span under a static mid-span load, 99 modes, vs the exact truncated
     series ``(2 P L / pi^2) sum over odd n <= 99 of n^-2`` (round-off, tolerance 1e-12), and that
-    series' truncation error against ``P L / 4`` (4.1e-3)."""
+    series' truncation error against ``P L / 4``."""
     pb = seed_bridge()
     P = 1e5
     n = 99
