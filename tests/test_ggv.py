@@ -1,4 +1,4 @@
-"""The g-g-V envelope (``ocp.studies.ggv``, ``mphub ggv``).
+"""The g-g-V envelope (``ocp.solver.ggv``, ``mphub ggv``).
 
 References, each independent of the code under test:
 
@@ -24,8 +24,9 @@ import pytest
 
 import ocp
 from mphub_sym import car_ocp_forces, tum_racecar
-from ocp.studies.ggv import (GGVError, distance_outside, ggv_envelope, lap_transients, path_accelerations,
-                             steady_state, write_ggv)
+from ocp.output.ggv_files import write_ggv
+from ocp.solver.ggv import (GGVError, distance_outside, ggv_envelope, lap_transients, path_accelerations,
+                            steady_state)
 
 
 def _rho_area(car):
@@ -179,7 +180,7 @@ def test_gg_png_draws_the_envelope_at_the_laps_speeds(short_lap):
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from ocp.plots import plot_gg
+    from ocp.output.plots import plot_gg
     fig, ax = plt.subplots()
     plot_gg(short_lap, ax)
     lines = {ln.get_label(): ln for ln in ax.get_lines() if ln.get_label().startswith("g-g-V envelope at")}

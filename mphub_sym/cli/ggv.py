@@ -2,7 +2,7 @@
 
 At each speed, the largest and smallest longitudinal acceleration the car holds in a quasi-steady
 state for each lateral acceleration, found by optimisation on the lap-time problem's model
-(:mod:`ocp.studies.ggv`). Writes ``ggv.json`` (schema ``mphub.ggv/1``), ``ggv.csv`` and
+(:mod:`ocp.solver.ggv`). Writes ``ggv.json`` (schema ``mphub.ggv/1``), ``ggv.csv`` and
 ``ggv.png`` into ``--out`` as one set; prints each speed's cornering limit and longitudinal range.
 
 Every input is checked before any work: the options at parse time, then the output folder, the
@@ -50,7 +50,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def _speeds(args, car):
     import numpy as np
 
-    from ocp.studies.ggv import GGVError, check_speeds, default_speeds
+    from ocp.solver.ggv import GGVError, check_speeds, default_speeds
     if args.speeds is None:
         return default_speeds(car)
     lo, hi, n = args.speeds
@@ -63,7 +63,8 @@ def _speeds(args, car):
 def run(args) -> int:
     """Check every input, compute the envelope, write the files, print the summary."""
     from mphub_sym.atomic import StagingFolder
-    from ocp.studies.ggv import GGV_FILES, SCHEMA, GGVError, check_car, ggv_envelope, write_ggv
+    from ocp.output.ggv_files import write_ggv
+    from ocp.solver.ggv import GGV_FILES, SCHEMA, GGVError, check_car, ggv_envelope
 
     from .lap import load_car_arg
     out = output_folder(args.out, kinds=(SCHEMA,), names=GGV_FILES)

@@ -1,1 +1,2 @@
-"""Studies on the solved model: g-g-V envelopes (and, as they move here, sensitivities, comparisons, sweeps)."""
+"""Studies built on laps: lap-time sensitivities (:mod:`.sensitivities`), comparisons of racing lines
+(:mod:`.compare`), setup sweeps on Dask (:mod:`.sweep`)."""

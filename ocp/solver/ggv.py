@@ -5,11 +5,11 @@ longitudinal ``ax`` (along the velocity, ``dv/dt``) against the lateral ``ay`` (
 ``v`` times the velocity's turn rate), both in m/s^2 in the path frame. A quasi-steady state holds
 the speed's direction accelerations constant: the side-slip ``beta`` and the yaw rate are constant
 (``r = ay / v``, ``r_dot = 0``: the yaw moment balanced), so the body-frame state derivatives are
-``vx_dot = ax cos(beta)``, ``vy_dot = ax sin(beta)``. The car is :func:`ocp.problem.lap_model`,
+``vx_dot = ax cos(beta)``, ``vy_dot = ax sin(beta)``. The car is :func:`ocp.solver.problem.lap_model`,
 the registry's ``car_ocp_forces`` under the lap-time inputs ``[delta, F_drive, F_brake]``, with
 everything the lap-time problem constrains: the exact load transfer of ``ax`` and ``ay``
 (``lt_residual = 0``), aero drag and downforce, the friction ellipse of every wheel, the peak
-slip angles, every wheel on the ground (:data:`ocp.problem.LIFT_MARGIN`), the drive force, brake
+slip angles, every wheel on the ground (:data:`ocp.solver.problem.LIFT_MARGIN`), the drive force, brake
 force, steering and power limits, and ``v_max`` (no acceleration at the top speed).
 
 Each point is a small NLP (IPOPT through CasADi's ``nlpsol``) over the side-slip, yaw rate, steer,
@@ -35,7 +35,7 @@ import numpy as np
 
 from mphub_sym.params import CarParams, ParamView
 
-from ..problem import LIFT_MARGIN, lap_model, peak_slip_angles
+from .problem import LIFT_MARGIN, lap_model, peak_slip_angles
 
 __all__ = ["SCHEMA", "N_LATERAL", "N_SPEEDS", "Envelope", "GGV", "GGVError", "ggv_envelope", "default_speeds",
            "check_speeds", "check_car", "steady_state", "SteadyState", "path_accelerations", "lap_transients", "write_ggv", "GGV_FILES", "envelope_at", "distance_outside"]
@@ -397,20 +397,3 @@ def distance_outside(ggv: GGV, v, ax, ay) -> np.ndarray:
         if not inside:
             out[i] = _distance_to_outline(_outline(e), np.array([ay[i], ax[i]]))
     return out
-
-
-def write_ggv(ggv: GGV, out_dir, plots: bool = True) -> dict:
-    """Write ``ggv.json`` (schema :data:`SCHEMA`), ``ggv.csv`` (one row per speed and lateral
-    point, a header line first) and (``plots``) ``ggv.png`` into ``out_dir``, each file whole
-    (:func:`mphub_sym.atomic.atomic_write_text`). Returns ``{name: path}``."""
-    import json
-    from pathlib import Path
-
-    from mphub_sym.atomic import atomic_write_text
-    out = Path(out_dir)
-    paths = {"ggv.json": atomic_write_text(out / "ggv.json", json.dumps(ggv.as_dict(), indent=1)),
-             "ggv.csv": atomic_write_text(out / "ggv.csv", ggv.csv_text())}
-    if plots:
-        from ..plots import write_ggv_plot
-        paths["ggv.png"] = write_ggv_plot(ggv, out / "ggv.png", ggv.g_mps2)
-    return paths
