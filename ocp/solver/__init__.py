@@ -1,3 +1,4 @@
 """The minimum-lap-time problem (:mod:`.problem`), its Radau transcription (:mod:`.transcription`,
 :mod:`.assembly`, :mod:`.compiled`), the IPOPT solve (:mod:`.lap`), solved lines kept in the user
-cache (:mod:`.line_cache`) and the checks of a solution (:mod:`.checks`)."""
+cache (:mod:`.line_cache`), the checks of a solution (:mod:`.checks`) and the car's g-g-V envelope
+on the same model (:mod:`.ggv`)."""
