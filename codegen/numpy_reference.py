@@ -39,10 +39,13 @@ def car_rhs(x: np.ndarray, u: np.ndarray, p: CarParams) -> np.ndarray:
     v_forward = np.maximum(vx + _SIDE * half_track * r, p.vx_min_slip)
     v_lateral = np.where(_FRONT, vy + p.a * r, vy - p.b * r)
     alpha = np.where(_FRONT, delta, 0.0) - np.arctan2(v_lateral, v_forward)
-    # aero (N)
+    # aero (N), the coefficients from the aero map's cubic in (wing - 0.5)
+    shape = {key: np.polyval([getattr(p, f"{key}_map{k}") for k in (3, 2, 1)] + [0.0], p.wing - 0.5)
+             for key in ("Cl", "Cd", "balance")}
+    Cl, Cd, balance = p.Cl * (1 + shape["Cl"]), p.Cd * (1 + shape["Cd"]), p.aero_balance + shape["balance"]
     q_area = 0.5 * p.rho * p.A
-    F_drag = q_area * p.Cd * vx * abs(vx)
-    F_down = q_area * p.Cl * (vx * vx + vy * vy)
+    F_drag = q_area * Cd * vx * abs(vx)
+    F_down = q_area * Cl * (vx * vx + vy * vy)
     # tyre coefficients per wheel
     B = np.where(_FRONT, p.B_f, p.B_r)
     C = np.where(_FRONT, p.C_f, p.C_r)
@@ -60,8 +63,8 @@ def car_rhs(x: np.ndarray, u: np.ndarray, p: CarParams) -> np.ndarray:
 
     def forces_at(ax_lt, ay_lt):
         total = p.m * p.g + F_down
-        front = p.m * p.g * p.b / L + p.aero_balance * F_down - p.m * ax_lt * p.h / L
-        rear = p.m * p.g * p.a / L + (1 - p.aero_balance) * F_down + p.m * ax_lt * p.h / L
+        front = p.m * p.g * p.b / L + balance * F_down - p.m * ax_lt * p.h / L
+        rear = p.m * p.g * p.a / L + (1 - balance) * F_down + p.m * ax_lt * p.h / L
         front, rear = min(max(front, 0.0), total), min(max(rear, 0.0), total)
         dlat_f = p.tllt_f * p.m * ay_lt * p.h / p.track_f
         dlat_r = (1 - p.tllt_f) * p.m * ay_lt * p.h / p.track_r

@@ -19,7 +19,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 import mphub_sym as ms  # noqa: E402
-from mphub_sym.aero import downforce  # noqa: E402
+from mphub_sym.aero import car_downforce  # noqa: E402
 from mphub_sym.bridge_reference import fryba_midspan_deflection  # noqa: E402
 from mphub_sym.verify import dynamic_amplification  # noqa: E402
 
@@ -29,7 +29,7 @@ def main(out: Path) -> Path:
     speeds = np.linspace(5, 90, 18)
     daf, daf_ref = [], []
     for v in speeds:
-        P = car.m * car.g + float(downforce(v, 0.0, car.rho, car.Cl, car.A))
+        P = car.m * car.g + float(car_downforce(v, 0.0, car))
         daf.append(dynamic_amplification(v, pb, P))
         t = np.linspace(0, 1.5 * pb.L / v, 4000)
         daf_ref.append(np.abs(fryba_midspan_deflection(P, v, pb, t, 6)).max() / pb.static_midspan_deflection(P))

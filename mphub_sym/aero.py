@@ -1,12 +1,20 @@
 """Aerodynamic drag and downforce, ``F = 1/2 rho C A V^2``.
 
-Pure functions of CasADi symbols or floats.
+Pure functions of CasADi symbols or floats. The coefficients ``Cl``, ``Cd`` and ``aero_balance``
+the car meets come from its aero map at its wing level (:func:`aero_coefficients`): cubics in
+``wing - 0.5`` that are 0 at 0.5, relative to the car's ``Cl``, ``Cd`` and added to its
+``aero_balance``, so that a car without a map (every map coefficient zero) or at wing 0.5 sees
+exactly those fields.
 """
 from __future__ import annotations
 
 import casadi as ca
 
-__all__ = ["dynamic_pressure_area", "drag_force", "downforce", "downforce_split"]
+__all__ = ["dynamic_pressure_area", "drag_force", "downforce", "downforce_split", "AERO_MAP_CENTRE",
+           "aero_map_shape", "aero_coefficients", "car_downforce", "car_drag", "car_balance"]
+
+AERO_MAP_CENTRE = 0.5
+"""The wing level at which the aero map gives the car's own ``Cl``, ``Cd`` and ``aero_balance``."""
 
 
 def dynamic_pressure_area(rho, A):
@@ -27,3 +35,36 @@ def downforce(vx, vy, rho, Cl, A):
 def downforce_split(F_down, balance):
     """Front and rear axle shares of the downforce, ``(balance F, (1 - balance) F)``."""
     return balance * F_down, (1 - balance) * F_down
+
+
+def aero_map_shape(c1, c2, c3, wing):
+    """The aero map's cubic in ``d = wing - 0.5`` without constant term, ``c1 d + c2 d^2 + c3 d^3``
+    (Horner's form, so ``d = 0`` or ``c1 = c2 = c3 = 0`` gives exactly 0). Smooth (C-infinity) in
+    ``wing`` and in every coefficient."""
+    d = wing - AERO_MAP_CENTRE
+    return d * (c1 + d * (c2 + d * c3))
+
+
+def aero_coefficients(p):
+    """``(Cl, Cd, aero_balance)`` of the car ``p`` (``CarParams`` or a ``ParamView``) at its wing
+    level ``p.wing``, through its aero map: ``Cl (1 + shape_Cl)``, ``Cd (1 + shape_Cd)`` (the
+    map scales with the car's ``Cl`` and ``Cd``, its values at wing 0.5) and
+    ``aero_balance + shape_balance`` (:func:`aero_map_shape` of the ``*_map1..3`` fields)."""
+    return (p.Cl * (1 + aero_map_shape(p.Cl_map1, p.Cl_map2, p.Cl_map3, p.wing)),
+            p.Cd * (1 + aero_map_shape(p.Cd_map1, p.Cd_map2, p.Cd_map3, p.wing)),
+            p.aero_balance + aero_map_shape(p.balance_map1, p.balance_map2, p.balance_map3, p.wing))
+
+
+def car_downforce(vx, vy, p):
+    """The downforce of the car ``p`` in N at its wing level (:func:`downforce` with the map's ``Cl``)."""
+    return downforce(vx, vy, p.rho, aero_coefficients(p)[0], p.A)
+
+
+def car_drag(vx, p):
+    """The drag of the car ``p`` in N at its wing level (:func:`drag_force` with the map's ``Cd``)."""
+    return drag_force(vx, p.rho, aero_coefficients(p)[1], p.A)
+
+
+def car_balance(p):
+    """The front share of the car's downforce at its wing level (the map's ``aero_balance``)."""
+    return aero_coefficients(p)[2]

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import casadi as ca
 
-from .aero import downforce, drag_force
+from .aero import car_downforce, car_drag
 from .car import body_accelerations, check_vector, lateral_utilisation, newton_euler, wheel_loads, yaw_moment
 from .powertrain import actuator_forces
 from .tyre import ellipse_radius, peak_force
@@ -30,7 +30,7 @@ def bicycle_wheel_loads(vx, vy, p):
     """Wheel loads ``[FL, FR, RL, RR]`` in N of the bicycle: the double-track car's
     :func:`~mphub_sym.car.wheel_loads` without transfer, ``wheel_loads(0, 0, F_down)`` (half of
     each axle's static load plus its downforce share on each wheel)."""
-    return wheel_loads(0, 0, downforce(vx, vy, p.rho, p.Cl, p.A), p)
+    return wheel_loads(0, 0, car_downforce(vx, vy, p), p)
 
 
 def bicycle_wheel_forces(x, u, p):
@@ -47,7 +47,7 @@ def bicycle_wheel_forces(x, u, p):
     R = [ellipse_radius(Fz[i], p.mu, p.k_load, p.Fz0, p.ellipse_load_sensitivity) for i in range(4)]
     utilisation = lateral_utilisation([alpha_f, alpha_f, alpha_r, alpha_r], p)
     Fx, Fy = actuator_forces(utilisation, D, R, Fz, vx, thr, hb, p)
-    return Fx, Fy, drag_force(vx, p.rho, p.Cd, p.A)
+    return Fx, Fy, car_drag(vx, p)
 
 
 def bicycle_axle_forces(x, u, p):

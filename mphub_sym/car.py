@@ -24,7 +24,7 @@ from dataclasses import dataclass
 
 import casadi as ca
 
-from .aero import downforce, downforce_split, drag_force
+from .aero import car_balance, car_downforce, car_drag, downforce_split
 from .powertrain import actuator_forces, requested_forces
 from .tyre import ellipse_radius, magic_formula_shape, peak_force
 
@@ -91,7 +91,7 @@ def axle_loads(ax, F_down, p):
     acceleration)."""
     L = p.a + p.b
     Ff_static, Fr_static = static_axle_loads(p)
-    Ff_aero, Fr_aero = downforce_split(F_down, p.aero_balance)
+    Ff_aero, Fr_aero = downforce_split(F_down, car_balance(p))
     # parameter-only factors first: shared by every wheel and stage (one division per step)
     dlong = ax * (p.m * p.h / L)
     return Ff_static + Ff_aero - dlong, Fr_static + Fr_aero + dlong
@@ -233,8 +233,8 @@ def double_track(x, delta, longitudinal, p, n_iter: int = N_LOAD_ITER, accel=Non
     """
     vx, vy, r = x[3], x[4], x[5]
     alpha = slip_angles(vx, vy, r, delta, p)
-    F_drag = drag_force(vx, p.rho, p.Cd, p.A)
-    F_down = downforce(vx, vy, p.rho, p.Cl, p.A)
+    F_drag = car_drag(vx, p)
+    F_down = car_downforce(vx, vy, p)
 
     utilisation = lateral_utilisation(alpha, p)
 

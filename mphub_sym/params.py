@@ -29,6 +29,9 @@ __all__ = [
     "named_car",
     "field_suggestion",
     "KINDS",
+    "fit_aero_map",
+    "AERO_MAP_FIELDS",
+    "AERO_MAP_LEVELS",
 ]
 
 _INF = float("inf")
@@ -219,6 +222,95 @@ class ParamView:
             raise AttributeError(f"{self._cls.__name__} has no parameter {name!r}") from None
 
 
+AERO_MAP_OUTPUTS = ("Cl", "Cd", "aero_balance")
+"""The coefficients an aero map gives as functions of the wing level."""
+AERO_MAP_FIELDS = tuple(f"{c}_map{k}" for c in ("Cl", "Cd", "balance") for k in (1, 2, 3))
+"""The CarParams fields that hold the aero map's cubics (``mphub_sym.aero.aero_coefficients``)."""
+AERO_MAP_LEVELS = (0.0, 0.25, 0.5, 0.75, 1.0)
+"""The wing levels at which a car file prints its aero map."""
+_MAP_CHECK = np.linspace(0.0, 1.0, 101)
+
+
+def _aero_map_outside(values: dict) -> str:
+    """Why the aero map of the car fields ``values`` leaves the admissible coefficients somewhere
+    on wing levels 0 to 1 (``Cl, Cd >= 0``, ``0 <= aero_balance <= 1``), or ``""``."""
+    d = _MAP_CHECK - 0.5
+    for out, key, lo, hi in (("Cl", "Cl", 0.0, _INF), ("Cd", "Cd", 0.0, _INF), ("aero_balance", "balance", 0.0, 1.0)):
+        c = [values[f"{key}_map{k}"] for k in (1, 2, 3)]
+        shape = d * (c[0] + d * (c[1] + d * c[2]))
+        curve = values[out] + shape if key == "balance" else values[out] * (1 + shape)
+        bad = (curve < lo) | (curve > hi) | ~np.isfinite(curve)
+        if bad.any():
+            k = int(np.flatnonzero(bad)[0])
+            names = ", ".join(f"CarParams.{n}" for n in (out, *(f"{key}_map{j}" for j in (1, 2, 3))))
+            return (f"{names}: the aero map gives {out} = {curve[k]:.4g} at wing {_MAP_CHECK[k]:g}, outside "
+                    f"[{lo:g}, {hi:g}] (the map must stay admissible on every wing level from 0 to 1)")
+    return ""
+
+
+def _map_columns(table: dict) -> dict[str, np.ndarray]:
+    """The columns of an aero map table as float arrays, checked (``ValueError`` naming the column)."""
+    unknown = sorted(set(table) - {"wing", *AERO_MAP_OUTPUTS})
+    if unknown:
+        raise ValueError(f"unknown aero map column {unknown[0]!r}; it has wing, {', '.join(AERO_MAP_OUTPUTS)}")
+    cols = {}
+    for key in ("wing", *AERO_MAP_OUTPUTS):
+        if key not in table:
+            raise ValueError(f"aero map: no column {key} (it needs wing, {', '.join(AERO_MAP_OUTPUTS)})")
+        v = table[key]
+        if not isinstance(v, list) or any(isinstance(x, bool) or not isinstance(x, (int, float)) for x in v):
+            raise ValueError(f"aero map column {key} must be a list of numbers, got {v!r}")
+        cols[key] = np.asarray(v, dtype=float)
+        if not np.all(np.isfinite(cols[key])):
+            raise ValueError(f"aero map column {key} must be finite, got {v!r}")
+    w = cols["wing"]
+    if w.size < 2 or any(cols[k].size != w.size for k in AERO_MAP_OUTPUTS):
+        raise ValueError(f"aero map: wing, {', '.join(AERO_MAP_OUTPUTS)} must be lists of one length, at least 2")
+    if not (w[0] >= 0 and w[-1] <= 1 and np.all(np.diff(w) > 0)):
+        raise ValueError(f"aero map: wing levels must increase within [0, 1], got {w.tolist()}")
+    return cols
+
+
+def _fit_cubic(d: np.ndarray, y: np.ndarray) -> list[float]:
+    """``[c0, c1, c2, c3]`` of the least-squares polynomial of degree ``min(3, n - 1)`` in ``d``
+    through ``y``, through the value at ``d = 0`` exactly when ``d`` holds 0."""
+    degree = min(3, d.size - 1)
+    V = np.vander(d, degree + 1, increasing=True)
+    at0 = np.flatnonzero(d == 0)
+    if at0.size:
+        c0 = float(y[at0[0]])
+        coef = [c0, *np.linalg.lstsq(V[:, 1:], y - c0, rcond=None)[0]]
+    else:
+        coef = list(np.linalg.lstsq(V, y, rcond=None)[0])
+    return [float(c) for c in coef] + [0.0] * (4 - len(coef))
+
+
+def fit_aero_map(table: dict) -> dict[str, float]:
+    """The car fields of an aero map given as a table ``{"wing": [...], "Cl": [...], "Cd": [...],
+    "aero_balance": [...]}`` (wing levels in [0, 1], increasing, at least two).
+
+    Each column is fitted by least squares with a polynomial of degree ``min(3, n - 1)`` in
+    ``wing - 0.5`` (``n`` levels), through the table's value at 0.5 exactly when it has that
+    level. Its value at 0.5 is the field ``Cl``, ``Cd`` or ``aero_balance``; the rest is stored
+    relative to it for ``Cl`` and ``Cd`` (``Cl_map1..3`` are the cubic's coefficients over ``Cl``:
+    the map scales with ``Cl``) and as it is for the balance (``balance_map1..3``), as
+    :func:`mphub_sym.aero.aero_coefficients` reads them. Raises ``ValueError`` naming the column.
+    """
+    cols = _map_columns(table)
+    d = cols["wing"] - 0.5
+    out = {}
+    for col, key in zip(AERO_MAP_OUTPUTS, ("Cl", "Cd", "balance")):
+        coef = _fit_cubic(d, cols[col])
+        scale = 1.0
+        if key != "balance" and np.any(cols[col] != 0):
+            if coef[0] <= 0:
+                raise ValueError(f"aero map column {col} must be positive at wing 0.5, got {coef[0]:g}")
+            scale = coef[0]
+        out[col] = coef[0]
+        out.update({f"{key}_map{k}": coef[k] / scale for k in (1, 2, 3)})
+    return out
+
+
 @dataclass(frozen=True)
 class CarParams(_ParamSet):
     """Double-track race car: body, tyres, aero, load transfer and actuator limits (SI units).
@@ -279,15 +371,46 @@ class CarParams(_ParamSet):
         "-", "weight of the steered front wheels' lateral forces across the front track, "
         "(track_f/2)(Fy_FL - Fy_FR) sin(delta), in the yaw moment: 1 = the full moment of the four wheel "
         "forces, 0 = the seed application's moment without it", 0, 1, default=1.0, kind="model")
+    # aero map: Cl, Cd, aero_balance above are its values at wing = 0.5 (mphub_sym.aero.aero_coefficients)
+    wing: float = _p("-", "wing level of the aero map (0 least, 1 most downforce); no effect without a map",
+                     0, 1, default=0.5, kind="setup")
+    Cl_map1: float = _p("-", "aero map: coefficient of (wing - 0.5) in Cl / Cl(wing 0.5) - 1", default=0.0, kind="model")
+    Cl_map2: float = _p("-", "aero map: coefficient of (wing - 0.5)^2 in Cl / Cl(wing 0.5) - 1", default=0.0, kind="model")
+    Cl_map3: float = _p("-", "aero map: coefficient of (wing - 0.5)^3 in Cl / Cl(wing 0.5) - 1", default=0.0, kind="model")
+    Cd_map1: float = _p("-", "aero map: coefficient of (wing - 0.5) in Cd / Cd(wing 0.5) - 1", default=0.0, kind="model")
+    Cd_map2: float = _p("-", "aero map: coefficient of (wing - 0.5)^2 in Cd / Cd(wing 0.5) - 1", default=0.0, kind="model")
+    Cd_map3: float = _p("-", "aero map: coefficient of (wing - 0.5)^3 in Cd / Cd(wing 0.5) - 1", default=0.0, kind="model")
+    balance_map1: float = _p("-", "aero map: coefficient of (wing - 0.5) in aero_balance", default=0.0, kind="model")
+    balance_map2: float = _p("-", "aero map: coefficient of (wing - 0.5)^2 in aero_balance", default=0.0,
+                             kind="model")
+    balance_map3: float = _p("-", "aero map: coefficient of (wing - 0.5)^3 in aero_balance", default=0.0,
+                             kind="model")
 
     def _check_consistency(self) -> None:
         if self.v_min >= self.v_max:
             raise ValueError(f"CarParams.v_min = {self.v_min:g} m/s must be below v_max = {self.v_max:g} m/s")
+        bad = _aero_map_outside(self.as_dict())
+        if bad:
+            raise ValueError(bad)
 
     @classmethod
     def _inconsistent_columns(cls, P: np.ndarray) -> list[int]:
         names = cls.names()
-        return np.flatnonzero(P[names.index("v_min")] >= P[names.index("v_max")]).tolist()
+        rows = {n: P[i] for i, n in enumerate(names)}
+        cols = P[names.index("v_min")] >= P[names.index("v_max")]
+        cols |= np.array([bool(_aero_map_outside({n: rows[n][k] for n in names})) for k in range(P.shape[1])])
+        return np.flatnonzero(cols).tolist()
+
+    def has_aero_map(self) -> bool:
+        """Whether the car's Cl, Cd or aero_balance change with its wing level."""
+        return any(getattr(self, n) != 0.0 for n in AERO_MAP_FIELDS)
+
+    def aero_map_table(self, levels=AERO_MAP_LEVELS) -> dict[str, list[float]]:
+        """The aero map at the wing ``levels``: ``{"wing", "Cl", "Cd", "aero_balance"}`` lists."""
+        from .aero import aero_coefficients
+        rows = [aero_coefficients(self.replace(wing=float(w))) for w in levels]
+        return {"wing": [float(w) for w in levels], **{k: [float(r[i]) for r in rows]
+                                                         for i, k in enumerate(AERO_MAP_OUTPUTS)}}
 
     @property
     def L(self) -> float:
@@ -317,6 +440,17 @@ CarParams.__doc__ += "\n" + field_table(CarParams)
 BridgeParams.__doc__ += "\n" + field_table(BridgeParams)
 
 
+SEED_AERO_MAP = {"wing": [0.0, 0.25, 0.5, 0.75, 1.0], "Cl": [0.6, 0.82, 1.0, 1.14, 1.25],
+                 "Cd": [0.72, 0.80, 0.9, 1.02, 1.16], "aero_balance": [0.52, 0.48, 0.45, 0.43, 0.41]}
+"""The seed car's aero map: ILLUSTRATIVE, not measured. Through the seed's Cl = 1.0, Cd = 0.9,
+balance 0.45 at wing 0.5; downforce gains shrink and drag grows faster towards the top (a wing's
+induced drag grows with the square of its lift), and more rear wing moves the balance rearward."""
+TUM_AERO_MAP = {"wing": [0.0, 0.25, 0.5, 0.75, 1.0], "Cl": [1.0, 1.35, 1.6, 1.78, 1.9],
+                "Cd": [0.70, 0.84, 1.0, 1.18, 1.38], "aero_balance": [0.43, 0.40, 0.375, 0.355, 0.34]}
+"""tum-racecar's aero map: ILLUSTRATIVE, not TUM's data (their car has one fixed aero setting).
+Through its Cl = 1.6, Cd = 1.0, balance 0.375 at wing 0.5, shaped as :data:`SEED_AERO_MAP`."""
+
+
 def seed_car() -> CarParams:
     """The reference car of the Multiphysics Hub (its seed application's figures).
 
@@ -337,7 +471,7 @@ def seed_car() -> CarParams:
         P_max=_INF, F_drive_max=_INF, F_brake_max=_INF, brake_split_f=0.0, drive_split_f=0.0,
         c_roll=0.0, delta_max=0.6, delta_rate_max=_INF, F_drive_rate_max=_INF, F_brake_rate_max=_INF,
         v_min=1.0, v_max=90.0, width=2.0, ellipse_load_sensitivity=1.0, steer_track_yaw=0.0,
-    )
+    ).replace(**fit_aero_map(SEED_AERO_MAP))
 
 
 def tum_racecar() -> CarParams:
@@ -364,7 +498,7 @@ def tum_racecar() -> CarParams:
         c_roll=0.013, delta_max=0.35, delta_rate_max=1.75,
         F_drive_rate_max=140e3, F_brake_rate_max=400e3,
         v_min=1.0, v_max=70.0, width=3.4, ellipse_load_sensitivity=0.0, steer_track_yaw=1.0,
-    )
+    ).replace(**fit_aero_map(TUM_AERO_MAP))
 
 
 def seed_bridge() -> BridgeParams:
@@ -374,6 +508,7 @@ def seed_bridge() -> BridgeParams:
 
 
 _CAR_SETS = {"seed": seed_car, "tum-racecar": tum_racecar}
+_CAR_MAPS = {"seed": SEED_AERO_MAP, "tum-racecar": TUM_AERO_MAP}
 CAR_NAMES = tuple(_CAR_SETS)
 """The named cars."""
 
@@ -466,21 +601,33 @@ def load_car_toml(path) -> CarParams:
         line = toml_key_line(text, key)
         return f"{path}:{line}" if line else str(path)
 
-    tables = [k for k, v in data.items() if isinstance(v, dict)]
+    tables = [k for k, v in data.items() if isinstance(v, dict) and k != "aero_map"]
     if tables:
         if tables != ["car"]:
             other = next(k for k in tables if k != "car")
             raise ValueError(f"{where(other)}: unknown table [{other}]: a car file holds its fields at top level "
-                             f"or in one [car] table")
+                             f"or in one [car] table (and its aero map in [aero_map])")
         flat = [k for k in data if k != "car"]
         if flat:
             raise ValueError(f"{where(flat[0])}: {', '.join(flat)} at top level and a [car] table: write the car "
                              f"either flat or in one [car] table, not both")
         data = dict(data["car"])
-        nested = [k for k, v in data.items() if isinstance(v, dict)]
+        nested = [k for k, v in data.items() if isinstance(v, dict) and k != "aero_map"]
         if nested:
             raise ValueError(f"{where(nested[0])}: unknown table [car.{nested[0]}]")
     data = dict(data)
+    table = data.pop("aero_map", None)
+    if table is not None:
+        set_twice = [k for k in (*AERO_MAP_OUTPUTS, *AERO_MAP_FIELDS) if k in data]
+        if set_twice:
+            raise ValueError(f"{where(set_twice[0])}: {set_twice[0]} is set by the [aero_map] table (its value at "
+                             f"wing 0.5): give it in one place")
+        if not isinstance(table, dict):
+            raise ValueError(f"{where('aero_map')}: aero_map must be a table of wing, {', '.join(AERO_MAP_OUTPUTS)}")
+        try:
+            data.update(fit_aero_map(table))
+        except ValueError as exc:
+            raise ValueError(f"{where('aero_map')}: {exc}") from None
     base = data.pop("base", "seed")
     if not isinstance(base, str) or named_car(base) is None:
         raise ValueError(f"{where('base')}: unknown base car {base!r}; choose one of {sorted(_CAR_SETS)}")
@@ -517,15 +664,37 @@ def car_toml(name: str = "seed") -> str:
     if named_car(name) is None:
         raise ValueError(f"unknown car {name!r}: use one of {sorted(_CAR_SETS)}")
     name = named_car(name)
-    car = _CAR_SETS[name]()
+    return car_file_text(_CAR_SETS[name](), name, [f"# mphub-sym car: {name} (every field of mphub_sym.CarParams, "
+                                                 "SI units)."])
+
+
+def car_file_text(car: CarParams, base: str, header: list[str]) -> str:
+    """A complete car file of ``car`` on the named ``base`` car, after the comment lines ``header``:
+    every field with its unit, range, meaning and kind as a comment; an aero map as an
+    ``[aero_map]`` table at the wing levels :data:`AERO_MAP_LEVELS` (in place of ``Cl``, ``Cd``,
+    ``aero_balance`` and the map's coefficient fields)."""
     docs = CarParams.field_docs()
-    lines = [f"# mphub-sym car: {name} (every field of mphub_sym.CarParams, SI units).",
+    mapped = car.has_aero_map()
+    lines = [*header,
              "# Load it with `mphub lap --car THIS_FILE.toml`; fields left out keep the base car's values.",
-             "# `inf` means no limit where a field allows it.", "", f'base = "{name}"', ""]
+             "# `inf` means no limit where a field allows it.", "", f'base = "{base}"', ""]
     for key in CarParams.names():
+        if mapped and key in (*AERO_MAP_OUTPUTS, *AERO_MAP_FIELDS):
+            continue
         m = docs[key]
         v = getattr(car, key)
         value = "inf" if v == _INF else repr(float(v))
         lines.append(f"# {m['doc']} [{m['unit']}], range {range_text(m)}, {m['kind']}")
         lines.append(f"{key} = {value}")
+    if mapped:
+        base_car = _CAR_SETS[base]()
+        shipped = all(getattr(car, k) == getattr(base_car, k) for k in (*AERO_MAP_OUTPUTS, *AERO_MAP_FIELDS))
+        lines += ["", "# Aero map: Cl, Cd and aero_balance at wing levels 0 (least) to 1 (most downforce),",
+                  "# fitted on load by a cubic in (wing - 0.5) through the value at 0.5 (docs/model.md).",
+                  *([f"# ILLUSTRATIVE: a plausible shape, not measured data ({base}'s own Cl, Cd, balance at 0.5)."]
+                    if shipped else []),
+                  "[aero_map]"]
+        table = _CAR_MAPS[base] if shipped else car.aero_map_table()
+        for key, values in table.items():
+            lines.append(f"{key} = [{', '.join(repr(float(v)) for v in values)}]")
     return "\n".join(lines) + "\n"

@@ -12,7 +12,7 @@ from functools import lru_cache
 import casadi as ca
 
 from . import bridge as _bridge
-from .aero import downforce
+from .aero import car_downforce
 from .bicycle import bicycle_rhs
 from .car import (INPUT_NAMES, OCP_INPUT_NAMES, STATE_NAMES, demo_forces, newton_euler, ocp_forces)
 from .integrate import DT, rk4
@@ -247,7 +247,7 @@ def bridge_response(n_modes: int = N_MODES, n_spans: int = N_SPANS, n_points: in
 
 def car_bridge_load(x, p):
     """The moving load the car puts on the bridge: weight plus downforce, in N."""
-    return p.m * p.g + downforce(x[3], x[4], p.rho, p.Cl, p.A)
+    return p.m * p.g + car_downforce(x[3], x[4], p)
 
 
 @lru_cache(maxsize=None)

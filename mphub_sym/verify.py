@@ -20,7 +20,7 @@ import casadi as ca
 import numpy as np
 
 from . import registry
-from .aero import downforce
+from .aero import car_balance, car_downforce
 from .bridge import modal_frequency
 from .bridge_reference import (fem_simply_supported_frequencies, fryba_dynamic_amplification,
                                fryba_midspan_deflection, static_midspan_deflection_series,
@@ -111,7 +111,7 @@ def check_load_transfer(p: CarParams | None = None, n: int = 200, seed: int = 1)
         if np.any(Fz <= 0):
             continue
         err_sum = max(err_sum, abs(Fz.sum() - (p.m * p.g + Fd)) / (p.m * p.g))
-        rear_static = p.m * p.g * p.a / L + (1 - p.aero_balance) * Fd
+        rear_static = p.m * p.g * p.a / L + (1 - car_balance(p)) * Fd
         err_long = max(err_long, _rel(Fz[2] + Fz[3] - rear_static, p.m * ax * p.h / L))
         err_lat_f = max(err_lat_f, _rel(Fz[1] - Fz[0], 2 * p.tllt_f * p.m * ay * p.h / p.track_f))
         err_lat_r = max(err_lat_r, _rel(Fz[3] - Fz[2], 2 * (1 - p.tllt_f) * p.m * ay * p.h / p.track_r))
@@ -181,7 +181,7 @@ def understeer_gradient(p: CarParams, vx: float) -> float:
     """Linear-theory understeer gradient ``K = m/L (b/C_f - a/C_r)`` (rad s^2/m), axle cornering
     stiffness ``2 B C D`` at the wheel loads without transfer (the model's
     :func:`~mphub_sym.car.wheel_loads` with ``ax = ay = 0``, downforce at speed vx included)."""
-    Fz = wheel_loads(0.0, 0.0, downforce(vx, 0.0, p.rho, p.Cl, p.A), p)
+    Fz = wheel_loads(0.0, 0.0, car_downforce(vx, 0.0, p), p)
     Cf = 2 * cornering_stiffness(p.B_f, p.C_f, float(peak_force(Fz[0], p.mu, p.k_load, p.Fz0)))
     Cr = 2 * cornering_stiffness(p.B_r, p.C_r, float(peak_force(Fz[2], p.mu, p.k_load, p.Fz0)))
     return p.m / p.L * (p.b / Cf - p.a / Cr)

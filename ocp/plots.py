@@ -190,10 +190,10 @@ def grip_envelope(car, v, n: int = 181) -> tuple[np.ndarray, np.ndarray]:
     the lap-time problem's ellipse radius), laterally and under braking (less drag's help); under
     drive also the drive-force and power limits (``min(F_drive_max, P_max / v)``) less drag. No
     load transfer: the envelope of a car whose wheels share the load equally."""
-    from mphub_sym.aero import downforce, drag_force
+    from mphub_sym.aero import car_downforce, car_drag
     from mphub_sym.tyre import ellipse_radius
-    down = float(downforce(v, 0.0, car.rho, car.Cl, car.A))
-    drag = float(drag_force(v, car.rho, car.Cd, car.A))
+    down = float(car_downforce(v, 0.0, car))
+    drag = float(car_drag(v, car))
     Fz = (car.m * car.g + down) / 4
     grip = 4 * float(ellipse_radius(Fz, car.mu, car.k_load, car.Fz0, car.ellipse_load_sensitivity)) / car.m
     drive = min(grip, car.F_drive_max / car.m, car.P_max / (car.m * max(v, 1e-6))) - drag / car.m

@@ -4,7 +4,7 @@ import pytest
 from hypothesis import given, settings, strategies as st
 
 import mphub_sym as ms
-from mphub_sym.params import CarParams, BridgeParams
+from mphub_sym.params import AERO_MAP_FIELDS, CarParams, BridgeParams
 
 
 def test_seed_car_has_the_reference_figures():
@@ -87,10 +87,15 @@ def test_every_value_mphub_car_show_prints_is_the_short_decimal_it_was_meant_to_
     float's shortest repr, and has at most 8 significant digits (no 1.7499999999999998)."""
     from mphub_sym.cli import main
     assert main(["car", "--show", name]) == 0
-    values = dict(line.split(" = ") for line in capsys.readouterr().out.splitlines()
+    top, table = capsys.readouterr().out.split("[aero_map]\n")
+    values = dict(line.split(" = ") for line in top.splitlines()
                   if line and not line.startswith("#") and not line.startswith("base"))
     car = ms.car_by_name(name)
-    assert set(values) == set(CarParams.names())
+    assert set(values) == set(CarParams.names()) - {"Cl", "Cd", "aero_balance", *AERO_MAP_FIELDS}
+    for line in table.splitlines():   # the map's levels and values as written: short decimals too
+        key, text = line.split(" = ")
+        for item in text.strip("[]").split(", "):
+            assert repr(float(item)) == item and len(item.replace("0.", "").strip("0")) <= 8, (key, item)
     for key, text in values.items():
         if text == "inf":
             assert getattr(car, key) == float("inf"), key

@@ -30,7 +30,7 @@ from pathlib import Path
 import numpy as np
 
 from mphub_sym import CarParams, DT, registry, seed_bridge, seed_car
-from mphub_sym.aero import downforce
+from mphub_sym.aero import car_balance, car_downforce
 from mphub_sym.car import static_axle_loads
 from mphub_sym.tyre import magic_formula_shape, peak_force, peak_slip_angle
 
@@ -133,9 +133,9 @@ def steer_limit_table(car: CarParams, v_mps=None, margin: float = STEER_MARGIN) 
     front_static, rear_static = static_axle_loads(car)
     rows = {"v_mps": [], "delta_rad": [], "a_lat_mps2": [], "alpha_f_rad": [], "alpha_r_rad": []}
     for v in np.asarray(v_mps, float):
-        down = float(downforce(v, 0.0, car.rho, car.Cl, car.A))
-        D_f = 2 * float(peak_force(0.5 * (front_static + car.aero_balance * down), car.mu, car.k_load, car.Fz0))
-        D_r = 2 * float(peak_force(0.5 * (rear_static + (1 - car.aero_balance) * down), car.mu, car.k_load, car.Fz0))
+        down = float(car_downforce(v, 0.0, car))
+        D_f = 2 * float(peak_force(0.5 * (front_static + car_balance(car) * down), car.mu, car.k_load, car.Fz0))
+        D_r = 2 * float(peak_force(0.5 * (rear_static + (1 - car_balance(car)) * down), car.mu, car.k_load, car.Fz0))
         a_lat = min(u_star[0] * D_f * L / (car.m * car.b), u_star[1] * D_r * L / (car.m * car.a))
         alpha_f = _slip_for_utilisation(car.m * a_lat * car.b / (L * D_f), *tyres[0], alpha_peak[0])
         alpha_r = _slip_for_utilisation(car.m * a_lat * car.a / (L * D_r), *tyres[1], alpha_peak[1])

@@ -29,7 +29,7 @@ import casadi as ca
 
 from .. import registry
 from ..bicycle import axle_slip_angles, bicycle_axle_forces, bicycle_wheel_loads
-from ..aero import downforce
+from ..aero import car_downforce
 from ..car import WHEELS, demo_forces, free_wheel_loads, newton_euler
 from ..params import CarParams
 
@@ -117,7 +117,7 @@ def _double_track_model() -> Model:
                          [ca.vertcat(*wf.Fz), ca.vertcat(*wf.alpha), ca.vertcat(*wf.Fx), ca.vertcat(*wf.Fy)],
                          ["w", "p"], ["Fz", "alpha", "Fx", "Fy"], _OPTS)
     lift = ca.Function("double_track_trim_free_loads", [w, pv],
-                       [ca.vertcat(*free_wheel_loads(w[5], w[6], downforce(x[3], x[4], p.rho, p.Cl, p.A), p))],
+                       [ca.vertcat(*free_wheel_loads(w[5], w[6], car_downforce(x[3], x[4], p), p))],
                        ["w", "p"], ["Fz_free"], _OPTS)
     return Model("double-track", 7, 2, residual, body, forces, WHEELS, lift)
 
