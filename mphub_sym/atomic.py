@@ -63,7 +63,7 @@ KIND_COMMANDS = {
     "mphub.lap_summary/1": "mphub lap", "legacy": "mphub lap",
     "mphub.handling_summary/1": "mphub handling", "mphub.compare_summary/1": "mphub compare",
     "mphub.demo_summary/1": "mphub demo", "legacy-demo": "mphub demo",
-    "mphub.codegen/1": "mphub codegen", "mphub.sweep/1": "mphub sweep",
+    "mphub.codegen/1": "mphub codegen", "mphub.sweep/1": "mphub sweep", "mphub.optimize/1": "mphub optimize",
 }
 """The command that writes each kind of result (for messages)."""
 

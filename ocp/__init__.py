@@ -10,6 +10,7 @@ Public API::
     ocp.write_outputs(result, "out/")                # racing_line.csv/.json, summary.json, plots
     table = ocp.sweep("study.toml")                  # a setup sweep on Dask (docs/sweep.md)
     sens = ocp.sensitivities(result)                 # dT/dp of every car parameter, per interval
+    best = ocp.optimize_setup(track, seed_car(), {"wing": (0, 1)})   # the setup that wins (docs/optimize.md)
 
 The names are loaded on first use, so that the data modules (``ocp.track``, ``ocp.racing_line``,
 ``ocp.circuits``) can be imported without the solver.
@@ -37,6 +38,7 @@ _NAMES = {
     "SweepSpec": "sweep_spec", "SweepSpecError": "sweep_spec",
     "sensitivities": "sensitivities", "Sensitivities": "sensitivities",
     "compare_lines": "compare",
+    "optimize_setup": "studies.optimize", "SetupOptimum": "studies.optimize",
 }
 
 __all__ = sorted([*_NAMES, "default_track", "sweep"])

@@ -16,7 +16,7 @@ from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
 
-from mphub_sym.aero import drag_force
+from mphub_sym.aero import car_drag
 
 from mphub_sym.params import CarParams, ParamView
 
@@ -385,7 +385,7 @@ class RadauCollocation:
         funs = assembly.interval_functions(f_int)
         if self.compile:
             funs = compiled.compiled_interval_functions(funs, progress)
-        nlp = assembly.assemble(funs, index, nw * N, lambda par: self.interval_parameters(par, N),
+        nlp = assembly.assemble(funs, index, int(index.max()) + 1, lambda par: self.interval_parameters(par, N),
                                 d * N + 1 + npar)
         lbw, ubw = self.variable_bounds(problem, s, s_pts)
         par_val = self.parameter_vector(problem, s, h)
@@ -432,7 +432,7 @@ class RadauCollocation:
             kap = problem.track.at(nlp["s"] + 0.5 * nlp["h"])["curvature"]
             v = speed_profile_guess(problem, nlp["s"] + 0.5 * nlp["h"])
             c = problem.car
-            drag = np.array(drag_force(v, c.rho, c.Cd, c.A)).ravel() + c.c_roll * c.m * c.g
+            drag = np.array(car_drag(v, c)).ravel() + c.c_roll * c.m * c.g
             delta = np.clip(c.L * kap, -0.9 * c.delta_max, 0.9 * c.delta_max)
             Wg[5 * d:5 * d + 3] = np.vstack([delta, np.minimum(drag, 0.9 * c.F_drive_max), 0 * v]) / Su[:, None]
             if problem.load_transfer == "exact":
@@ -519,7 +519,7 @@ class RadauCollocation:
         d = self.degree
         N, nw = nlp["N"], nlp["nw"]
         Sz, Su, Sa = self.scales(problem)
-        Wm = w.reshape((nw, N), order="F")
+        Wm = w[:nw * N].reshape((nw, N), order="F")   # (variables beyond the nodes': see ocp.studies.optimize)
         z = Wm[0:5] * Sz[:, None]
         zc = np.stack([Wm[5 * j:5 * j + 5] * Sz[:, None] for j in range(1, d)], axis=2) if d > 1 else np.zeros((5, N, 0))
         u = Wm[5 * d:5 * d + 3] * Su[:, None]

@@ -27,6 +27,7 @@ SUBCOMMANDS = {
     "fmu": ("mphub_sym.cli.fmu", "build an FMI 2.0 co-simulation FMU of the car (or the car on the viaduct)"),
     "sweep": ("mphub_sym.cli.sweep", "solve a setup sweep (many laps) on Dask distributed, resumable"),
     "compare": ("mphub_sym.cli.compare", "compare racing lines of one track: time delta, speed, offset, where the time goes"),
+    "optimize": ("mphub_sym.cli.optimize", "find the setup with the least (weighted) lap time on one or several tracks"),
 }
 
 

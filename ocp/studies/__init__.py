@@ -1,0 +1,1 @@
+"""Studies on solved laps: setup optimisation (more move here with the layout change)."""
