@@ -17,6 +17,7 @@ interrupted.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import time
 
 from .rules import (EXIT_INTERRUPTED, EXIT_NOT_CONVERGED, EXIT_OK, Interrupts, UsageError, integer, lap_progress,
@@ -143,16 +144,11 @@ def run(args) -> int:
     say(f"mphub optimize: {', '.join(t.name for t in tracks)}, car {args.car}, step {args.step:g} m, free "
         + ", ".join(f"{n} in [{lo:g}, {hi:g}]" for n, (lo, hi) in free.items())
         + (f"; continuing from {out}'s " + ", ".join(f"{n} = {v:.6g}" for n, v in start.items()) if start else ""))
-    with Interrupts("optimize", what="stopping after this lap and keeping the best point found") as stop:
-        client, cluster = _client(args.workers, len(tracks))
-        try:
-            opt = optimize_setup(tracks, car, free, weights=weights, step_m=args.step, start=start,
-                                 method=args.method, progress=_progress(args.quiet), should_stop=stop,
-                                 max_iter=args.max_iter, client=client)
-        finally:
-            if client is not None:
-                client.close()
-                cluster.close()
+    with Interrupts("optimize", what="stopping after this lap and keeping the best point found") as stop, \
+            _client(args.workers, len(tracks)) as client:
+        opt = optimize_setup(tracks, car, free, weights=weights, step_m=args.step, start=start,
+                             method=args.method, progress=_progress(args.quiet), should_stop=stop,
+                             max_iter=args.max_iter, client=client)
         stop.check()
         where = write_optimum(opt, out, base, plots=not args.no_plots)
     for t in opt.tracks:
@@ -178,10 +174,18 @@ def _s(t) -> str:
     return f"{t:9.3f} s" if t is not None else "        - s"
 
 
+@contextlib.contextmanager
 def _client(workers: int, n_tracks: int):
-    """A Dask LocalCluster's client for several tracks' laps, or ``(None, None)``."""
+    """A Dask LocalCluster's client for several tracks' laps (its workers ignore Ctrl-C, which the
+    search handles, as ``mphub sweep``'s do), or None."""
     if workers == 0 or n_tracks < 2:
-        return None, None
-    from ocp.sweep_run import local_cluster
-    cluster, client = local_cluster(workers, dashboard_address=None)
-    return client, cluster
+        yield None
+        return
+    from ocp.sweep_run import local_cluster, workers_ignore_sigint
+    with workers_ignore_sigint():
+        cluster, client = local_cluster(workers, dashboard_address=None)
+        try:
+            yield client
+        finally:
+            client.close()
+            cluster.close()
