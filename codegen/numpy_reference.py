@@ -39,10 +39,11 @@ def car_rhs(x: np.ndarray, u: np.ndarray, p: CarParams) -> np.ndarray:
     v_forward = np.maximum(vx + _SIDE * half_track * r, p.vx_min_slip)
     v_lateral = np.where(_FRONT, vy + p.a * r, vy - p.b * r)
     alpha = np.where(_FRONT, delta, 0.0) - np.arctan2(v_lateral, v_forward)
-    # aero (N), the coefficients from the aero map's cubic in (wing - 0.5)
-    shape = {key: np.polyval([getattr(p, f"{key}_map{k}") for k in (3, 2, 1)] + [0.0], p.wing - 0.5)
-             for key in ("Cl", "Cd", "balance")}
-    Cl, Cd, balance = p.Cl * (1 + shape["Cl"]), p.Cd * (1 + shape["Cd"]), p.aero_balance + shape["balance"]
+    # aero (N), the coefficients from the aero map's log-cubics in (wing - 0.5)
+    e = {key: np.exp(np.polyval([getattr(p, f"{key}_map{k}") for k in (3, 2, 1)] + [0.0], p.wing - 0.5))
+         for key in ("Cl", "Cd", "balance")}
+    odds = p.aero_balance / (1 - p.aero_balance) * e["balance"] if p.aero_balance < 1 else np.inf
+    Cl, Cd, balance = p.Cl * e["Cl"], p.Cd * e["Cd"], (odds / (1 + odds) if np.isfinite(odds) else 1.0)
     q_area = 0.5 * p.rho * p.A
     F_drag = q_area * Cd * vx * abs(vx)
     F_down = q_area * Cl * (vx * vx + vy * vy)

@@ -2,9 +2,9 @@
 
 Pure functions of CasADi symbols or floats. The coefficients ``Cl``, ``Cd`` and ``aero_balance``
 the car meets come from its aero map at its wing level (:func:`aero_coefficients`): cubics in
-``wing - 0.5`` that are 0 at 0.5, relative to the car's ``Cl``, ``Cd`` and added to its
-``aero_balance``, so that a car without a map (every map coefficient zero) or at wing 0.5 sees
-exactly those fields.
+``wing - 0.5`` that are 0 at 0.5, in the logarithms of ``Cl`` and ``Cd`` and in the log-odds of
+the balance, so that every level is admissible and a car without a map (every map coefficient
+zero) or at wing 0.5 sees exactly its ``Cl``, ``Cd`` and ``aero_balance`` fields.
 """
 from __future__ import annotations
 
@@ -47,12 +47,16 @@ def aero_map_shape(c1, c2, c3, wing):
 
 def aero_coefficients(p):
     """``(Cl, Cd, aero_balance)`` of the car ``p`` (``CarParams`` or a ``ParamView``) at its wing
-    level ``p.wing``, through its aero map: ``Cl (1 + shape_Cl)``, ``Cd (1 + shape_Cd)`` (the
-    map scales with the car's ``Cl`` and ``Cd``, its values at wing 0.5) and
-    ``aero_balance + shape_balance`` (:func:`aero_map_shape` of the ``*_map1..3`` fields)."""
-    return (p.Cl * (1 + aero_map_shape(p.Cl_map1, p.Cl_map2, p.Cl_map3, p.wing)),
-            p.Cd * (1 + aero_map_shape(p.Cd_map1, p.Cd_map2, p.Cd_map3, p.wing)),
-            p.aero_balance + aero_map_shape(p.balance_map1, p.balance_map2, p.balance_map3, p.wing))
+    level ``p.wing``, through its aero map (:func:`aero_map_shape` of the ``*_map1..3`` fields):
+    ``Cl exp(shape_Cl)`` and ``Cd exp(shape_Cd)`` (log-cubics: positive at every level, and the
+    map scales with the car's ``Cl`` and ``Cd``, its values at wing 0.5), and the balance with
+    odds ``b / (1 - b)`` times ``exp(shape_balance)`` (within [0, 1] at every level). At a shape
+    of 0 (wing 0.5, or no map) each is the field itself, exactly."""
+    e_bal = ca.exp(aero_map_shape(p.balance_map1, p.balance_map2, p.balance_map3, p.wing))
+    front = p.aero_balance * e_bal
+    return (p.Cl * ca.exp(aero_map_shape(p.Cl_map1, p.Cl_map2, p.Cl_map3, p.wing)),
+            p.Cd * ca.exp(aero_map_shape(p.Cd_map1, p.Cd_map2, p.Cd_map3, p.wing)),
+            front / (front + (1 - p.aero_balance)))
 
 
 def car_downforce(vx, vy, p):

@@ -228,24 +228,16 @@ AERO_MAP_FIELDS = tuple(f"{c}_map{k}" for c in ("Cl", "Cd", "balance") for k in 
 """The CarParams fields that hold the aero map's cubics (``mphub_sym.aero.aero_coefficients``)."""
 AERO_MAP_LEVELS = (0.0, 0.25, 0.5, 0.75, 1.0)
 """The wing levels at which a car file prints its aero map."""
-_MAP_CHECK = np.linspace(0.0, 1.0, 101)
+MAP_COEFFICIENT_LIMIT = 20.0
+"""Largest magnitude of an aero map coefficient (the map's exponent then stays below 18 on [0, 1])."""
 
 
-def _aero_map_outside(values: dict) -> str:
-    """Why the aero map of the car fields ``values`` leaves the admissible coefficients somewhere
-    on wing levels 0 to 1 (``Cl, Cd >= 0``, ``0 <= aero_balance <= 1``), or ``""``."""
-    d = _MAP_CHECK - 0.5
-    for out, key, lo, hi in (("Cl", "Cl", 0.0, _INF), ("Cd", "Cd", 0.0, _INF), ("aero_balance", "balance", 0.0, 1.0)):
-        c = [values[f"{key}_map{k}"] for k in (1, 2, 3)]
-        shape = d * (c[0] + d * (c[1] + d * c[2]))
-        curve = values[out] + shape if key == "balance" else values[out] * (1 + shape)
-        bad = (curve < lo) | (curve > hi) | ~np.isfinite(curve)
-        if bad.any():
-            k = int(np.flatnonzero(bad)[0])
-            names = ", ".join(f"CarParams.{n}" for n in (out, *(f"{key}_map{j}" for j in (1, 2, 3))))
-            return (f"{names}: the aero map gives {out} = {curve[k]:.4g} at wing {_MAP_CHECK[k]:g}, outside "
-                    f"[{lo:g}, {hi:g}] (the map must stay admissible on every wing level from 0 to 1)")
-    return ""
+def _map_coefficient(k: int, what: str):
+    """A field of the aero map: the coefficient of ``(wing - 0.5)^k`` in ``what`` (``model`` kind,
+    0 without a map)."""
+    power = "" if k == 1 else f"^{k}"
+    return _p("-", f"aero map: coefficient of (wing - 0.5){power} in {what}", -MAP_COEFFICIENT_LIMIT,
+              MAP_COEFFICIENT_LIMIT, default=0.0, kind="model")
 
 
 def _map_columns(table: dict) -> dict[str, np.ndarray]:
@@ -289,25 +281,35 @@ def fit_aero_map(table: dict) -> dict[str, float]:
     """The car fields of an aero map given as a table ``{"wing": [...], "Cl": [...], "Cd": [...],
     "aero_balance": [...]}`` (wing levels in [0, 1], increasing, at least two).
 
-    Each column is fitted by least squares with a polynomial of degree ``min(3, n - 1)`` in
-    ``wing - 0.5`` (``n`` levels), through the table's value at 0.5 exactly when it has that
-    level. Its value at 0.5 is the field ``Cl``, ``Cd`` or ``aero_balance``; the rest is stored
-    relative to it for ``Cl`` and ``Cd`` (``Cl_map1..3`` are the cubic's coefficients over ``Cl``:
-    the map scales with ``Cl``) and as it is for the balance (``balance_map1..3``), as
-    :func:`mphub_sym.aero.aero_coefficients` reads them. Raises ``ValueError`` naming the column.
+    ``ln Cl``, ``ln Cd`` (every value positive, or a column of zeros: no downforce or drag at any
+    level) and the log-odds of the balance (every value in (0, 1)) are each fitted by least squares
+    with a polynomial of degree ``min(3, n - 1)`` in ``wing - 0.5`` (``n`` levels), through the
+    table's value at 0.5 exactly when it has that level. The value at 0.5 is the field ``Cl``,
+    ``Cd`` or ``aero_balance``, the other coefficients ``Cl_map1..3``, ``Cd_map1..3`` and
+    ``balance_map1..3``, as :func:`mphub_sym.aero.aero_coefficients` reads them. Raises
+    ``ValueError`` naming the column.
     """
     cols = _map_columns(table)
     d = cols["wing"] - 0.5
     out = {}
     for col, key in zip(AERO_MAP_OUTPUTS, ("Cl", "Cd", "balance")):
-        coef = _fit_cubic(d, cols[col])
-        scale = 1.0
-        if key != "balance" and np.any(cols[col] != 0):
-            if coef[0] <= 0:
-                raise ValueError(f"aero map column {col} must be positive at wing 0.5, got {coef[0]:g}")
-            scale = coef[0]
-        out[col] = coef[0]
-        out.update({f"{key}_map{k}": coef[k] / scale for k in (1, 2, 3)})
+        y = cols[col]
+        if key == "balance":
+            if not np.all((y > 0) & (y < 1)):
+                raise ValueError(f"aero map column {col} must lie within (0, 1) at every level, got {y.tolist()}")
+            coef = _fit_cubic(d, np.log(y / (1 - y)))
+            mid = 1 / (1 + np.exp(-coef[0]))
+        elif np.all(y == 0):
+            coef, mid = [0.0] * 4, 0.0
+        elif np.all(y > 0):
+            coef = _fit_cubic(d, np.log(y))
+            mid = np.exp(coef[0])
+        else:
+            raise ValueError(f"aero map column {col} must be positive at every level (or zero at all), "
+                             f"got {y.tolist()}")
+        at_mid = np.flatnonzero(d == 0)
+        out[col] = float(y[at_mid[0]]) if at_mid.size else float(mid)
+        out.update({f"{key}_map{k}": coef[k] for k in (1, 2, 3)})
     return out
 
 
@@ -374,32 +376,24 @@ class CarParams(_ParamSet):
     # aero map: Cl, Cd, aero_balance above are its values at wing = 0.5 (mphub_sym.aero.aero_coefficients)
     wing: float = _p("-", "wing level of the aero map (0 least, 1 most downforce); no effect without a map",
                      0, 1, default=0.5, kind="setup")
-    Cl_map1: float = _p("-", "aero map: coefficient of (wing - 0.5) in Cl / Cl(wing 0.5) - 1", default=0.0, kind="model")
-    Cl_map2: float = _p("-", "aero map: coefficient of (wing - 0.5)^2 in Cl / Cl(wing 0.5) - 1", default=0.0, kind="model")
-    Cl_map3: float = _p("-", "aero map: coefficient of (wing - 0.5)^3 in Cl / Cl(wing 0.5) - 1", default=0.0, kind="model")
-    Cd_map1: float = _p("-", "aero map: coefficient of (wing - 0.5) in Cd / Cd(wing 0.5) - 1", default=0.0, kind="model")
-    Cd_map2: float = _p("-", "aero map: coefficient of (wing - 0.5)^2 in Cd / Cd(wing 0.5) - 1", default=0.0, kind="model")
-    Cd_map3: float = _p("-", "aero map: coefficient of (wing - 0.5)^3 in Cd / Cd(wing 0.5) - 1", default=0.0, kind="model")
-    balance_map1: float = _p("-", "aero map: coefficient of (wing - 0.5) in aero_balance", default=0.0, kind="model")
-    balance_map2: float = _p("-", "aero map: coefficient of (wing - 0.5)^2 in aero_balance", default=0.0,
-                             kind="model")
-    balance_map3: float = _p("-", "aero map: coefficient of (wing - 0.5)^3 in aero_balance", default=0.0,
-                             kind="model")
+    Cl_map1: float = _map_coefficient(1, "ln(Cl / Cl at wing 0.5)")
+    Cl_map2: float = _map_coefficient(2, "ln(Cl / Cl at wing 0.5)")
+    Cl_map3: float = _map_coefficient(3, "ln(Cl / Cl at wing 0.5)")
+    Cd_map1: float = _map_coefficient(1, "ln(Cd / Cd at wing 0.5)")
+    Cd_map2: float = _map_coefficient(2, "ln(Cd / Cd at wing 0.5)")
+    Cd_map3: float = _map_coefficient(3, "ln(Cd / Cd at wing 0.5)")
+    balance_map1: float = _map_coefficient(1, "the log-odds of aero_balance over its value at wing 0.5")
+    balance_map2: float = _map_coefficient(2, "the log-odds of aero_balance over its value at wing 0.5")
+    balance_map3: float = _map_coefficient(3, "the log-odds of aero_balance over its value at wing 0.5")
 
     def _check_consistency(self) -> None:
         if self.v_min >= self.v_max:
             raise ValueError(f"CarParams.v_min = {self.v_min:g} m/s must be below v_max = {self.v_max:g} m/s")
-        bad = _aero_map_outside(self.as_dict())
-        if bad:
-            raise ValueError(bad)
 
     @classmethod
     def _inconsistent_columns(cls, P: np.ndarray) -> list[int]:
         names = cls.names()
-        rows = {n: P[i] for i, n in enumerate(names)}
-        cols = P[names.index("v_min")] >= P[names.index("v_max")]
-        cols |= np.array([bool(_aero_map_outside({n: rows[n][k] for n in names})) for k in range(P.shape[1])])
-        return np.flatnonzero(cols).tolist()
+        return np.flatnonzero(P[names.index("v_min")] >= P[names.index("v_max")]).tolist()
 
     def has_aero_map(self) -> bool:
         """Whether the car's Cl, Cd or aero_balance change with its wing level."""

@@ -10,37 +10,61 @@ from mphub_sym.params import AERO_MAP_FIELDS, CarParams, car_toml, fit_aero_map,
 LEVELS = [0.0, 0.25, 0.5, 0.75, 1.0]
 
 
-def cubic(d, c):
-    return c[0] + c[1] * d + c[2] * d ** 2 + c[3] * d ** 3
+def shape(d, c):
+    return c[0] * d + c[1] * d ** 2 + c[2] * d ** 3
 
 
-# hand-chosen cubics in d = wing - 0.5: a table of 5 levels of a cubic is fitted exactly
-CL, CD, BAL = (1.2, 0.5, -0.3, 0.2), (0.8, 0.3, 0.4, -0.1), (0.44, -0.08, 0.02, 0.01)
-TABLE = {"wing": LEVELS, **{k: [cubic(w - 0.5, c) for w in LEVELS]
-                            for k, c in (("Cl", CL), ("Cd", CD), ("aero_balance", BAL))}}
+# hand-chosen maps: Cl = 1.2 exp(s), Cd = 0.8 exp(s), balance odds 0.44/0.56 exp(s) with cubics s
+# in d = wing - 0.5; a table of 5 levels of such a map is fitted exactly
+CL, CD, BAL = (0.5, -0.3, 0.2), (0.3, 0.4, -0.1), (-0.4, 0.1, 0.05)
 
 
-def test_map_of_a_cubic_table_gives_the_cubic_between_its_levels():
-    """Reference: the cubics the table was written from, at wing levels between the table's."""
+def cl(w):
+    return 1.2 * np.exp(shape(w - 0.5, CL))
+
+
+def cd(w):
+    return 0.8 * np.exp(shape(w - 0.5, CD))
+
+
+def bal(w):
+    odds = 0.44 / 0.56 * np.exp(shape(w - 0.5, BAL))
+    return odds / (1 + odds)
+
+
+TABLE = {"wing": LEVELS, "Cl": [float(cl(w)) for w in LEVELS], "Cd": [float(cd(w)) for w in LEVELS],
+         "aero_balance": [float(bal(w)) for w in LEVELS]}
+
+
+def test_map_of_a_log_cubic_table_gives_the_map_between_its_levels():
+    """Reference: the closed forms the table was written from, at wing levels between the table's."""
     car = ms.seed_car().replace(**fit_aero_map(TABLE))
     for w in (0.1, 0.33, 0.5, 0.9):
-        Cl, Cd, bal = aero_coefficients(car.replace(wing=w))
-        d = w - 0.5
-        assert float(Cl) == pytest.approx(cubic(d, CL), abs=1e-13)
-        assert float(Cd) == pytest.approx(cubic(d, CD), abs=1e-13)
-        assert float(bal) == pytest.approx(cubic(d, BAL), abs=1e-13)
+        Cl, Cd, b = aero_coefficients(car.replace(wing=w))
+        assert float(Cl) == pytest.approx(cl(w), rel=1e-13)
+        assert float(Cd) == pytest.approx(cd(w), rel=1e-13)
+        assert float(b) == pytest.approx(bal(w), rel=1e-13)
 
 
-def test_map_slope_in_the_wing_level_is_the_cubics_derivative_symbolically():
-    """Reference: d/dw of the cubic, c1 + 2 c2 d + 3 c3 d^2, against CasADi's derivative through
-    the car's parameter vector (the map is differentiable where the NLP needs it)."""
+def test_map_slope_in_the_wing_level_is_the_closed_form_derivative_symbolically():
+    """Reference: d/dw of 1.2 exp(s), Cl(w) (c1 + 2 c2 d + 3 c3 d^2), against CasADi's derivative
+    through the car's parameter vector (the map is differentiable where the NLP needs it)."""
     car = ms.seed_car().replace(**fit_aero_map(TABLE))
     pv, view = CarParams.symbolic("p")
     dCl = ca.Function("dCl", [pv], [ca.jacobian(aero_coefficients(view)[0], pv)[CarParams.names().index("wing")]])
     for w in (0.0, 0.3, 0.8):
         d = w - 0.5
-        assert float(dCl(car.replace(wing=w).vector())) == pytest.approx(CL[1] + 2 * CL[2] * d + 3 * CL[3] * d ** 2,
-                                                                         abs=1e-12)
+        slope = cl(w) * (CL[0] + 2 * CL[1] * d + 3 * CL[2] * d ** 2)
+        assert float(dCl(car.replace(wing=w).vector())) == pytest.approx(slope, rel=1e-12)
+
+
+def test_every_wing_level_of_any_map_is_admissible():
+    """Log-cubics: Cl, Cd >= 0 and the balance within [0, 1] at every level, even for the largest
+    coefficients a car admits."""
+    steep = ms.seed_car().replace(**{k: (20.0 if i % 2 else -20.0) for i, k in enumerate(AERO_MAP_FIELDS)})
+    for w in np.linspace(0, 1, 21):
+        Cl, Cd, b = (float(c) for c in aero_coefficients(steep.replace(wing=w)))
+        assert Cl >= 0 and Cd >= 0 and 0 <= b <= 1 and np.isfinite(Cl + Cd)
 
 
 def test_a_car_without_map_sees_its_fields_exactly_at_every_wing_level():
@@ -64,11 +88,11 @@ def test_shipped_cars_at_wing_half_move_exactly_as_without_their_map(make):
 
 
 def test_wheel_loads_add_up_to_weight_plus_the_maps_downforce():
-    """Reference: m g + 1/2 rho Cl(w) A v^2 with Cl(w) the hand cubic."""
+    """Reference: m g + 1/2 rho Cl(w) A v^2 with Cl(w) the hand map."""
     car = ms.seed_car().replace(**fit_aero_map(TABLE), wing=0.2)
     x, u = [0.0, 0.0, 0.0, 50.0, 0.0, 0.0], [0.0, 0.0, 0.0]
     Fz = np.array(ms.registry.car_diagnostics()(x, u, car.vector())[0]).ravel()
-    assert Fz.sum() == pytest.approx(car.m * car.g + 0.5 * car.rho * cubic(-0.3, CL) * car.A * 50.0 ** 2, rel=1e-12)
+    assert Fz.sum() == pytest.approx(car.m * car.g + 0.5 * car.rho * cl(0.2) * car.A * 50.0 ** 2, rel=1e-12)
 
 
 def test_car_file_aero_map_table_loads_fits_and_prints(tmp_path):
@@ -76,7 +100,7 @@ def test_car_file_aero_map_table_loads_fits_and_prints(tmp_path):
     rows = "\n".join(f"{k} = {v!r}" for k, v in TABLE.items())
     path.write_text(f'base = "seed"\nwing = 0.2\n[aero_map]\n{rows}\n')
     car = load_car_toml(path)
-    assert car.wing == 0.2 and float(aero_coefficients(car)[0]) == pytest.approx(cubic(-0.3, CL), abs=1e-13)
+    assert car.wing == 0.2 and float(aero_coefficients(car)[0]) == pytest.approx(cl(0.2), rel=1e-13)
     again = tmp_path / "again.toml"
     from mphub_sym.params import car_file_text
     again.write_text(car_file_text(car, "seed", ["# test"]))
@@ -101,7 +125,9 @@ def test_mphub_car_show_prints_the_illustrative_map_and_reads_back_the_same_car(
     ('[aero_map]\nwing = [0.5, 0.2]\nCl = [1.0, 2.0]\nCd = [1.0, 1.0]\naero_balance = [0.4, 0.4]',
      "wing levels must increase within [0, 1]"),
     ('[aero_map]\nwing = [0.0, 0.5, 1.0]\nCl = [-0.5, 1.0, 2.0]\nCd = [1.0, 1.0, 1.0]\naero_balance = [0.4, 0.4, 0.4]',
-     "the aero map gives Cl = -0.5 at wing 0"),
+     "aero map column Cl must be positive at every level"),
+    ('[aero_map]\nwing = [0.0, 0.5, 1.0]\nCl = [1.0, 1.0, 2.0]\nCd = [1.0, 1.0, 1.0]\naero_balance = [0.4, 1.0, 0.4]',
+     "aero map column aero_balance must lie within (0, 1)"),
     ('[aero_map]\nwing = [0.0, 1.0]\nCl = [1.0, 2.0]\nCd = [1.0, 1.0]\naero_balance = [0.4, 0.4]\nCx = [1, 2]',
      "unknown aero map column 'Cx'"),
 ])
