@@ -59,7 +59,8 @@ def main() -> int:
                "ratio": opt_s / lap_s, "optimum": values, "lap_time_s_optimum": opt.tracks[0]["lap_time_s_optimum"]}
     if outers:
         outer_s = statistics.median(outers)
-        print(f"outer method: {outer.iterations} L-BFGS-B iterations, lap {outer.tracks[0]['lap_time_s_optimum']:.3f} s, "
+        lap_outer = outer.tracks[0]["lap_time_s_optimum"]
+        print(f"outer method: {outer.iterations} L-BFGS-B iterations, lap {lap_outer:.3f} s, "
               f"{outer_s:.2f} s = {outer_s / lap_s:.2f} x the lap solve; "
               f"optimum {({n: round(v['optimum'], 4) for n, v in outer.free.items()})}")
         figures.update(outer_s=outer_s, outer_ratio=outer_s / lap_s)

@@ -22,7 +22,7 @@ from types import SimpleNamespace
 import casadi as ca
 import numpy as np
 
-from mphub_sym.params import AERO_MAP_FIELDS, CarParams
+from mphub_sym.params import CarParams
 
 from ..lap import LapResult, check_lap_inputs, solve_lap
 from ..problem import LapProblem
@@ -173,7 +173,8 @@ class SetupOptimum:
     def as_json(self) -> dict:
         """The ``mphub.optimize/1`` document."""
         return {"schema": SCHEMA, "converged": bool(self.converged), "stopped": bool(self.stopped),
-                "objective_s": float(self.objective_s) if np.isfinite(self.objective_s) else None, "method": self.method, "free": self.free,
+                "objective_s": float(self.objective_s) if np.isfinite(self.objective_s) else None,
+                "method": self.method, "free": self.free,
                 "tracks": self.tracks, "iterations": int(self.iterations), "times": self.times,
                 "history": self.history}
 
