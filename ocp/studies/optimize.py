@@ -35,6 +35,9 @@ SCHEMA = "mphub.optimize/1"
 _BOUND_PARAMETERS = ("v_min", "v_max", "delta_max", "F_drive_max", "F_brake_max", "width")
 """Car parameters that enter the lap NLP as variable bounds (``ocp.sensitivities``), not through
 the interval's parameters: they are optimised by the outer optimiser."""
+GRADIENT_TOLERANCE_S = 1e-3
+"""The outer method's optimum is stationary when its projected gradient times each box's width is
+at most this (s): well below the 2e-3 s to which the checks hold an interior optimum."""
 JOINT_PARAMETERS = tuple(n for n, k in CarParams.kinds().items() if k == "setup" and n not in _BOUND_PARAMETERS)
 """The setup fields that one joint NLP can hold as variables (all but the bound-type ones)."""
 
@@ -319,6 +322,13 @@ def _solve_task(track, car, step_m, max_iter, warm, names):
     return lap, grad
 
 
+def _projected(y, g):
+    """The gradient ``g`` (s per box) projected on the box ``[0, 1]`` at ``y``: what is left where
+    a bound is active and the slope points out of the box is dropped."""
+    g = np.asarray(g, dtype=float)
+    return np.where(y <= 1e-9, np.minimum(g, 0.0), np.where(y >= 1 - 1e-9, np.maximum(g, 0.0), g))
+
+
 def _outer(tracks, car0, names, lo, hi, x0, w, step_m, start_laps, say, should_stop, max_iter, outer_iterations,
            client):
     """Several tracks: L-BFGS-B on ``sum w_i T_i(p)`` with the exact sensitivities as gradient."""
@@ -329,7 +339,7 @@ def _outer(tracks, car0, names, lo, hi, x0, w, step_m, start_laps, say, should_s
     warm = list(start_laps)
     cache = {}
     t0 = time.perf_counter()
-    best = {"f": np.inf, "x": x0.copy(), "laps": list(start_laps)}
+    best = {"f": np.inf, "x": x0.copy(), "laps": list(start_laps), "g": np.full(len(names), np.inf)}
     history = []
 
     class Stop(Exception):
@@ -356,7 +366,7 @@ def _outer(tracks, car0, names, lo, hi, x0, w, step_m, start_laps, say, should_s
         if ok:
             warm[:] = laps
             if f < best["f"]:
-                best.update(f=f, x=x.copy(), laps=laps)
+                best.update(f=f, x=x.copy(), laps=laps, g=g)
         history.append({"iteration": len(history), "objective_s": f, "values": dict(zip(names, x.tolist())),
                         "elapsed_s": time.perf_counter() - t0})
         say(history[-1])
@@ -368,8 +378,11 @@ def _outer(tracks, car0, names, lo, hi, x0, w, step_m, start_laps, say, should_s
     stopped = False
     try:
         res = minimize(evaluate, (x0 - lo) / scale, jac=True, method="L-BFGS-B", bounds=[(0.0, 1.0)] * len(names),
-                       options={"maxiter": outer_iterations, "ftol": 1e-12, "gtol": 1e-6})
-        converged, iterations = bool(res.success), int(res.nit)
+                       options={"maxiter": outer_iterations, "ftol": 1e-10, "gtol": 1e-5})
+        # the laps' own tolerance makes the objective noisy at 1e-7 s: a line search that ends
+        # there at a point that is stationary within GRADIENT_TOLERANCE_S is converged too
+        stationary = np.abs(_projected((best["x"] - lo) / scale, best["g"])).max() <= GRADIENT_TOLERANCE_S
+        converged, iterations = bool(res.success) or bool(stationary), int(res.nit)
     except Stop:
         stopped, converged, iterations = True, False, len(history)
     return _Search(best["x"], iterations, converged, stopped, history, best["laps"])
