@@ -181,7 +181,7 @@ def _client(workers: int, n_tracks: int):
     if workers == 0 or n_tracks < 2:
         yield None
         return
-    from ocp.sweep_run import local_cluster, workers_ignore_sigint
+    from ocp.studies.sweep.run import local_cluster, workers_ignore_sigint
     with workers_ignore_sigint():
         cluster, client = local_cluster(workers, dashboard_address=None)
         try:

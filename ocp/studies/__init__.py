@@ -1,1 +1,2 @@
-"""Studies on solved laps: setup optimisation (more move here with the layout change)."""
+"""Studies built on laps: lap-time sensitivities (:mod:`.sensitivities`), comparisons of racing lines
+(:mod:`.compare`), setup sweeps on Dask (:mod:`.sweep`), setup optimisation (:mod:`.optimize`)."""

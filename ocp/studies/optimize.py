@@ -24,10 +24,10 @@ import numpy as np
 
 from mphub_sym.params import CarParams
 
-from ..lap import LapResult, check_lap_inputs, solve_lap
-from ..problem import LapProblem
-from ..track import as_track
-from ..transcription import NLPSolution, RadauCollocation
+from ..solver.lap import LapResult, check_lap_inputs, solve_lap
+from ..solver.problem import LapProblem
+from ..formats.circuits import as_track
+from ..solver.transcription import NLPSolution, RadauCollocation
 
 __all__ = ["SCHEMA", "SetupOptimum", "optimize_setup", "check_free", "SetupCollocation", "JOINT_PARAMETERS"]
 
@@ -257,7 +257,7 @@ def optimize_setup(tracks, car: CarParams, free: dict, weights=None, step_m: flo
     best = car0.replace(**dict(zip(names, x.tolist())))
     dT = np.zeros(len(names))
     if all(lap.success for lap in laps) and not stopped:
-        from ..sensitivities import sensitivities
+        from .sensitivities import sensitivities
         for wi, lap in zip(w, laps):
             dT += wi * np.asarray(sensitivities(lap, params=names).dT_dp)
     converged = converged and all(lap.success for lap in laps) and len(laps) == len(w)
@@ -306,7 +306,7 @@ def _joint(tracks, car0, names, lo, hi, x0, w, step_m, start_laps, say, should_s
     sol = method.solve(problem, warm_start=warm, progress=report, should_stop=should_stop)
     x = np.clip(method.values(sol.w), lo, hi)
     best = car0.replace(**dict(zip(names, x.tolist())))
-    from ..lap import racing_line_of
+    from ..solver.lap import racing_line_of
     line = racing_line_of(LapProblem(track, best), replace(sol, w=sol.w[:-len(names)]))
     say({"stage": "the optimum car's lap, warm"})
     lap = solve_lap(track, best, step_m=step_m, max_iter=max_iter, should_stop=should_stop,
@@ -316,7 +316,7 @@ def _joint(tracks, car0, names, lo, hi, x0, w, step_m, start_laps, say, should_s
 
 def _solve_task(track, car, step_m, max_iter, warm, names):
     """One lap of an outer evaluation and its ``dT/dp`` (on a Dask worker or here)."""
-    from ..sensitivities import sensitivities
+    from .sensitivities import sensitivities
     lap = solve_lap(track, car, step_m=step_m, max_iter=max_iter, warm_start=warm)
     grad = np.asarray(sensitivities(lap, params=names).dT_dp) if lap.success else np.full(len(names), np.nan)
     return lap, grad
@@ -334,7 +334,7 @@ def _outer(tracks, car0, names, lo, hi, x0, w, step_m, start_laps, say, should_s
     """Several tracks: L-BFGS-B on ``sum w_i T_i(p)`` with the exact sensitivities as gradient."""
     from scipy.optimize import minimize
 
-    from ..sensitivities import sensitivities
+    from .sensitivities import sensitivities
     scale = hi - lo
     warm = list(start_laps)
     cache = {}

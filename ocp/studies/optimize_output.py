@@ -17,7 +17,7 @@ import numpy as np
 from mphub_sym.atomic import StagingFolder, atomic_write_text
 from mphub_sym.params import car_file_text
 
-from ..output import UNCONVERGED, result_target, write_lap_files
+from ..output.lap_files import UNCONVERGED, result_target, write_lap_files
 from .optimize import SCHEMA, SetupOptimum
 
 __all__ = ["OPTIMIZE_FILES", "write_optimum", "resume_point", "plot_gain"]
