@@ -10,6 +10,7 @@ Public API::
     ocp.write_outputs(result, "out/")                # racing_line.csv/.json, summary.json, plots
     table = ocp.sweep("study.toml")                  # a setup sweep on Dask (docs/sweep.md)
     sens = ocp.sensitivities(result)                 # dT/dp of every car parameter, per interval
+    best = ocp.optimize_setup(track, seed_car(), {"wing": (0, 1)})   # the setup that wins (docs/optimize.md)
     ggv = ocp.ggv_envelope(seed_car(), [20.0, 40.0])  # the g-g-V envelope (docs/ggv.md)
 
 The package is in four layers, each importing only those before it:
@@ -46,6 +47,7 @@ _NAMES = {
     "sensitivities": "studies.sensitivities", "Sensitivities": "studies.sensitivities",
     "compare_lines": "studies.compare",
     "ggv_envelope": "solver.ggv", "GGV": "solver.ggv", "GGVError": "solver.ggv", "write_ggv": "output.ggv_files",
+    "optimize_setup": "studies.optimize", "SetupOptimum": "studies.optimize",
 }
 
 __all__ = sorted(_NAMES)

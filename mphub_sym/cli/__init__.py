@@ -28,6 +28,7 @@ SUBCOMMANDS = {
     "sweep": ("mphub_sym.cli.sweep", "solve a setup sweep (many laps) on Dask distributed, resumable"),
     "compare": ("mphub_sym.cli.compare", "compare racing lines of one track: time delta, speed, offset, where the time goes"),
     "ggv": ("mphub_sym.cli.ggv", "the car's g-g-V envelope: quasi-steady acceleration limits at each speed, by optimisation"),
+    "optimize": ("mphub_sym.cli.optimize", "find the setup with the least (weighted) lap time on one or several tracks"),
 }
 
 
