@@ -2,12 +2,16 @@
 MUMPS fast.
 
 CasADi generates C for one interval's value, Jacobian and Lagrangian-Hessian Functions
-(:mod:`ocp.assembly`); ``codegen.c_build`` compiles it at strict warnings into a shared library in
+(:mod:`ocp.assembly`); ``codegen.c_build`` compiles it at strict warnings into shared libraries in
 the user cache folder (``$MPHUB_CACHE_DIR/ocp``), keyed by the SHA-256 of source, compiler and
-flags, written atomically, rebuilt when corrupt. CasADi loads the three as ``external`` Functions,
-which the NLP maps over the intervals. The track, step and car parameters are inputs, so one
-library serves every grid, track and parameter set of the same model structure; it is a few
-hundred kB of C and compiles in seconds.
+flags, written atomically, rebuilt when corrupt. CasADi loads them as ``external`` Functions,
+which the NLP maps over the intervals. The track, step and car parameters are inputs, so the
+libraries serve every grid, track and parameter set of the same model structure.
+
+The C is split into two translation units of about the same compile time, the Lagrangian
+Hessian (``lap_interval_hess``) and the rest (``lap_interval``), compiled at once (a first run
+on two cores waits for the larger one only), at ``-O1``: the evaluations are a few per cent of
+a solve, so ``-O2``'s longer compile does not pay back (docs/lap-time.md, "The lap in seconds").
 """
 from __future__ import annotations
 
@@ -18,6 +22,7 @@ import os
 import sys
 import tempfile
 import time
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import casadi as ca
@@ -28,9 +33,10 @@ from .assembly import IntervalFunctions
 
 __all__ = ["cache_dir", "compiled_interval_functions", "keep_freed_memory", "single_blas_thread", "BUILD"]
 
-BUILD = BuildOptions(opt="-O2", march=None, openmp=False, extra=("-Wno-unused-parameter",))
-"""Compiler options of the interval library: portable target, IEEE semantics, strict warnings
-(except for the work-array parameters that CasADi's generated functions leave unused)."""
+BUILD = BuildOptions(opt="-O1", march=None, openmp=False, extra=("-Wno-unused-parameter",))
+"""Compiler options of the interval libraries: portable target, IEEE semantics, strict warnings
+(except for the work-array parameters that CasADi's generated functions leave unused). ``-O1``
+compiles in 0.6 of ``-O2``'s time; the solve is as fast (the evaluations are a few per cent of it)."""
 
 
 def cache_dir() -> Path:
@@ -39,14 +45,21 @@ def cache_dir() -> Path:
     return codegen_cache_dir() / "ocp"
 
 
-def interval_source(funs: IntervalFunctions) -> str:
-    """C source of the interval Functions (CasADi's code generator)."""
-    gen = ca.CodeGenerator("lap_interval.c", {"with_header": False})
-    for f in funs.functions():
-        gen.add(f)
+def interval_sources(funs: IntervalFunctions) -> dict[str, str]:
+    """C sources of the interval Functions (CasADi's code generator), by library name: the
+    Lagrangian Hessian in ``lap_interval_hess``, the value, gradient and Jacobian in
+    ``lap_interval``, so that the two compile in parallel."""
     # the value's reverse derivative, found by the external as adj1_<name>: nlpsol builds (and
     # IPOPT's interface evaluates once, for the parameter multipliers) a gradient of its own
-    gen.add(funs.value.reverse(1))
+    parts = {"lap_interval": [funs.value, funs.grad, funs.jac, funs.value.reverse(1)],
+             "lap_interval_hess": [funs.hess]}
+    return {name: _source(name, functions) for name, functions in parts.items()}
+
+
+def _source(name: str, functions: list[ca.Function]) -> str:
+    gen = ca.CodeGenerator(f"{name}.c", {"with_header": False})
+    for f in functions:
+        gen.add(f)
     with tempfile.TemporaryDirectory(prefix="mphub-ocp-") as tmp:
         cwd = os.getcwd()
         try:
@@ -54,21 +67,27 @@ def interval_source(funs: IntervalFunctions) -> str:
             gen.generate()
         finally:
             os.chdir(cwd)
-        return (Path(tmp) / "lap_interval.c").read_text()
+        return (Path(tmp) / f"{name}.c").read_text()
 
 
 def compiled_interval_functions(funs: IntervalFunctions, progress=None) -> IntervalFunctions:
-    """``funs`` with its Functions replaced by compiled ones (compiled now unless cached)."""
-    source = interval_source(funs)
+    """``funs`` with its Functions replaced by compiled ones (compiled now, in parallel, unless
+    cached)."""
+    sources = interval_sources(funs)
     t0 = time.perf_counter()
     try:
-        path, _, built = compile_cached(source, "lap_interval", BUILD, folder=cache_dir())
+        with ThreadPoolExecutor(max_workers=len(sources)) as pool:
+            builds = dict(zip(sources, pool.map(
+                lambda item: compile_cached(item[1], item[0], BUILD, folder=cache_dir()), sources.items())))
     except CodegenError as exc:
         raise type(exc)(f"{exc}\n(or solve without compiling: compile=False, mphub lap --no-compile)") from None
-    if built and progress is not None:
-        progress({"stage": f"compiled the interval functions ({len(source) / 1e3:.0f} kB of C) "
-                           f"in {time.perf_counter() - t0:.1f} s into {path.parent}"})
-    return funs.replaced([ca.external(f.name(), str(path)) for f in funs.functions()])
+    if any(built for _, _, built in builds.values()) and progress is not None:
+        size = sum(len(text) for text in sources.values())
+        progress({"stage": f"compiled the interval functions ({size / 1e3:.0f} kB of C) "
+                           f"in {time.perf_counter() - t0:.1f} s into {cache_dir()}"})
+    library = {f.name(): str(builds["lap_interval_hess" if f is funs.hess else "lap_interval"][0])
+               for f in funs.functions()}
+    return funs.replaced([ca.external(f.name(), library[f.name()]) for f in funs.functions()])
 
 
 _M_TRIM_THRESHOLD, _M_TOP_PAD, _M_MMAP_THRESHOLD = -1, -2, -3

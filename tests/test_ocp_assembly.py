@@ -61,8 +61,9 @@ def test_compiled_interval_library_matches_the_sx_functions(tmp_path, monkeypatc
     monkeypatch.setenv("MPHUB_CACHE_DIR", str(tmp_path))
     ref, w, lam_g = _nlp(seed_car(), compile=False)
     got, _, _ = _nlp(seed_car(), compile=True)
-    libs = list((tmp_path / "ocp").glob("lap_interval-*.so"))
-    assert len(libs) == 1, "one library for the interval functions, in the cache folder"
+    libs = sorted((tmp_path / "ocp").glob("lap_interval*.so"))
+    assert [lib.name.split("-")[0] for lib in libs] == ["lap_interval", "lap_interval_hess"], \
+        "two libraries for the interval functions (compiled in parallel), in the cache folder"
     for name, args in (("grad_f", (w, ref["p"])), ("jac_g", (w, ref["p"])),
                        ("hess_lag", (w, ref["p"], 0.3, lam_g))):
         for a, b in zip(ref["derivatives"][name].call(list(args)), got["derivatives"][name].call(list(args))):
@@ -71,7 +72,7 @@ def test_compiled_interval_library_matches_the_sx_functions(tmp_path, monkeypatc
     # a grid of another size reuses the library: it depends on the model, not on the grid
     pb = LapProblem(ocp.default_track(), seed_car())
     RadauCollocation(step_m=2 * STEP_M, compile=True).build(pb)
-    assert list((tmp_path / "ocp").glob("lap_interval-*.so")) == libs
+    assert sorted((tmp_path / "ocp").glob("lap_interval*.so")) == libs
 
 
 def test_one_compiled_library_serves_another_power_limit(tmp_path, monkeypatch):
@@ -83,18 +84,18 @@ def test_one_compiled_library_serves_another_power_limit(tmp_path, monkeypatch):
     track = ocp.default_track()
     base, lower = tum_racecar(), tum_racecar().replace(P_max=150e3)
     method = RadauCollocation(step_m=STEP_M)
-    src = [compiled.interval_source(assembly.interval_functions(method._interval(LapProblem(track, c))[0]))
+    src = [compiled.interval_sources(assembly.interval_functions(method._interval(LapProblem(track, c))[0]))
            for c in (base, lower)]
     assert src[0] == src[1], "no car value may be baked into the interval functions"
     stages = []
     fast = ocp.solve_lap(track, base, step_m=20.0, progress=lambda e: stages.append(e.get("stage", "")))
     assert any(s.startswith("compiled the interval functions") for s in stages)
-    libs = sorted((tmp_path / "ocp").glob("lap_interval-*.so"))
-    assert len(libs) == 1
+    libs = sorted((tmp_path / "ocp").glob("lap_interval*.so"))
+    assert len(libs) == 2
     stages.clear()
     slow = ocp.solve_lap(track, lower, step_m=20.0, progress=lambda e: stages.append(e.get("stage", "")))
     assert not any(s.startswith("compiled") for s in stages), "a new P_max compiled again"
-    assert sorted((tmp_path / "ocp").glob("lap_interval-*.so")) == libs
+    assert sorted((tmp_path / "ocp").glob("lap_interval*.so")) == libs
     ref = ocp.solve_lap(track, lower, step_m=20.0, compile=False)
     assert fast.success and slow.success and ref.success
     assert slow.lap_time_s == pytest.approx(ref.lap_time_s, rel=1e-8)

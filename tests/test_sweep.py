@@ -183,7 +183,7 @@ def test_interval_library_is_compiled_once_per_machine_not_per_point(tmp_path):
             os.environ["MPHUB_CACHE_DIR"] = old
     assert df["converged"].all() and len(df) == 6
     assert df["compiled"].sum() == 1                      # two tracks start at once: one compiles
-    assert len(list((cache / "ocp").glob("lap_interval-*.so"))) == 1
+    assert len(list((cache / "ocp").glob("lap_interval*.so"))) == 2   # the two interval libraries
 
 
 def test_unconverged_points_are_recorded_and_retried_on_request(client, tmp_path, capsys):
