@@ -36,7 +36,8 @@ from mphub_sym.tyre import ellipse_radius, peak_slip_angle, smooth_headroom_frac
 from .track import Track, as_track, validate_track
 
 __all__ = ["STATE_NAMES", "CONTROL_NAMES", "LOAD_TRANSFER_MODES", "LapProblem", "LapStructure",
-           "time_per_distance", "body_state", "lap_model", "COS_FLOOR", "D_FLOOR_N", "HEADROOM_EPS", "LIFT_MARGIN"]
+           "time_per_distance", "body_state", "lap_model", "ellipse_share", "COS_FLOOR", "D_FLOOR_N", "HEADROOM_EPS",
+           "HEADROOM_FLOOR", "LIFT_MARGIN"]
 
 STATE_NAMES = ("vx", "vy", "r", "n", "xi")
 CONTROL_NAMES = ("delta", "F_drive", "F_brake")
@@ -46,6 +47,12 @@ HEADROOM_EPS = 1e-4
 (:func:`mphub_sym.tyre.smooth_headroom_fraction`): keeps its derivative finite at the Magic
 Formula's peak, inside the exact ellipse (by at most 0.3 % of the radius, near the peak), so that
 the time-domain car gives a solved lap's forces unchanged."""
+HEADROOM_FLOOR = 1e-6
+"""Floor of the headroom in :func:`ellipse_share` (a share of ``D``): the smooth headroom is 0 only
+at ``|Fy| = D`` exactly, where the floor admits ``|Fx| <= 1e-6 D`` instead of dividing by zero.
+Everywhere else the floor is inside the exact ellipse (the smooth headroom is below ``1e-6`` only
+where ``1 - (Fy/D)^2 < 1e-8``, and there the exact headroom ``sqrt(1 - (Fy/D)^2)`` is larger unless
+``1 - (Fy/D)^2 < 1e-12``)."""
 LIFT_MARGIN = 0.02
 """Every wheel keeps at least this share of a quarter of the car's weight, ``m g / 4``, on the
 ground (the wheel-lift rows of the lap-time problem): the lap never relies on a lifted wheel."""
@@ -135,6 +142,16 @@ def lap_model(load_transfer: str = "exact") -> ca.Function:
                        {"cse": True})
 
 
+def ellipse_share(fx, headroom):
+    """The share of a wheel's longitudinal headroom in use, ``fx / max(headroom, HEADROOM_FLOOR)``
+    (-): the friction ellipse ``|fx| <= headroom`` as one row in ``[-1, 1]`` instead of two
+    one-sided rows (half the ellipse's inequalities, and slacks, in IPOPT's KKT system; the same
+    feasible set but for :data:`HEADROOM_FLOOR`), for cars whose headroom stays positive
+    (``LapStructure.one_ellipse_row``). ``fx`` and ``headroom`` are :func:`lap_model`'s outputs of
+    the same names."""
+    return fx / ca.fmax(headroom, HEADROOM_FLOOR)
+
+
 @dataclass(frozen=True)
 class LapStructure:
     """The structural choices of the lap-time NLP: which constraint rows exist.
@@ -153,8 +170,15 @@ class LapStructure:
         their ``|Fy| <= D``.
     power_limit : a row ``F_drive / power_limited_force(vx) <= 1`` at every collocation point
         (``P_max`` finite).
-    rate_limits : which of the ``delta``, ``F_drive``, ``F_brake`` rate limits are finite (two rows
+    rate_limits : which of the ``delta``, ``F_drive``, ``F_brake`` rate limits are finite (one row
         each per interval).
+    one_ellipse_row : each friction ellipse as one row, :func:`ellipse_share` in ``[-1, 1]``,
+        where the ellipse's radius exceeds the tyre's peak force at every load
+        (``ellipse_load_sensitivity < 1`` and ``k_load > 0``), so that the headroom stays away
+        from 0 (above 0.06 for tum-racecar, whose wheel-lift rows keep ``Fz >= 59 N``); else as
+        the two rows ``fx -+ headroom``: at the peak the headroom vanishes, and the share's slope
+        would reach ``1 / HEADROOM_FLOOR`` (the seed car's default-circuit lap at 8 m took 1,195
+        iterations with one row).
     """
 
     load_transfer: str = "exact"
@@ -162,6 +186,7 @@ class LapStructure:
     front_fx: bool = False
     power_limit: bool = False
     rate_limits: tuple = (False, False, False)
+    one_ellipse_row: bool = False
 
     @classmethod
     def of(cls, car: CarParams, load_transfer: str = "exact", slip_limit: bool = True) -> "LapStructure":
@@ -170,7 +195,8 @@ class LapStructure:
                    front_fx=bool(car.drive_split_f > 0 or car.brake_split_f > 0 or car.c_roll > 0),
                    power_limit=bool(np.isfinite(car.P_max)),
                    rate_limits=tuple(bool(np.isfinite(r)) for r in
-                                     (car.delta_rate_max, car.F_drive_rate_max, car.F_brake_rate_max)))
+                                     (car.delta_rate_max, car.F_drive_rate_max, car.F_brake_rate_max)),
+                   one_ellipse_row=bool(car.ellipse_load_sensitivity < 1 and car.k_load > 0))
 
 
 @dataclass(frozen=True, eq=False)

@@ -20,7 +20,7 @@ from mphub_sym.aero import drag_force
 
 from mphub_sym.params import CarParams, ParamView
 
-from .problem import CONTROL_NAMES, LIFT_MARGIN, STATE_NAMES, LapProblem, LapStructure, lap_model
+from .problem import CONTROL_NAMES, LIFT_MARGIN, STATE_NAMES, LapProblem, LapStructure, ellipse_share, lap_model
 from . import assembly, compiled
 from .track import periodic_interp
 
@@ -278,6 +278,10 @@ class RadauCollocation:
             for i, wname in enumerate(_WHEELS):
                 if i < 2 and not structure.front_fx:
                     continue  # no front Fx: the Magic Formula alone keeps |Fy| <= D
+                if structure.one_ellipse_row:
+                    add(ellipse_share(out["fx"][i], out["headroom"][i]), -1.0, 1.0,
+                        f"friction ellipse {wname} (point {j})")
+                    continue
                 add(out["fx"][i] - out["headroom"][i], -np.inf, 0.0, f"friction ellipse {wname} drive (point {j})")
                 add(out["fx"][i] + out["headroom"][i], 0.0, np.inf, f"friction ellipse {wname} brake (point {j})")
             for i, wname in enumerate(_WHEELS):
@@ -288,9 +292,7 @@ class RadauCollocation:
         du = un - uk
         for i, nm in enumerate(CONTROL_NAMES):
             if structure.rate_limits[i]:
-                lim = rates[i] / Su[i] * dt
-                add(du[i] - lim, -np.inf, 0.0, f"rate {nm} (up)")
-                add(du[i] + lim, 0.0, np.inf, f"rate {nm} (down)")
+                add(du[i] * Su[i] / (rates[i] * dt), -1.0, 1.0, f"rate {nm}")
         obj = dt + self.regularisation_term(uk, du, h)
         f = ca.Function("lap_interval", [v, q], [obj, ca.vertcat(*g), dt], ["v", "q"], ["obj", "g", "dt"],
                         {"cse": True})

@@ -94,15 +94,23 @@ def test_interval_power_constraint_is_F_drive_vx_over_P_max(interval_rows):
         assert rows[f"power (point {j})"] == pytest.approx(0.43478260869565216, rel=REL)
 
 
-def test_interval_friction_ellipse_rows_are_fx_minus_and_plus_headroom(interval_rows):
-    """|fx| <= headroom as two rows per wheel: fx - headroom <= 0 (drive), fx + headroom >= 0 (brake)."""
+def test_interval_friction_ellipse_row_is_fx_over_headroom(interval_rows):
+    """|fx| <= headroom as one row per wheel in [-1, 1]: fx / headroom (the hand headroom is far
+    above the floor), e.g. -0.013 / 0.8423035574042382 on the front left."""
     rows, _, _ = interval_rows
     for i, wheel in enumerate(("FL", "FR", "RL", "RR")):
         for j in (1, 2):
-            assert rows[f"friction ellipse {wheel} drive (point {j})"] == pytest.approx(
-                HAND["fx"][i] - HAND["headroom"][i], rel=REL)
-            assert rows[f"friction ellipse {wheel} brake (point {j})"] == pytest.approx(
-                HAND["fx"][i] + HAND["headroom"][i], rel=REL)
+            assert rows[f"friction ellipse {wheel} (point {j})"] == pytest.approx(
+                HAND["fx"][i] / HAND["headroom"][i], rel=REL)
+
+
+def test_ellipse_share_floors_a_vanishing_headroom():
+    """At |Fy| = D the headroom is 0: the share divides by HEADROOM_FLOOR (1e-6), finite."""
+    from ocp.problem import HEADROOM_FLOOR, ellipse_share
+    assert float(ellipse_share(0.0, 0.0)) == 0.0
+    assert float(ellipse_share(-2e-6, 0.0)) == pytest.approx(-2.0, rel=1e-15)
+    assert float(ellipse_share(0.25, 0.5)) == pytest.approx(0.5, rel=1e-15)
+    assert HEADROOM_FLOOR == 1e-6
 
 
 def test_interval_peak_slip_rows_are_alpha_over_the_closed_form_peak(interval_rows):
@@ -124,8 +132,7 @@ def test_interval_collocation_and_rate_rows_follow_the_hand_dz_ds_at_each_interv
     ``-h dz/ds / Sz`` at that interval's curvature kappa_k: ``dt/ds(kappa) = 0.03887189316354864
     (1 - 1.5 kappa) / 0.97`` times ``[vx', vy', r', vx sin xi + vy cos xi]``, and
     ``dt/ds(kappa) r - kappa`` for xi. The interval lasts ``h dt/ds(kappa)`` (the quadrature weights
-    sum to 1), which scales the rate rows: ``-+ rate_max / S_u h dt/ds`` with the controls held
-    (1.75 rad/s, 140 kN/s, 400 kN/s)."""
+    sum to 1); with the controls held every rate row is 0."""
     rows, _, grid = interval_rows
     h, kappa, Sz, Su = grid["h"], grid["kappa"], grid["Sz"], grid["Su"]
     dt_ds = HAND["dt_ds"] * (1 - 1.5 * kappa) / 0.97
@@ -134,6 +141,44 @@ def test_interval_collocation_and_rate_rows_follow_the_hand_dz_ds_at_each_interv
     for i, name in enumerate(("vx", "vy", "r", "n", "xi")):
         for j in (1, 2):
             assert rows[f"collocation {name} (point {j})"] == pytest.approx(-h * expected[i] / Sz[i], rel=1e-11), name
+    for name in ("delta", "F_drive", "F_brake"):
+        assert np.all(rows[f"rate {name}"] == 0.0), name
+
+
+def test_interval_rate_rows_are_the_control_change_over_rate_max_and_the_intervals_time():
+    """One row per rate in [-1, 1]: ``(u_k+1 - u_k) / (rate_max h dt/ds(kappa_k))`` (TUM's 1.75
+    rad/s, 140 kN/s, 400 kN/s), the interval's time ``h dt/ds`` as in the collocation rows, with
+    the controls alternating by ``du = [0.01 rad, 500 N, 800 N]`` between intervals."""
+    problem = ocp.LapProblem(ocp.default_track(), tum_racecar())
+    transcription = RadauCollocation(step_m=20.0, compile=False)
+    nlp = transcription.build(problem)
+    Sz, Su, Sa = transcription.scales(problem)
+    d, N, h = transcription.degree, nlp["N"], nlp["h"]
+    du = np.array([0.01, 500.0, 800.0])
+    W = []
+    for k in range(N):
+        u = np.asarray(U) + (k % 2) * du
+        W.append(np.concatenate([np.asarray(Z) / Sz] * d + [u / Su] + [np.asarray(A_LT) / Sa] * d))
+    g = np.array(nlp["g_fun"](np.concatenate(W), nlp["p"])).ravel().reshape(N, -1)
+    kappa = problem.track.interval_curvature(nlp["s"], h)
+    dt = h * HAND["dt_ds"] * (1 - 1.5 * kappa) / 0.97
+    change = np.array([((k + 1) % N % 2) - (k % 2) for k in range(N)])     # +1, -1, ... (0 at an odd wrap)
     for i, (name, rate) in enumerate((("delta", 1.75), ("F_drive", 140e3), ("F_brake", 400e3))):
-        assert rows[f"rate {name} (up)"] == pytest.approx(-rate / Su[i] * h * dt_ds, rel=1e-11), name
-        assert rows[f"rate {name} (down)"] == pytest.approx(rate / Su[i] * h * dt_ds, rel=1e-11), name
+        got = g[:, nlp["names"].index(f"rate {name}")]
+        assert got == pytest.approx(change * du[i] / (rate * dt), rel=1e-11), name
+
+
+def test_the_ellipse_is_one_row_where_its_radius_exceeds_the_tyres_peak_force():
+    """tum-racecar's ellipse radius mu_eff(0) Fz exceeds its peak force mu_eff(Fz) Fz (k_load
+    0.25): one row per wheel. The seed car's radius is its peak force (sensitivity 1), where the
+    headroom vanishes at the peak: two rows, fx - headroom <= 0 and fx + headroom >= 0."""
+    from mphub_sym import seed_car
+    from ocp.problem import LapStructure
+    tum = tum_racecar()
+    assert LapStructure.of(tum).one_ellipse_row
+    for car in (seed_car(), tum.replace(ellipse_load_sensitivity=1.0), tum.replace(k_load=0.0)):
+        assert not LapStructure.of(car).one_ellipse_row
+    _, lbg, ubg, names = RadauCollocation().interval_function(LapStructure.of(seed_car()))
+    drive, brake = names.index("friction ellipse RL drive (point 1)"), names.index("friction ellipse RL brake (point 1)")
+    assert (lbg[drive], ubg[drive], lbg[brake], ubg[brake]) == (-np.inf, 0.0, 0.0, np.inf)
+    assert "friction ellipse RL (point 1)" not in names
