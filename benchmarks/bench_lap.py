@@ -4,13 +4,16 @@
     python3 benchmarks/bench_lap.py --refine              # berlin at 5, 3 and 2 m
     python3 benchmarks/bench_lap.py --all                 # every shipped circuit, cold
     python3 benchmarks/bench_lap.py --track default --car seed --repeat 3
+    python3 benchmarks/bench_lap.py --cold --repeat 3     # berlin cold (empty cache) and warm
 
 Each solve runs in its own process, so the wall time (and the process's CPU time, which a loaded
 machine does not inflate) includes Python start-up, imports, building
 (and, on a cache miss, compiling) the NLP, and the peak RSS is that solve's alone. The compiled
 interval functions are cached per model structure, whatever the grid (see ``ocp.compiled``);
-``--fresh-cache`` uses an empty cache folder to time a first run; ``--repeat K`` runs every solve
-K times and prints the medians (a shared machine is noisy). Tracks are the shipped circuits by
+``--fresh-cache`` gives every solve an empty cache folder of its own (a first run on a fresh
+machine: the compile is in the wall time); ``--cold`` times each solve twice, from an empty cache
+and then warm (the cache the first filled), and prints both; ``--repeat K`` runs every solve K
+times and prints the medians (a shared machine is noisy). Tracks are the shipped circuits by
 name (their manifests carry the loading options) or CSV files. Reference (TUM's own optimiser on
 berlin_2018, 3 m, same machine type): 85.86 s lap, 537 iterations, 180 s in IPOPT, 249 s wall,
 1.73 GB.
@@ -20,6 +23,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import shutil
 import statistics
 import subprocess
 import sys
@@ -47,22 +51,59 @@ def _single(track: str, car: str, step: float, repair: bool) -> None:
                       "s_per_iteration": res.solve_s / max(res.iterations, 1)}))
 
 
-def run(track: str, car: str, step: float, repair: bool, env: dict, repeat: int = 1) -> dict:
-    """One solve in a fresh process (``repeat`` times: the medians of the timings)."""
-    rows = []
+def _solve(track: str, car: str, step: float, repair: bool, env: dict) -> dict:
+    out = subprocess.run([sys.executable, __file__, "--single", track, car, str(step), str(int(repair))],
+                         capture_output=True, text=True, env=env, check=False)
+    lines = [ln for ln in out.stdout.splitlines() if ln.startswith("{")]
+    if out.returncode != 0 or not lines:
+        return {"track": Path(track).stem, "car": car, "step_m": step, "status": "crashed",
+                "error": out.stderr[-500:]}
+    return json.loads(lines[-1])
+
+
+def _fresh_cache_solves(track: str, car: str, step: float, repair: bool, env: dict, warm: bool) -> list[dict]:
+    """A solve in an empty cache folder of its own (removed after), then (``warm``) one more in
+    the cache it filled."""
+    folder = tempfile.mkdtemp(prefix="mphub-bench-cache-")
+    try:
+        env = {**env, "MPHUB_CACHE_DIR": folder}
+        rows = [_solve(track, car, step, repair, env)]
+        if warm and rows[0]["status"] != "crashed":
+            rows.append(_solve(track, car, step, repair, env))
+        return rows
+    finally:
+        shutil.rmtree(folder, ignore_errors=True)
+
+
+_TIMINGS = ("solve_s", "build_s", "wall_s", "cpu_s", "peak_rss_gb", "s_per_iteration")
+
+
+def run(track: str, car: str, step: float, repair: bool, env: dict, repeat: int = 1,
+        fresh_cache: bool = False, cold: bool = False) -> dict:
+    """One solve in a fresh process (``repeat`` times: the medians of the timings); with
+    ``fresh_cache`` or ``cold`` each in an empty cache, with ``cold`` also the warm solve after it
+    (its medians as ``warm_<timing>``)."""
+    rows, warm = [], []
     for _ in range(max(1, repeat)):
-        out = subprocess.run([sys.executable, __file__, "--single", track, car, str(step), str(int(repair))],
-                             capture_output=True, text=True, env=env, check=False)
-        lines = [ln for ln in out.stdout.splitlines() if ln.startswith("{")]
-        if out.returncode != 0 or not lines:
-            return {"track": Path(track).stem, "car": car, "step_m": step, "status": "crashed",
-                    "error": out.stderr[-500:]}
-        rows.append(json.loads(lines[-1]))
+        if fresh_cache or cold:
+            got = _fresh_cache_solves(track, car, step, repair, env, warm=cold)
+            rows.append(got[0])
+            warm += got[1:]
+        else:
+            rows.append(_solve(track, car, step, repair, env))
+        if rows[-1]["status"] == "crashed":
+            return rows[-1]
     row = dict(rows[0])
-    for key in ("solve_s", "build_s", "wall_s", "cpu_s", "peak_rss_gb", "s_per_iteration"):
+    for key in _TIMINGS:
         row[key] = statistics.median(r[key] for r in rows)
+        if warm:
+            row[f"warm_{key}"] = statistics.median(r[key] for r in warm)
     row["repeats"] = len(rows)
     row["solve_s_all"] = [r["solve_s"] for r in rows]
+    row["wall_s_all"] = [r["wall_s"] for r in rows]
+    if warm:
+        row["warm_wall_s_all"] = [r["wall_s"] for r in warm]
+        row["warm_lap_time_s"] = warm[0]["lap_time_s"]
     return row
 
 
@@ -80,7 +121,10 @@ def main() -> int:
                     help="load CSV tracks with allow_crossings and clip_inner_width (shipped circuits "
                          "carry their own options in their manifests)")
     ap.add_argument("--only", nargs="+", default=None, help="with --all: only these track names")
-    ap.add_argument("--fresh-cache", action="store_true", help="time first runs (empty compile cache)")
+    ap.add_argument("--fresh-cache", action="store_true",
+                    help="time first runs: every solve in an empty compile cache of its own")
+    ap.add_argument("--cold", action="store_true",
+                    help="every solve from an empty compile cache and then warm (both printed)")
     ap.add_argument("--json", default=None, help="also write the rows to this JSON file")
     ap.add_argument("--repeat", type=int, default=1, help="solves per row (medians of the timings)")
     args = ap.parse_args()
@@ -88,8 +132,6 @@ def main() -> int:
         _single(args.single[0], args.single[1], float(args.single[2]), args.single[3] == "1")
         return 0
     env = dict(os.environ)
-    if args.fresh_cache:
-        env["MPHUB_CACHE_DIR"] = tempfile.mkdtemp(prefix="mphub-bench-cache-")
     if args.all:
         from ocp.circuits import circuits
         tracks = list(circuits())
@@ -105,7 +147,7 @@ def main() -> int:
           f"{'wall s':>7s} {'CPU s':>7s} {'RSS GB':>7s}  status", flush=True)
     for tr in tracks:
         for st in steps:
-            r = run(tr, args.car, st, repair, env, args.repeat)
+            r = run(tr, args.car, st, repair, env, args.repeat, args.fresh_cache, args.cold)
             rows.append(r)
             if r["status"] == "crashed":
                 print(f"{r['track']:22s} {st:5.1f}  crashed: {r['error'][-200:]}", flush=True)
@@ -114,6 +156,10 @@ def main() -> int:
                   f"{r['solve_s']:8.1f} {r['build_s']:8.1f} {r['wall_s']:7.1f} {r['cpu_s']:7.1f} {r['peak_rss_gb']:7.2f}  "
                   f"{r['status']}",
                   flush=True)
+            if "warm_wall_s" in r:
+                print(f"{'  warm':22s} {st:5.1f} {r['n_intervals']:5d} {r['warm_lap_time_s']:9.3f} {'':5s} "
+                      f"{r['warm_solve_s']:8.1f} {r['warm_build_s']:8.1f} {r['warm_wall_s']:7.1f} "
+                      f"{r['warm_cpu_s']:7.1f} {r['warm_peak_rss_gb']:7.2f}", flush=True)
     ok = sum(r["status"] == "Solve_Succeeded" for r in rows)
     print(f"{ok}/{len(rows)} solved to IPOPT's optimal status")
     if args.json:

@@ -1,10 +1,11 @@
-"""Setup-sweep benchmark: laps per minute of a 16-point grid, a serial loop against Dask
+"""Setup-sweep benchmark: laps per minute of a 16-point (or 8-point) grid, a serial loop against Dask
 LocalClusters of 1 and 2 worker processes (same run, ratios printed), IPOPT iterations cold and
 warm-started, peak memory per worker.
 
     python3 benchmarks/bench_sweep.py                        # handling_track, 3 m, m x Cl 4 x 4
     python3 benchmarks/bench_sweep.py --track Spa --step 5 --repeat 1
     python3 benchmarks/bench_sweep.py --json bench_sweep.json
+    python3 benchmarks/bench_sweep.py --berlin --repeat 1      # tum-racecar, berlin_2018 3 m, 8 points
 
 Every configuration solves the same 16 points in the same warm-start order (the sweep's tree:
 each point from a solved neighbour, primal-dual on the same grid). The serial loop calls the
@@ -27,6 +28,9 @@ from pathlib import Path
 
 SPEC = {"car": "seed", "tracks": ["handling_track"], "step_m": 3.0,
         "vary": {"m": "1200:1500:4", "Cl": "0.8:1.4:4"}}
+BERLIN = {"car": "tum-racecar", "tracks": ["berlin_2018"], "step_m": 3.0,
+          "vary": {"m": "1150:1300:4", "Cl": "1.5:1.7:2"}}
+"""A realistic sweep (``--berlin``): tum-racecar on berlin_2018 at 3 m, mass x downforce 4 x 2."""
 
 
 def _peak_rss_gb() -> float:
@@ -59,13 +63,13 @@ def serial(plan, warm: bool) -> dict:
             "iterations": {k[1]: v for k, v in solved.items() if isinstance(k, tuple)}}
 
 
-def warm_up(track, step_m: float) -> float:
+def warm_up(track, step_m: float, car: str) -> float:
     """A zero-iteration solve: imports the solver, builds the model Functions and loads the
     compiled library in this process (what a fresh worker's first point pays); returns its s."""
     t0 = time.perf_counter()
     import ocp
-    from mphub_sym import seed_car
-    ocp.solve_lap(track, seed_car(), step_m=step_m, max_iter=0)
+    from mphub_sym.params import car_by_name
+    ocp.solve_lap(track, car_by_name(car), step_m=step_m, max_iter=0)
     return time.perf_counter() - t0
 
 
@@ -77,7 +81,7 @@ def on_cluster(spec, plan, workers: int) -> dict:
     with LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
                       dashboard_address="127.0.0.1:0") as cluster, Client(cluster) as client:
         start = time.perf_counter() - t0
-        first = client.run(warm_up, next(iter(plan.tracks.values())), float(plan.spec.step_m))
+        first = client.run(warm_up, next(iter(plan.tracks.values())), float(plan.spec.step_m), spec["car"])
         with tempfile.TemporaryDirectory(prefix="bench-sweep-") as tmp:
             t1 = time.perf_counter()
             df = ocp.sweep(spec, client, out=Path(tmp) / "out", plots=False)
@@ -91,15 +95,18 @@ def on_cluster(spec, plan, workers: int) -> dict:
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--track", default=SPEC["tracks"][0])
+    ap.add_argument("--track", default=None, help=f"default {SPEC['tracks'][0]} ({BERLIN['tracks'][0]} with --berlin)")
     ap.add_argument("--step", type=float, default=SPEC["step_m"])
+    ap.add_argument("--berlin", action="store_true",
+                    help="the realistic sweep: tum-racecar on berlin_2018, m x Cl 4 x 2 (8 points)")
     ap.add_argument("--repeat", type=int, default=3,
                     help="runs of each warm configuration, in rotated order (medians printed)")
     ap.add_argument("--json", default=None, help="also write the figures to this JSON file")
     args = ap.parse_args()
     import ocp
     from ocp.sweep_spec import plan as make_plan
-    spec = {**SPEC, "tracks": [args.track], "step_m": args.step}
+    base = BERLIN if args.berlin else SPEC
+    spec = {**base, "tracks": [args.track or base["tracks"][0]], "step_m": args.step}
     plan = make_plan(ocp.sweep_spec.spec_from_dict(spec))
     n = len(plan.points)
     print(f"{n} points on {args.track} at {args.step:g} m: {', '.join(f'{k} {v}' for k, v in spec['vary'].items())}")
