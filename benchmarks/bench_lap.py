@@ -9,7 +9,7 @@
 Each solve runs in its own process, so the wall time (and the process's CPU time, which a loaded
 machine does not inflate) includes Python start-up, imports, building
 (and, on a cache miss, compiling) the NLP, and the peak RSS is that solve's alone. The compiled
-interval functions are cached per model structure, whatever the grid (see ``ocp.compiled``);
+interval functions are cached per model structure, whatever the grid (see ``ocp.solver.compiled``);
 ``--fresh-cache`` gives every solve an empty cache folder of its own (a first run on a fresh
 machine: the compile is in the wall time); ``--cold`` times each solve twice, from an empty cache
 and then warm (the cache the first filled), and prints both; ``--repeat K`` runs every solve K
@@ -133,7 +133,7 @@ def main() -> int:
         return 0
     env = dict(os.environ)
     if args.all:
-        from ocp.circuits import circuits
+        from ocp.formats.circuits import circuits
         tracks = list(circuits())
     else:
         tracks = [args.track]

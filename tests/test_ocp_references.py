@@ -1,4 +1,4 @@
-"""Hand-derived references for the lap-time problem's relations (``ocp/problem.py`` and the
+"""Hand-derived references for the lap-time problem's relations (``ocp/solver/problem.py`` and the
 constraints the transcription builds from them).
 
 One state of TUM's car, worked out from the formulas alone (plain arithmetic, no call into the
@@ -13,20 +13,23 @@ import pytest
 
 import ocp
 from mphub_sym import tum_racecar
-from ocp.transcription import RadauCollocation
+from ocp.solver.transcription import RadauCollocation
 
 REL = 1e-12
 
 # TUM's car (tum_racecar): m = 1200 kg, Iz = 1200 kg m^2, a = 1.6, b = 1.4, h = 0.38 m, tracks 1.6 m,
 # tyres B = 10, C = 2.5, E = 1 (peak force D = Fz (1 - Fz / 30000)), ellipse radius mu (1 + k) Fz = Fz
 # (ellipse_load_sensitivity = 0), aero 0.75 v^2 drag, 1.2 v^2 downforce (37.5 % front), rear-wheel
-# drive, brakes 60 % front, rolling resistance 0.013 Fz, P_max = 230 kW.
+# drive, brakes on the rear here (CAR: so the front share of any net force is 0; its blend from the
+# drive to the brake split has its own hand test in test_references.py), rolling resistance 0.013 Fz,
+# P_max = 230 kW.
 # State: vx = 25, vy = 0.3 m/s, r = 0.35 rad/s, n = 1.5 m, xi = 0.05 rad on kappa = 0.02 1/m;
 # controls delta = 0.06 rad, F_drive = 4000 N, F_brake = 0; loads set by ax = 2, ay = 8 m/s^2.
 Z = [25.0, 0.3, 0.35, 1.5, 0.05]
 U = [0.06, 4000.0, 0.0]
 A_LT = [2.0, 8.0]
 KAPPA = 0.02
+CAR = tum_racecar().replace(brake_split_f=0.0)
 HAND = {
     # loads: axles 5493.6 + 281.2905 - 1200 * 2 * 0.38 / 3 (= 304) front, 6278.4 + 468.8175 + 304 rear,
     # 1140 N lateral transfer a side
@@ -65,7 +68,7 @@ def test_time_per_distance_at_an_offset_slipping_state_matches_hand_value():
 
 
 def test_lap_model_outputs_at_one_state_match_hand_values():
-    out = ocp.lap_model("exact")(z=Z, u=U, a_lt=A_LT, kappa=KAPPA, p=tum_racecar().vector())
+    out = ocp.lap_model("exact")(z=Z, u=U, a_lt=A_LT, kappa=KAPPA, p=CAR.vector())
     for key in ("dz_ds", "dt_ds", "grip2", "fx", "headroom", "alpha", "lt_residual", "a"):
         assert np.array(out[key]).ravel() == pytest.approx(np.atleast_1d(HAND[key]), rel=REL, abs=1e-15), key
 
@@ -74,7 +77,7 @@ def test_lap_model_outputs_at_one_state_match_hand_values():
 def interval_rows():
     """Every interval of the default track (20 m steps, TUM's car) at the hand state: the NLP's
     constraint rows by name, one column per interval (the collocation points all at the state)."""
-    problem = ocp.LapProblem(ocp.default_track(), tum_racecar())
+    problem = ocp.LapProblem(ocp.default_track(), CAR)
     transcription = RadauCollocation(step_m=20.0, compile=False)
     nlp = transcription.build(problem)
     Sz, Su, Sa = transcription.scales(problem)
@@ -106,7 +109,7 @@ def test_interval_friction_ellipse_row_is_fx_over_headroom(interval_rows):
 
 def test_ellipse_share_floors_a_vanishing_headroom():
     """At |Fy| = D the headroom is 0: the share divides by HEADROOM_FLOOR (1e-6), finite."""
-    from ocp.problem import HEADROOM_FLOOR, ellipse_share
+    from ocp.solver.problem import HEADROOM_FLOOR, ellipse_share
     assert float(ellipse_share(0.0, 0.0)) == 0.0
     assert float(ellipse_share(-2e-6, 0.0)) == pytest.approx(-2.0, rel=1e-15)
     assert float(ellipse_share(0.25, 0.5)) == pytest.approx(0.5, rel=1e-15)
@@ -173,7 +176,7 @@ def test_the_ellipse_is_one_row_where_its_radius_exceeds_the_tyres_peak_force():
     0.25): one row per wheel. The seed car's radius is its peak force (sensitivity 1), where the
     headroom vanishes at the peak: two rows, fx - headroom <= 0 and fx + headroom >= 0."""
     from mphub_sym import seed_car
-    from ocp.problem import LapStructure
+    from ocp.solver.problem import LapStructure
     tum = tum_racecar()
     assert LapStructure.of(tum).one_ellipse_row
     for car in (seed_car(), tum.replace(ellipse_load_sensitivity=1.0), tum.replace(k_load=0.0)):

@@ -9,7 +9,6 @@ measured agreement is 1e-7 to 1e-3, so the tests also hold a tolerance near it (
 """
 from __future__ import annotations
 
-import importlib
 import json
 
 import numpy as np
@@ -18,12 +17,13 @@ import pytest
 import ocp
 from mphub_sym import seed_car, tum_racecar
 from mphub_sym.tyre import peak_slip_angle, peak_slip_angle_derivatives
-from ocp.sensitivities import SCHEMA, sensitivities
+import ocp.studies.sensitivities as sens_mod
+from ocp.studies.sensitivities import SCHEMA, sensitivities
 
-sens_mod = importlib.import_module("ocp.sensitivities")      # the module (ocp.sensitivities is also the function)
-
-FD_REL = 1e-3
-"""Relative step of the finite differences."""
+FD_REL = 1e-4
+"""Relative step of the finite differences. (At 1e-3 the truncation error of the central
+difference reaches 3e-3 of dT/dm on the short lap, where the drive/brake split's blend through
+coasting bends the lap time; at 1e-4 and 1e-5 the difference agrees with dT/dm to 4e-6 and 1e-7.)"""
 FD_TOL = 1e-9
 """IPOPT tolerance of the base and the re-solved laps."""
 TIGHT_REL, TIGHT_PER_PERCENT_S = 2e-3, 1e-6
@@ -188,7 +188,7 @@ def test_mphub_lap_sensitivities_writes_the_files_and_prints_the_top_ten(tmp_pat
     assert csv_rows[0].startswith("parameter,kind,unit,value,dT_dp") and len(csv_rows) == 1 + len(doc["parameters"])
     summary = json.loads((out / "summary.json").read_text())
     assert summary["sensitivities"]["reliable"] is True
-    from ocp.output import LAP_FILES                            # the names a lap claims in its folder
+    from ocp.output.lap_files import LAP_FILES                            # the names a lap claims in its folder
     files = json.loads((out / ".mphub_manifest.json").read_text())["files"]
     assert "sensitivity_map.png" in files and set(files) <= set(LAP_FILES)
 

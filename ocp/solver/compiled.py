@@ -2,7 +2,7 @@
 MUMPS fast.
 
 CasADi generates C for one interval's value, Jacobian and Lagrangian-Hessian Functions
-(:mod:`ocp.assembly`); ``codegen.c_build`` compiles it at strict warnings into shared libraries in
+(:mod:`ocp.solver.assembly`); ``mphub_sym.c_build`` compiles it at strict warnings into shared libraries in
 the user cache folder (``$MPHUB_CACHE_DIR/ocp``), keyed by the SHA-256 of source, compiler and
 flags, written atomically, rebuilt when corrupt. CasADi loads them as ``external`` Functions,
 which the NLP maps over the intervals. The track, step and car parameters are inputs, so the
@@ -27,11 +27,11 @@ from pathlib import Path
 
 import casadi as ca
 
-from codegen.c_build import BuildOptions, CodegenError, cache_dir as codegen_cache_dir, compile_cached
+from mphub_sym.c_build import BuildOptions, CodegenError, cache_dir, compile_cached
 
 from .assembly import IntervalFunctions
 
-__all__ = ["cache_dir", "compiled_interval_functions", "keep_freed_memory", "single_blas_thread", "BUILD"]
+__all__ = ["library_folder", "compiled_interval_functions", "keep_freed_memory", "single_blas_thread", "BUILD"]
 
 BUILD = BuildOptions(opt="-O1", march=None, openmp=False, extra=("-Wno-unused-parameter",))
 """Compiler options of the interval libraries: portable target, IEEE semantics, strict warnings
@@ -39,10 +39,11 @@ BUILD = BuildOptions(opt="-O1", march=None, openmp=False, extra=("-Wno-unused-pa
 compiles in 0.6 of ``-O2``'s time; the solve is as fast (the evaluations are a few per cent of it)."""
 
 
-def cache_dir() -> Path:
-    """The folder of compiled interval libraries: ``ocp`` in ``codegen.c``'s cache folder
-    (``$MPHUB_CACHE_DIR``, else ``$XDG_CACHE_HOME/mphub-sym``, else ``~/.cache/mphub-sym``)."""
-    return codegen_cache_dir() / "ocp"
+def library_folder() -> Path:
+    """The folder of compiled interval libraries: ``ocp`` in the compile cache folder
+    (:func:`mphub_sym.c_build.cache_dir`: ``$MPHUB_CACHE_DIR``, else ``$XDG_CACHE_HOME/mphub-sym``,
+    else ``~/.cache/mphub-sym``)."""
+    return cache_dir() / "ocp"
 
 
 def interval_sources(funs: IntervalFunctions) -> dict[str, str]:
@@ -78,13 +79,13 @@ def compiled_interval_functions(funs: IntervalFunctions, progress=None) -> Inter
     try:
         with ThreadPoolExecutor(max_workers=len(sources)) as pool:
             builds = dict(zip(sources, pool.map(
-                lambda item: compile_cached(item[1], item[0], BUILD, folder=cache_dir()), sources.items())))
+                lambda item: compile_cached(item[1], item[0], BUILD, folder=library_folder()), sources.items())))
     except CodegenError as exc:
         raise type(exc)(f"{exc}\n(or solve without compiling: compile=False, mphub lap --no-compile)") from None
     if any(built for _, _, built in builds.values()) and progress is not None:
         size = sum(len(text) for text in sources.values())
         progress({"stage": f"compiled the interval functions ({size / 1e3:.0f} kB of C) "
-                           f"in {time.perf_counter() - t0:.1f} s into {cache_dir()}"})
+                           f"in {time.perf_counter() - t0:.1f} s into {library_folder()}"})
     library = {f.name(): str(builds["lap_interval_hess" if f is funs.hess else "lap_interval"][0])
                for f in funs.functions()}
     return funs.replaced([ca.external(f.name(), library[f.name()]) for f in funs.functions()])

@@ -18,7 +18,7 @@ actuator and powertrain layer (:mod:`mphub_sym.powertrain`).
 Every number of the problem (the car's parameters, its power, force and rate limits included, the
 track's curvature, the step) is an NLP parameter or a bound; what decides which constraint rows
 exist is named by :class:`LapStructure`, and problems of the same structure share one compiled
-interval library (:mod:`ocp.compiled`).
+interval library (:mod:`ocp.solver.compiled`).
 """
 from __future__ import annotations
 
@@ -33,11 +33,12 @@ from mphub_sym.params import CarParams
 from mphub_sym.powertrain import power_limited_force
 from mphub_sym.tyre import ellipse_radius, peak_slip_angle, smooth_headroom_fraction
 
-from .track import Track, as_track, validate_track
+from ..formats.circuits import as_track
+from ..formats.track import Track, validate_track
 
 __all__ = ["STATE_NAMES", "CONTROL_NAMES", "LOAD_TRANSFER_MODES", "LapProblem", "LapStructure",
-           "time_per_distance", "body_state", "lap_model", "ellipse_share", "COS_FLOOR", "D_FLOOR_N", "HEADROOM_EPS",
-           "HEADROOM_FLOOR", "LIFT_MARGIN"]
+           "time_per_distance", "body_state", "lap_model", "peak_slip_angles", "ellipse_share", "COS_FLOOR", "D_FLOOR_N",
+           "HEADROOM_EPS", "HEADROOM_FLOOR", "LIFT_MARGIN"]
 
 STATE_NAMES = ("vx", "vy", "r", "n", "xi")
 CONTROL_NAMES = ("delta", "F_drive", "F_brake")
@@ -152,6 +153,22 @@ def ellipse_share(fx, headroom):
     return fx / ca.fmax(headroom, HEADROOM_FLOOR)
 
 
+def peak_slip_angles(car: CarParams) -> np.ndarray:
+    """Slip angle (rad) of the Magic Formula's peak, front and rear axle: the lap-time problem keeps
+    the tyres at or below it (``|alpha| <= alpha_peak``), so the lateral force rises with slip over
+    the whole admissible range; beyond the peak the friction-ellipse model would hand out
+    longitudinal headroom while the lateral force barely drops (a drifting lap that the model, not
+    the tyre, allows). ``ValueError`` naming the axle for a curve without a peak."""
+    out = []
+    for axle, (B, C, E) in (("front", (car.B_f, car.C_f, car.E_f)), ("rear", (car.B_r, car.C_r, car.E_r))):
+        try:
+            out.append(peak_slip_angle(B, C, E))
+        except ValueError as exc:
+            raise ValueError(f"the {axle} tyre's {exc}; the lap-time problem keeps the tyres at or "
+                             f"below their peak (slip_limit), so it needs a curve with a peak") from None
+    return np.array(out)
+
+
 @dataclass(frozen=True)
 class LapStructure:
     """The structural choices of the lap-time NLP: which constraint rows exist.
@@ -250,20 +267,8 @@ class LapProblem:
         return np.array([-c.delta_max, 0.0, 0.0]), np.array([c.delta_max, c.F_drive_max, c.F_brake_max])
 
     def peak_slip_angles(self) -> np.ndarray:
-        """Slip angle (rad) of the Magic Formula's peak, front and rear axle: the tyres are kept
-        at or below it (``|alpha| <= alpha_peak``), so the lateral force rises with slip over the
-        whole admissible range; beyond the peak the friction-ellipse model would hand out
-        longitudinal headroom while the lateral force barely drops (a drifting lap that the
-        model, not the tyre, allows)."""
-        c = self.car
-        out = []
-        for axle, (B, C, E) in (("front", (c.B_f, c.C_f, c.E_f)), ("rear", (c.B_r, c.C_r, c.E_r))):
-            try:
-                out.append(peak_slip_angle(B, C, E))
-            except ValueError as exc:
-                raise ValueError(f"the {axle} tyre's {exc}; the lap-time problem keeps the tyres at or "
-                                 f"below their peak (slip_limit), so it needs a curve with a peak") from None
-        return np.array(out)
+        """:func:`peak_slip_angles` of the problem's car."""
+        return peak_slip_angles(self.car)
 
     def rate_limits(self) -> np.ndarray:
         """``[delta_rate_max, F_drive_rate_max, F_brake_rate_max]`` (rad/s, N/s, N/s; inf = none)."""
