@@ -158,7 +158,7 @@ MUTANTS = [
     Mutant("bridge bending moment x 1.02", "mphub_sym/bridge.py",
            "return pb.EI * sum(q[k]", "return 1.02 * pb.EI * sum(q[k]", BRIDGE_TESTS),
     Mutant("car on the bridge: downforce left out of the load", "mphub_sym/registry.py",
-           "return p.m * p.g + downforce(x[3], x[4], p.rho, p.Cl, p.A)", "return p.m * p.g", BRIDGE_TESTS),
+           "return p.m * p.g + car_downforce(x[3], x[4], p)", "return p.m * p.g", BRIDGE_TESTS),
     # ---- parameters
     Mutant("CarParams: v_min < v_max check disabled", "mphub_sym/params.py",
            "if self.v_min >= self.v_max:", "if False:", CAR_TESTS),
