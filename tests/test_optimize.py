@@ -92,9 +92,18 @@ def test_the_joint_nlps_own_lap_is_the_optimum_cars_lap_and_beats_the_start():
 
 
 def test_an_interrupted_search_keeps_its_best_point_and_a_rerun_continues_from_it(tmp_path):
-    calls = []
-    stop = lambda: calls.append(1) or len(calls) > 60      # inside the joint NLP (the start lap takes about 40)
-    opt = optimize_setup("rounded_rectangle", CAR, FREE, step_m=STEP, should_stop=stop)
+    """Stopped in the optimum car's own lap (after the joint NLP): the joint NLP's optimum is the best
+    point found, kept as unconverged, and a re-run starts from it. (Stopped inside the joint NLP,
+    the best point is the start car's: its lap is the least infeasible iterate.)"""
+    stages = []
+
+    def progress(info):
+        stages.append(str(info.get("stage", "")))
+
+    def stop():
+        return any(st.startswith("the optimum car's lap") for st in stages)
+
+    opt = optimize_setup("rounded_rectangle", CAR, FREE, step_m=STEP, should_stop=stop, progress=progress)
     assert opt.stopped and not opt.converged
     where = write_optimum(opt, tmp_path / "out", "tum-racecar", plots=False)
     assert where == tmp_path / "out" / "unconverged"
