@@ -1,8 +1,6 @@
 """Numbers made fit for JSON, which has no NaN or infinity."""
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
 __all__ = ["json_safe"]
@@ -17,6 +15,6 @@ def json_safe(obj):
         return [json_safe(v) for v in obj]
     if isinstance(obj, np.generic):
         obj = obj.item()
-    if isinstance(obj, float) and not math.isfinite(obj):
+    if isinstance(obj, float) and not np.isfinite(obj):
         return None
     return obj
