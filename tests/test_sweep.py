@@ -167,6 +167,31 @@ def test_2x2_grid_on_a_local_cluster_matches_separate_mphub_lap_runs(client, tmp
     assert again.attrs["sweep"]["solved"] == 0 and again.attrs["sweep"]["skipped"] == 4
 
 
+def test_a_callers_own_handler_of_the_event_topic_keeps_its_events_during_and_after_a_run(client):
+    """A Dask client takes one handler a topic; the sweep's watch of the ``all`` topic passes every
+    event on to the handler the caller had set, and gives the topic back to it afterwards."""
+    from ocp.studies.sweep.run import _ClusterWatch
+    seen = []
+
+    def wait_for(what, predicate):
+        deadline = time.monotonic() + 30
+        while not predicate():
+            assert time.monotonic() < deadline, f"no {what} in 30 s"
+            time.sleep(0.05)
+
+    client.subscribe_topic("all", lambda event: seen.append(event[1]))
+    try:
+        watch = _ClusterWatch(client)
+        client.log_event("all", {"action": "during"})
+        wait_for("event in the watch", lambda: any(m.get("action") == "during" for m in watch.events()))
+        wait_for("event for the caller", lambda: {"action": "during"} in seen)
+        watch.close()
+        client.log_event("all", {"action": "after"})
+        wait_for("event for the caller after the run", lambda: {"action": "after"} in seen)
+    finally:
+        client.unsubscribe_topic("all")
+
+
 def test_interval_library_is_compiled_once_per_machine_not_per_point(tmp_path):
     cache = tmp_path / "cache"
     old = os.environ.get("MPHUB_CACHE_DIR")

@@ -203,15 +203,23 @@ class _ClusterWatch:
     """The scheduler's ``all`` event topic for the length of a run: ``add-worker`` and
     ``remove-worker`` (with the tasks the worker was processing, and whether its leaving was
     ``expected``: retired or closed, not lost). The client's event loop delivers the events; the
-    run's loop takes them with :meth:`events`. A handler of the client's own for that topic is
-    replaced while the run lasts."""
+    run's loop takes them with :meth:`events`. A client takes one handler a topic: a handler of the
+    caller's own for that topic goes on receiving every event while the run lasts and is the
+    topic's handler again after it."""
 
     TOPIC = "all"
 
     def __init__(self, client) -> None:
         self.client = client
         self._queue: queue.SimpleQueue = queue.SimpleQueue()
-        client.subscribe_topic(self.TOPIC, self._queue.put)
+        # distributed has no public getter for a topic's handler
+        self._callers = getattr(client, "_event_handlers", {}).get(self.TOPIC)
+        client.subscribe_topic(self.TOPIC, self._deliver)
+
+    def _deliver(self, event) -> None:
+        self._queue.put(event)
+        if self._callers is not None:
+            self._callers(event)
 
     def events(self) -> list[dict]:
         """The event messages delivered since the last call, oldest first."""
@@ -226,7 +234,10 @@ class _ClusterWatch:
 
     def close(self) -> None:
         try:
-            self.client.unsubscribe_topic(self.TOPIC)
+            if self._callers is not None:
+                self.client.subscribe_topic(self.TOPIC, self._callers)
+            else:
+                self.client.unsubscribe_topic(self.TOPIC)
         except Exception:   # no scheduler to tell, or the client closed
             pass
 
