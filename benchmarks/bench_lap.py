@@ -5,6 +5,7 @@
     python3 benchmarks/bench_lap.py --all                 # every shipped circuit, cold
     python3 benchmarks/bench_lap.py --track default --car seed --repeat 3
     python3 benchmarks/bench_lap.py --cold --repeat 3     # berlin cold (empty cache) and warm
+    python3 benchmarks/bench_lap.py --all --ipopt fast_step_computation=no   # an IPOPT option against the default
 
 Each solve runs in its own process, so the wall time (and the process's CPU time, which a loaded
 machine does not inflate) includes Python start-up, imports, building
@@ -13,7 +14,9 @@ interval functions are cached per model structure, whatever the grid (see ``ocp.
 ``--fresh-cache`` gives every solve an empty cache folder of its own (a first run on a fresh
 machine: the compile is in the wall time); ``--cold`` times each solve twice, from an empty cache
 and then warm (the cache the first filled), and prints both; ``--repeat K`` runs every solve K
-times and prints the medians (a shared machine is noisy). Tracks are the shipped circuits by
+times and prints the medians (a shared machine is noisy); ``--ipopt KEY=VALUE`` solves every row
+a second time with that IPOPT option and prints the iterations, the lap's change and the ratio of
+the CPU times. Tracks are the shipped circuits by
 name (their manifests carry the loading options) or CSV files. Reference (TUM's own optimiser on
 berlin_2018, 3 m, same machine type): 85.86 s lap, 537 iterations, 180 s in IPOPT, 249 s wall,
 1.73 GB.
@@ -39,7 +42,8 @@ def _single(track: str, car: str, step: float, repair: bool) -> None:
     from mphub_sym.params import car_by_name
     # None keeps a shipped circuit's manifest options; --repair forces them on (CSV files)
     tr = ocp.load_track(track, allow_crossings=repair or None, clip_inner_width=repair or None)
-    res = ocp.solve_lap(tr, car_by_name(car), step_m=step, car_name=car)
+    options = json.loads(os.environ.get("MPHUB_BENCH_IPOPT", "{}"))
+    res = ocp.solve_lap(tr, car_by_name(car), step_m=step, car_name=car, ipopt_options=options or None)
     wall = time.perf_counter() - t0
     usage = resource.getrusage(resource.RUSAGE_SELF)
     rss = usage.ru_maxrss / 1024 ** 2  # kB -> GB
@@ -107,6 +111,18 @@ def run(track: str, car: str, step: float, repair: bool, env: dict, repeat: int 
     return row
 
 
+def _ipopt(pairs: list[str]) -> dict:
+    """``KEY=VALUE`` pairs as ``ipopt.KEY`` options (numbers as numbers)."""
+    out = {}
+    for pair in pairs:
+        key, _, value = pair.partition("=")
+        try:
+            out[f"ipopt.{key}"] = float(value) if "." in value or "e" in value.lower() else int(value)
+        except ValueError:
+            out[f"ipopt.{key}"] = value
+    return out
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--single", nargs=4, metavar=("TRACK", "CAR", "STEP", "REPAIR"), help=argparse.SUPPRESS)
@@ -127,6 +143,8 @@ def main() -> int:
                     help="every solve from an empty compile cache and then warm (both printed)")
     ap.add_argument("--json", default=None, help="also write the rows to this JSON file")
     ap.add_argument("--repeat", type=int, default=1, help="solves per row (medians of the timings)")
+    ap.add_argument("--ipopt", nargs="+", default=None, metavar="KEY=VALUE",
+                    help="also solve every row with these IPOPT options and compare")
     args = ap.parse_args()
     if args.single:
         _single(args.single[0], args.single[1], float(args.single[2]), args.single[3] == "1")
@@ -156,6 +174,18 @@ def main() -> int:
                   f"{r['solve_s']:8.1f} {r['build_s']:8.1f} {r['wall_s']:7.1f} {r['cpu_s']:7.1f} {r['peak_rss_gb']:7.2f}  "
                   f"{r['status']}",
                   flush=True)
+            if args.ipopt:
+                other = run(tr, args.car, st, repair, {**env, "MPHUB_BENCH_IPOPT": json.dumps(_ipopt(args.ipopt))},
+                            args.repeat, args.fresh_cache, args.cold)
+                r["with_options"] = other
+                if other["status"] == "crashed":
+                    print(f"{'  with ' + ' '.join(args.ipopt):22s} crashed: {other['error'][-200:]}", flush=True)
+                else:
+                    print(f"{'  with options':22s} {st:5.1f} {other['n_intervals']:5d} {other['lap_time_s']:9.3f} "
+                          f"{other['iterations']:5d} {other['solve_s']:8.1f} {other['build_s']:8.1f} "
+                          f"{other['wall_s']:7.1f} {other['cpu_s']:7.1f} {other['peak_rss_gb']:7.2f}  {other['status']}"
+                          f"  (lap {other['lap_time_s'] - r['lap_time_s']:+.1e} s, CPU x {other['cpu_s'] / r['cpu_s']:.2f})",
+                          flush=True)
             if "warm_wall_s" in r:
                 print(f"{'  warm':22s} {st:5.1f} {r['n_intervals']:5d} {r['warm_lap_time_s']:9.3f} {'':5s} "
                       f"{r['warm_solve_s']:8.1f} {r['warm_build_s']:8.1f} {r['warm_wall_s']:7.1f} "

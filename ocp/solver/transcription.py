@@ -475,6 +475,7 @@ class RadauCollocation:
                        should_stop, lap_time)
         opts = {"ipopt.tol": self.tol, "ipopt.max_iter": self.max_iter, "ipopt.print_level": 0,
                 "ipopt.linear_solver": "mumps", "ipopt.mu_strategy": "adaptive",
+                "ipopt.fast_step_computation": "yes",   # no residual check of MUMPS's solves: same iterates
                 "print_time": False, "ipopt.sb": "yes", "iteration_callback": cb}
         if warm_start is not None:
             opts["ipopt.mu_init"] = 1e-6 if same_grid else 1e-3
