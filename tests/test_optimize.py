@@ -1,6 +1,7 @@
 """``mphub optimize`` and ``ocp.optimize_setup``: free setup parameters as decision variables."""
 import json
 
+import casadi as ca
 import numpy as np
 import pytest
 
@@ -113,8 +114,115 @@ def test_an_interrupted_search_keeps_its_best_point_and_a_rerun_continues_from_i
     assert resume_point(tmp_path / "out", ["wing"]) is None  # another set of free parameters starts afresh
 
 
+# --- one NLP over several tracks ------------------------------------------------------------------
+def _scipy(m) -> "sp.csc_matrix":
+    import scipy.sparse as sp
+    m = ca.DM(m)
+    r, c = m.sparsity().get_triplet()
+    return sp.csc_matrix((np.array(m.nonzeros()), (r, c)), shape=m.shape)
+
+
+def test_the_joint_nlp_is_the_weighted_sum_of_the_tracks_own_lap_nlps():
+    """Reference: each track's own setup NLP (its objective, gradient, constraint Jacobian and
+    Lagrangian Hessian at its part of the point), weighted and placed by hand (numpy and scipy)
+    onto ``[w_1, w_2, y]``: the joint NLP's objective is ``sum c_i f_i``, its gradient and Hessian
+    the weighted sums, its Jacobian the tracks' stacked, ``y`` shared by both."""
+    import scipy.sparse as sp
+
+    from ocp.solver.problem import LapProblem
+    from ocp.studies.optimize import SetupCollocation
+    from ocp.studies.optimize_tracks import joint_nlp
+    names = ms.CarParams.names()
+    free = tuple((names.index(n), lo, hi) for n, (lo, hi) in FREE.items())
+    method = SetupCollocation(step_m=16.0, free=free, start=(0.5, 0.5))
+    problems = [LapProblem(ocp.load_track(t), CAR) for t in ("rounded_rectangle", "handling_track")]
+    parts = [method.build(p) for p in problems]
+    c, y = [1.0, 3.0], np.array([0.3, 0.7])
+    joint = joint_nlp(parts, c, 2)
+    rng = np.random.default_rng(22)
+    own = [np.concatenate([method.initial_guess(p, part)[:-2], y]) for p, part in zip(problems, parts)]
+    w = np.concatenate([v[:-2] for v in own] + [y])
+    n1, n = own[0].size - 2, w.size
+    lam = [rng.normal(size=part["lbg"].size) for part in parts]
+    cols = [np.r_[0:n1, n - 2:n], np.r_[n1:n - 2, n - 2:n]]           # where each track's [w_i, y] sits
+
+    f_ref, grad_ref, H_ref, J_rows = 0.0, np.zeros(n), sp.csc_matrix((n, n)), []
+    for part, ci, v, col, lg in zip(parts, c, own, cols, lam):
+        d = part["derivatives"]
+        fi, gi = d["grad_f"](v, part["p"])
+        f_ref += ci * float(fi)
+        np.add.at(grad_ref, col, ci * np.array(gi).ravel())
+        P = sp.csc_matrix((np.ones(col.size), (np.arange(col.size), col)), shape=(col.size, n))
+        J_rows.append(_scipy(d["jac_g"](v, part["p"])[1]) @ P)
+        H_ref = H_ref + P.T @ _scipy(d["hess_lag"](v, part["p"], ci, lg)) @ P
+    jd = joint["derivatives"]
+    f, grad = jd["grad_f"](w, joint["p"])
+    assert float(f) == pytest.approx(f_ref, rel=1e-13)
+    value = ca.Function("f", [joint["nlp"]["x"], joint["nlp"]["p"]], [joint["nlp"]["f"]])   # IPOPT's f
+    assert float(value(w, joint["p"])) == pytest.approx(f_ref, rel=1e-13)
+    assert np.allclose(np.array(grad).ravel(), grad_ref, rtol=1e-13, atol=1e-13)
+    J = _scipy(jd["jac_g"](w, joint["p"])[1])
+    assert abs(J - sp.vstack(J_rows)).max() <= 1e-12 * abs(J).max()
+    H = _scipy(jd["hess_lag"](w, joint["p"], 1.0, np.concatenate(lam)))
+    assert abs(H - H_ref).max() <= 1e-12 * abs(H_ref).max()
+    assert sp.tril(H, -1).nnz == 0                                     # IPOPT's upper triangle
+    assert f_ref != pytest.approx(sum(float(part["derivatives"]["grad_f"](v, part["p"])[0])
+                                      for part, v in zip(parts, own)))  # the weights matter here
+
+
+def test_stopped_inside_the_joint_nlp_of_two_tracks_the_start_car_is_the_best_point_kept(tmp_path):
+    """Stopped after a few iterations of the two-track joint NLP: its least infeasible iterate is
+    the start (the start cars' converged laps), so the point kept is the start car's, written as
+    unconverged, and a re-run starts from it; no optimum lap is claimed."""
+    iterations = []
+
+    def progress(info):
+        if "objective" in info:
+            iterations.append(info["iteration"])
+
+    def stop():
+        return len(iterations) >= 3
+
+    opt = optimize_setup(["rounded_rectangle", "handling_track"], CAR, FREE, weights=[1.0, 3.0], step_m=16.0,
+                         should_stop=stop, progress=progress)
+    assert opt.method == "joint" and opt.stopped and not opt.converged
+    assert {n: v["optimum"] for n, v in opt.free.items()} == {n: getattr(CAR, n) for n in FREE}
+    assert all(t["lap_time_s_optimum"] is None and t["lap_time_s_start"] is not None for t in opt.tracks)
+    where = write_optimum(opt, tmp_path / "out", "tum-racecar", plots=False)
+    assert where == tmp_path / "out" / "unconverged"
+    assert resume_point(tmp_path / "out", list(FREE)) == {n: getattr(CAR, n) for n in FREE}
+
+
+AGREE = {"tracks": ["default", "rounded_rectangle"], "weights": [1.0, 3.0], "step": 16.0}
+"""Two circuits that pull the wing apart (the default circuit's best wing alone is about 0.65,
+the rounded rectangle's the bound 1), weighted 1 and 3: ignoring a weight moves the wing by
+about 0.06."""
+
+
+@pytest.mark.slow
+def test_the_joint_and_the_outer_method_agree_on_two_tracks():
+    """Two methods, one answer: the joint NLP over both laps and L-BFGS-B on the exact
+    sensitivities reach the same weighted objective (2e-3 s) and the same free values (within
+    1 % of each box); the joint objective is the weighted sum of the optimum car's separate laps."""
+    a = AGREE
+    joint = optimize_setup(a["tracks"], CAR, FREE, weights=a["weights"], step_m=a["step"], method="joint")
+    outer = optimize_setup(a["tracks"], CAR, FREE, weights=a["weights"], step_m=a["step"], method="outer")
+    assert joint.converged and outer.converged and (joint.method, outer.method) == ("joint", "outer")
+    assert abs(joint.objective_s - outer.objective_s) <= 2e-3
+    for name, (lo, hi) in FREE.items():
+        assert abs(joint.free[name]["optimum"] - outer.free[name]["optimum"]) <= 0.01 * (hi - lo), name
+    laps = [ocp.solve_lap(t, joint.car, step_m=a["step"]).lap_time_s for t in a["tracks"]]
+    assert joint.objective_s == pytest.approx(float(np.dot(a["weights"], laps)), abs=2e-3)
+
+
 # --- the checks of the optimum on two short circuits (a 5 x 5 sweep each: slow) -------------------
-TRACKS = ["rounded_rectangle", "default"]
+STEPS = {"rounded_rectangle": STEP, "default": 16.0}
+"""The circuits of the checks and their steps (the default circuit at 16 m keeps its 5 x 5 sweep to
+about a minute)."""
+TRACKS = list(STEPS)
+KINKED = {"brake_split_f"}
+"""Parameters at whose optimum the lap time has a kink: the brake split at which the front and the
+rear brakes reach their friction limits together (test_the_brake_split_optimum_is_a_kink)."""
 
 
 def _sweep(track):
@@ -122,7 +230,7 @@ def _sweep(track):
     prev, times = None, []
     for w in np.linspace(*FREE["wing"], 5):
         for b in np.linspace(*FREE["brake_split_f"], 5):
-            prev = ocp.solve_lap(track, CAR.replace(wing=w, brake_split_f=b), step_m=STEP, warm_start=prev)
+            prev = ocp.solve_lap(track, CAR.replace(wing=w, brake_split_f=b), step_m=STEPS[track], warm_start=prev)
             assert prev.success
             times.append(prev.lap_time_s)
     return np.array(times)
@@ -131,7 +239,8 @@ def _sweep(track):
 @pytest.fixture(scope="module", params=TRACKS)
 def optima(request):
     starts = [None, {"wing": 0.1, "brake_split_f": 0.75}, {"wing": 0.9, "brake_split_f": 0.45}]
-    return request.param, [optimize_setup(request.param, CAR, FREE, step_m=STEP, start=s) for s in starts]
+    return request.param, [optimize_setup(request.param, CAR, FREE, step_m=STEPS[request.param], start=s)
+                           for s in starts]
 
 
 @pytest.mark.slow
@@ -148,27 +257,68 @@ def test_three_starts_reach_the_same_lap_time(optima):
     assert all(o.converged for o in opts) and max(times) - min(times) <= 2e-3, times
 
 
+def _slopes(track, opt, name, share):
+    """``dT/dp`` (s per unit) of plain laps at the optimum with ``name`` moved by ``-+share`` of its
+    box."""
+    from ocp.studies.sensitivities import sensitivities
+    v = opt.free[name]
+    out = []
+    for sign in (-1, 1):
+        car = opt.car.replace(**{name: v["optimum"] + sign * share * (v["hi"] - v["lo"])})
+        lap = ocp.solve_lap(track, car, step_m=STEPS[track], warm_start=opt.laps[0])
+        out.append(float(sensitivities(lap, params=[name]).dT_dp[0]))
+    return out
+
+
 @pytest.mark.slow
 def test_an_interior_optimum_has_no_slope_left(optima):
-    """Reference: a minimum inside its bounds is stationary, dT/dp (HI - LO) within 2e-3 s."""
-    _, opts = optima
+    """Reference: a minimum inside its bounds is stationary. Where the lap time is smooth there,
+    ``|dT/dp| (HI - LO) <= 2e-3 s`` (the issue's check); at a kink (``KINKED``) the one-sided
+    slopes a quarter of a per cent of the box either side bracket zero to the same 2e-3 s."""
+    track, opts = optima
     interior = 0
     for name, v in opts[0].free.items():
         span = v["hi"] - v["lo"]
-        if v["lo"] + 1e-3 * span < v["optimum"] < v["hi"] - 1e-3 * span:
-            interior += 1
+        if not v["lo"] + 1e-3 * span < v["optimum"] < v["hi"] - 1e-3 * span:
+            continue
+        interior += 1
+        if name in KINKED:
+            left, right = _slopes(track, opts[0], name, 2.5e-3)
+            assert left * span <= 2e-3 and right * span >= -2e-3, (name, left, right)
+        else:
             assert abs(v["dT_dp"]) * span <= 2e-3, (name, v)
     assert interior >= 1
 
 
 @pytest.mark.slow
-def test_the_outer_method_on_two_tracks_agrees_with_the_weighted_joint_laps():
-    """Two tracks under L-BFGS-B on the exact sensitivities; one track's outer optimum agrees with
-    the joint NLP's (two methods, one answer)."""
+def test_the_brake_split_optimum_is_a_kink(optima):
+    """Why the brake split gets the one-sided check: 5 % of its box either side of the optimum,
+    the lap time's slopes have opposite signs and each is far from zero (front-limited braking on
+    one side, rear-limited on the other)."""
+    track, opts = optima
+    left, right = _slopes(track, opts[0], "brake_split_f", 0.05)
+    span = FREE["brake_split_f"][1] - FREE["brake_split_f"][0]
+    assert left * span < -1e-2 and right * span > 1e-2, (left, right)
+
+
+@pytest.mark.parametrize("track", ["default"])
+def test_separate_mphub_lap_runs_of_car_toml_reproduce_the_optimum_on_the_second_circuit(track, tmp_path):
+    out = tmp_path / "opt"
+    step = str(STEPS[track])
+    assert main(["optimize", "--track", track, "--car", "tum-racecar", "--step", step, "--quiet", "--no-plots",
+                 "--out", str(out)] + [a for n, (lo, hi) in FREE.items() for a in ("--free", f"{n}={lo}:{hi}")]) == 0
+    doc = json.loads((out / "optimize.json").read_text())
+    assert main(["lap", "--track", track, "--car", str(out / "car.toml"), "--step", step, "--quiet", "--no-plots",
+                 "--out", str(tmp_path / "lap")]) == 0
+    lap = json.loads((tmp_path / "lap" / "summary.json").read_text())["lap_time_s"]
+    assert lap == pytest.approx(doc["tracks"][0]["lap_time_s_optimum"], abs=2e-3)
+    assert lap < doc["tracks"][0]["lap_time_s_start"] - 5e-3      # the car file is the optimum, not the start
+
+
+@pytest.mark.slow
+def test_the_outer_method_on_one_track_agrees_with_the_joint_nlp():
+    """One track: L-BFGS-B on the exact sensitivities and the joint NLP agree (2e-3 s)."""
     joint = optimize_setup("rounded_rectangle", CAR, FREE, step_m=STEP)
     outer = optimize_setup("rounded_rectangle", CAR, FREE, step_m=STEP, method="outer")
-    assert outer.converged and abs(outer.objective_s - joint.objective_s) <= 2e-3
-    both = optimize_setup(TRACKS, CAR, FREE, weights=[2.0, 1.0], step_m=STEP)
-    assert both.method == "outer" and both.converged
-    laps = [ocp.solve_lap(t, both.car, step_m=STEP).lap_time_s for t in TRACKS]
-    assert both.objective_s == pytest.approx(2 * laps[0] + laps[1], abs=2e-3)
+    assert (joint.method, outer.method) == ("joint", "outer") and outer.converged
+    assert abs(outer.objective_s - joint.objective_s) <= 2e-3

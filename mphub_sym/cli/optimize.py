@@ -1,10 +1,10 @@
 """``mphub optimize``: the setup with the least (weighted) lap time on one or several tracks.
 
 ``--free NAME=LO:HI`` (repeated) names the setup fields to optimise within their bounds (``wing``
-for the level of the car's aero map). One track: the free parameters are variables of the lap
-NLP itself, one solve. Several tracks: an outer L-BFGS-B on the weighted sum of lap times with
-the exact sensitivities as gradient, each track's lap warm-started from its previous one (on
-``--workers`` Dask processes, as ``mphub sweep`` does). Writes ``optimize.json``, ``car.toml`` (the
+for the level of the car's aero map). ``--method joint`` (the default where it can): the free
+parameters are variables of one NLP holding every track's lap, one solve. ``--method outer``: an
+L-BFGS-B on the weighted sum of lap times with the exact sensitivities as gradient, each track's
+lap warm-started from its previous one (on ``--workers`` Dask processes, as ``mphub sweep`` does). Writes ``optimize.json``, ``car.toml`` (the
 optimum car, usable as ``--car``), ``laps/TRACK/`` (each optimum racing line) and
 ``optimize_gain.png`` into ``--out`` as one set (``ocp.studies.optimize_output``).
 
@@ -39,10 +39,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_step_argument(parser, "--step")
     parser.add_argument("--out", default="optimize_out", help="output folder (default optimize_out)")
     parser.add_argument("--method", choices=("auto", "joint", "outer"), default="auto",
-                        help="joint: the parameters as NLP variables (one track); outer: L-BFGS-B on the exact "
-                             "sensitivities; auto (default): joint for one track where it can")
+                        help="joint: the parameters as variables of one NLP holding every track's lap; outer: "
+                             "L-BFGS-B on the exact sensitivities, a warm lap per track and step; auto (default): "
+                             "joint where every free parameter can be a variable")
     parser.add_argument("--workers", type=integer("--workers", 0, 256), default=0,
-                        help="Dask worker processes for the laps of several tracks (default 0: in this process)")
+                        help="Dask worker processes for the outer method's laps of several tracks (default 0: in "
+                             "this process)")
     parser.add_argument("--max-iter", type=integer("--max-iter", 1, 100_000), default=3000,
                         help="IPOPT iteration limit of each lap (default 3000)")
     parser.add_argument("--no-plots", action="store_true", help="skip optimize_gain.png")

@@ -24,7 +24,7 @@ from .problem import CONTROL_NAMES, LIFT_MARGIN, STATE_NAMES, LapProblem, LapStr
 from . import assembly, compiled
 from ..formats.track import periodic_interp
 
-__all__ = ["RadauCollocation", "NLPSolution", "collocation_matrices", "STATE_SCALES", "CONTROL_SCALES",
+__all__ = ["RadauCollocation", "NLPSolution", "IpoptRun", "collocation_matrices", "STATE_SCALES", "CONTROL_SCALES",
            "ACCEL_SCALES"]
 
 _WHEELS = ("FL", "FR", "RL", "RR")
@@ -114,6 +114,25 @@ class NLPSolution:
         state = dict(self.__dict__)
         state["live"] = None
         return state
+
+
+@dataclass
+class IpoptRun:
+    """What one IPOPT run returned (:meth:`RadauCollocation.run_ipopt`): the (best) point ``w``,
+    its multipliers (None for an earlier, less infeasible iterate), IPOPT's status, iterations,
+    the time inside IPOPT (``solve_s``) and building it (``build_s``), and whether ``should_stop``
+    ended it."""
+
+    w: np.ndarray
+    lam_x: np.ndarray | None
+    lam_g: np.ndarray | None
+    lam_p: np.ndarray | None
+    status: str
+    success: bool
+    iterations: int
+    solve_s: float
+    build_s: float
+    stopped: bool
 
 
 class _Progress(ca.Callback):
@@ -462,22 +481,39 @@ class RadauCollocation:
         if progress is not None:
             progress({"stage": f"built NLP: {nlp['N']} intervals, {nlp['lbx'].size} variables, "
                                f"{nlp['lbg'].size} constraints ({nlp['build_s']:.2f} s)"})
+        w0, duals = self.start_point(problem, nlp, warm_start)
+        run = self.run_ipopt(nlp, w0, duals, warm_start is not None, progress, should_stop, ipopt_options)
+        out = self.unpack(problem, nlp, run.w, run.status, run.success, run.iterations, run.solve_s, run.build_s)
+        out.lam_x, out.lam_g, out.lam_p = run.lam_x, run.lam_g, run.lam_p
+        out.live = {"funs": nlp["funs"], "index": nlp["index"], "names": nlp["names"]}
+        out.stopped = run.stopped
+        return out
+
+    def start_point(self, problem: LapProblem, nlp: dict, warm_start=None) -> tuple[np.ndarray, dict]:
+        """IPOPT's start ``(w0, duals)``: :meth:`initial_guess`, or, when ``warm_start`` solved the
+        same grid, its primal-dual point itself (``duals``: ``lam_x0``, ``lam_g0``; else empty)."""
         w0 = self.initial_guess(problem, nlp, warm_start)
         prev = getattr(warm_start, "nlp", None)
         same_grid = (prev is not None and prev.w is not None and prev.w.size == w0.size
                      and prev.lam_g is not None and prev.lam_g.size == nlp["lbg"].size)
-        duals = {}
-        if same_grid:  # same grid: the primal-dual point itself
-            w0 = np.clip(prev.w, nlp["lbx"], nlp["ubx"])
-            duals = {"lam_x0": prev.lam_x, "lam_g0": prev.lam_g}
+        if not same_grid:
+            return w0, {}
+        return np.clip(prev.w, nlp["lbx"], nlp["ubx"]), {"lam_x0": prev.lam_x, "lam_g0": prev.lam_g}
+
+    def run_ipopt(self, nlp: dict, w0, duals: dict, warm: bool, progress=None, should_stop=None,
+                  ipopt_options=None) -> "IpoptRun":
+        """IPOPT on a built NLP (``nlp``: :meth:`build`'s keys ``nlp``, ``derivatives``, ``dt_fun``,
+        ``g_fun``, ``p``, the bounds and ``build_s``) from ``w0`` (and ``duals``; ``warm``: a warm
+        start's barrier). On failure the least infeasible iterate is returned (without multipliers)
+        when it is less infeasible than IPOPT's last one."""
         lap_time = (lambda x: float(ca.sum1(nlp["dt_fun"](x, nlp["p"])))) if progress is not None else None
         cb = _Progress(nlp["lbx"].size, nlp["lbg"].size, nlp["lbx"], nlp["ubx"], nlp["lbg"], nlp["ubg"], progress,
                        should_stop, lap_time)
         opts = {"ipopt.tol": self.tol, "ipopt.max_iter": self.max_iter, "ipopt.print_level": 0,
                 "ipopt.linear_solver": "mumps", "ipopt.mu_strategy": "adaptive",
                 "print_time": False, "ipopt.sb": "yes", "iteration_callback": cb}
-        if warm_start is not None:
-            opts["ipopt.mu_init"] = 1e-6 if same_grid else 1e-3
+        if warm:
+            opts["ipopt.mu_init"] = 1e-6 if duals else 1e-3
             opts["ipopt.warm_start_init_point"] = "yes"
             opts["ipopt.warm_start_bound_push"] = 1e-6
             opts["ipopt.warm_start_mult_bound_push"] = 1e-6
@@ -493,31 +529,27 @@ class RadauCollocation:
         if cb.aborted:
             raise KeyboardInterrupt
         stats = solver.stats()
-        status = str(stats.get("return_status", "unknown"))
-        success = bool(stats.get("success", False))
-        w = np.array(sol["x"]).ravel()
-        lam = (np.array(sol["lam_x"]).ravel(), np.array(sol["lam_g"]).ravel())
-        lam_p = np.array(sol["lam_p"]).ravel()
-        if not success and cb.best is not None:
+        run = IpoptRun(w=np.array(sol["x"]).ravel(), lam_x=np.array(sol["lam_x"]).ravel(),
+                       lam_g=np.array(sol["lam_g"]).ravel(), lam_p=np.array(sol["lam_p"]).ravel(),
+                       status=str(stats.get("return_status", "unknown")), success=bool(stats.get("success", False)),
+                       iterations=int(stats.get("iter_count", cb.iteration)), solve_s=solve_s, build_s=build_s,
+                       stopped=cb.stopped)
+        if not run.success and cb.best is not None:
             # the best iterate: IPOPT's last one unless an earlier one was less infeasible (or the
             # last is not finite)
+            w = run.w
             g_last = np.array(nlp["g_fun"](w, nlp["p"])).ravel() if np.all(np.isfinite(w)) else None
             inf_last = (np.inf if g_last is None or not np.all(np.isfinite(g_last)) else
                         max(_violation(g_last, nlp["lbg"], nlp["ubg"]).max(initial=0.0),
                             _violation(w, nlp["lbx"], nlp["ubx"]).max(initial=0.0)))
             if cb.best_inf < inf_last:
-                w = cb.best
-                lam = (None, None)  # no multipliers of that iterate: warm starts use the primal only
-                lam_p = None
-        out = self._unpack(problem, nlp, w, status, success, int(stats.get("iter_count", cb.iteration)),
-                           solve_s, build_s)
-        out.lam_x, out.lam_g = lam
-        out.lam_p = lam_p
-        out.live = {"funs": nlp["funs"], "index": nlp["index"], "names": nlp["names"]}
-        out.stopped = cb.stopped
-        return out
+                # no multipliers of that iterate: warm starts use the primal only
+                run.w, run.lam_x, run.lam_g, run.lam_p = cb.best, None, None, None
+        return run
 
-    def _unpack(self, problem, nlp, w, status, success, iterations, solve_s, build_s) -> NLPSolution:
+    def unpack(self, problem, nlp, w, status, success, iterations, solve_s, build_s) -> NLPSolution:
+        """The :class:`NLPSolution` of the point ``w`` of the built NLP ``nlp`` (:meth:`build`), in SI
+        units, with its worst constraint violations; IPOPT's figures as given."""
         d = self.degree
         N, nw = nlp["N"], nlp["nw"]
         Sz, Su, Sa = self.scales(problem)

@@ -1,13 +1,16 @@
 """The setup that wins: free car parameters as decision variables of the minimum-lap-time problem.
 
-One track: the free parameters become NLP variables of the lap problem itself (scaled to
-``[0, 1]`` over their box) and one IPOPT solve finds the lap and the setup together
-(:class:`SetupCollocation`, the lap's collocation with the parameters moved from ``q`` into each
-interval's variables). The objective is the lap's (lap time plus the control regularisation).
-Several tracks (or a free parameter that enters the NLP as a variable bound, such as
-``F_brake_max``): an outer bound-constrained optimiser (scipy's L-BFGS-B) on the weighted sum of
-lap times, each lap solved warm-started from the track's previous lap and differentiated exactly
-by :func:`ocp.sensitivities` (the envelope theorem), so the gradient costs no extra solve.
+The joint method (the default): the free parameters become NLP variables of the lap problem
+itself (scaled to ``[0, 1]`` over their box; :class:`SetupCollocation`, the lap's collocation with
+the parameters moved from ``q`` into each interval's variables), and one IPOPT solve finds the
+laps and the setup together. One track is its own lap NLP; several tracks are one NLP holding
+every track's lap side by side, sharing the free variables, its objective the weighted sum of the
+laps' objectives (:mod:`ocp.studies.optimize_tracks`). The outer method (``method="outer"``, and
+the only one for a free parameter that enters the NLP as a variable bound, such as
+``F_brake_max``): a bound-constrained optimiser (scipy's L-BFGS-B) on the weighted sum of lap
+times, each lap solved warm-started from the track's previous lap and differentiated exactly by
+:func:`ocp.sensitivities` (the envelope theorem), so the gradient costs no extra solve.
+docs/optimize.md measures the two on two tracks.
 
 Either way, the optimum's laps are solved once more as plain laps of the optimum car (warm, a few
 iterations), so the reported lap times are those that ``mphub lap --car car.toml`` gives, and
@@ -170,8 +173,8 @@ class SetupOptimum:
     stopped: bool = False
     history: list = field(default_factory=list)
     joint_lap_time_s: float | None = None
-    """The joint NLP's own lap time at its optimum (one track, ``method="joint"``), before the
-    optimum car's plain lap re-solves it."""
+    """The joint NLP's own weighted sum of lap times at its optimum (``method="joint"``; one
+    track: its lap time), before the optimum car's plain laps re-solve it."""
 
     def as_json(self) -> dict:
         """The ``mphub.optimize/1`` document."""
@@ -205,15 +208,16 @@ def optimize_setup(tracks, car: CarParams, free: dict, weights=None, step_m: flo
     weights : one positive weight per track (default all 1): the objective is ``sum w_i T_i``.
     step_m : the laps' collocation step (m).
     start : ``{NAME: value}`` to start from (default: the car's values, clipped into the box).
-    method : ``"joint"`` (one track: the parameters as variables of the lap NLP, one solve),
-        ``"outer"`` (L-BFGS-B on the exact sensitivities) or ``"auto"`` (joint for one track
-        when every free parameter can be a variable, outer otherwise).
+    method : ``"joint"`` (the parameters as variables of one NLP holding every track's lap, one
+        solve), ``"outer"`` (L-BFGS-B on the exact sensitivities, each evaluation a warm lap per
+        track) or ``"auto"`` (joint when every free parameter can be a variable, outer otherwise).
     progress : callable receiving a dict per outer iteration (``iteration``, ``objective_s``,
         ``values``, ``elapsed_s``; per IPOPT iteration for the joint solve) and ``{"stage": text}``.
     should_stop : callable; when true the search stops and returns the best point found
         (``stopped`` True, ``converged`` False).
     client : a ``dask.distributed.Client`` on which the outer method solves each evaluation's
-        laps in parallel (one task per track); None solves them here, one after the other.
+        laps in parallel (one task per track); None solves them here, one after the other. The
+        joint method solves its one NLP here.
 
     Returns
     -------
@@ -233,11 +237,13 @@ def optimize_setup(tracks, car: CarParams, free: dict, weights=None, step_m: flo
     x0 = np.array([(start or {}).get(n, getattr(car, n)) for n in names], dtype=float)
     x0 = np.clip(x0, lo, hi)
     if method == "auto":
-        method = "joint" if len(tracks) == 1 and all(n in JOINT_PARAMETERS for n in names) else "outer"
+        method = "joint" if all(n in JOINT_PARAMETERS for n in names) else "outer"
     if method not in ("joint", "outer"):
         raise ValueError(f"method must be 'joint', 'outer' or 'auto', got {method!r}")
-    if method == "joint" and (len(tracks) != 1 or any(n not in JOINT_PARAMETERS for n in names)):
-        raise ValueError("the joint method takes one track and parameters that are not variable bounds")
+    if method == "joint" and any(n not in JOINT_PARAMETERS for n in names):
+        bound = next(n for n in names if n not in JOINT_PARAMETERS)
+        raise ValueError(f"the joint method cannot free {bound}: it enters the lap NLP as a variable bound "
+                         f"(use the outer method)")
     car0 = car.replace(**dict(zip(names, x0)))
     say = progress or (lambda info: None)
     say({"stage": f"start laps of the start car ({len(tracks)} track{'s' * (len(tracks) > 1)})"})
@@ -288,12 +294,13 @@ class _Search:
 
 def _joint(tracks, car0, names, lo, hi, x0, w, step_m, start_laps, say, should_stop, max_iter, outer_iterations,
            client):
-    """One track: the parameters as variables of its lap NLP, one IPOPT solve."""
-    track, first = tracks[0], start_laps[0]
+    """The parameters as variables of one NLP holding every track's lap (one IPOPT solve,
+    :func:`~ocp.studies.optimize_tracks.solve_tracks`), then the optimum car's plain laps."""
+    from ..solver.lap import racing_line_of
+    from .optimize_tracks import solve_tracks
     index = [CarParams.names().index(n) for n in names]
     y0 = (x0 - lo) / (hi - lo)
     method = SetupCollocation(step_m=step_m, max_iter=max_iter, free=tuple(zip(index, lo, hi)), start=tuple(y0))
-    problem = LapProblem(track, car0)
     history = []
 
     def report(info):
@@ -301,17 +308,21 @@ def _joint(tracks, car0, names, lo, hi, x0, w, step_m, start_laps, say, should_s
             history.append({"iteration": info["iteration"], "objective_s": info["objective"]})
         say(info)
 
-    warm = _joint_warm_start(first, y0) if first.nlp.lam_g is not None else first
-    say({"stage": f"joint NLP: {', '.join(names)} as variables of the {track.name} lap"})
-    sol = method.solve(problem, warm_start=warm, progress=report, should_stop=should_stop)
-    x = np.clip(method.values(sol.w), lo, hi)
+    warm = [_joint_warm_start(lap, y0) if lap.nlp.lam_g is not None else lap for lap in start_laps]
+    say({"stage": f"joint NLP: {', '.join(names)} as variables of the {', '.join(t.name for t in tracks)} "
+                  f"lap{'s' * (len(tracks) > 1)}"})
+    sols, run = solve_tracks(method, [LapProblem(tr, car0) for tr in tracks], w, warm, report, should_stop)
+    x = np.clip(method.values(run.w), lo, hi)
     best = car0.replace(**dict(zip(names, x.tolist())))
-    from ..solver.lap import racing_line_of
-    line = racing_line_of(LapProblem(track, best), replace(sol, w=sol.w[:-len(names)]))
-    say({"stage": "the optimum car's lap, warm"})
-    lap = solve_lap(track, best, step_m=step_m, max_iter=max_iter, should_stop=should_stop,
-                    warm_start=_plain_warm_start(sol, line, len(names)) if sol.lam_g is not None else line)
-    return _Search(x, sol.iterations, sol.success, sol.stopped or lap.stopped, history, [lap], float(sol.dt.sum()))
+    say({"stage": "the optimum car's lap" + "s" * (len(tracks) > 1) + ", warm"})
+    laps = []
+    for tr, sol in zip(tracks, sols):
+        line = racing_line_of(LapProblem(tr, best), replace(sol, w=sol.w[:-len(names)]))
+        laps.append(solve_lap(tr, best, step_m=step_m, max_iter=max_iter, should_stop=should_stop,
+                              warm_start=_plain_warm_start(sol, line, len(names)) if sol.lam_g is not None else line))
+    own = float(sum(wi * sol.dt.sum() for wi, sol in zip(w, sols)))
+    return _Search(x, run.iterations, run.success, run.stopped or any(lap.stopped for lap in laps), history, laps,
+                   own)
 
 
 def _solve_task(track, car, step_m, max_iter, warm, names):
@@ -331,7 +342,7 @@ def _projected(y, g):
 
 def _outer(tracks, car0, names, lo, hi, x0, w, step_m, start_laps, say, should_stop, max_iter, outer_iterations,
            client):
-    """Several tracks: L-BFGS-B on ``sum w_i T_i(p)`` with the exact sensitivities as gradient."""
+    """The outer method: L-BFGS-B on ``sum w_i T_i(p)`` with the exact sensitivities as gradient."""
     from scipy.optimize import minimize
 
     from .sensitivities import sensitivities
