@@ -316,9 +316,14 @@ def test_separate_mphub_lap_runs_of_car_toml_reproduce_the_optimum_on_the_second
 
 
 @pytest.mark.slow
-def test_the_outer_method_on_one_track_agrees_with_the_joint_nlp():
-    """One track: L-BFGS-B on the exact sensitivities and the joint NLP agree (2e-3 s)."""
+def test_the_outer_method_on_one_track_ends_at_the_joint_nlps_optimum():
+    """One track: L-BFGS-B's best point is the joint NLP's optimum (its lap to 2e-3 s, each free
+    value to 1 % of its box). The rounded rectangle's brake split optimum is a kink, where the
+    gradient is not zero, so the outer method's stationarity test may not call it converged."""
     joint = optimize_setup("rounded_rectangle", CAR, FREE, step_m=STEP)
     outer = optimize_setup("rounded_rectangle", CAR, FREE, step_m=STEP, method="outer")
-    assert (joint.method, outer.method) == ("joint", "outer") and outer.converged
-    assert abs(outer.objective_s - joint.objective_s) <= 2e-3
+    assert (joint.method, outer.method) == ("joint", "outer") and joint.converged
+    assert outer.laps[0].success
+    assert abs(outer.laps[0].lap_time_s - joint.objective_s) <= 2e-3
+    for name, (lo, hi) in FREE.items():
+        assert abs(joint.free[name]["optimum"] - outer.free[name]["optimum"]) <= 0.01 * (hi - lo), name
