@@ -327,3 +327,33 @@ def test_the_outer_method_on_one_track_ends_at_the_joint_nlps_optimum():
     assert abs(outer.laps[0].lap_time_s - joint.objective_s) <= 2e-3
     for name, (lo, hi) in FREE.items():
         assert abs(joint.free[name]["optimum"] - outer.free[name]["optimum"]) <= 0.01 * (hi - lo), name
+
+
+def test_ctrl_c_in_the_joint_nlp_of_two_tracks_exits_130_and_a_rerun_continues(tmp_path):
+    """A real SIGINT while the two-track joint NLP iterates: exit 130, the best point (the start
+    car's, the least infeasible iterate) written to ``unconverged/``; the same command again says it
+    continues from it and converges."""
+    import signal
+    import subprocess
+    import sys
+    out = tmp_path / "out"
+    argv = [sys.executable, "-m", "mphub_sym.cli", "optimize", "--track", "rounded_rectangle", "--track",
+            "handling_track", "--weights", "1,3", "--car", "tum-racecar", "--step", "20", "--no-plots", "--out",
+            str(out)] + [a for n, (lo, hi) in FREE.items() for a in ("--free", f"{n}={lo}:{hi}")]
+    p = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    seen = []
+    for line in p.stdout:
+        seen.append(line)
+        if "joint iter    5" in line:
+            p.send_signal(signal.SIGINT)
+            break
+    rest, err = p.communicate(timeout=300)
+    assert p.returncode == 130, ("".join(seen) + rest, err)
+    assert "Traceback" not in err
+    doc = json.loads((out / "unconverged" / "optimize.json").read_text())
+    assert doc["stopped"] is True and doc["converged"] is False and doc["method"] == "joint"
+    assert {n: v["optimum"] for n, v in doc["free"].items()} == {n: getattr(CAR, n) for n in FREE}
+    again = subprocess.run(argv + ["--quiet"], capture_output=True, text=True, timeout=300)
+    assert again.returncode == 0, again.stderr
+    assert "continuing from" in again.stdout
+    assert json.loads((out / "optimize.json").read_text())["converged"] is True

@@ -146,7 +146,7 @@ def run(args) -> int:
     say(f"mphub optimize: {', '.join(t.name for t in tracks)}, car {args.car}, step {args.step:g} m, free "
         + ", ".join(f"{n} in [{lo:g}, {hi:g}]" for n, (lo, hi) in free.items())
         + (f"; continuing from {out}'s " + ", ".join(f"{n} = {v:.6g}" for n, v in start.items()) if start else ""))
-    with Interrupts("optimize", what="stopping after this lap and keeping the best point found") as stop, \
+    with Interrupts("optimize", what="stopping at the next iteration and keeping the best point found") as stop, \
             _client(args.workers, len(tracks)) as client:
         opt = optimize_setup(tracks, car, free, weights=weights, step_m=args.step, start=start,
                              method=args.method, progress=_progress(args.quiet), should_stop=stop,
