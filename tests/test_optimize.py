@@ -43,6 +43,15 @@ def test_weights_must_match_the_tracks(tmp_path, capsys):
     assert "--weights 1: 1 weights for 2 tracks" in capsys.readouterr().err
 
 
+def test_the_joint_method_refuses_a_variable_bound_in_one_line(tmp_path, capsys):
+    out = tmp_path / "out"
+    assert main(["optimize", "--track", "rounded_rectangle", "--track", "handling_track", "--car", "tum-racecar",
+                 "--free", "F_brake_max=15000:20000", "--method", "joint", "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "--method joint: the joint method cannot free F_brake_max" in err and len(err.splitlines()) == 1, err
+    assert not out.exists()
+
+
 def test_wing_needs_an_aero_map():
     bare = CAR.replace(**{k: 0.0 for k in ms.params.AERO_MAP_FIELDS})
     with pytest.raises(ValueError, match="the car has no aero map"):

@@ -44,7 +44,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "joint where every free parameter can be a variable")
     parser.add_argument("--workers", type=integer("--workers", 0, 256), default=0,
                         help="Dask worker processes for the outer method's laps of several tracks (default 0: in "
-                             "this process)")
+                             "this process; the joint method uses none)")
     parser.add_argument("--max-iter", type=integer("--max-iter", 1, 100_000), default=3000,
                         help="IPOPT iteration limit of each lap (default 3000)")
     parser.add_argument("--no-plots", action="store_true", help="skip optimize_gain.png")
@@ -80,7 +80,7 @@ def _weights(text, n: int):
 def _inputs(args):
     """Every input checked before any work: ``(out, tracks, car, base, free, weights)``."""
     import ocp
-    from ocp.studies.optimize import check_free
+    from ocp.studies.optimize import check_free, resolve_method
     from ocp.studies.optimize_output import OPTIMIZE_FILES
     from mphub_sym.params import named_car
 
@@ -103,6 +103,10 @@ def _inputs(args):
         free = check_free({n: (lo, hi) for n, lo, hi in args.free}, car)
     except ValueError as exc:
         raise UsageError(f"--free: {exc}") from None
+    try:
+        args.method = resolve_method(args.method, list(free))
+    except ValueError as exc:
+        raise UsageError(f"--method {args.method}: {exc}") from None
     try:
         for tr in tracks:
             ocp.check_lap_inputs(tr, car, args.step, args.max_iter)
@@ -147,7 +151,7 @@ def run(args) -> int:
         + ", ".join(f"{n} in [{lo:g}, {hi:g}]" for n, (lo, hi) in free.items())
         + (f"; continuing from {out}'s " + ", ".join(f"{n} = {v:.6g}" for n, v in start.items()) if start else ""))
     with Interrupts("optimize", what="stopping at the next iteration and keeping the best point found") as stop, \
-            _client(args.workers, len(tracks)) as client:
+            _client(args.workers if args.method == "outer" else 0, len(tracks)) as client:
         opt = optimize_setup(tracks, car, free, weights=weights, step_m=args.step, start=start,
                              method=args.method, progress=_progress(args.quiet), should_stop=stop,
                              max_iter=args.max_iter, client=client)

@@ -32,7 +32,7 @@ from ..solver.problem import LapProblem
 from ..formats.circuits import as_track
 from ..solver.transcription import NLPSolution, RadauCollocation
 
-__all__ = ["SCHEMA", "SetupOptimum", "optimize_setup", "check_free", "SetupCollocation", "JOINT_PARAMETERS"]
+__all__ = ["SCHEMA", "SetupOptimum", "optimize_setup", "check_free", "resolve_method", "SetupCollocation", "JOINT_PARAMETERS"]
 
 SCHEMA = "mphub.optimize/1"
 _BOUND_PARAMETERS = ("v_min", "v_max", "delta_max", "F_drive_max", "F_brake_max", "width")
@@ -75,6 +75,21 @@ def check_free(free: dict, car: CarParams) -> dict[str, tuple[float, float]]:
                                  f"{range_text(meta)}")
         out[name] = (lo, hi)
     return out
+
+
+def resolve_method(method: str, names) -> str:
+    """``"joint"`` or ``"outer"`` for ``method`` (``"auto"``: joint when every free parameter in
+    ``names`` can be an NLP variable, outer otherwise). Raises ``ValueError`` with one line for an
+    unknown method, or the joint one with a parameter that enters the lap NLP as a variable bound."""
+    if method == "auto":
+        return "joint" if all(n in JOINT_PARAMETERS for n in names) else "outer"
+    if method not in ("joint", "outer"):
+        raise ValueError(f"method must be 'joint', 'outer' or 'auto', got {method!r}")
+    bound = [n for n in names if n not in JOINT_PARAMETERS]
+    if method == "joint" and bound:
+        raise ValueError(f"the joint method cannot free {bound[0]}: it enters the lap NLP as a variable bound "
+                         f"(use the outer method)")
+    return method
 
 
 @dataclass(frozen=True)
@@ -236,14 +251,7 @@ def optimize_setup(tracks, car: CarParams, free: dict, weights=None, step_m: flo
     hi = np.array([free[n][1] for n in names])
     x0 = np.array([(start or {}).get(n, getattr(car, n)) for n in names], dtype=float)
     x0 = np.clip(x0, lo, hi)
-    if method == "auto":
-        method = "joint" if all(n in JOINT_PARAMETERS for n in names) else "outer"
-    if method not in ("joint", "outer"):
-        raise ValueError(f"method must be 'joint', 'outer' or 'auto', got {method!r}")
-    if method == "joint" and any(n not in JOINT_PARAMETERS for n in names):
-        bound = next(n for n in names if n not in JOINT_PARAMETERS)
-        raise ValueError(f"the joint method cannot free {bound}: it enters the lap NLP as a variable bound "
-                         f"(use the outer method)")
+    method = resolve_method(method, names)
     car0 = car.replace(**dict(zip(names, x0)))
     say = progress or (lambda info: None)
     say({"stage": f"start laps of the start car ({len(tracks)} track{'s' * (len(tracks) > 1)})"})
