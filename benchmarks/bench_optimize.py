@@ -106,9 +106,10 @@ def methods(args, car) -> dict:
               + ", ".join(f"{n} {v:.4f}" for n, v in f["optimum"].items()) + f"  converged {f['converged']}")
     j, o = figures["joint"], figures["outer"]
     figures.update(objective_difference_s=j["objective_s"] - o["objective_s"],
-                   wall_ratio_outer_over_joint=o["wall_s"] / j["wall_s"], cpu_ratio_outer_over_joint=o["cpu_s"] / j["cpu_s"])
-    print(f"{', '.join(tracks)} at {args.step:g} m: outer / joint = {figures['wall_ratio_outer_over_joint']:.2f} x wall, "
-          f"{figures['cpu_ratio_outer_over_joint']:.2f} x CPU; objectives differ by "
+                   wall_ratio_outer_over_joint=o["wall_s"] / j["wall_s"],
+                   cpu_ratio_outer_over_joint=o["cpu_s"] / j["cpu_s"])
+    print(f"{', '.join(tracks)} at {args.step:g} m: outer / joint = {figures['wall_ratio_outer_over_joint']:.2f} x "
+          f"wall, {figures['cpu_ratio_outer_over_joint']:.2f} x CPU; objectives differ by "
           f"{figures['objective_difference_s']:+.2e} s")
     return figures
 

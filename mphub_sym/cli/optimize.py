@@ -4,9 +4,10 @@
 for the level of the car's aero map). ``--method joint`` (the default where it can): the free
 parameters are variables of one NLP holding every track's lap, one solve. ``--method outer``: an
 L-BFGS-B on the weighted sum of lap times with the exact sensitivities as gradient, each track's
-lap warm-started from its previous one (on ``--workers`` Dask processes, as ``mphub sweep`` does). Writes ``optimize.json``, ``car.toml`` (the
-optimum car, usable as ``--car``), ``laps/TRACK/`` (each optimum racing line) and
-``optimize_gain.png`` into ``--out`` as one set (``ocp.studies.optimize_output``).
+lap warm-started from its previous one (on ``--workers`` Dask processes, as ``mphub sweep`` does).
+Writes ``optimize.json``, ``car.toml`` (the optimum car, usable as ``--car``), ``laps/TRACK/`` (each
+optimum racing line) and ``optimize_gain.png`` into ``--out`` as one set
+(``ocp.studies.optimize_output``).
 
 Refused before any work (exit 2, one line): an unknown name, a field of another kind than setup,
 a bound outside the field's range, LO >= HI, weights that do not match the tracks. Ctrl-C keeps

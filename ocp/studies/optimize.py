@@ -32,7 +32,8 @@ from ..solver.problem import LapProblem
 from ..formats.circuits import as_track
 from ..solver.transcription import NLPSolution, RadauCollocation
 
-__all__ = ["SCHEMA", "SetupOptimum", "optimize_setup", "check_free", "resolve_method", "SetupCollocation", "JOINT_PARAMETERS"]
+__all__ = ["SCHEMA", "SetupOptimum", "optimize_setup", "check_free", "resolve_method", "SetupCollocation",
+           "JOINT_PARAMETERS"]
 
 SCHEMA = "mphub.optimize/1"
 _BOUND_PARAMETERS = ("v_min", "v_max", "delta_max", "F_drive_max", "F_brake_max", "width")

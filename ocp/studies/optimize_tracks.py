@@ -112,15 +112,15 @@ def solve_tracks(method, problems: list, weights, warm_starts: list, progress=No
         joint = joint_nlp(parts, weights, nf)
         w0, duals = _joint_start(starts, weights, nf)
     if progress is not None:
-        progress({"stage": f"built the joint NLP: {len(parts)} track{'s' * (len(parts) > 1)}, "
-                           f"{joint['lbx'].size} variables, {joint['lbg'].size} constraints ({joint['build_s']:.2f} s)"})
+        progress({"stage": f"built the joint NLP: {len(parts)} track{'s' * (len(parts) > 1)}, {joint['lbx'].size} "
+                           f"variables, {joint['lbg'].size} constraints ({joint['build_s']:.2f} s)"})
     run = method.run_ipopt(joint, w0, duals, True, progress, should_stop)
     g_at = np.cumsum([0] + [part["lbg"].size for part in parts])
     solutions = []
     for i, (problem, part, c, off) in enumerate(zip(problems, parts, weights, joint["offsets"])):
         n = part["lbx"].size - nf
-        sol = method.unpack(problem, part, np.concatenate([run.w[off:off + n], run.w[-nf:]]), run.status, run.success, run.iterations, run.solve_s,
-                             run.build_s)
+        w_i = np.concatenate([run.w[off:off + n], run.w[-nf:]])
+        sol = method.unpack(problem, part, w_i, run.status, run.success, run.iterations, run.solve_s, run.build_s)
         lam_x = None if run.lam_x is None else np.concatenate([run.lam_x[off:off + n] / c, np.zeros(nf)])
         lam_g = None if run.lam_g is None else run.lam_g[g_at[i]:g_at[i + 1]] / c
         solutions.append(replace(sol, lam_x=lam_x, lam_g=lam_g, stopped=run.stopped))
