@@ -15,8 +15,8 @@ issue's budget: 3). ``--outer`` also times the outer method (L-BFGS-B on the exa
 Several tracks (``--tracks A,B``, weights ``--weights``, default 2 and 1): the same free
 parameters by the joint NLP over every track and by the outer method, a warm-up optimum of each
 (``--no-warm-up`` when the libraries are cached from an earlier run), then ``--repeat`` times each
-in turn. Prints the medians of wall and CPU time (this process's; the outer method runs without
-Dask), IPOPT's iterations of the joint NLP, L-BFGS-B's iterations and lap evaluations, each
+in turn. Prints the medians of wall and CPU time (this process's, and with ``--workers N`` the
+outer method's laps on a Dask LocalCluster of ``N`` processes, whose CPU time is added), IPOPT's iterations of the joint NLP, L-BFGS-B's iterations and lap evaluations, each
 optimum and the difference of the objectives.
 """
 from __future__ import annotations
@@ -81,21 +81,30 @@ def one_track(args, car) -> dict:
     return figures
 
 
-def methods(args, car) -> dict:
-    """The joint NLP over several tracks against the outer method."""
+def methods(args, car, client=None) -> dict:
+    """The joint NLP over several tracks against the outer method (its laps on ``client``'s Dask
+    workers when one is given: their CPU time is added to this process's)."""
     from ocp.studies.optimize import optimize_setup
 
     tracks, weights = args.tracks.split(","), [float(w) for w in args.weights.split(",")]
-    solve = {m: (lambda m=m: optimize_setup(tracks, car, FREE, weights=weights, step_m=args.step, method=m))
-             for m in ("joint", "outer")}
+
+    def outer():
+        before = sum(client.run(time.process_time).values()) if client is not None else 0.0
+        opt = optimize_setup(tracks, car, FREE, weights=weights, step_m=args.step, method="outer", client=client)
+        opt.times["workers_cpu_s"] = sum(client.run(time.process_time).values()) - before if client else 0.0
+        return opt
+    solve = {"joint": lambda: optimize_setup(tracks, car, FREE, weights=weights, step_m=args.step, method="joint"),
+             "outer": outer}
     for m in solve if not args.no_warm_up else ():
         solve[m]()                                                   # warm-up: the compiled libraries cached
     runs = _interleaved(solve, args.repeat)
-    figures = {"tracks": tracks, "weights": weights, "step_m": args.step, "repeat": args.repeat}
+    figures = {"tracks": tracks, "weights": weights, "step_m": args.step, "repeat": args.repeat,
+               "outer_workers": args.workers}
     for m, rs in runs.items():
         opt = rs[-1][0]
         figures[m] = {"converged": all(r[0].converged for r in rs), "wall_s": statistics.median(r[1] for r in rs),
-                      "cpu_s": statistics.median(r[2] for r in rs), "objective_s": opt.objective_s,
+                      "cpu_s": statistics.median(r[2] + r[0].times.get("workers_cpu_s", 0.0) for r in rs),
+                      "objective_s": opt.objective_s,
                       "iterations": opt.iterations, "evaluations": len(opt.history) if m == "outer" else 1,
                       "optimum": {n: v["optimum"] for n, v in opt.free.items()},
                       "laps_s": [t["lap_time_s_optimum"] for t in opt.tracks],
@@ -124,6 +133,8 @@ def main() -> int:
     ap.add_argument("--step", type=float, default=3.0)
     ap.add_argument("--repeat", type=int, default=1, help="timed repeats of each (median)")
     ap.add_argument("--outer", action="store_true", help="also time the outer method on the one track")
+    ap.add_argument("--workers", type=int, default=0,
+                    help="with --tracks: the outer method's laps on a Dask LocalCluster of this many processes")
     ap.add_argument("--no-warm-up", action="store_true",
                     help="skip the warm-up runs (the compiled libraries are already cached)")
     ap.add_argument("--json", default=None, help="also write the figures to this JSON file")
@@ -131,7 +142,16 @@ def main() -> int:
 
     from mphub_sym.params import car_by_name
     car = car_by_name(args.car)
-    figures = methods(args, car) if args.tracks else one_track(args, car)
+    if args.tracks and args.workers:
+        from ocp.studies.sweep.run import local_cluster
+        cluster, client = local_cluster(args.workers, dashboard_address=None)
+        try:
+            figures = methods(args, car, client)
+        finally:
+            client.close()
+            cluster.close()
+    else:
+        figures = methods(args, car) if args.tracks else one_track(args, car)
     if args.json:
         with open(args.json, "w") as fh:
             json.dump(figures, fh, indent=2)
