@@ -1,12 +1,13 @@
 """``mphub optimize``: the setup with the least (weighted) lap time on one or several tracks.
 
 ``--free NAME=LO:HI`` (repeated) names the setup fields to optimise within their bounds (``wing``
-for the level of the car's aero map). One track: the free parameters are variables of the lap
-NLP itself, one solve. Several tracks: an outer L-BFGS-B on the weighted sum of lap times with
-the exact sensitivities as gradient, each track's lap warm-started from its previous one (on
-``--workers`` Dask processes, as ``mphub sweep`` does). Writes ``optimize.json``, ``car.toml`` (the
-optimum car, usable as ``--car``), ``laps/TRACK/`` (each optimum racing line) and
-``optimize_gain.png`` into ``--out`` as one set (``ocp.studies.optimize_output``).
+for the level of the car's aero map). ``--method joint`` (the default where it can): the free
+parameters are variables of one NLP holding every track's lap, one solve. ``--method outer``: an
+L-BFGS-B on the weighted sum of lap times with the exact sensitivities as gradient, each track's
+lap warm-started from its previous one (on ``--workers`` Dask processes, as ``mphub sweep`` does).
+Writes ``optimize.json``, ``car.toml`` (the optimum car, usable as ``--car``), ``laps/TRACK/`` (each
+optimum racing line) and ``optimize_gain.png`` into ``--out`` as one set
+(``ocp.studies.optimize_output``).
 
 Refused before any work (exit 2, one line): an unknown name, a field of another kind than setup,
 a bound outside the field's range, LO >= HI, weights that do not match the tracks. Ctrl-C keeps
@@ -39,10 +40,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_step_argument(parser, "--step")
     parser.add_argument("--out", default="optimize_out", help="output folder (default optimize_out)")
     parser.add_argument("--method", choices=("auto", "joint", "outer"), default="auto",
-                        help="joint: the parameters as NLP variables (one track); outer: L-BFGS-B on the exact "
-                             "sensitivities; auto (default): joint for one track where it can")
+                        help="joint: the parameters as variables of one NLP holding every track's lap; outer: "
+                             "L-BFGS-B on the exact sensitivities, a warm lap per track and step; auto (default): "
+                             "joint where every free parameter can be a variable")
     parser.add_argument("--workers", type=integer("--workers", 0, 256), default=0,
-                        help="Dask worker processes for the laps of several tracks (default 0: in this process)")
+                        help="Dask worker processes for the outer method's laps of several tracks (default 0: in "
+                             "this process; the joint method uses none)")
     parser.add_argument("--max-iter", type=integer("--max-iter", 1, 100_000), default=3000,
                         help="IPOPT iteration limit of each lap (default 3000)")
     parser.add_argument("--no-plots", action="store_true", help="skip optimize_gain.png")
@@ -78,7 +81,7 @@ def _weights(text, n: int):
 def _inputs(args):
     """Every input checked before any work: ``(out, tracks, car, base, free, weights)``."""
     import ocp
-    from ocp.studies.optimize import check_free
+    from ocp.studies.optimize import check_free, resolve_method
     from ocp.studies.optimize_output import OPTIMIZE_FILES
     from mphub_sym.params import named_car
 
@@ -101,6 +104,10 @@ def _inputs(args):
         free = check_free({n: (lo, hi) for n, lo, hi in args.free}, car)
     except ValueError as exc:
         raise UsageError(f"--free: {exc}") from None
+    try:
+        args.method = resolve_method(args.method, list(free))
+    except ValueError as exc:
+        raise UsageError(f"--method {args.method}: {exc}") from None
     try:
         for tr in tracks:
             ocp.check_lap_inputs(tr, car, args.step, args.max_iter)
@@ -144,8 +151,8 @@ def run(args) -> int:
     say(f"mphub optimize: {', '.join(t.name for t in tracks)}, car {args.car}, step {args.step:g} m, free "
         + ", ".join(f"{n} in [{lo:g}, {hi:g}]" for n, (lo, hi) in free.items())
         + (f"; continuing from {out}'s " + ", ".join(f"{n} = {v:.6g}" for n, v in start.items()) if start else ""))
-    with Interrupts("optimize", what="stopping after this lap and keeping the best point found") as stop, \
-            _client(args.workers, len(tracks)) as client:
+    with Interrupts("optimize", what="stopping at the next iteration and keeping the best point found") as stop, \
+            _client(args.workers if args.method == "outer" else 0, len(tracks)) as client:
         opt = optimize_setup(tracks, car, free, weights=weights, step_m=args.step, start=start,
                              method=args.method, progress=_progress(args.quiet), should_stop=stop,
                              max_iter=args.max_iter, client=client)
