@@ -11,12 +11,15 @@ needs, ``x_{k+1} = F(x_k, w_k)`` with every other row local to one stage:
 
 - stage state ``x_k = [z_k (5), u_k (3), c_k (8)]``: the node's state, the interval's control as
   a state, and a copy ``c`` of ``[z_0, u_0]``;
-- stage control ``w_k = [du_k (3), interior collocation state (5), end collocation state z_e (5),
-  load-transfer accelerations (4)]``;
-- dynamics (linear): ``z_{k+1} = z_e``, ``u_{k+1} = u_k + du_k``, ``c_{k+1} = c_k``;
+- stage control ``w_k = [interior collocation state (5), end collocation state z_e (5), next
+  control u_n (3), load-transfer accelerations (4)]``;
+- dynamics (linear): ``z_{k+1} = z_e``, ``u_{k+1} = u_n``, ``c_{k+1} = c_k``;
 - stage rows: the interval's collocation, load-transfer, ellipse, slip, lift, power and rate rows
-  and its objective with ``v = [z_k, zc, u_k, a, z_e, u_k + du_k]``: the same numbers as the
-  interval of the IPOPT NLP, whose next node is ``(z_e, u_k + du_k)``;
+  and its objective with ``v = [z_k, zc, u_k, a, z_e, u_n]``: the same numbers as the interval of
+  the IPOPT NLP, whose next node is ``(z_e, u_n)``;
+- simple bounds on the stage controls only (``z_e`` and ``u_n`` carry the next node's): the
+  stage states are free, so no barrier term enters the Riccati recursion's state blocks (the
+  same results as with the bounds on ``z_k``, ``u_k`` and ``du`` as a control, tried first);
 - the closed lap: ``c_0 = [z_0, u_0]`` at stage 0 and ``[z_N, u_N] = c_N`` at the terminal stage.
 
 Rows are ordered gap rows first in each stage (stage 0's copy rows after its gap rows) and given
@@ -44,18 +47,18 @@ import numpy as np
 def stage_function(method, structure) -> ca.Function:
     """``stage(x, w, q) -> (obj, F, g, dt)``: one stage's objective, dynamics ``F`` (the next stage
     state), path rows (the interval's, in its order) and time, from the interval Function of
-    ``method`` (a ``RadauCollocation``)."""
+    ``method`` (a ``RadauCollocation``): ``x = [z, u, c]``, ``w = [zc, z_e, u_n, a]``."""
     d = method.degree
     f_int = method.interval_function(structure)[0]
     na = f_int.size1_in(0) - (5 * d + 11)  # v = [zk, zc, uk, a, zn, un]
     x = ca.SX.sym("x", 16)
-    w = ca.SX.sym("w", 3 + 5 * (d - 1) + 5 + na)
+    w = ca.SX.sym("w", 5 * d + 3 + na)
     q = ca.SX.sym("q", f_int.size1_in(1))
     z, u, c = x[0:5], x[5:8], x[8:16]
-    du, zc = w[0:3], w[3:3 + 5 * (d - 1)]
-    ze, a = w[3 + 5 * (d - 1):8 + 5 * (d - 1)], w[8 + 5 * (d - 1):]
-    obj, g, dt = f_int(ca.vertcat(z, zc, u, a, ze, u + du), q)
-    return ca.Function("lap_stage", [x, w, q], [obj, ca.vertcat(ze, u + du, c), g, dt],
+    zc, ze = w[0:5 * (d - 1)], w[5 * (d - 1):5 * d]
+    un, a = w[5 * d:5 * d + 3], w[5 * d + 3:]
+    obj, g, dt = f_int(ca.vertcat(z, zc, u, a, ze, un), q)
+    return ca.Function("lap_stage", [x, w, q], [obj, ca.vertcat(ze, un, c), g, dt],
                        ["x", "w", "q"], ["obj", "F", "g", "dt"], {"cse": True})
 
 
@@ -89,22 +92,21 @@ def stagewise_nlp(method, problem) -> dict:
     free = lambda n: np.full((n, N), np.inf)  # noqa: E731
 
     def stage_bounds(b, sign):
-        # the node's state and control keep their bounds; the copy, du and z_e are free (z_e is
-        # z_{k+1}, bounded as the next stage's state)
-        return np.vstack([b[0:5], b[5 * d:5 * d + 3], sign * free(8), sign * free(3), b[5:5 * d],
-                          sign * free(5), b[5 * d + 3:]])
+        # every simple bound on a stage control: the end state z_e and the next control u_n carry
+        # the next node's bounds; the stage states (z_k = z_e and u_k = u_n of the stage before,
+        # the copy) are free
+        nxt = np.roll(b, -1, 1)
+        return np.vstack([sign * free(16), b[5:5 * d], nxt[0:5], nxt[5 * d:5 * d + 3], b[5 * d + 3:]])
 
-    lbx = np.concatenate([stage_bounds(lbw, -1).ravel(order="F"), lbw[0:5, 0], lbw[5 * d:5 * d + 3, 0],
-                          -np.inf * np.ones(8)])
-    ubx = np.concatenate([stage_bounds(ubw, 1).ravel(order="F"), ubw[0:5, 0], ubw[5 * d:5 * d + 3, 0],
-                          np.inf * np.ones(8)])
+    lbx = np.concatenate([stage_bounds(lbw, -1).ravel(order="F"), -np.inf * np.ones(16)])
+    ubx = np.concatenate([stage_bounds(ubw, 1).ravel(order="F"), np.inf * np.ones(16)])
 
     def pack(w):
         Wm = w.reshape(nw, N, order="F")
         Z, U, ZC, A = Wm[0:5], Wm[5 * d:5 * d + 3], Wm[5:5 * d], Wm[5 * d + 3:]
         first = np.concatenate([Z[:, 0], U[:, 0]])
         Xk = np.vstack([Z, U, np.tile(first[:, None], (1, N))])
-        Wk = np.vstack([np.roll(U, -1, 1) - U, ZC, np.roll(Z, -1, 1), A])
+        Wk = np.vstack([ZC, np.roll(Z, -1, 1), np.roll(U, -1, 1), A])
         return np.clip(np.concatenate([np.vstack([Xk, Wk]).ravel(order="F"), first, first]), lbx, ubx)
 
     lap = ca.Function("lap_time", [V, P], [ca.sum2(DT)])
