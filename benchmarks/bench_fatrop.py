@@ -63,11 +63,9 @@ def stage_function(method, structure) -> ca.Function:
 
 
 def stagewise_nlp(method, problem) -> dict:
-    """The stage-wise NLP of ``problem``: ``nlp``, bounds, the ``equality`` flags, the first guess,
-    the IPOPT NLP it came from (``ipopt_nlp``), ``pack`` (an IPOPT variable vector to a stage-wise
-    one) and ``lap_time`` (the lap of a stage-wise vector, s)."""
-    from ocp.solver.transcription import RadauCollocation
-    assert isinstance(method, RadauCollocation)
+    """The stage-wise NLP of ``problem`` for ``method`` (a ``RadauCollocation``): ``nlp``, bounds,
+    the ``equality`` flags, the first guess (``ocp.solve_lap``'s), ``pack`` (an IPOPT variable
+    vector to a stage-wise one) and ``lap_time`` (the lap of a stage-wise vector, s)."""
     d = method.degree
     base = method.build(problem)
     N, nw = base["N"], base["nw"]
@@ -112,13 +110,19 @@ def stagewise_nlp(method, problem) -> dict:
     lap = ca.Function("lap_time", [V, P], [ca.sum2(DT)])
     return {"nlp": {"x": V, "p": P, "f": ca.sum2(O), "g": g}, "lbx": lbx, "ubx": ubx, "lbg": lbg, "ubg": ubg,
             "equality": (lbg == ubg).tolist(), "x0": pack(method.initial_guess(problem, base)), "p": base["p"],
-            "ipopt_nlp": base, "pack": pack, "lap_time": lambda v: float(lap(v, base["p"]))}
+            "pack": pack, "lap_time": lambda v: float(lap(v, base["p"]))}
 
 
-def solve_fatrop(sw: dict, x0, max_iter: int, tol: float, fatrop_options: dict | None = None) -> dict:
-    """FATROP on the stage-wise NLP: status, iterations, times (s) and the lap."""
+def solve_fatrop(sw: dict, x0, max_iter: int, tol: float, fatrop_options: dict | None = None,
+                 jit: bool = False) -> dict:
+    """FATROP on the stage-wise NLP: status, iterations, times (s) and the lap. ``jit`` compiles
+    the plugin's NLP Functions (gradient, Jacobian, Hessian: C generated for this grid) at
+    ``-O1`` instead of evaluating them in the virtual machine."""
     opts = {"structure_detection": "auto", "equality": sw["equality"], "print_time": False,
             "fatrop": {"tol": tol, "max_iter": max_iter, "print_level": 0, **(fatrop_options or {})}}
+    if jit:
+        opts.update({"jit": True, "compiler": "shell", "jit_cleanup": False,  # the folder goes as a whole
+                     "jit_options": {"flags": ["-O1"], "compiler": "cc"}})
     cwd = os.getcwd()
     with tempfile.TemporaryDirectory(prefix="mphub-fatrop-") as tmp:
         os.chdir(tmp)  # the plugin writes nlp_hess_l.casadi into the working folder
@@ -167,6 +171,7 @@ def main() -> None:
     ap.add_argument("--max-iter", type=int, default=1000, help="FATROP's iteration limit")
     ap.add_argument("--tol", type=float, default=1e-6, help="FATROP's tolerance (IPOPT's is 1e-6)")
     ap.add_argument("--warm", action="store_true", help="start FATROP at IPOPT's optimum (mu_init 1e-6)")
+    ap.add_argument("--jit", action="store_true", help="compile FATROP's NLP Functions (C for this grid)")
     ap.add_argument("--stagewise-ipopt", action="store_true",
                     help="also solve the stage-wise NLP with IPOPT (monotone barrier)")
     args = ap.parse_args()
@@ -187,9 +192,10 @@ def main() -> None:
     if args.warm:
         x0 = sw["pack"](ref.w)
         extra = {"mu_init": 1e-6, "bound_push": 1e-6, "bound_frac": 1e-6}
-    out = solve_fatrop(sw, x0, args.max_iter, args.tol, extra)
+    out = solve_fatrop(sw, x0, args.max_iter, args.tol, extra, jit=args.jit)
     out["lap_relative_to_ipopt"] = out["lap_time_s"] / ref.objective - 1
     out["warm"] = bool(args.warm)
+    out["jit"] = bool(args.jit)
     print(json.dumps(out), flush=True)
     if args.stagewise_ipopt:
         out = solve_stagewise_ipopt(sw, sw["x0"], 1e-6)
