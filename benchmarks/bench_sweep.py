@@ -74,20 +74,27 @@ def warm_up(track, step_m: float, car: str) -> float:
 
 
 def on_cluster(spec, plan, workers: int) -> dict:
-    """``ocp.sweep`` on a LocalCluster of ``workers`` processes (started and warmed up first)."""
+    """``ocp.sweep`` on the LocalCluster ``mphub sweep`` starts (``local_cluster`` inside
+    ``workers_ignore_sigint``) of ``workers`` processes, started and warmed up first."""
     import ocp
-    from distributed import Client, LocalCluster
+    from ocp.studies.sweep.run import local_cluster, workers_ignore_sigint
     t0 = time.perf_counter()
-    with LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                      dashboard_address="127.0.0.1:0") as cluster, Client(cluster) as client:
-        start = time.perf_counter() - t0
-        first = client.run(warm_up, next(iter(plan.tracks.values())), float(plan.spec.step_m), spec["car"])
-        with tempfile.TemporaryDirectory(prefix="bench-sweep-") as tmp:
-            t1 = time.perf_counter()
-            df = ocp.sweep(spec, client, out=Path(tmp) / "out", plots=False)
-            wall = time.perf_counter() - t1
-        rss = client.run(_peak_rss_gb)
-    return {"wall_s": wall, "start_s": start, "warm_up_s": max(first.values()), "laps_per_min": len(df) / wall * 60, "converged": int(df["converged"].sum()),
+    with workers_ignore_sigint():
+        cluster, client = local_cluster(workers, dashboard_address="127.0.0.1:0")
+        try:
+            client.wait_for_workers(workers)
+            start = time.perf_counter() - t0
+            first = client.run(warm_up, next(iter(plan.tracks.values())), float(plan.spec.step_m), spec["car"])
+            with tempfile.TemporaryDirectory(prefix="bench-sweep-") as tmp:
+                t1 = time.perf_counter()
+                df = ocp.sweep(spec, client, out=Path(tmp) / "out", plots=False)
+                wall = time.perf_counter() - t1
+            rss = client.run(_peak_rss_gb)
+        finally:
+            client.close()
+            cluster.close()
+    return {"wall_s": wall, "start_s": start, "warm_up_s": max(first.values()), "laps_per_min": len(df) / wall * 60,
+            "converged": int(df["converged"].sum()),
             "iterations": {k: df.loc[df["warm_start"] == k, "iterations"].astype(int).tolist()
                            for k in ("cold", "primal-dual")},
             "peak_rss_gb_per_worker": sorted(rss.values()), "workers_used": int(df["worker"].nunique())}

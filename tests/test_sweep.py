@@ -148,9 +148,11 @@ def test_2x2_grid_on_a_local_cluster_matches_separate_mphub_lap_runs(client, tmp
         summary = json.loads((folder / "summary.json").read_text())
         assert summary["converged"] and summary["sweep_point"]["values"] == {"m": row.m, "Cl": row.Cl}
         assert (folder / "warm_start.npz").is_file()
-    # warm starts from solved neighbours (primal-dual on the same grid) against cold solves
+    # warm starts from solved neighbours (primal-dual on the same grid) against cold solves: the
+    # root, and the point that the second worker solves meanwhile instead of waiting for the root
     warm = df[df["warm_start"] == "primal-dual"]
-    assert len(warm) == 3 and (df["warm_start"] == "cold").sum() == 1
+    assert len(warm) == 2 and (df["warm_start"] == "cold").sum() == 2
+    assert df.loc[df["warm_start"] == "cold", "worker"].nunique() == 2    # at once, one on each
     assert np.median(warm["iterations"]) <= 0.4 * np.median(cold_iterations)
     # the files of the sweep
     import pandas as pd

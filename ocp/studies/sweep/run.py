@@ -2,8 +2,9 @@
 come, resumption, faults, progress.
 
 The client submits a point as soon as its warm-start parent has finished (the roots, one per
-track, at once), with the parent's racing line and NLP point as the warm start: from memory when
-the parent was solved in this run, from the parent's folder when it was solved in an earlier one.
+track, at once; a worker that would idle solves a waiting point without it), with the parent's
+racing line and NLP point as the warm start: from memory when the parent was solved in this run,
+from the parent's folder when it was solved in an earlier one.
 When a parent did not converge, the nearest converged ancestor's warm start is used (or none).
 Each result is written to its point's folder by the client as soon as it arrives (the folder is
 the checkpoint); ``sweep.csv`` and ``summary.json`` are rewritten as a whole at the end, also
@@ -92,6 +93,14 @@ def local_cluster(workers: int | None = None, dashboard_address: str = "127.0.0.
     return cluster, client
 
 
+ONE_MALLOC_ARENA = 'MALLOC_ARENA_MAX="${MALLOC_ARENA_MAX:-1}"; export MALLOC_ARENA_MAX'
+"""The worker's shell line that keeps glibc's allocator to its main arena (unless the environment
+says otherwise). A Dask worker solves in a thread of its own, whose allocations glibc serves from
+a per-thread arena: there MUMPS's work arrays, larger than such an arena's 64 MB heaps, are mapped
+and unmapped at every factorisation, which ``keep_freed_memory`` cannot prevent, and a Berlin lap
+took 1.2 times as long as in the main thread (docs/sweep.md)."""
+
+
 @contextlib.contextmanager
 def workers_ignore_sigint():
     """Worker processes that multiprocessing spawns inside never see SIGINT; yields a mark that
@@ -103,7 +112,8 @@ def workers_ignore_sigint():
     ignored at ``exec`` stays ignored (and Python then installs no handler), so the workers are
     spawned through a shell script, ``trap '' INT; exec python "$@"``, set as multiprocessing's
     executable for the duration (and removed after). The script also puts the mark in the
-    process's environment (``MPHUB_SWEEP_WORKER``)."""
+    process's environment (``MPHUB_SWEEP_WORKER``) and keeps the allocator to one arena
+    (:data:`ONE_MALLOC_ARENA`)."""
     import multiprocessing
     import os
     import shutil
@@ -120,6 +130,7 @@ def workers_ignore_sigint():
     wrapper = os.path.join(folder, "python-ignoring-sigint")
     from mphub_sym.atomic import atomic_write_text
     atomic_write_text(wrapper, f"#!{sh}\ntrap '' INT\nMPHUB_SWEEP_WORKER={mark}\nexport MPHUB_SWEEP_WORKER\n"
+                               f"{ONE_MALLOC_ARENA}\n"
                                f"exec {shlex_quote(os.fsdecode(previous or sys.executable))} \"$@\"\n")
     os.chmod(wrapper, 0o700)
     multiprocessing.set_executable(wrapper)
@@ -311,6 +322,28 @@ class _Run:
             if c not in self.settled and c not in self.submitted:
                 self.submit(c, fresh)
 
+    def subtree_size(self, i: int) -> int:
+        return 1 + sum(self.subtree_size(c) for c in self.children[i])
+
+    def fill_idle_workers(self) -> None:
+        """Start waiting points without their parent's warm start while workers would idle.
+
+        A sweep's points wait for their warm-start parent; at the start that is the root alone,
+        so all but one worker would wait for a cold solve to end. A worker with nothing to run
+        solves instead the waiting point with the largest subtree (then the shallower, then the
+        first), from its nearest converged ancestor's warm start if it has one, else cold: it ends
+        when the parent would have, its children warm-start from it, and no worker waits."""
+        try:
+            idle = sum(self.client.nthreads().values()) - len(self.futures)
+        except Exception:   # the scheduler is going away: the loop finds out
+            return
+        if idle <= 0 or self.runnable():
+            return
+        waiting = [p.index for p in self.points if p.index not in self.settled and p.index not in self.submitted]
+        waiting.sort(key=lambda i: (-self.subtree_size(i), self.points[i].depth, i))
+        for i in waiting[:idle]:
+            self.submit(i)
+
     # --- results ------------------------------------------------------------------------------
     def on_result(self, i: int, res: dict) -> None:
         p = self.points[i]
@@ -328,6 +361,7 @@ class _Run:
         else:
             self.failed_now += 1
         self.submit_children(i, fresh)
+        self.fill_idle_workers()
         self.report(i)
 
     def on_task_error(self, i: int, exc: BaseException) -> None:
@@ -348,6 +382,7 @@ class _Run:
             return
         if msg.get("action") == "add-worker":
             self.workers_seen.setdefault(worker)
+            self.fill_idle_workers()
         elif msg.get("action") == "remove-worker" and not msg.get("expected"):
             self.workers_seen.setdefault(worker)
             running = set(self.futures.values())
@@ -412,6 +447,7 @@ class _Run:
     def _collect(self, should_stop, watch: _ClusterWatch) -> str:
         for i in self.runnable():
             self.submit(i)
+        self.fill_idle_workers()
         while self.futures:
             if should_stop is not None and should_stop():
                 return "interrupted"
