@@ -175,21 +175,22 @@ def test_a_callers_own_handler_of_the_event_topic_keeps_its_events_during_and_af
     from ocp.studies.sweep.run import _ClusterWatch
     seen = []
 
-    def wait_for(what, predicate):
+    def log_until(action, predicate):
+        # log_event is a call of its own, a subscription a message on the client's batched
+        # stream: an event logged right after subscribing can reach the scheduler first
         deadline = time.monotonic() + 30
         while not predicate():
-            assert time.monotonic() < deadline, f"no {what} in 30 s"
-            time.sleep(0.05)
+            assert time.monotonic() < deadline, f"no '{action}' event in 30 s"
+            client.log_event("all", {"action": action})
+            time.sleep(0.1)
 
     client.subscribe_topic("all", lambda event: seen.append(event[1]))
     try:
         watch = _ClusterWatch(client)
-        client.log_event("all", {"action": "during"})
-        wait_for("event in the watch", lambda: any(m.get("action") == "during" for m in watch.events()))
-        wait_for("event for the caller", lambda: {"action": "during"} in seen)
+        log_until("during", lambda: any(m.get("action") == "during" for m in watch.events()))
+        log_until("during", lambda: {"action": "during"} in seen)
         watch.close()
-        client.log_event("all", {"action": "after"})
-        wait_for("event for the caller after the run", lambda: {"action": "after"} in seen)
+        log_until("after", lambda: {"action": "after"} in seen)
     finally:
         client.unsubscribe_topic("all")
 

@@ -249,6 +249,9 @@ class _ClusterWatch:
                 self.client.subscribe_topic(self.TOPIC, self._callers)
             else:
                 self.client.unsubscribe_topic(self.TOPIC)
+                # distributed's unsubscribe leaves the handler in place: a later run would take it
+                # for the caller's
+                getattr(self.client, "_event_handlers", {}).pop(self.TOPIC, None)
         except Exception:   # no scheduler to tell, or the client closed
             pass
 
@@ -263,6 +266,7 @@ class _Run:
         for p in self.points:
             if p.parent is not None:
                 self.children[p.parent].append(p.index)
+        self.fill_order = self._fill_order()
         self.rows: dict[int, dict] = {}
         self.settled: set[int] = set()      # finished (before or now), or given up in this run
         self.converged: set[int] = set()
@@ -322,26 +326,34 @@ class _Run:
             if c not in self.settled and c not in self.submitted:
                 self.submit(c, fresh)
 
-    def subtree_size(self, i: int) -> int:
-        return 1 + sum(self.subtree_size(c) for c in self.children[i])
+    def _fill_order(self) -> list[int]:
+        """The points by the size of their warm-start subtree (largest first), then the shallower,
+        then the first: the order in which :meth:`fill_idle_workers` takes waiting points."""
+        size = {}
+        for p in sorted(self.points, key=lambda q: -q.depth):    # children before their parents
+            size[p.index] = 1 + sum(size[c] for c in self.children[p.index])
+        return sorted(size, key=lambda i: (-size[i], self.points[i].depth, i))
 
     def fill_idle_workers(self) -> None:
         """Start waiting points without their parent's warm start while workers would idle.
 
         A sweep's points wait for their warm-start parent; at the start that is the root alone,
-        so all but one worker would wait for a cold solve to end. A worker with nothing to run
-        solves instead the waiting point with the largest subtree (then the shallower, then the
-        first), from its nearest converged ancestor's warm start if it has one, else cold: it ends
-        when the parent would have, its children warm-start from it, and no worker waits."""
+        so all but one worker would wait for a cold solve to end. Until the run's first result, a
+        worker with nothing to run solves instead the waiting point with the largest subtree (then
+        the shallower, then the first), from its nearest converged ancestor's warm start if it has
+        one, else cold: it ends when the parent would have, and its children warm-start from it.
+        Later a worker waits: a parent then has part of its solve behind it, and its warm start
+        beats a cold solve."""
+        if len(self.settled) > self.skipped:    # a result of this run is in
+            return
+        waiting = [i for i in self.fill_order if i not in self.settled and i not in self.submitted]
+        if not waiting or self.runnable():
+            return
         try:
             idle = sum(self.client.nthreads().values()) - len(self.futures)
         except Exception:   # the scheduler is going away: the loop finds out
             return
-        if idle <= 0 or self.runnable():
-            return
-        waiting = [p.index for p in self.points if p.index not in self.settled and p.index not in self.submitted]
-        waiting.sort(key=lambda i: (-self.subtree_size(i), self.points[i].depth, i))
-        for i in waiting[:idle]:
+        for i in waiting[:max(idle, 0)]:
             self.submit(i)
 
     # --- results ------------------------------------------------------------------------------
@@ -361,7 +373,6 @@ class _Run:
         else:
             self.failed_now += 1
         self.submit_children(i, fresh)
-        self.fill_idle_workers()
         self.report(i)
 
     def on_task_error(self, i: int, exc: BaseException) -> None:
