@@ -184,3 +184,70 @@ def test_clipping_the_inner_width_of_a_tight_corner_keeps_the_normals_apart():
     inner = np.where(tr.curvature > 0, tr.w_left, tr.w_right)
     assert np.all(inner * np.abs(tr.curvature) <= 0.9 + 1e-12)
     assert tr.w_right.max() == pytest.approx(8.0)            # the outer edge is untouched
+
+
+# --- the smoothed centre line kept in the cache (issue 23: a warm lap without the fit) -------------
+
+def _fields(tr):
+    return {f: getattr(tr, f) for f in ("s", "x", "y", "heading", "curvature", "w_right", "w_left", "length")}
+
+
+def test_a_cached_fit_gives_the_same_track_and_a_changed_cache_file_is_fitted_again(tmp_path, monkeypatch):
+    from ocp.formats import track_cache
+    monkeypatch.setenv("MPHUB_CACHE_DIR", str(tmp_path))
+    first = ocp.load_track("berlin_2018")
+    files = list((tmp_path / "tracks").glob("*.npz"))
+    assert len(files) == 1
+    again = ocp.load_track("berlin_2018")
+    for f, v in _fields(first).items():
+        assert np.array_equal(v, getattr(again, f)), f
+    files[0].write_bytes(b"not a numpy archive")
+    refit = ocp.load_track("berlin_2018")
+    assert np.array_equal(refit.curvature, first.curvature)
+    assert track_cache.find(files[0].stem) is not None       # replaced by a readable one
+    data = dict(np.load(files[0]))
+    data["x"] = data["x"][:-1]                                # arrays of different sizes: not used
+    np.savez(files[0], **data)
+    assert track_cache.find(files[0].stem) is None
+    assert np.array_equal(ocp.load_track("berlin_2018").x, first.x)
+
+
+def test_a_warm_load_does_not_import_scipy_interpolate(tmp_path):
+    import subprocess
+    import sys
+    code = ("import sys, ocp; t = ocp.load_track('berlin_2018'); "
+            "print(int('scipy.interpolate' in sys.modules), round(t.length, 6))")
+    env = {**__import__("os").environ, "MPHUB_CACHE_DIR": str(tmp_path)}
+    runs = [subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True).stdout.split()
+            for _ in range(2)]
+    assert runs[0][0] == "1" and runs[1][0] == "0"            # fitted, then read back
+    assert runs[0][1] == runs[1][1]
+
+
+def test_every_input_of_the_fit_is_in_its_key(monkeypatch):
+    from ocp.formats import track_cache
+    x, y = ellipse()
+    w = np.full(x.size, 5.0)
+    base = track_cache.key((x, y, w, w), (10.0, 0.5, False))
+    moved = x.copy()
+    moved[3] += 1e-9
+    changed = [track_cache.key((moved, y, w, w), (10.0, 0.5, False)),
+               track_cache.key((x, y, w, w + 1e-9), (10.0, 0.5, False)),
+               track_cache.key((x, y, w + 1e-9, w), (10.0, 0.5, False)),
+               track_cache.key((y, x, w, w), (10.0, 0.5, False)),
+               track_cache.key((x, y, w, w), (10.0 + 1e-9, 0.5, False)),
+               track_cache.key((x, y, w, w), (10.0, 0.25, False)),
+               track_cache.key((x, y, w, w), (10.0, 0.5, True))]
+    assert base == track_cache.key((x.copy(), y.copy(), w, w), (10.0, 0.5, False))
+    assert len({base, *changed}) == 1 + len(changed)
+    monkeypatch.setattr(track_cache, "_code_digest", lambda: b"another fit")   # the code is in it too
+    assert track_cache.key((x, y, w, w), (10.0, 0.5, False)) != base
+
+
+def test_an_unwritable_cache_only_costs_the_fit(tmp_path, monkeypatch):
+    blocker = tmp_path / "a-file"
+    blocker.write_text("in the way")
+    monkeypatch.setenv("MPHUB_CACHE_DIR", str(blocker))
+    tr = track_from_points(*ellipse(), 5.0, 5.0, smoothing=0)
+    assert tr.length == pytest.approx(track_from_points(*ellipse(), 5.0, 5.0, smoothing=0).length)
+    assert blocker.read_text() == "in the way"

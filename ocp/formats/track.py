@@ -17,9 +17,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-from scipy.interpolate import splev, splprep
 
 from mphub_sym.atomic import atomic_write_text
+
+from . import track_cache
 
 __all__ = ["Track", "TrackError", "periodic_interp", "track_from_points", "load_track_file", "read_track_csv",
            "DEFAULT_SMOOTHING", "MAX_COORDINATE_M", "MAX_LAP_M"]
@@ -326,6 +327,20 @@ def track_from_points(x, y, w_right, w_left=None, *, name: str = "track",
     x, y, w_right, w_left = _open_loop(x, y, w_right, w_left)
     validate_raw_points(x, y, w_right, w_left)
 
+    fit_key = track_cache.key((x, y, w_right, w_left), (float(smoothing), float(sample_m), bool(clip_inner_width)))
+    fitted = track_cache.find(fit_key)
+    if fitted is None:
+        fitted = _fit_centre_line(x, y, w_right, w_left, smoothing, sample_m, clip_inner_width)
+        track_cache.store(fit_key, fitted)
+    return Track(name=name, **{f: fitted[f] for f in track_cache.FIELDS[:-1]}, length=float(fitted["length"]),
+                 allow_crossings=allow_crossings)
+
+
+def _fit_centre_line(x, y, w_right, w_left, smoothing: float, sample_m: float, clip_inner_width: bool) -> dict:
+    """The sampled arrays (:data:`ocp.formats.track_cache.FIELDS`) of the periodic spline through
+    or near the open loop ``x, y`` (see :func:`track_from_points`)."""
+    from scipy.interpolate import splev, splprep   # 0.6 s to import: only when the fit is not cached
+
     s_poly = _polyline_s(x, y)
     if smoothing > 0:
         # resample the closed polyline at ~1 m so the smoothing acts per metre of track
@@ -361,9 +376,8 @@ def track_from_points(x, y, w_right, w_left=None, *, name: str = "track",
         left = curvature > 0
         wl = np.where(left, np.minimum(wl, 0.9 * radius), wl)
         wr = np.where(~left, np.minimum(wr, 0.9 * radius), wr)
-    return Track(name=name, s=s, x=np.asarray(px), y=np.asarray(py), heading=heading,
-                 curvature=np.asarray(curvature), w_right=wr, w_left=wl, length=length,
-                 allow_crossings=allow_crossings)
+    return {"s": s, "x": np.asarray(px, dtype=float), "y": np.asarray(py, dtype=float), "heading": heading,
+            "curvature": np.asarray(curvature, dtype=float), "w_right": wr, "w_left": wl, "length": np.array(length)}
 
 
 def read_track_csv(path, text: str | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
