@@ -18,14 +18,16 @@ from ocp.solver.checks import (geometric_lap_time, interval_defects, limit_repor
 from ocp.solver.problem import COS_FLOOR, D_FLOOR_N, HEADROOM_EPS
 
 STEP_M = 8.0
-REFERENCE_LAP_S = 60.139120
+REFERENCE_LAP_S = 60.139370
 """Seed car on the default circuit, Radau-2 collocation at 8 m, exact load transfer, virtual
-machine (recorded 2026-12-19 with the one actuator layer, the wheel-lift rows and the smooth inner
-friction ellipse; 60.125051 before; CasADi 3.8.2, IPOPT 3.14, MUMPS 5.8)."""
+machine (recorded 2026-12-20 with IPOPT's ``alpha_for_y safer-min-dual-infeas``: 60.139120 with
+its default step of the multipliers, 2026-12-19, after the one actuator layer, the wheel-lift rows
+and the smooth inner friction ellipse; 60.125051 before those; CasADi 3.8.2, IPOPT 3.14, MUMPS 5.8)."""
 LIMITED_STEP_M = 3.0
-LIMITED_LAP_S = 68.624804
+LIMITED_LAP_S = 68.624807
 """tum-racecar with limits that bind (:func:`limited_tum_racecar`) on the default circuit at 3 m,
-compiled (recorded 2026-12-20, same versions, with the split blended through coasting; 68.617148
+compiled (recorded 2026-12-20, same versions, with IPOPT's ``alpha_for_y safer-min-dual-infeas``;
+68.624804 with its default and the split blended through coasting; 68.617148
 with separate drive and brake splits, 68.593147 before the full yaw moment and the wheel-lift
 rows)."""
 REGRESSION_REL = 1e-5
