@@ -328,7 +328,9 @@ def test_separate_mphub_lap_runs_of_car_toml_reproduce_the_optimum_on_the_second
 def test_the_outer_method_on_one_track_ends_at_the_joint_nlps_optimum():
     """One track: L-BFGS-B's best point is the joint NLP's optimum (its lap to 2e-3 s, each free
     value to 1 % of its box). The rounded rectangle's brake split optimum is a kink, where the
-    gradient is not zero, so the outer method's stationarity test may not call it converged."""
+    gradient is not zero, and L-BFGS-B's best point is within 1e-3 of the box of it without the
+    one-sided slopes bracketing zero (-8.0e-2 and -4.6e-3 s per box): the outer method need not
+    call it converged."""
     joint = optimize_setup("rounded_rectangle", CAR, FREE, step_m=STEP)
     outer = optimize_setup("rounded_rectangle", CAR, FREE, step_m=STEP, method="outer")
     assert (joint.method, outer.method) == ("joint", "outer") and joint.converged
@@ -366,3 +368,30 @@ def test_ctrl_c_in_the_joint_nlp_of_two_tracks_exits_130_and_a_rerun_continues(t
     assert again.returncode == 0, again.stderr
     assert "continuing from" in again.stdout
     assert json.loads((out / "optimize.json").read_text())["converged"] is True
+
+
+@pytest.mark.parametrize("value, expected", [
+    (lambda p: 2.0 * abs(p - 0.55) + 0.1 * p ** 2, True),     # a kink with its minimum at the best point
+    (lambda p: 0.5 * p, False),                               # a slope: no minimum
+    (lambda p: 2.0 * abs(p - 0.56), False),                   # a kink 2.5 % of the box away: still falling
+])
+def test_a_kink_minimum_is_told_from_a_slope_by_its_one_sided_slopes(monkeypatch, value, expected):
+    """The outer method's check at a point with a non-zero gradient (``_kink_minimum``): on made-up
+    lap times of one free value ``p`` (box 0.4 to 0.8, best point 0.55), whose slopes either side
+    are known in closed form, it calls a kink's minimum a minimum and a slope not."""
+    from ocp.studies import optimize as om
+
+    class Lap:
+        success = True
+
+    def fake_solve(track, car, step_m, max_iter, warm, names):
+        p = car.brake_split_f
+        h = 1e-7
+        return Lap(), np.array([(value(p + h) - value(p - h)) / (2 * h)])
+
+    monkeypatch.setattr(om, "_solve_task", fake_solve)
+    lo, hi = np.array([0.4]), np.array([0.8])
+    best = {"x": np.array([0.55]), "g": np.array([2.0 * 0.4]), "laps": [None]}
+    seen = []
+    assert om._kink_minimum([None], CAR, ["brake_split_f"], lo, hi, [1.0], 8.0, best, 100, seen.append) is expected
+    assert seen[-1]["stage"].endswith("a minimum at a kink" if expected else "not a minimum")

@@ -402,7 +402,41 @@ def _outer(tracks, car0, names, lo, hi, x0, w, step_m, start_laps, say, should_s
         # the laps' own tolerance makes the objective noisy at 1e-7 s: a line search that ends
         # there at a point that is stationary within GRADIENT_TOLERANCE_S is converged too
         stationary = np.abs(_projected((best["x"] - lo) / scale, best["g"])).max() <= GRADIENT_TOLERANCE_S
+        if not (res.success or stationary):
+            stationary = _kink_minimum(tracks, car0, names, lo, hi, w, step_m, best, max_iter, say)
         converged, iterations = bool(res.success) or bool(stationary), int(res.nit)
     except Stop:
         stopped, converged, iterations = True, False, len(history)
     return _Search(best["x"], iterations, converged, stopped, history, best["laps"])
+
+
+KINK_SHARE = 2.5e-3
+"""How far either side of a point (a share of the box) :func:`_kink_minimum` takes its slopes."""
+
+
+def _kink_minimum(tracks, car0, names, lo, hi, w, step_m, best, max_iter, say) -> bool:
+    """Whether L-BFGS-B's best point, where the projected gradient is not zero, is a minimum at a
+    kink of the weighted lap time (the brake split at which front and rear brakes saturate
+    together): for every free value whose projected slope exceeds the tolerance, the one-sided
+    slopes :data:`KINK_SHARE` of the box either side (warm laps from the best point's) bracket
+    zero, the left one at most and the right one at least ``-+GRADIENT_TOLERANCE_S`` per box."""
+    scale = hi - lo
+    y = (best["x"] - lo) / scale
+    for i in np.flatnonzero(np.abs(_projected(y, best["g"])) > GRADIENT_TOLERANCE_S):
+        slopes = []
+        for sign in (-1.0, 1.0):
+            x = best["x"].copy()
+            x[i] = np.clip(x[i] + sign * KINK_SHARE * scale[i], lo[i], hi[i])
+            car = car0.replace(**dict(zip(names, x.tolist())))
+            out = [_solve_task(tr, car, step_m, max_iter, lap, names) for tr, lap in zip(tracks, best["laps"])]
+            if not all(lap.success for lap, _ in out):
+                return False
+            slopes.append(float(sum(wi * g[i] for wi, (_, g) in zip(w, out))) * scale[i])
+        left, right = slopes
+        minimum = left <= GRADIENT_TOLERANCE_S and right >= -GRADIENT_TOLERANCE_S
+        say({"stage": f"{names[i]}: one-sided slopes {left:+.2e} and {right:+.2e} s per box "
+                      f"{100 * KINK_SHARE:g} % of the box either side of the best point: "
+                      f"{'a minimum at a kink' if minimum else 'not a minimum'}"})
+        if not minimum:
+            return False
+    return True
