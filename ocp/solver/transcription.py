@@ -445,13 +445,15 @@ class RadauCollocation:
                     Wg[5 * d + 3 + 2 * j:5 * d + 5 + 2 * j] = np.vstack(
                         [per(line.ax_mps2, sj), per(line.ay_mps2, sj)]) / Sa[:, None]
         else:
+            samples = quasi_steady_speeds(problem)
+            speed = lambda sq: periodic_interp(sq, problem.track.s, samples, problem.track.length)   # noqa: E731
             for j in range(d):
                 sj = s_all[j]
                 kap = problem.track.at(sj)["curvature"]
-                v = speed_profile_guess(problem, sj)
+                v = speed(sj)
                 Wg[5 * j:5 * j + 5] = np.vstack([v, 0 * v, v * kap, 0 * v, 0 * v]) / Sz[:, None]
             kap = problem.track.at(nlp["s"] + 0.5 * nlp["h"])["curvature"]
-            v = speed_profile_guess(problem, nlp["s"] + 0.5 * nlp["h"])
+            v = speed(nlp["s"] + 0.5 * nlp["h"])
             c = problem.car
             drag = np.array(car_drag(v, c)).ravel() + c.c_roll * c.m * c.g
             delta = np.clip(c.L * kap, -0.9 * c.delta_max, 0.9 * c.delta_max)
@@ -459,7 +461,7 @@ class RadauCollocation:
             if problem.load_transfer == "exact":
                 for j in range(d):
                     sj = nlp["s_pts"][j]
-                    vj = speed_profile_guess(problem, sj)
+                    vj = speed(sj)
                     kj = problem.track.at(sj)["curvature"]
                     Wg[5 * d + 3 + 2 * j:5 * d + 5 + 2 * j] = np.vstack([0 * vj, vj ** 2 * kj]) / Sa[:, None]
         w0 = Wg.ravel(order="F")
@@ -594,8 +596,8 @@ class RadauCollocation:
                            degree=d, regularisation=tuple(self.regularisation))
 
 
-def speed_profile_guess(problem: LapProblem, s) -> np.ndarray:
-    """Quasi-steady speed (m/s) on the centre line at arc lengths ``s``: the cornering speed
+def quasi_steady_speeds(problem: LapProblem) -> np.ndarray:
+    """Quasi-steady speed (m/s) on the centre line at the track's samples: the cornering speed
     ``sqrt(mu g / |kappa|)`` capped by ``v_max``, limited by constant acceleration and braking
     (``0.5 mu g`` and ``0.8 mu g``) in forward and backward passes around the closed lap."""
     c = problem.car
@@ -614,4 +616,4 @@ def speed_profile_guess(problem: LapProblem, s) -> np.ndarray:
         for i in range(2 * n, 0, -1):
             k, kp = i % n, (i + 1) % n
             v[k] = min(v[k], np.sqrt(v[kp] ** 2 + 2 * brk * ds))
-    return periodic_interp(s, tr.s, v, tr.length)
+    return v
