@@ -146,12 +146,35 @@ def test_yaw_acceleration_of_tum_racecar_is_the_moment_of_its_four_wheel_forces(
     assert np.abs(term).max() > 1e-3 * np.abs(Mz).max()
 
 
-def test_a_taller_seed_car_is_never_faster():
+HEIGHTS_M = (0.5, 0.8, 1.2)
+"""Centre-of-gravity heights of the seed car on the rounded rectangle: at 1.2 m its inner wheels
+reach the lift rows in the corners."""
+
+
+@pytest.fixture(scope="module")
+def seed_laps_by_height():
     track = ocp.load_track("rounded_rectangle")
-    laps = [ocp.solve_lap(track, ms.seed_car().replace(h=h), step_m=5.0) for h in (0.5, 0.8, 1.2)]
+    return {h: ocp.solve_lap(track, ms.seed_car().replace(h=h), step_m=5.0) for h in HEIGHTS_M}
+
+
+def test_a_taller_seed_car_is_never_faster(seed_laps_by_height):
+    laps = [seed_laps_by_height[h] for h in HEIGHTS_M]
     assert all(r.success for r in laps), [r.status for r in laps]
     times = [r.lap_time_s for r in laps]
     assert times[0] <= times[1] + 1e-6 and times[1] <= times[2] + 1e-6, times
+
+
+def test_a_tall_cars_lap_rides_its_wheel_lift_limit_and_never_below_it(seed_laps_by_height):
+    """The lift rows bind: the 1.2 m car's lightest wheel carries the margin (2 % of m g / 4) at
+    some node of the lap, and no wheel less anywhere (the racing line's Fz channels, from the
+    registry's forces)."""
+    from ocp.solver.problem import LIFT_MARGIN
+    lap = seed_laps_by_height[1.2]
+    car = ms.seed_car().replace(h=1.2)
+    lightest = lap.racing_line.Fz_N.min(axis=0)
+    margin = LIFT_MARGIN * car.m * car.g / 4
+    assert lightest.min() >= margin * (1 - 1e-6), (lightest.min(), margin)
+    assert lightest.min() <= margin * 1.01, (lightest.min(), margin)
 
 
 @pytest.fixture(scope="module")
