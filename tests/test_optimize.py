@@ -375,23 +375,18 @@ def test_ctrl_c_in_the_joint_nlp_of_two_tracks_exits_130_and_a_rerun_continues(t
     (lambda p: 0.5 * p, False),                               # a slope: no minimum
     (lambda p: 2.0 * abs(p - 0.56), False),                   # a kink 2.5 % of the box away: still falling
 ])
-def test_a_kink_minimum_is_told_from_a_slope_by_its_one_sided_slopes(monkeypatch, value, expected):
+def test_a_kink_minimum_is_told_from_a_slope_by_its_one_sided_slopes(value, expected):
     """The outer method's check at a point with a non-zero gradient (``_kink_minimum``): on made-up
     lap times of one free value ``p`` (box 0.4 to 0.8, best point 0.55), whose slopes either side
     are known in closed form, it calls a kink's minimum a minimum and a slope not."""
     from ocp.studies import optimize as om
 
-    class Lap:
-        success = True
-
-    def fake_solve(track, car, step_m, max_iter, warm, names):
-        p = car.brake_split_f
+    def gradient_at(x):
         h = 1e-7
-        return Lap(), np.array([(value(p + h) - value(p - h)) / (2 * h)])
+        return np.array([(value(x[0] + h) - value(x[0] - h)) / (2 * h)])
 
-    monkeypatch.setattr(om, "_solve_task", fake_solve)
     lo, hi = np.array([0.4]), np.array([0.8])
-    best = {"x": np.array([0.55]), "g": np.array([2.0 * 0.4]), "laps": [None]}
     seen = []
-    assert om._kink_minimum([None], CAR, ["brake_split_f"], lo, hi, [1.0], 8.0, best, 100, seen.append) is expected
+    assert om._kink_minimum(np.array([0.55]), np.array([2.0 * 0.4]), lo, hi, ["brake_split_f"], gradient_at,
+                            seen.append) is expected
     assert seen[-1]["stage"].endswith("a minimum at a kink" if expected else "not a minimum")

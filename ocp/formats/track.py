@@ -332,8 +332,8 @@ def track_from_points(x, y, w_right, w_left=None, *, name: str = "track",
     if fitted is None:
         fitted = _fit_centre_line(x, y, w_right, w_left, smoothing, sample_m, clip_inner_width)
         track_cache.store(fit_key, fitted)
-    return Track(name=name, **{f: fitted[f] for f in track_cache.FIELDS[:-1]}, length=float(fitted["length"]),
-                 allow_crossings=allow_crossings)
+    arrays = {f: fitted[f] for f in track_cache.FIELDS if f != "length"}
+    return Track(name=name, **arrays, length=float(fitted["length"]), allow_crossings=allow_crossings)
 
 
 def _fit_centre_line(x, y, w_right, w_left, smoothing: float, sample_m: float, clip_inner_width: bool) -> dict:

@@ -60,7 +60,7 @@ def find(name: str) -> dict | None:
             out = {f: np.array(data[f]) for f in FIELDS}
     except (OSError, KeyError, ValueError, EOFError):
         return None
-    sizes = {out[f].size for f in FIELDS[:-1]}
+    sizes = {out[f].size for f in FIELDS if f != "length"}
     if len(sizes) != 1 or out["length"].shape != () or not all(np.all(np.isfinite(v)) for v in out.values()):
         return None
     return out

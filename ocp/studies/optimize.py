@@ -365,20 +365,29 @@ def _outer(tracks, car0, names, lo, hi, x0, w, step_m, start_laps, say, should_s
     class Stop(Exception):
         pass
 
+    def laps_at(x, warm_laps):
+        """Each track's lap of the car with the free values ``x`` and its ``dT/dp``, warm from
+        ``warm_laps`` (on the client's workers when there is one)."""
+        car = car0.replace(**dict(zip(names, x.tolist())))
+        if client is not None:
+            return client.gather([client.submit(_solve_task, tr, car, step_m, max_iter, wm, names, pure=False)
+                                  for tr, wm in zip(tracks, warm_laps)])
+        return [_solve_task(tr, car, step_m, max_iter, wm, names) for tr, wm in zip(tracks, warm_laps)]
+
+    def gradient_at(x):
+        """The weighted ``dT/dp`` (s per unit) at ``x``, warm from the best point's laps (None if a lap fails)."""
+        out = laps_at(x, best["laps"])
+        return sum(wi * gr for wi, (_, gr) in zip(w, out)) if all(lap.success for lap, _ in out) else None
+
     def evaluate(y):
         key = tuple(np.round(y, 14))
         if key in cache:
             return cache[key]
         x = lo + scale * np.clip(y, 0, 1)
-        car = car0.replace(**dict(zip(names, x.tolist())))
         if np.allclose(x, x0, rtol=0, atol=0) and all(l.success for l in start_laps):
             out = [(l, np.asarray(sensitivities(l, params=names).dT_dp)) for l in start_laps]
-        elif client is not None:
-            futures = [client.submit(_solve_task, tr, car, step_m, max_iter, wm, names, pure=False)
-                       for tr, wm in zip(tracks, warm)]
-            out = client.gather(futures)
         else:
-            out = [_solve_task(tr, car, step_m, max_iter, wm, names) for tr, wm in zip(tracks, warm)]
+            out = laps_at(x, warm)
         laps = [lap for lap, _ in out]
         ok = all(lap.success for lap in laps)
         f = float(sum(wi * lap.lap_time_s for wi, lap in zip(w, laps))) if ok else np.inf
@@ -403,7 +412,7 @@ def _outer(tracks, car0, names, lo, hi, x0, w, step_m, start_laps, say, should_s
         # there at a point that is stationary within GRADIENT_TOLERANCE_S is converged too
         stationary = np.abs(_projected((best["x"] - lo) / scale, best["g"])).max() <= GRADIENT_TOLERANCE_S
         if not (res.success or stationary):
-            stationary = _kink_minimum(tracks, car0, names, lo, hi, w, step_m, best, max_iter, say)
+            stationary = _kink_minimum(best["x"], best["g"], lo, hi, names, gradient_at, say)
         converged, iterations = bool(res.success) or bool(stationary), int(res.nit)
     except Stop:
         stopped, converged, iterations = True, False, len(history)
@@ -414,24 +423,23 @@ KINK_SHARE = 2.5e-3
 """How far either side of a point (a share of the box) :func:`_kink_minimum` takes its slopes."""
 
 
-def _kink_minimum(tracks, car0, names, lo, hi, w, step_m, best, max_iter, say) -> bool:
-    """Whether L-BFGS-B's best point, where the projected gradient is not zero, is a minimum at a
-    kink of the weighted lap time (the brake split at which front and rear brakes saturate
-    together): for every free value whose projected slope exceeds the tolerance, the one-sided
-    slopes :data:`KINK_SHARE` of the box either side (warm laps from the best point's) bracket
-    zero, the left one at most and the right one at least ``-+GRADIENT_TOLERANCE_S`` per box."""
+def _kink_minimum(x, g, lo, hi, names, gradient_at, say) -> bool:
+    """Whether the point ``x`` (free values; ``g`` its projected slopes, s per box, not all zero)
+    is a minimum at a kink of the weighted lap time (the brake split at which front and rear
+    brakes saturate together): for every free value whose slope exceeds the tolerance, the
+    one-sided slopes :data:`KINK_SHARE` of the box either side (``gradient_at``: the weighted
+    ``dT/dp`` in s per unit at other values, None where a lap fails) bracket zero, the left one at
+    most and the right one at least ``-+GRADIENT_TOLERANCE_S`` per box."""
     scale = hi - lo
-    y = (best["x"] - lo) / scale
-    for i in np.flatnonzero(np.abs(_projected(y, best["g"])) > GRADIENT_TOLERANCE_S):
+    for i in np.flatnonzero(np.abs(_projected((x - lo) / scale, g)) > GRADIENT_TOLERANCE_S):
         slopes = []
         for sign in (-1.0, 1.0):
-            x = best["x"].copy()
-            x[i] = np.clip(x[i] + sign * KINK_SHARE * scale[i], lo[i], hi[i])
-            car = car0.replace(**dict(zip(names, x.tolist())))
-            out = [_solve_task(tr, car, step_m, max_iter, lap, names) for tr, lap in zip(tracks, best["laps"])]
-            if not all(lap.success for lap, _ in out):
+            xi = x.copy()
+            xi[i] = np.clip(x[i] + sign * KINK_SHARE * scale[i], lo[i], hi[i])
+            grad = gradient_at(xi)
+            if grad is None:
                 return False
-            slopes.append(float(sum(wi * g[i] for wi, (_, g) in zip(w, out))) * scale[i])
+            slopes.append(float(grad[i]) * scale[i])
         left, right = slopes
         minimum = left <= GRADIENT_TOLERANCE_S and right >= -GRADIENT_TOLERANCE_S
         say({"stage": f"{names[i]}: one-sided slopes {left:+.2e} and {right:+.2e} s per box "
