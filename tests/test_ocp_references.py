@@ -148,12 +148,14 @@ def test_interval_collocation_and_rate_rows_follow_the_hand_dz_ds_at_each_interv
         assert np.all(rows[f"rate {name}"] == 0.0), name
 
 
-def test_interval_rate_rows_are_the_control_change_over_rate_max_and_the_intervals_time():
+@pytest.mark.parametrize("degree", [1, 2, 3])
+def test_interval_rate_rows_are_the_control_change_over_rate_max_and_the_intervals_time(degree):
     """One row per rate in [-1, 1]: ``(u_k+1 - u_k) / (rate_max h dt/ds(kappa_k))`` (TUM's 1.75
     rad/s, 140 kN/s, 400 kN/s), the interval's time ``h dt/ds`` as in the collocation rows, with
-    the controls alternating by ``du = [0.01 rad, 500 N, 800 N]`` between intervals."""
+    the controls alternating by ``du = [0.01 rad, 500 N, 800 N]`` between intervals. At every
+    degree: backward Euler (degree 1) once counted half of each interval's time."""
     problem = ocp.LapProblem(ocp.default_track(), tum_racecar())
-    transcription = RadauCollocation(step_m=20.0, compile=False)
+    transcription = RadauCollocation(step_m=20.0, degree=degree, compile=False)
     nlp = transcription.build(problem)
     Sz, Su, Sa = transcription.scales(problem)
     d, N, h = transcription.degree, nlp["N"], nlp["h"]
@@ -185,3 +187,23 @@ def test_the_ellipse_is_one_row_where_its_radius_exceeds_the_tyres_peak_force():
     drive, brake = names.index("friction ellipse RL drive (point 1)"), names.index("friction ellipse RL brake (point 1)")
     assert (lbg[drive], ubg[drive], lbg[brake], ubg[brake]) == (-np.inf, 0.0, 0.0, np.inf)
     assert "friction ellipse RL (point 1)" not in names
+
+
+@pytest.mark.parametrize("degree", [1, 2, 3, 5])
+def test_radau_quadrature_integrates_polynomials_to_degree_2d_minus_2_from_the_collocation_points(degree):
+    """Radau IIA's weights on its ``d`` points integrate ``t^k`` over [0, 1] to ``1 / (k + 1)``
+    for every ``k <= 2 d - 2``, with no weight on the interval's start ``tau_0 = 0``; the
+    derivative matrix differentiates ``t^k`` exactly for ``k <= d`` at every point."""
+    from ocp.solver.transcription import collocation_matrices
+    tau, C, B = collocation_matrices(degree)
+    assert B[0] == 0.0
+    for k in range(2 * degree - 1):
+        assert B @ tau ** k == pytest.approx(1.0 / (k + 1), rel=1e-13), k
+    for k in range(1, degree + 1):
+        assert C.T @ tau ** k == pytest.approx(k * tau ** (k - 1), rel=1e-12, abs=1e-12), k
+
+
+@pytest.mark.parametrize("degree", [0, 10, 2.0, True, "2"])
+def test_a_collocation_degree_outside_1_to_9_is_refused_with_its_value(degree):
+    with pytest.raises(ValueError, match=r"collocation degree must be a whole number from 1 to 9, got"):
+        ocp.solve_lap("rounded_rectangle", tum_racecar(), step_m=8.0, degree=degree)

@@ -40,28 +40,42 @@ ACCEL_SCALES = np.array([9.81, 9.81])
 """Scale of the load-transfer accelerations ``[ax, ay]`` (m/s^2)."""
 
 
+MAX_DEGREE = 9
+"""The highest Radau degree CasADi's ``collocation_points`` gives."""
+
+
 def collocation_matrices(degree: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Radau IIA points ``tau`` (with 0 first), derivative matrix ``C`` and quadrature ``B``.
 
-    ``C[r, j]`` is the derivative at ``tau_j`` of the Lagrange polynomial of point ``r``, so
-    ``sum_r C[r, j] z_r = h dz/ds(tau_j)``; ``B[j]`` integrates over the unit interval.
+    ``C[r, j]`` is the derivative at ``tau_j`` of the Lagrange polynomial of point ``r`` (through
+    all ``d + 1`` points), so ``sum_r C[r, j] z_r = h dz/ds(tau_j)``. ``B[j]`` (``B[0] = 0``) are
+    Radau IIA's quadrature weights over the unit interval: the integrals of the Lagrange
+    polynomials through the ``d`` collocation points alone (exact to degree ``2 d - 2``). The
+    polynomials through all ``d + 1`` points give the same weights for ``d >= 2``, but for
+    ``d = 1`` (backward Euler) they give 1/2 and 1/2, and the time quadrature, which uses the
+    collocation points only, would count half of each interval.
     """
     tau = np.array([0.0] + ca.collocation_points(degree, "radau"))
     d = degree
     C = np.zeros((d + 1, d + 1))
     B = np.zeros(d + 1)
     for r in range(d + 1):
-        coeff = np.array([1.0])
-        for m in range(d + 1):
-            if m != r:
-                coeff = np.convolve(coeff, [1.0, -tau[m]]) / (tau[r] - tau[m])
-        poly = np.poly1d(coeff)
-        dpoly = np.polyder(poly)
+        dpoly = np.polyder(_lagrange(tau, r))
         for j in range(d + 1):
             C[r, j] = dpoly(tau[j])
-        ipoly = np.polyint(poly)
+    for r in range(1, d + 1):
+        ipoly = np.polyint(_lagrange(tau[1:], r - 1))
         B[r] = ipoly(1.0) - ipoly(0.0)
     return tau, C, B
+
+
+def _lagrange(points: np.ndarray, r: int) -> np.poly1d:
+    """The Lagrange polynomial of ``points[r]``: 1 there, 0 at the other points."""
+    coeff = np.array([1.0])
+    for m, t in enumerate(points):
+        if m != r:
+            coeff = np.convolve(coeff, [1.0, -t]) / (points[r] - t)
+    return np.poly1d(coeff)
 
 
 @dataclass
@@ -229,6 +243,11 @@ class RadauCollocation:
     max_iter: int = 3000
     regularisation: tuple = (0.03, 1e-3, 1e-3)
     compile: bool = True
+
+    def __post_init__(self):
+        d = self.degree
+        if isinstance(d, bool) or not isinstance(d, (int, np.integer)) or not 1 <= d <= MAX_DEGREE:
+            raise ValueError(f"the collocation degree must be a whole number from 1 to {MAX_DEGREE}, got {d!r}")
 
     # --- scaling ----------------------------------------------------------------------------
     @staticmethod
