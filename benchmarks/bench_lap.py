@@ -5,13 +5,16 @@
     python3 benchmarks/bench_lap.py --all                 # every shipped circuit, cold
     python3 benchmarks/bench_lap.py --track default --car seed --repeat 3
     python3 benchmarks/bench_lap.py --cold --repeat 3     # berlin cold (empty cache) and warm
+    python3 benchmarks/bench_lap.py --command --cold --repeat 3   # the same, the whole mphub lap command
     python3 benchmarks/bench_lap.py --all --ipopt fast_step_computation=no   # an IPOPT option against the default
 
 Each solve runs in its own process, so the wall time (and the process's CPU time, which a loaded
 machine does not inflate) includes Python start-up, imports, building
 (and, on a cache miss, compiling) the NLP, and the peak RSS is that solve's alone. The compiled
 interval functions are cached per model structure, whatever the grid (see ``ocp.solver.compiled``);
-``--fresh-cache`` gives every solve an empty cache folder of its own (a first run on a fresh
+``--command`` times the whole ``mphub lap`` command instead (its checks and every file it writes,
+the plots included: what a user waits for; the other rows time ``ocp.solve_lap`` after Python's
+start-up); ``--fresh-cache`` gives every solve an empty cache folder of its own (a first run on a fresh
 machine: the compile is in the wall time); ``--cold`` times each solve twice, from an empty cache
 and then warm (the cache the first filled), and prints both; ``--repeat K`` runs every solve K
 times and prints the medians (a shared machine is noisy); ``--ipopt KEY=VALUE`` solves every row
@@ -55,7 +58,38 @@ def _single(track: str, car: str, step: float, repair: bool) -> None:
                       "s_per_iteration": res.solve_s / max(res.iterations, 1)}))
 
 
+def _command(track: str, car: str, step: float, env: dict) -> dict:
+    """``mphub lap`` itself, the whole process (start-up, imports, track, build, solve, the checks
+    and every file it writes, the plots included), into a temporary folder; its figures from its
+    ``summary.json``, the wall time from its start to its exit, its CPU time and peak RSS from
+    ``wait4`` (that one process)."""
+    import time
+    folder = tempfile.mkdtemp(prefix="mphub-bench-lap-")
+    try:
+        cmd = [sys.executable, "-m", "mphub_sym.cli", "lap", "--track", track, "--car", car, "--step", str(step),
+               "--quiet", "--out", str(Path(folder) / "out")]
+        t0 = time.perf_counter()
+        proc = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+        err = proc.stderr.read().decode(errors="replace")
+        _, status, usage = os.wait4(proc.pid, 0)
+        wall = time.perf_counter() - t0
+        proc.returncode = os.waitstatus_to_exitcode(status)
+        summary = Path(folder) / "out" / "summary.json"
+        if proc.returncode != 0 or not summary.exists():
+            return {"track": Path(track).stem, "car": car, "step_m": step, "status": "crashed", "error": err[-500:]}
+        s = json.loads(summary.read_text())
+        return {"track": s["track"], "car": car, "step_m": step, "n_intervals": s["n_intervals"],
+                "lap_time_s": s["lap_time_s"], "status": s["status"], "iterations": s["iterations"],
+                "solve_s": s["solve_s"], "build_s": s["build_s"], "wall_s": wall,
+                "cpu_s": usage.ru_utime + usage.ru_stime, "peak_rss_gb": usage.ru_maxrss / 1024 ** 2,
+                "s_per_iteration": s["solve_s"] / max(s["iterations"], 1)}
+    finally:
+        shutil.rmtree(folder, ignore_errors=True)
+
+
 def _solve(track: str, car: str, step: float, repair: bool, env: dict) -> dict:
+    if env.get("MPHUB_BENCH_COMMAND") == "1":
+        return _command(track, car, step, env)
     out = subprocess.run([sys.executable, __file__, "--single", track, car, str(step), str(int(repair))],
                          capture_output=True, text=True, env=env, check=False)
     lines = [ln for ln in out.stdout.splitlines() if ln.startswith("{")]
@@ -141,6 +175,9 @@ def main() -> int:
                     help="time first runs: every solve in an empty compile cache of its own")
     ap.add_argument("--cold", action="store_true",
                     help="every solve from an empty compile cache and then warm (both printed)")
+    ap.add_argument("--command", action="store_true",
+                    help="time the whole mphub lap command (its checks and files, plots included), "
+                         "not only the solve")
     ap.add_argument("--json", default=None, help="also write the rows to this JSON file")
     ap.add_argument("--repeat", type=int, default=1, help="solves per row (medians of the timings)")
     ap.add_argument("--ipopt", nargs="+", default=None, metavar="KEY=VALUE",
@@ -150,6 +187,10 @@ def main() -> int:
         _single(args.single[0], args.single[1], float(args.single[2]), args.single[3] == "1")
         return 0
     env = dict(os.environ)
+    if args.command:
+        if args.repair or args.ipopt:
+            ap.error("--command times mphub lap as a user runs it: without --repair and --ipopt")
+        env["MPHUB_BENCH_COMMAND"] = "1"
     if args.all:
         from ocp.formats.circuits import circuits
         tracks = list(circuits())
