@@ -30,7 +30,7 @@ from __future__ import annotations
 import importlib
 
 _NAMES = {
-    "LapResult": "solver.lap", "solve_lap": "solver.lap", "check_lap_inputs": "solver.lap",
+    "LapResult": "solver.lap", "solve_lap": "solver.lap", "check_lap_inputs": "solver.lap", "check_solver_settings": "solver.lap",
     "STEP_RANGE_M": "solver.lap", "wheel_channels": "solver.lap", "MAX_INTERVALS": "solver.lap",
     "LapProblem": "solver.problem", "lap_model": "solver.problem", "time_per_distance": "solver.problem",
     "SCHEMA": "formats.racing_line", "RacingLine": "formats.racing_line", "RacingLineError": "formats.racing_line",

@@ -201,6 +201,19 @@ def test_warm_start_from_the_solution_converges_in_few_iterations(lap):
     assert again.lap_time_s == pytest.approx(lap.lap_time_s, rel=1e-4)
 
 
+def test_a_racing_line_files_path_is_a_warm_start(lap, tmp_path):
+    """The path of a written ``racing_line.json`` starts a solve as the line itself does (the same
+    iterates: the same guess, interpolated from the same channels)."""
+    ocp.write_outputs(lap, tmp_path / "out", plots=False)
+    path = tmp_path / "out" / "racing_line.json"
+    from_line = ocp.solve_lap(lap.track, lap.car, step_m=STEP_M, warm_start=ocp.RacingLine.from_json(path),
+                              compile=False, max_iter=3)
+    from_path = ocp.solve_lap(lap.track, lap.car, step_m=STEP_M, warm_start=str(path), compile=False, max_iter=3)
+    cold = ocp.solve_lap(lap.track, lap.car, step_m=STEP_M, compile=False, max_iter=3)
+    assert from_path.lap_time_s == from_line.lap_time_s
+    assert abs(from_path.lap_time_s - lap.lap_time_s) < abs(cold.lap_time_s - lap.lap_time_s)
+
+
 def test_iteration_limit_returns_the_best_iterate_with_status_and_worst_violations():
     res = ocp.solve_lap(ocp.default_track(), seed_car(), step_m=20.0, compile=False, max_iter=3)
     assert not res.success

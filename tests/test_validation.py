@@ -96,6 +96,41 @@ def test_solve_lap_refuses_a_step_that_makes_the_lap_meaningless(step, message):
         ocp.solve_lap(ocp.default_track(), ms.seed_car(), step_m=step)
 
 
+@pytest.mark.parametrize("setting, error, message", [
+    ({"tol": 0.0}, ValueError, r"tolerance must be a finite number > 0, got 0\.0"),
+    ({"tol": float("nan")}, ValueError, "tolerance must be a finite number > 0, got nan"),
+    ({"tol": float("inf")}, ValueError, "tolerance must be a finite number > 0, got inf"),
+    ({"tol": "1e-6"}, ValueError, "tolerance must be a finite number > 0, got '1e-6'"),
+    ({"degree": 0}, ValueError, "collocation degree must be a whole number from 1 to 9, got 0"),
+    ({"compile": "no"}, TypeError, "compile must be True or False, got 'no'"),
+    ({"warm_start": 3}, TypeError, "warm_start must be None, a LapResult, a RacingLine or the path .*got int"),
+    ({"ipopt_options": [1]}, ValueError, r"ipopt_options: a dict of option names to values, got \[1\]"),
+    ({"ipopt_options": {"ipopt.bogus": 1}}, ValueError, "ipopt_options: ipopt.bogus = 1: No such IPOPT option: bogus"),
+    ({"ipopt_options": {"ipopt.tol": 1e-8, "ipopt.mu_strategy": "fast"}}, ValueError,
+     'ipopt_options: ipopt.mu_strategy = \'fast\': Setting: "fast" is not a valid setting for Option: mu_strategy'),
+    ({"ipopt_options": {"print_time": "x"}}, ValueError, "print_time = 'x': Illegal type for print_time"),
+    ({"ipopt_options": {"ipopt.linear_solver": "ma27"}}, ValueError, "linear_solver = 'ma27': .*libhsl"),
+])
+def test_solve_lap_refuses_solver_settings_ipopt_would_refuse_naming_them_before_any_work(setting, error, message,
+                                                                                        monkeypatch):
+    """Each used to end, after the NLP was built (or compiled), in CasADi's assertion, IPOPT's
+    'Invalid options were detected' without the option's name, or an AttributeError; a NaN
+    tolerance and ``compile="no"`` were accepted. The linear solver MA27 is IPOPT's but its HSL
+    library is not in CasADi's wheel: IPOPT only finds that out when it solves."""
+    from ocp.solver.transcription import RadauCollocation
+
+    def no_work(*args, **kwargs):
+        raise AssertionError("the NLP was built before the settings were checked")
+    monkeypatch.setattr(RadauCollocation, "build", no_work)
+    with pytest.raises(error, match=message):
+        ocp.solve_lap("rounded_rectangle", ms.tum_racecar(), step_m=8.0, **setting)
+
+
+def test_solver_settings_ipopt_accepts_pass_the_check():
+    ocp.check_solver_settings(tol=1e-8, degree=3, compile=False, warm_start=None,
+                              ipopt_options={"ipopt.mu_strategy": "monotone", "ipopt.max_iter": 5, "print_time": True})
+
+
 def test_too_many_intervals_are_refused_with_the_memory_they_would_need():
     t = np.linspace(0, 2 * np.pi, 2000, endpoint=False)
     R = 15_000 / (2 * np.pi)

@@ -1,6 +1,7 @@
 """Solve a lap: statement + transcription + IPOPT, and the result with its racing line."""
 from __future__ import annotations
 
+import os
 import time
 from dataclasses import dataclass, field
 
@@ -14,9 +15,9 @@ from .problem import LapProblem, body_state, lap_model
 from ..formats.racing_line import RacingLine, line_curvature
 from ..formats.circuits import as_track
 from ..formats.track import Track
-from .transcription import NLPSolution, RadauCollocation
+from .transcription import NLPSolution, RadauCollocation, ipopt_refusal
 
-__all__ = ["LapResult", "solve_lap", "racing_line_of", "pedal_channels", "wheel_channels", "check_lap_inputs", "STEP_RANGE_M", "MAX_INTERVALS",
+__all__ = ["LapResult", "solve_lap", "racing_line_of", "pedal_channels", "wheel_channels", "check_lap_inputs", "check_solver_settings", "STEP_RANGE_M", "MAX_INTERVALS",
            "memory_estimate_gb"]
 
 STEP_RANGE_M = (0.5, 20.0)
@@ -33,13 +34,16 @@ def memory_estimate_gb(n_intervals: int) -> float:
     return 0.1 + 1.3e-4 * n_intervals
 
 
-def check_lap_inputs(track: Track | str, car: CarParams, step_m: float, max_iter: int = 3000) -> int:
+def check_lap_inputs(track: Track | str, car: CarParams, step_m: float, max_iter: int = 3000, *,
+                     tol: float = 1e-6, degree: int = 2, compile: bool = True, warm_start=None,
+                     ipopt_options: dict | None = None) -> int:
     """Refuse inputs that would make a lap meaningless or its work unbounded, before any work.
 
     Checks the step (a finite number in :data:`STEP_RANGE_M`), the number of intervals it makes
     (at most :data:`MAX_INTERVALS`, the memory it would need named), the iteration limit
-    (a whole number >= 0), and the problem itself (``LapProblem``: a track wider than the car, tyres
-    with a Magic-Formula peak). Returns the number of intervals; raises ``ValueError``.
+    (a whole number >= 0), the solver's settings (:func:`check_solver_settings`), and the problem
+    itself (``LapProblem``: a track wider than the car, tyres with a Magic-Formula peak). Returns
+    the number of intervals; raises ``ValueError`` (``TypeError`` for an argument of the wrong kind).
     """
     track = as_track(track)
     if isinstance(step_m, bool) or not isinstance(step_m, (int, float, np.floating, np.integer)):
@@ -60,8 +64,31 @@ def check_lap_inputs(track: Track | str, car: CarParams, step_m: float, max_iter
                          f"{memory_estimate_gb(n):.1f} GB of memory); use a step of at least {need:g} m")
     if not isinstance(car, CarParams):
         raise TypeError(f"car must be a CarParams, got {type(car).__name__}")
+    check_solver_settings(tol=tol, degree=degree, compile=compile, warm_start=warm_start, ipopt_options=ipopt_options)
     LapProblem(track, car)
     return n
+
+
+def check_solver_settings(*, tol: float = 1e-6, degree: int = 2, compile: bool = True, warm_start=None,
+                          ipopt_options: dict | None = None) -> None:
+    """The solver's settings of :func:`solve_lap`, checked before any work: IPOPT's tolerance (a
+    finite number > 0), the collocation degree (1 to 9), ``compile`` (True or False), the warm
+    start (None, a ``LapResult``, a ``RacingLine`` or the path of a ``racing_line.json``) and the
+    extra IPOPT options (a dict that IPOPT itself accepts: an unknown option or a value outside
+    its range is named with IPOPT's own words)."""
+    if isinstance(tol, bool) or not isinstance(tol, (int, float, np.integer, np.floating)) \
+            or not (np.isfinite(tol) and tol > 0):
+        raise ValueError(f"IPOPT's tolerance must be a finite number > 0, got {tol!r}")
+    RadauCollocation(degree=degree)
+    if not isinstance(compile, (bool, np.bool_)):
+        raise TypeError(f"compile must be True or False, got {compile!r}")
+    if not (warm_start is None or isinstance(warm_start, (LapResult, RacingLine, str, os.PathLike))):
+        raise TypeError(f"warm_start must be None, a LapResult, a RacingLine or the path of a racing_line.json, "
+                        f"got {type(warm_start).__name__}")
+    if ipopt_options is not None:
+        refusal = ipopt_refusal(ipopt_options)
+        if refusal:
+            raise ValueError(f"ipopt_options: {refusal}")
 
 
 @dataclass(eq=False)
@@ -202,8 +229,9 @@ def solve_lap(track: Track | str, car: CarParams, step_m: float = 3.0, warm_star
     track : closed :class:`~ocp.formats.track.Track`, or a circuit's name (``ocp.load_track``; another type
         raises ``TypeError``). car : ``CarParams``.
     step_m : collocation interval length in m.
-    warm_start : an earlier ``LapResult`` or ``RacingLine`` (any grid) as the initial guess;
-        None starts cold from a quasi-steady speed profile on the centre line.
+    warm_start : an earlier ``LapResult`` or ``RacingLine`` (any grid), or the path of a
+        ``racing_line.json``, as the initial guess; None starts cold from a quasi-steady speed
+        profile on the centre line.
     progress : callable receiving a dict per IPOPT iteration (``iteration``, ``objective``,
         ``inf``, ``elapsed_s``) and ``{"stage": text}`` messages; None is silent.
     car_name : name written to the outputs (default: recognised named set or ``"custom"``).
@@ -216,7 +244,8 @@ def solve_lap(track: Track | str, car: CarParams, step_m: float = 3.0, warm_star
     car_source : where the car came from (a TOML file's path), recorded in the summary.
 
     The inputs are checked first (:func:`check_lap_inputs`): a step outside :data:`STEP_RANGE_M`,
-    too many intervals, a track not wider than the car raise ``ValueError`` before any work.
+    too many intervals, a track not wider than the car, a tolerance, degree or IPOPT option
+    IPOPT would refuse raise ``ValueError`` before any work.
 
     Returns
     -------
@@ -226,7 +255,10 @@ def solve_lap(track: Track | str, car: CarParams, step_m: float = 3.0, warm_star
     """
     t0 = time.perf_counter()
     track = as_track(track)
-    check_lap_inputs(track, car, step_m, max_iter)
+    check_lap_inputs(track, car, step_m, max_iter, tol=tol, degree=degree, compile=compile, warm_start=warm_start,
+                     ipopt_options=ipopt_options)
+    if isinstance(warm_start, (str, os.PathLike)):
+        warm_start = RacingLine.from_json(warm_start)
     problem = LapProblem(track, car, load_transfer=load_transfer, slip_limit=slip_limit)
     method = RadauCollocation(step_m=step_m, degree=degree, compile=compile, max_iter=max_iter, tol=tol)
     sol = method.solve(problem, warm_start=warm_start, progress=progress, ipopt_options=ipopt_options,
