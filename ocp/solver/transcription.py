@@ -83,8 +83,9 @@ def ipopt_refusal(options) -> str | None:
     """Why IPOPT (through CasADi's ``nlpsol``) would refuse the extra ``options`` of a lap solve
     (keys such as ``"ipopt.tol"`` or CasADi's own ``"print_time"``), in its own words, or None.
 
-    Each option is tried alone on a one-variable problem (a few ms), IPOPT's printed complaint
-    captured, so that the message names the option at fault."""
+    Each option is tried alone on a one-variable problem (a few ms; IPOPT's own options are also
+    solved with, since some fail only then), IPOPT's printed complaint captured, so that the
+    message names the option at fault."""
     if not isinstance(options, dict) or not all(isinstance(k, str) for k in options):
         return f"a dict of option names to values, got {options!r}"
     x = ca.SX.sym("x")
@@ -94,7 +95,9 @@ def ipopt_refusal(options) -> str | None:
             try:
                 check = ca.nlpsol("check", "ipopt", {"x": x, "f": (x - 1) ** 2},
                                   {"print_time": False, "ipopt.sb": "yes", key: value})
-                check(x0=0)   # some options (a linear solver that cannot be loaded) fail only here
+                if not key.startswith("ipopt."):
+                    continue   # CasADi's own (e.g. a callback of the user's): checked by the construction
+                check(x0=0)   # some IPOPT options (a linear solver that cannot be loaded) fail only here
                 if check.stats().get("return_status") not in ("Invalid_Option", "Invalid_Problem_Definition"):
                     continue
             except (RuntimeError, TypeError, NotImplementedError) as exc:
