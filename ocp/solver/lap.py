@@ -73,7 +73,8 @@ def check_solver_settings(*, tol: float = 1e-6, degree: int = 2, compile: bool =
                           ipopt_options: dict | None = None) -> None:
     """The solver's settings of :func:`solve_lap`, checked before any work: IPOPT's tolerance (a
     finite number > 0), the collocation degree (1 to 9), ``compile`` (True or False), the warm
-    start (None, a ``LapResult``, a ``RacingLine`` or the path of a ``racing_line.json``) and the
+    start (None, a ``LapResult`` or another object with a ``racing_line``, a ``RacingLine`` or the
+    path of a ``racing_line.json``) and the
     extra IPOPT options (a dict that IPOPT itself accepts: an unknown option or a value outside
     its range is named with IPOPT's own words)."""
     if isinstance(tol, bool) or not isinstance(tol, (int, float, np.integer, np.floating)) \
@@ -82,7 +83,8 @@ def check_solver_settings(*, tol: float = 1e-6, degree: int = 2, compile: bool =
     RadauCollocation(degree=degree)
     if not isinstance(compile, (bool, np.bool_)):
         raise TypeError(f"compile must be True or False, got {compile!r}")
-    if not (warm_start is None or isinstance(warm_start, (LapResult, RacingLine, str, os.PathLike))):
+    if not (warm_start is None or isinstance(warm_start, (RacingLine, str, os.PathLike))
+            or isinstance(getattr(warm_start, "racing_line", None), RacingLine)):
         raise TypeError(f"warm_start must be None, a LapResult, a RacingLine or the path of a racing_line.json, "
                         f"got {type(warm_start).__name__}")
     if ipopt_options is not None:

@@ -50,23 +50,28 @@ def collocation_matrices(degree: int) -> tuple[np.ndarray, np.ndarray, np.ndarra
 
     ``C[r, j]`` is the derivative at ``tau_j`` of the Lagrange polynomial of point ``r`` (through
     all ``d + 1`` points), so ``sum_r C[r, j] z_r = h dz/ds(tau_j)``. ``B[j]`` (``B[0] = 0``) are
-    Radau IIA's quadrature weights over the unit interval: the integrals of the Lagrange
-    polynomials through the ``d`` collocation points alone (exact to degree ``2 d - 2``). The
-    polynomials through all ``d + 1`` points give the same weights for ``d >= 2``, but for
-    ``d = 1`` (backward Euler) they give 1/2 and 1/2, and the time quadrature, which uses the
-    collocation points only, would count half of each interval.
+    Radau IIA's quadrature weights over the unit interval, the integrals of the Lagrange
+    polynomials through the ``d`` collocation points alone (exact to degree ``2 d - 2``). For
+    ``d >= 2`` the polynomials through all ``d + 1`` points integrate to the same weights (and 0,
+    to round-off, for ``tau_0``: the quadrature is exact to a degree ``>= d``), and those, to the
+    bit the transcription's constants since the start, are used; for ``d = 1`` (backward Euler)
+    they are 1/2 and 1/2, and the time quadrature, which sums over the collocation points only,
+    counted half of each interval, so there the one weight is 1.
     """
     tau = np.array([0.0] + ca.collocation_points(degree, "radau"))
     d = degree
     C = np.zeros((d + 1, d + 1))
     B = np.zeros(d + 1)
     for r in range(d + 1):
-        dpoly = np.polyder(_lagrange(tau, r))
+        poly = _lagrange(tau, r)
+        dpoly = np.polyder(poly)
         for j in range(d + 1):
             C[r, j] = dpoly(tau[j])
-    for r in range(1, d + 1):
-        ipoly = np.polyint(_lagrange(tau[1:], r - 1))
+        ipoly = np.polyint(poly)
         B[r] = ipoly(1.0) - ipoly(0.0)
+    if d == 1:
+        B[1] = 1.0
+    B[0] = 0.0
     return tau, C, B
 
 
