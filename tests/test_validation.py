@@ -208,3 +208,40 @@ def test_a_circuits_name_is_accepted_wherever_a_track_is():
 def test_sensitivities_refuse_what_is_not_a_lap_result():
     with pytest.raises(TypeError, match="must be a LapResult"):
         ocp.sensitivities("rounded_rectangle")
+
+
+# ---------------------------------------------------------------- telemetry and re-simulation
+@pytest.fixture(scope="module")
+def short_lap():
+    return ocp.solve_lap("rounded_rectangle", ms.tum_racecar(), step_m=8.0)
+
+
+@pytest.mark.parametrize("rate, length, message", [
+    (-5.0, None, "telemetry rate must be a number of Hz from 1 to 10000, got -5.0"),
+    (float("nan"), None, "telemetry rate must be a number of Hz from 1 to 10000, got nan"),
+    (0.5, None, "from 1 to 10000, got 0.5"), (2e4, None, "got 20000.0"), (True, None, "got True"),
+    (100.0, float("nan"), "track length must be a finite number of m > 0, got nan"),
+    (100.0, -1.0, "got -1.0"),
+])
+def test_telemetry_refuses_a_rate_or_length_it_cannot_sample_naming_it(short_lap, rate, length, message):
+    """A negative rate gave no samples (an empty file), NaN NumPy's "cannot convert float NaN to
+    integer"; the command line's range (``mphub lap --rate``) is the library's."""
+    from ocp.output.telemetry import time_channels
+    with pytest.raises(ValueError, match=message):
+        time_channels(short_lap.racing_line, rate, short_lap.track.length if length is None else length)
+
+
+def test_telemetry_needs_a_racing_line_and_an_existing_folder(short_lap, tmp_path):
+    from ocp.output.telemetry import time_channels, write_telemetry
+    with pytest.raises(TypeError, match="sampled from a RacingLine .*got LapResult"):
+        time_channels(short_lap, 100.0, short_lap.track.length)
+    with pytest.raises(NotADirectoryError, match="is not an existing folder"):
+        write_telemetry(short_lap.racing_line, 100.0, short_lap.track.length, tmp_path / "missing")
+    assert not (tmp_path / "missing").exists()
+    assert set(write_telemetry(short_lap.racing_line, 1.0, short_lap.track.length, tmp_path)) == \
+        {"telemetry.csv", "telemetry.mf4"}
+
+
+def test_resimulate_names_what_it_drives():
+    with pytest.raises(TypeError, match="resimulate drives a solved lap: a LapResult .*got int"):
+        ocp.resimulate(3)

@@ -19,7 +19,7 @@ from mphub_sym.atomic import atomic_write_text
 
 from ..formats.racing_line import HELD_FIELDS, RacingLine, column_unit
 
-__all__ = ["time_channels", "write_telemetry_csv", "write_telemetry_mf4", "write_telemetry", "DEFAULT_RATE_HZ",
+__all__ = ["time_channels", "check_telemetry_inputs", "write_telemetry_csv", "write_telemetry_mf4", "write_telemetry", "DEFAULT_RATE_HZ",
            "RATE_RANGE_HZ"]
 
 DEFAULT_RATE_HZ = 100.0
@@ -39,10 +39,27 @@ def _closing_value(name: str, values: np.ndarray, length_m: float) -> float:
     return float(values[0])
 
 
+def check_telemetry_inputs(line, rate_hz, length_m) -> None:
+    """Refuse, naming it, what :func:`time_channels` cannot sample: ``line`` not a ``RacingLine``
+    (``TypeError``), a rate that is not a number within :data:`RATE_RANGE_HZ` (a negative rate gave
+    no samples at all, NaN NumPy's "cannot convert float NaN to integer"), a track length that is
+    not a finite number > 0 (``ValueError``)."""
+    if not isinstance(line, RacingLine):
+        raise TypeError(f"telemetry is sampled from a RacingLine (a lap's racing_line), got {type(line).__name__}")
+    lo, hi = RATE_RANGE_HZ
+    if isinstance(rate_hz, bool) or not isinstance(rate_hz, (int, float, np.integer, np.floating)) \
+            or not lo <= rate_hz <= hi:
+        raise ValueError(f"the telemetry rate must be a number of Hz from {lo:g} to {hi:g}, got {rate_hz!r}")
+    if isinstance(length_m, bool) or not isinstance(length_m, (int, float, np.integer, np.floating)) \
+            or not (np.isfinite(length_m) and length_m > 0):
+        raise ValueError(f"the track length must be a finite number of m > 0, got {length_m!r}")
+
+
 def time_channels(line: RacingLine, rate_hz: float, length_m: float) -> dict[str, np.ndarray]:
     """Every channel of ``line`` at the times ``t_s = k / rate_hz`` over the lap (first key
     ``t_s``; the line's own ``t_s`` is that time). ``length_m`` is the track's length (the arc
-    length where the lap closes)."""
+    length where the lap closes). The inputs are checked first (:func:`check_telemetry_inputs`)."""
+    check_telemetry_inputs(line, rate_hz, length_m)
     T = float(line.lap_time_s)
     t = np.arange(int(np.ceil(T * rate_hz))) / rate_hz
     t = t[t < T]
@@ -86,8 +103,12 @@ def write_telemetry_mf4(channels: dict[str, np.ndarray], path, comment: str = ""
 
 
 def write_telemetry(line: RacingLine, rate_hz: float, length_m: float, folder, comment: str = "") -> dict[str, Path]:
-    """Write ``telemetry.csv`` and ``telemetry.mf4`` of ``line`` at ``rate_hz`` into ``folder``."""
-    ch = time_channels(line, rate_hz, length_m)
+    """Write ``telemetry.csv`` and ``telemetry.mf4`` of ``line`` at ``rate_hz`` into ``folder`` (an
+    existing folder: ``NotADirectoryError`` naming it otherwise, before any work)."""
+    check_telemetry_inputs(line, rate_hz, length_m)
     out = Path(folder)
+    if not out.is_dir():
+        raise NotADirectoryError(f"the telemetry's folder {str(out)!r} is not an existing folder")
+    ch = time_channels(line, rate_hz, length_m)
     return {"telemetry.csv": write_telemetry_csv(ch, out / "telemetry.csv"),
             "telemetry.mf4": write_telemetry_mf4(ch, out / "telemetry.mf4", comment)}

@@ -348,6 +348,8 @@ def resimulate(result, k_xi: float = 1.0, k_n: float = 1.5, k_r: float = 0.05, k
     layer's ``car_ocp_step`` (any car, e.g. ``tum_racecar()`` with front brakes); ``"auto"`` the
     demo layer where it applies.
     """
+    if not all(hasattr(result, name) for name in ("car", "racing_line", "track")):
+        raise TypeError(f"resimulate drives a solved lap: a LapResult (ocp.solve_lap), got {type(result).__name__}")
     car, line, tr = result.car, result.racing_line, result.track
     rear_only = car.drive_split_f == 0 and car.brake_split_f == 0
     if layer == "auto":
