@@ -217,15 +217,16 @@ def short_lap():
 
 
 @pytest.mark.parametrize("rate, length, message", [
-    (-5.0, None, "telemetry rate must be a number of Hz from 1 to 10000, got -5.0"),
-    (float("nan"), None, "telemetry rate must be a number of Hz from 1 to 10000, got nan"),
-    (0.5, None, "from 1 to 10000, got 0.5"), (2e4, None, "got 20000.0"), (True, None, "got True"),
+    (-5.0, None, "telemetry rate must be a number of Hz > 0 and at most 10000, got -5.0"),
+    (float("nan"), None, "telemetry rate must be a number of Hz > 0 and at most 10000, got nan"),
+    (0.0, None, "got 0.0"), (2e4, None, "got 20000.0"), (True, None, "got True"),
     (100.0, float("nan"), "track length must be a finite number of m > 0, got nan"),
     (100.0, -1.0, "got -1.0"),
 ])
 def test_telemetry_refuses_a_rate_or_length_it_cannot_sample_naming_it(short_lap, rate, length, message):
     """A negative rate gave no samples (an empty file), NaN NumPy's "cannot convert float NaN to
-    integer"; the command line's range (``mphub lap --rate``) is the library's."""
+    integer"; the upper bound is the command line's (``mphub lap --rate``, which also keeps the
+    rate above 1 Hz)."""
     from ocp.output.telemetry import time_channels
     with pytest.raises(ValueError, match=message):
         time_channels(short_lap.racing_line, rate, short_lap.track.length if length is None else length)

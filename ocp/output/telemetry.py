@@ -41,15 +41,16 @@ def _closing_value(name: str, values: np.ndarray, length_m: float) -> float:
 
 def check_telemetry_inputs(line, rate_hz, length_m) -> None:
     """Refuse, naming it, what :func:`time_channels` cannot sample: ``line`` not a ``RacingLine``
-    (``TypeError``), a rate that is not a number within :data:`RATE_RANGE_HZ` (a negative rate gave
-    no samples at all, NaN NumPy's "cannot convert float NaN to integer"), a track length that is
+    (``TypeError``), a rate that is not a number > 0 and at most :data:`RATE_RANGE_HZ`'s 10 kHz (the
+    command line also keeps it above 1 Hz; a negative rate gave no samples at all, NaN NumPy's
+    "cannot convert float NaN to integer"), a track length that is
     not a finite number > 0 (``ValueError``)."""
     if not isinstance(line, RacingLine):
         raise TypeError(f"telemetry is sampled from a RacingLine (a lap's racing_line), got {type(line).__name__}")
-    lo, hi = RATE_RANGE_HZ
+    hi = RATE_RANGE_HZ[1]
     if isinstance(rate_hz, bool) or not isinstance(rate_hz, (int, float, np.integer, np.floating)) \
-            or not lo <= rate_hz <= hi:
-        raise ValueError(f"the telemetry rate must be a number of Hz from {lo:g} to {hi:g}, got {rate_hz!r}")
+            or not 0 < rate_hz <= hi:
+        raise ValueError(f"the telemetry rate must be a number of Hz > 0 and at most {hi:g}, got {rate_hz!r}")
     if isinstance(length_m, bool) or not isinstance(length_m, (int, float, np.integer, np.floating)) \
             or not (np.isfinite(length_m) and length_m > 0):
         raise ValueError(f"the track length must be a finite number of m > 0, got {length_m!r}")
