@@ -74,9 +74,8 @@ def check_solver_settings(*, tol: float = 1e-6, degree: int = 2, compile: bool =
     """The solver's settings of :func:`solve_lap`, checked before any work: IPOPT's tolerance (a
     finite number > 0), the collocation degree (1 to 9), ``compile`` (True or False), the warm
     start (None, a ``LapResult`` or another object with a ``racing_line``, a ``RacingLine`` or the
-    path of a ``racing_line.json``) and the
-    extra IPOPT options (a dict that IPOPT itself accepts: an unknown option or a value outside
-    its range is named with IPOPT's own words)."""
+    path of a ``racing_line.json``) and the extra IPOPT options (a dict that IPOPT itself
+    accepts: an unknown option or a value outside its range is named in IPOPT's own words)."""
     if isinstance(tol, bool) or not isinstance(tol, (int, float, np.integer, np.floating)) \
             or not (np.isfinite(tol) and tol > 0):
         raise ValueError(f"IPOPT's tolerance must be a finite number > 0, got {tol!r}")
