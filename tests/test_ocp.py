@@ -362,6 +362,24 @@ def test_telemetry_holds_the_controls_and_interpolates_the_states_between_nodes(
     assert ch["delta_rad"][1] == line.delta_rad[k] and ch["F_drive_N"][1] == line.F_drive_N[k]
 
 
+def test_mphub_lap_tol_is_ipopts_tolerance(tmp_path, capsys):
+    """``--tol 1e-3`` stops IPOPT sooner on a lap within 1e-4 of the default's, and the summary
+    records the tolerance; one outside 1e-10 to 1e-2 is refused before any work."""
+    runs = {}
+    for tol in ("1e-6", "1e-3"):
+        out = tmp_path / tol
+        assert mphub_main(["lap", "--track", "rounded_rectangle", "--car", "tum-racecar", "--step", "8", "--tol", tol,
+                           "--no-plots", "--quiet", "--out", str(out)]) == 0
+        runs[tol] = json.loads((out / "summary.json").read_text())
+        assert runs[tol]["ipopt_tol"] == float(tol)
+    assert runs["1e-3"]["iterations"] < runs["1e-6"]["iterations"]
+    assert runs["1e-3"]["lap_time_s"] == pytest.approx(runs["1e-6"]["lap_time_s"], rel=1e-4)
+    capsys.readouterr()
+    assert mphub_main(["lap", "--tol", "0", "--out", str(tmp_path / "zero")]) == 2
+    assert "--tol: must be between 1e-10 and 0.01, got 0" in capsys.readouterr().err
+    assert not (tmp_path / "zero").exists()
+
+
 def test_mphub_lap_rate_writes_the_telemetry_at_the_default_rate(tmp_path, capsys):
     import pandas as pd
     out = tmp_path / "lap"

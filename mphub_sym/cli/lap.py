@@ -53,6 +53,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="racing_line.json of an earlier solve as initial guess")
     parser.add_argument("--max-iter", type=integer("--max-iter", 0, 100_000), default=3000,
                         help="IPOPT iteration limit (default 3000)")
+    parser.add_argument("--tol", type=real("--tol", 1e-10, 1e-2,
+                                           why="below 1e-10 IPOPT cannot get there in floating point, above 1e-2 the "
+                                               "lap is not an optimum"),
+                        default=1e-6, help="IPOPT's convergence tolerance (default 1e-6). A looser one, e.g. 1e-3, "
+                                           "stops sooner with the lap near the optimum (berlin_2018: 25 iterations "
+                                           "instead of 38, 6e-6 off) with its multipliers less converged (--sensitivities "
+                                           "checks the KKT residual and says when that makes them unreliable)")
     parser.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
     parser.add_argument("--no-compile", action="store_true",
                         help="evaluate the NLP in CasADi's virtual machine instead of compiled C")
@@ -192,13 +199,13 @@ def run(args) -> int:
         try:
             result = ocp.solve_lap(inp.track, inp.car, step_m=args.step, warm_start=inp.warm,
                                    progress=lap_progress(args.quiet), car_name=inp.car_label,
-                                   max_iter=args.max_iter, compile=not args.no_compile, should_stop=stop,
+                                   max_iter=args.max_iter, tol=args.tol, compile=not args.no_compile, should_stop=stop,
                                    car_source=inp.car_source)
         except CodegenError as exc:
             raise UsageError(str(exc).splitlines()[0] + " (or solve without compiling: --no-compile)") from None
         stop.check()
         defects = interval_defects(result)
-        extra = {"interval_defects": defects}
+        extra = {"interval_defects": defects, "ipopt_tol": args.tol}
         if result.stopped:
             extra["stopped_by"] = "Ctrl-C (interrupted by the user)"
         if args.sensitivities is not None:
