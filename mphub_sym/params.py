@@ -28,6 +28,7 @@ __all__ = [
     "CAR_NAMES",
     "named_car",
     "field_suggestion",
+    "is_real_number",
     "KINDS",
     "fit_aero_map",
     "AERO_MAP_FIELDS",
@@ -86,6 +87,12 @@ def field_table(cls) -> str:
         lines.append(f"{f.name} : float, {m['unit']}, {range_text(m)}, {m['kind']}")
         lines.append(f"    {m['doc']}")
     return "\n".join(lines)
+
+
+def is_real_number(value) -> bool:
+    """Whether ``value`` is a real number, finite or not: an ``int``, a ``float`` or a NumPy
+    integer or floating scalar, and not a ``bool`` (which Python counts as an ``int``)."""
+    return not isinstance(value, (bool, np.bool_)) and isinstance(value, (int, float, np.integer, np.floating))
 
 
 # The admissible values of a field, written once for a float (construction) and for a numpy array

@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from mphub_sym.atomic import atomic_write_text
+from mphub_sym.params import is_real_number
 
 from ..formats.racing_line import HELD_FIELDS, RacingLine, column_unit
 
@@ -48,11 +49,9 @@ def check_telemetry_inputs(line, rate_hz, length_m) -> None:
     if not isinstance(line, RacingLine):
         raise TypeError(f"telemetry is sampled from a RacingLine (a lap's racing_line), got {type(line).__name__}")
     hi = RATE_RANGE_HZ[1]
-    if isinstance(rate_hz, bool) or not isinstance(rate_hz, (int, float, np.integer, np.floating)) \
-            or not 0 < rate_hz <= hi:
+    if not (is_real_number(rate_hz) and 0 < rate_hz <= hi):
         raise ValueError(f"the telemetry rate must be a number of Hz > 0 and at most {hi:g}, got {rate_hz!r}")
-    if isinstance(length_m, bool) or not isinstance(length_m, (int, float, np.integer, np.floating)) \
-            or not (np.isfinite(length_m) and length_m > 0):
+    if not (is_real_number(length_m) and np.isfinite(length_m) and length_m > 0):
         raise ValueError(f"the track length must be a finite number of m > 0, got {length_m!r}")
 
 
@@ -106,10 +105,9 @@ def write_telemetry_mf4(channels: dict[str, np.ndarray], path, comment: str = ""
 def write_telemetry(line: RacingLine, rate_hz: float, length_m: float, folder, comment: str = "") -> dict[str, Path]:
     """Write ``telemetry.csv`` and ``telemetry.mf4`` of ``line`` at ``rate_hz`` into ``folder`` (an
     existing folder: ``NotADirectoryError`` naming it otherwise, before any work)."""
-    check_telemetry_inputs(line, rate_hz, length_m)
     out = Path(folder)
     if not out.is_dir():
         raise NotADirectoryError(f"the telemetry's folder {str(out)!r} is not an existing folder")
-    ch = time_channels(line, rate_hz, length_m)
+    ch = time_channels(line, rate_hz, length_m)   # checks the line, the rate and the length first
     return {"telemetry.csv": write_telemetry_csv(ch, out / "telemetry.csv"),
             "telemetry.mf4": write_telemetry_mf4(ch, out / "telemetry.mf4", comment)}

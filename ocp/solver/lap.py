@@ -9,7 +9,7 @@ import casadi as ca
 import numpy as np
 
 from mphub_sym import car_ocp_diagnostics, car_ocp_forces
-from mphub_sym.params import CarParams
+from mphub_sym.params import CarParams, is_real_number
 
 from .problem import LapProblem, body_state, lap_model
 from ..formats.racing_line import RacingLine, line_curvature
@@ -46,7 +46,7 @@ def check_lap_inputs(track: Track | str, car: CarParams, step_m: float, max_iter
     the number of intervals; raises ``ValueError`` (``TypeError`` for an argument of the wrong kind).
     """
     track = as_track(track)
-    if isinstance(step_m, bool) or not isinstance(step_m, (int, float, np.floating, np.integer)):
+    if not is_real_number(step_m):
         raise ValueError(f"the step must be a number of m, got {step_m!r}")
     step = float(step_m)
     lo, hi = STEP_RANGE_M
@@ -76,8 +76,7 @@ def check_solver_settings(*, tol: float = 1e-6, degree: int = 2, compile: bool =
     start (None, a ``LapResult`` or another object with a ``racing_line``, a ``RacingLine`` or the
     path of a ``racing_line.json``) and the extra IPOPT options (a dict that IPOPT itself
     accepts: an unknown option or a value outside its range is named in IPOPT's own words)."""
-    if isinstance(tol, bool) or not isinstance(tol, (int, float, np.integer, np.floating)) \
-            or not (np.isfinite(tol) and tol > 0):
+    if not (is_real_number(tol) and np.isfinite(tol) and tol > 0):
         raise ValueError(f"IPOPT's tolerance must be a finite number > 0, got {tol!r}")
     RadauCollocation(degree=degree)
     if not isinstance(compile, (bool, np.bool_)):

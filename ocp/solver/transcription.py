@@ -10,6 +10,8 @@ variables at each collocation point.
 """
 from __future__ import annotations
 
+import contextlib
+import io
 import re
 import time
 from dataclasses import dataclass, field
@@ -95,8 +97,8 @@ def ipopt_refusal(options) -> str | None:
         return f"a dict of option names to values, got {options!r}"
     x = ca.SX.sym("x")
     for key, value in options.items():
-        error = ""
-        with _captured_stdout() as out:
+        error, printed = "", io.StringIO()
+        with contextlib.redirect_stdout(printed):   # CasADi hands IPOPT's messages to Python's stdout
             try:
                 check = ca.nlpsol("check", "ipopt", {"x": x, "f": (x - 1) ** 2},
                                   {"print_time": False, "ipopt.sb": "yes", key: value})
@@ -107,48 +109,15 @@ def ipopt_refusal(options) -> str | None:
                     continue
             except (RuntimeError, TypeError, NotImplementedError) as exc:
                 error = str(exc)
-        printed = [ln.strip() for ln in out.text.splitlines()]
-        said = ([ln.split("Exception message:", 1)[1].strip() for ln in printed if "Exception message:" in ln]
-                or [ln for ln in printed if "valid setting" in ln or "No such" in ln or "Unknown" in ln])
+        lines = [ln.strip() for ln in printed.getvalue().splitlines()]
+        said = ([ln.split("Exception message:", 1)[1].strip() for ln in lines if "Exception message:" in ln]
+                or [ln for ln in lines if "valid setting" in ln or "No such" in ln or "Unknown" in ln])
         if not said:   # CasADi's own words, without its source file's place (".../x.cpp:320: ")
             lines = [re.sub(r"^.*?\.(cpp|hpp):\d+:\s*", "", ln).strip() for ln in error.splitlines()]
             said = [ln for ln in lines if ln and not ln.endswith(":") and not ln.startswith("Assertion")] or \
                    ["IPOPT refused it"]
         return f"{key} = {value!r}: {said[0]}"
     return None
-
-
-class _captured_stdout:
-    """What is printed meanwhile, in :attr:`text`: through ``sys.stdout`` (CasADi hands IPOPT's
-    messages to Python's) and on file descriptor 1 (C's ``stdout``)."""
-
-    def __enter__(self):
-        import contextlib
-        import io
-        import os
-        import sys
-        import tempfile
-        sys.stdout.flush()
-        self._file = tempfile.TemporaryFile(mode="w+b")
-        self._saved = os.dup(1)
-        os.dup2(self._file.fileno(), 1)
-        self._python = io.StringIO()
-        self._redirect = contextlib.redirect_stdout(self._python)
-        self._redirect.__enter__()
-        self.text = ""
-        return self
-
-    def __exit__(self, *exc):
-        import ctypes
-        import os
-        self._redirect.__exit__(None, None, None)
-        ctypes.CDLL(None).fflush(None)   # C's own stdout buffer
-        os.dup2(self._saved, 1)
-        os.close(self._saved)
-        self._file.seek(0)
-        self.text = self._python.getvalue() + self._file.read().decode(errors="replace")
-        self._file.close()
-        return False
 
 
 @dataclass
