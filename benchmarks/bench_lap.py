@@ -73,9 +73,8 @@ def _command(track: str, car: str, step: float, env: dict) -> dict:
         err = proc.stderr.read().decode(errors="replace")
         _, status, usage = os.wait4(proc.pid, 0)
         wall = time.perf_counter() - t0
-        proc.returncode = os.waitstatus_to_exitcode(status)
         summary = Path(folder) / "out" / "summary.json"
-        if proc.returncode != 0 or not summary.exists():
+        if os.waitstatus_to_exitcode(status) != 0 or not summary.exists():
             return {"track": Path(track).stem, "car": car, "step_m": step, "status": "crashed", "error": err[-500:]}
         s = json.loads(summary.read_text())
         return {"track": s["track"], "car": car, "step_m": step, "n_intervals": s["n_intervals"],
