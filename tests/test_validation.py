@@ -110,13 +110,17 @@ def test_solve_lap_refuses_a_step_that_makes_the_lap_meaningless(step, message):
      'ipopt_options: ipopt.mu_strategy = \'fast\': Setting: "fast" is not a valid setting for Option: mu_strategy'),
     ({"ipopt_options": {"print_time": "x"}}, ValueError, "print_time = 'x': Illegal type for print_time"),
     ({"ipopt_options": {"ipopt.linear_solver": "ma27"}}, ValueError, "linear_solver = 'ma27': .*libhsl"),
+    ({"ipopt_options": {"ipopt.linear_solver": "ma97"}}, ValueError, "linear_solver = 'ma97': .*libhsl"),
+    ({"ipopt_options": {"ipopt.linear_solver": "ma57", "ipopt.hsllib": "/nowhere/libcoinhsl.so"}}, ValueError,
+     "linear_solver = 'ma57': the HSL library '/nowhere/libcoinhsl.so' does not load"),
 ])
 def test_solve_lap_refuses_solver_settings_ipopt_would_refuse_naming_them_before_any_work(setting, error, message,
                                                                                         monkeypatch):
     """Each used to end, after the NLP was built (or compiled), in CasADi's assertion, IPOPT's
     'Invalid options were detected' without the option's name, or an AttributeError; a NaN
     tolerance and ``compile="no"`` were accepted. The linear solver MA27 is IPOPT's but its HSL
-    library is not in CasADi's wheel: IPOPT only finds that out when it solves."""
+    library is not in CasADi's wheel: IPOPT only finds that out when it solves, and for MA97 the
+    trial solve ended the process with a segmentation fault."""
     from ocp.solver.transcription import RadauCollocation
 
     def no_work(*args, **kwargs):

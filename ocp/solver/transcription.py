@@ -11,6 +11,7 @@ variables at each collocation point.
 from __future__ import annotations
 
 import contextlib
+import ctypes
 import io
 import re
 import time
@@ -95,6 +96,9 @@ def ipopt_refusal(options) -> str | None:
     message names the option at fault."""
     if not isinstance(options, dict) or not all(isinstance(k, str) for k in options):
         return f"a dict of option names to values, got {options!r}"
+    missing = _missing_hsl_library(options)
+    if missing:
+        return missing
     x = ca.SX.sym("x")
     for key, value in options.items():
         error, printed = "", io.StringIO()
@@ -117,6 +121,24 @@ def ipopt_refusal(options) -> str | None:
             said = [ln for ln in lines if ln and not ln.endswith(":") and not ln.startswith("Assertion")] or \
                    ["IPOPT refused it"]
         return f"{key} = {value!r}: {said[0]}"
+    return None
+
+
+HSL_SOLVERS = ("ma27", "ma57", "ma77", "ma86", "ma97")
+
+
+def _missing_hsl_library(options) -> str | None:
+    """Why an HSL linear solver of ``options`` cannot be used (its library, ``hsllib``, does not
+    load), or None. Checked before IPOPT is asked: CasADi's IPOPT ends the process with a
+    segmentation fault for MA97 without the library (MA27, MA57 fail with a message)."""
+    solver = options.get("ipopt.linear_solver")
+    if not isinstance(solver, str) or solver.lower() not in HSL_SOLVERS:
+        return None
+    library = options.get("ipopt.hsllib", "libhsl.so")
+    try:
+        ctypes.CDLL(library)
+    except (OSError, TypeError) as exc:
+        return f"ipopt.linear_solver = {solver!r}: the HSL library {library!r} does not load ({exc})"
     return None
 
 
