@@ -178,8 +178,51 @@ def test_figure_eight_is_accepted_when_crossings_are_allowed():
     assert tr.length > 800
 
 
+def test_an_open_line_is_refused_as_not_closed_and_a_loop_with_a_short_gap_is_not():
+    """Three quarters of a circle (R = 100 m, 90 points 5.3 m apart) used to be closed by a straight
+    of its own, 141 m = 100 sqrt(2), and solved."""
+    t = np.linspace(0, 1.5 * np.pi, 90)
+    with pytest.raises(TrackError, match=r"not closed: its last point is 141\.4 m from its first"):
+        track_from_points(100 * np.cos(t), 100 * np.sin(t), 5.0, 5.0)
+    t = np.linspace(0, 2 * np.pi, 90, endpoint=False)[:-2]   # two points left out: a gap of 3 steps
+    assert track_from_points(100 * np.cos(t), 100 * np.sin(t), 5.0, 5.0).length > 600
+
+
+@pytest.mark.parametrize("waist, overlaps", [(0.03, True), (0.08, False)])
+def test_a_track_whose_surface_overlaps_itself_is_refused(waist, overlaps):
+    """A peanut, x = 200 cos t, y = 100 sin t (waist + cos^2 t): at t = pi/2 the two sides of the
+    waist are 200 waist apart, 6 m or 16 m, with 5 m to each side of the centre line: the two
+    10 m wide surfaces overlap by 4 m, or are 6 m apart. The curvature is gentle there (no corner
+    is tighter than its inner half-width), and the centre line does not cross itself."""
+    t = np.linspace(0, 2 * np.pi, 300, endpoint=False)
+    x, y = 200 * np.cos(t), 100 * np.sin(t) * (waist + np.cos(t) ** 2)
+    if not overlaps:
+        assert track_from_points(x, y, 5.0, 5.0, smoothing=0).length > 800
+        return
+    with pytest.raises(TrackError, match=r"surface overlaps itself: near s = .* passes [56]\.\d m from itself"):
+        track_from_points(x, y, 5.0, 5.0, smoothing=0)
+    # a circuit that crosses itself on a bridge says so, and is then taken as it is
+    assert track_from_points(x, y, 5.0, 5.0, smoothing=0, allow_crossings=True).length > 800
+
+
+def test_a_track_file_that_is_not_a_regular_file_or_has_no_name_is_refused_unread(tmp_path):
+    """A FIFO blocked the reader forever and /dev/zero filled the memory; an empty name was read as
+    the folder '.'."""
+    fifo = tmp_path / "pipe.csv"
+    __import__("os").mkfifo(fifo)
+    with pytest.raises(TrackError, match="pipe.csv is not a regular file"):
+        read_track_csv(fifo)
+    with pytest.raises(FileNotFoundError, match="the track file's name is empty"):
+        read_track_csv("")
+    big = tmp_path / "big.csv"
+    with open(big, "wb") as f:
+        f.truncate(65 * 2 ** 20)                       # sparse: nothing is written
+    with pytest.raises(TrackError, match="big.csv is 65 MiB, larger than any circuit's CSV"):
+        read_track_csv(big)
+
+
 def test_clipping_the_inner_width_of_a_tight_corner_keeps_the_normals_apart():
-    x, y = ellipse(a=30.0, b=6.0)
+    x, y = ellipse(a=60.0, b=20.0)            # ends of radius b^2 / a = 6.7 m, the sides 40 m apart
     tr = track_from_points(x, y, 8.0, 8.0, smoothing=0, clip_inner_width=True)
     inner = np.where(tr.curvature > 0, tr.w_left, tr.w_right)
     assert np.all(inner * np.abs(tr.curvature) <= 0.9 + 1e-12)

@@ -35,8 +35,15 @@ MAX_LAP_M = 100e3
 """Longest admitted centre line (m); the Nordschleife is 20.8 km."""
 MIN_LAP_M = 200.0
 """A lap shorter than this (m) that is wider than its radius is taken for one drawn in km."""
+MAX_TRACK_FILE_BYTES = 64 * 2 ** 20
+"""Largest admitted track CSV (64 MiB; a 20 km circuit surveyed every 0.1 m is about 8 MiB)."""
+CLOSING_GAP_FACTOR = 5.0
+"""A loop whose closing step (last point to first) is longer than this many times its longest
+other step, and than :data:`CLOSING_GAP_MIN_M`, is taken for an open line."""
+CLOSING_GAP_MIN_M = 20.0
 _RESAMPLE_M = 1.0
 _SAMPLE_M = 0.5
+_OVERLAP_SPACING_M = 2.0
 
 
 class TrackError(ValueError):
@@ -271,6 +278,82 @@ def validate_track(track: Track, min_width_m: float = 0.0) -> None:
                          f"s = {track.s[k]:.1f} m is smaller than the inner half-width {inner[k]:.2f} m "
                          f"(the inner edge would fold over itself); check the widths there, or load the track with "
                          f"clip_inner_width (mphub --clip-inner-width) to clip the inner width to 0.9 times the radius")
+    overlap = None if track.allow_crossings else _surfaces_overlap(track)
+    if overlap is not None:
+        s_i, s_j, dist, widths = overlap
+        raise TrackError(f"track {track.name!r}: its surface overlaps itself: near s = {s_i:.1f} m and s = {s_j:.1f} m "
+                         f"the centre line passes {dist:.1f} m from itself, less than the {widths:.1f} m of the two "
+                         f"half-widths there; check the points and widths (a circuit that crosses itself on a bridge "
+                         f"is loaded with allow_crossings, mphub --allow-crossings)")
+
+
+def validate_closed_loop(x, y) -> None:
+    """The points of an open loop (no repeated end point) describe a closed circuit: the closing
+    step, from the last point back to the first, is not :data:`CLOSING_GAP_FACTOR` times longer
+    than the longest other step (and longer than :data:`CLOSING_GAP_MIN_M`), which would close an
+    open line (a stretch of road, three quarters of a circuit) with a straight of its own.
+    Raises :class:`TrackError`."""
+    steps = np.hypot(np.diff(x), np.diff(y))
+    gap = float(np.hypot(x[0] - x[-1], y[0] - y[-1]))
+    longest = float(steps.max())
+    if gap > max(CLOSING_GAP_FACTOR * longest, CLOSING_GAP_MIN_M):
+        raise TrackError(f"the centre line is not closed: its last point is {gap:.1f} m from its first, "
+                         f"{gap / longest:.0f} times its longest other step ({longest:.1f} m); a track is a closed "
+                         f"loop: end it next to its first point")
+
+
+def _near_pairs(x, y, radius: float) -> tuple[np.ndarray, np.ndarray]:
+    """Index pairs ``i < j`` of the points closer than ``radius`` (and some farther): the points
+    binned in square cells of that size, each compared with the points of its own and the
+    neighbouring cells."""
+    cx = np.floor(x / radius).astype(np.int64)
+    cy = np.floor(y / radius).astype(np.int64)
+    span = int(cy.max() - cy.min()) + 3
+    key = (cx - cx.min() + 1) * span + (cy - cy.min() + 1)
+    order = np.argsort(key, kind="stable")
+    sorted_key = key[order]
+    pairs_i, pairs_j = [], []
+    for ox in (-1, 0, 1):
+        for oy in (-1, 0, 1):
+            want = key + ox * span + oy
+            lo = np.searchsorted(sorted_key, want, side="left")
+            count = np.searchsorted(sorted_key, want, side="right") - lo
+            i = np.repeat(np.arange(x.size), count)
+            start = np.repeat(lo - np.concatenate([[0], np.cumsum(count)[:-1]]), count)
+            j = order[np.arange(i.size) + start]
+            keep = i < j
+            pairs_i.append(i[keep])
+            pairs_j.append(j[keep])
+    return np.concatenate(pairs_i), np.concatenate(pairs_j)
+
+
+def _surfaces_overlap(track: Track) -> tuple[float, float, float, float] | None:
+    """Where two parts of the track that are not neighbours along it overlap most: the point pair
+    (on samples about 2 m apart) whose distance is furthest below the sum of the half-widths facing
+    each other, by more than that spacing, as ``(s_i, s_j, distance, half-widths)``, or None.
+
+    Parts closer along the track than pi times the larger half-width are neighbours: on a corner
+    whose radius exceeds the inner half-width (checked apart) their surfaces cannot fold over."""
+    n = track.s.size
+    ds = track.length / n
+    k = np.arange(0, n, max(1, int(_OVERLAP_SPACING_M // ds)))
+    x, y, s = track.x[k], track.y[k], track.s[k]
+    tx, ty = np.cos(track.heading[k]), np.sin(track.heading[k])
+    wl, wr = track.w_left[k], track.w_right[k]
+    tol = max(float(np.diff(s).max(initial=ds)), 0.5)
+    i, j = _near_pairs(x, y, 2 * float(np.maximum(wl, wr).max()) + tol)
+    dx, dy = x[j] - x[i], y[j] - y[i]
+    dist = np.hypot(dx, dy)
+    sep = np.abs(s[j] - s[i])
+    sep = np.minimum(sep, track.length - sep)
+    h_i = np.where(tx[i] * dy - ty[i] * dx > 0, wl[i], wr[i])    # the side of i that faces j
+    h_j = np.where(tx[j] * dy - ty[j] * dx < 0, wl[j], wr[j])    # and of j that faces i
+    apart = sep > np.pi * np.maximum(np.maximum(wl[i], wr[i]), np.maximum(wl[j], wr[j])) + tol
+    over = np.flatnonzero(apart & (dist < h_i + h_j - tol))
+    if not over.size:
+        return None
+    q = over[np.argmax((h_i + h_j - dist)[over])]
+    return float(s[i[q]]), float(s[j[q]]), float(dist[q]), float(h_i[q] + h_j[q])
 
 
 # --- construction -----------------------------------------------------------------------------
@@ -326,6 +409,7 @@ def track_from_points(x, y, w_right, w_left=None, *, name: str = "track",
     validate_raw_points(x, y, w_right, w_left)
     x, y, w_right, w_left = _open_loop(x, y, w_right, w_left)
     validate_raw_points(x, y, w_right, w_left)
+    validate_closed_loop(x, y)
 
     fit_key = track_cache.key((x, y, w_right, w_left), (float(smoothing), float(sample_m), bool(clip_inner_width)))
     fitted = track_cache.find(fit_key)
@@ -390,12 +474,20 @@ def read_track_csv(path, text: str | None = None) -> tuple[np.ndarray, np.ndarra
     Raises ``FileNotFoundError`` for a missing file, ``IsADirectoryError`` for a folder and
     :class:`TrackError` for a malformed one; every message names the file (and the line).
     """
+    if text is None and not str(path).strip():
+        raise FileNotFoundError("the track file's name is empty")
     path = Path(path)
     if text is None:
         if path.is_dir():
             raise IsADirectoryError(f"track file {path} is a directory, not a CSV file")
         if not path.exists():
             raise FileNotFoundError(f"track file {path} not found")
+        if not path.is_file():   # a FIFO or a device would block or never end
+            raise TrackError(f"track file {path} is not a regular file")
+        size = path.stat().st_size
+        if size > MAX_TRACK_FILE_BYTES:
+            raise TrackError(f"track file {path} is {size / 2 ** 20:,.0f} MiB, larger than any circuit's CSV "
+                             f"({MAX_TRACK_FILE_BYTES / 2 ** 20:.0f} MiB at most)")
         raw = path.read_bytes()
         try:
             text = raw.decode("utf-8-sig")
