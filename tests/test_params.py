@@ -46,6 +46,20 @@ def test_non_physical_car_parameter_raises_naming_field_and_value(field, value):
     assert "nan" in str(err.value) or "inf" in str(err.value) or repr(value) in str(err.value)
 
 
+@pytest.mark.parametrize("field, value, limit", [
+    ("m", 1e300, r"\[1, 100000\]"), ("m", 1e-300, r"\[1, 100000\]"), ("mu", 1e9, r"\[0\.01, 5\]"),
+    ("mu", 1e-9, r"\[0\.01, 5\]"), ("h", 100.0, r"\[0, 5\]"), ("a", 21.0, r"\(0, 20\]"), ("Cl", 25.0, r"\[0, 20\]"),
+    ("v_max", 500.0, r"\(0, 400\]"), ("g", 1e4, r"\(0, 100\]")])
+def test_a_car_far_outside_any_cars_range_is_refused_by_name(field, value, limit):
+    """A finite but absurd value (a car of 1e300 kg, a CoG 100 m high, a friction coefficient of
+    1e9) used to pass and end in NaN derivatives, a failed restoration or a 177 s lap of a car no
+    one builds; each field now has a physical range, named in the message."""
+    with pytest.raises(ValueError, match=rf"CarParams\.{field} = .* outside the physical range {limit}"):
+        ms.seed_car().replace(**{field: value})
+    for car in (ms.seed_car(), ms.tum_racecar()):     # the named cars lie well inside
+        assert car.replace(**{field: getattr(car, field)}) == car
+
+
 @pytest.mark.parametrize("field, value", [("L", 0.0), ("L", -40.0), ("EI", 0.0), ("mbar", -1.0), ("zeta", 1.5)])
 def test_non_physical_bridge_parameter_raises(field, value):
     with pytest.raises(ValueError, match=rf"BridgeParams\.{field} = {value!r}"):
