@@ -390,3 +390,51 @@ def test_a_kink_minimum_is_told_from_a_slope_by_its_one_sided_slopes(value, expe
     assert om._kink_minimum(np.array([0.55]), np.array([2.0 * 0.4]), lo, hi, ["brake_split_f"], gradient_at,
                             seen.append) is expected
     assert seen[-1]["stage"].endswith("a minimum at a kink" if expected else "not a minimum")
+
+
+# --- a free parameter at a bound of its box ------------------------------------------------------
+SEED = ms.params.seed_car()
+
+
+def test_the_violation_report_names_a_free_parameter_outside_its_box():
+    """The joint NLP's free variables follow the nodes' in ``w``: at the seed car's converged lap
+    with m a quarter of its box (100 kg) below it, the worst violation is m's, reported under its
+    name, with no arc length (it has no place on the lap) and the violation of ``y``'s box
+    ``[0, 1]`` as its value; h, inside its box, is not reported."""
+    from ocp.solver.problem import LapProblem
+    from ocp.studies.optimize import SetupCollocation
+    names = ms.CarParams.names()
+    free = ((names.index("h"), 0.3, 0.6), (names.index("m"), 1000.0, 1400.0))
+    method = SetupCollocation(step_m=STEP, free=free, start=(0.5, 0.5), compile=False)
+    problem = LapProblem(ocp.load_track("rounded_rectangle"), SEED)
+    lap = ocp.solve_lap(problem.track, SEED.replace(h=0.45, m=900.0), step_m=STEP)
+    assert lap.success
+    nlp = method.build(problem)
+    w = np.concatenate([lap.nlp.w, [0.5, -0.25]])
+    sol = method.unpack(problem, nlp, w, "test", False, 0, 0.0, 0.0)
+    mass = [v for v in sol.violations if v["kind"].startswith("bound m ")]
+    assert mass == [{"kind": "bound m (free, 1000:1400 kg)", "s_m": None, "value": pytest.approx(0.25)}]
+    assert sol.violations[0] == mass[0] and sol.max_violation == pytest.approx(0.25)
+    assert not any(v["kind"].startswith("bound h ") for v in sol.violations)   # inside its box
+    assert all(0 <= v["s_m"] < problem.track.length for v in sol.violations if v is not mass[0])
+
+
+@pytest.mark.parametrize("name, lo, hi, at", [("m", 1000, 1400, "lo"), ("h", 0.3, 0.6, "lo"), ("a", 1.2, 1.5, None)])
+def test_the_joint_method_ends_a_lighter_lower_car_at_its_boxs_bound(name, lo, hi, at, tmp_path):
+    """The fuzzer's commands (the seed car, the joint method): IPOPT ends a free value at a bound
+    of its box up to its relaxed bound (1e-8 of the box), which the violation report must name.
+    The lap is fastest with the least mass and the lowest centre of gravity: both end at their
+    lower bounds; any value at a bound has its lap time's slope pointing out of the box."""
+    out = tmp_path / "out"
+    assert main(["optimize", "--track", "rounded_rectangle", "--step", str(STEP), "--no-plots", "--quiet",
+                 "--free", f"{name}={lo}:{hi}", "--out", str(out)]) == 0
+    doc = json.loads((out / "optimize.json").read_text())
+    v = doc["free"][name]
+    assert doc["converged"] and doc["method"] == "joint" and lo <= v["optimum"] <= hi
+    if at is not None:
+        assert v["optimum"] == pytest.approx({"lo": lo, "hi": hi}[at], abs=1e-6 * (hi - lo))
+    if v["optimum"] <= lo + 1e-6 * (hi - lo):
+        assert v["dT_dp"] > 0
+    if v["optimum"] >= hi - 1e-6 * (hi - lo):
+        assert v["dT_dp"] < 0
+    assert doc["tracks"][0]["lap_time_s_optimum"] < doc["tracks"][0]["lap_time_s_start"]

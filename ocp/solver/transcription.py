@@ -149,7 +149,8 @@ class NLPSolution:
     ``z`` (5 x N) node states, ``zc`` (5 x N x (d-1)) interior collocation states, ``u`` (3 x N)
     interval controls, ``a_lt`` (2 x N x d) or None, ``dt`` (N) interval times in s, ``s`` node arc
     lengths (m), ``h`` the step (m), ``stats`` IPOPT's statistics, ``violations`` the worst
-    constraint violations as dicts (kind, s_m, value).
+    constraint violations as dicts (kind, s_m, value; the value in the NLP's scaled units, ``s_m``
+    None for a variable with no place along the lap, such as a free car parameter's).
     """
 
     z: np.ndarray
@@ -281,6 +282,17 @@ class _Progress(ca.Callback):
 
 def _violation(v, lo, hi):
     return np.maximum(np.maximum(lo - v, v - hi), 0.0)
+
+
+def _worst(viol: np.ndarray, place, count: int = 8) -> list[dict]:
+    """The ``count`` largest violations in ``viol`` (and any NaN among them) as
+    ``{"kind", "s_m", "value"}``, ``place(idx)`` giving ``(kind, s_m)``."""
+    out = []
+    for idx in np.argsort(viol)[::-1][:count]:
+        if np.isnan(viol[idx]) or (np.isfinite(viol[idx]) and viol[idx] > 0):
+            kind, s_m = place(int(idx))
+            out.append({"kind": kind, "s_m": s_m, "value": float(viol[idx])})
+    return out
 
 
 @dataclass(frozen=True)
@@ -636,6 +648,31 @@ class RadauCollocation:
                 run.w, run.lam_x, run.lam_g, run.lam_p = cb.best, None, None, None
         return run
 
+    def extra_variable_names(self) -> list[str]:
+        """Names of the NLP's variables after the nodes' (``w[nw N:]``), for the violation report:
+        none here; a transcription that appends variables (:class:`~ocp.studies.optimize.SetupCollocation`'s
+        free car parameters) names them."""
+        return []
+
+    @staticmethod
+    def _constraint_place(nlp: dict, idx: int) -> tuple[str, float]:
+        """``(kind, s_m)`` of the constraint ``g[idx]``: its row's name and its interval's arc length."""
+        per = len(nlp["names"])
+        return nlp["names"][idx % per], float(nlp["s"][idx // per])
+
+    def _variable_place(self, nlp: dict, idx: int) -> tuple[str, float | None]:
+        """``(kind, s_m)`` of the variable ``w[idx]``: the bound of a node's state, control or
+        acceleration and its node's arc length, or, beyond the nodes' variables, the name of an
+        extra variable (:meth:`extra_variable_names`), which has no place along the lap (None)."""
+        d, N, nw = self.degree, nlp["N"], nlp["nw"]
+        if idx >= nw * N:
+            return self.extra_variable_names()[idx - nw * N], None
+        names = ([f"bound {nm}" for nm in STATE_NAMES]
+                 + [f"bound {nm} (point {j})" for j in range(1, d) for nm in STATE_NAMES]
+                 + [f"bound {nm}" for nm in CONTROL_NAMES]
+                 + [f"bound a_lt {nm} (point {j})" for j in range(1, d + 1) for nm in ("ax", "ay")][: nw - 5 * d - 3])
+        return names[idx % nw], float(nlp["s"][idx // nw])
+
     def unpack(self, problem, nlp, w, status, success, iterations, solve_s, build_s) -> NLPSolution:
         """The :class:`NLPSolution` of the point ``w`` of the built NLP ``nlp`` (:meth:`build`), in SI
         units, with its worst constraint violations; IPOPT's figures as given."""
@@ -653,19 +690,8 @@ class RadauCollocation:
         g = np.array(nlp["g_fun"](w, nlp["p"])).ravel()
         viol_g = _violation(g, nlp["lbg"], nlp["ubg"])
         viol_x = _violation(w, nlp["lbx"], nlp["ubx"])
-        ng1 = len(nlp["names"])
-        var_names = ([f"bound {nm}" for nm in STATE_NAMES]
-                     + [f"bound {nm} (point {j})" for j in range(1, d) for nm in STATE_NAMES]
-                     + [f"bound {nm}" for nm in CONTROL_NAMES]
-                     + [f"bound a_lt {nm} (point {j})" for j in range(1, d + 1) for nm in ("ax", "ay")][: nw - 5 * d - 3])
-        worst = []
-        for viol, per, labels in ((viol_g, ng1, nlp["names"]), (viol_x, nw, var_names)):
-            for idx in np.argsort(viol)[::-1][:8]:
-                if viol[idx] <= 0 or not np.isfinite(viol[idx]):
-                    if np.isnan(viol[idx]):
-                        worst.append({"kind": labels[idx % per], "s_m": float(nlp["s"][idx // per]), "value": float("nan")})
-                    continue
-                worst.append({"kind": labels[idx % per], "s_m": float(nlp["s"][idx // per]), "value": float(viol[idx])})
+        worst = (_worst(viol_g, lambda i: self._constraint_place(nlp, i))
+                 + _worst(viol_x, lambda i: self._variable_place(nlp, i)))
         worst.sort(key=lambda v: -v["value"] if np.isfinite(v["value"]) else -np.inf)
         max_v = float(max(viol_g.max(initial=0.0), viol_x.max(initial=0.0)))
         if np.isnan(g).any() or np.isnan(w).any():

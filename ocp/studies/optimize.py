@@ -145,6 +145,12 @@ class SetupCollocation(RadauCollocation):
         plain = {**nlp, "lbx": nlp["lbx"][:-nf], "ubx": nlp["ubx"][:-nf]}
         return np.concatenate([super().initial_guess(problem, plain, warm_start), np.asarray(self.start, float)])
 
+    def extra_variable_names(self) -> list[str]:
+        """The free variables' names in the violation report: ``bound NAME (free, LO:HI UNIT)``
+        (a violation of ``y``'s box ``[0, 1]``, in that box's share)."""
+        names, units = CarParams.names(), CarParams.units()
+        return [f"bound {names[i]} (free, {lo:g}:{hi:g} {units[names[i]]})" for i, lo, hi in self.free]
+
     def values(self, w: np.ndarray) -> np.ndarray:
         """The free parameters' values (SI) in a solution vector ``w``."""
         y = np.asarray(w)[-len(self.free):]
