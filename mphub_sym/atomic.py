@@ -381,7 +381,7 @@ class StagingFolder:
     previous result's files and keeping every other file (module docstring). ``names``: glob
     patterns of the top-level names the command writes (what a result written before manifests
     owns); None keeps the old rule: the result replaces everything in the folder and writes no
-    manifest (the sweep's point folders). ``merge``: keep the previous result's files that this run does not
+    manifest (the sweep's plots folder). ``merge``: keep the previous result's files that this run does not
     write (and list them), for results that add up (``mphub codegen`` of another Function).
     Leaving the ``with`` block without a commit removes the staging folder, so an error or an
     interrupt leaves ``target`` exactly as it was.

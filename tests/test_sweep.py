@@ -169,6 +169,52 @@ def test_2x2_grid_on_a_local_cluster_matches_separate_mphub_lap_runs(client, tmp
     assert again.attrs["sweep"]["solved"] == 0 and again.attrs["sweep"]["skipped"] == 4
 
 
+def test_a_point_solved_again_replaces_only_the_files_the_sweep_wrote_and_keeps_the_users(client, tmp_path):
+    """A point whose key changed (another step) is solved again: its folder's summary, racing line
+    and warm start are replaced, a user's file beside them is kept (the fuzzer's mynotes.txt), as
+    are the user's files in the output folder and in points/; a user's folder made for a point
+    not solved yet keeps its files too."""
+    out = tmp_path / "out"
+    spec = {"tracks": [TRACK], "step_m": 8.0, "vary": {"m": [1000.0, 1100.0]}}
+    first = ocp.sweep(spec, client, out=out, plots=False)
+    assert first["converged"].all()
+    notes = {out / "mine.txt": "top", out / "points" / "mine.txt": "points",
+             out / first.loc[0, "folder"] / "mynotes.txt": "mine", out / first.loc[1, "folder"] / "sub" / "a.txt": "sub",
+             out / "points" / TRACK / "m=1200" / "mynotes.txt": "made before its point"}
+    for path, text in notes.items():
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(text)
+    keys = {f: json.loads((out / f / "summary.json").read_text())["sweep_point"]["key"] for f in first["folder"]}
+    again = ocp.sweep({**spec, "step_m": 10.0, "vary": {"m": [1000.0, 1100.0, 1200.0]}}, client, out=out, plots=False)
+    assert again.attrs["sweep"]["solved"] == 3 and again["converged"].all()
+    for path, text in notes.items():
+        assert path.read_text() == text, path
+    for f in first["folder"]:   # the sweep's own files are the new solve's
+        assert json.loads((out / f / "summary.json").read_text())["sweep_point"]["key"] != keys[f]
+        assert (out / f / "racing_line.json").is_file() and (out / f / "warm_start.npz").is_file()
+    # and a third run that skips them leaves everything as it is
+    third = ocp.sweep({**spec, "step_m": 10.0, "vary": {"m": [1000.0, 1100.0, 1200.0]}}, client, out=out,
+                      plots=False)
+    assert third.attrs["sweep"]["skipped"] == 3
+    for path, text in notes.items():
+        assert path.read_text() == text, path
+
+
+def test_a_users_file_named_like_a_points_file_is_refused_before_any_work(client, tmp_path, capsys):
+    """A ``racing_line.json`` of the user's in the folder of a point to solve is not the sweep's
+    to replace: refused, exit 2, one line, before the cluster starts and before anything is written."""
+    out = tmp_path / "out"
+    ocp.sweep({"tracks": [TRACK], "step_m": 8.0, "vary": {"Cl": [1.1]}}, client, out=out, plots=False)
+    mine = out / "points" / TRACK / "Cl=0.9" / "racing_line.json"
+    mine.parent.mkdir(parents=True)
+    mine.write_text("mine")
+    before = {p: p.read_bytes() for p in out.rglob("*") if p.is_file()}
+    rc = mphub_main(["sweep", "--track", TRACK, "--step", "8", "--vary", "Cl=0.9,1.1", "--out", str(out)])
+    err = capsys.readouterr().err
+    assert rc == 2 and err.count("\n") == 1 and "racing_line.json" in err and "Cl=0.9" in err, err
+    assert {p: p.read_bytes() for p in out.rglob("*") if p.is_file()} == before
+
+
 def test_a_callers_own_handler_of_the_event_topic_keeps_its_events_during_and_after_a_run(client):
     """A Dask client takes one handler a topic; the sweep's watch of the ``all`` topic passes every
     event on to the handler the caller had set, and gives the topic back to it afterwards."""

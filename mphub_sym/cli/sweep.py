@@ -214,6 +214,7 @@ def run(args) -> int:
 
 
 def _run_sweep(args, plan, out, client, t0: float) -> int:
+    from mphub_sym.atomic import ResultFolderError
     from mphub_sym.c_build import CompilerNotFoundError
     from ocp.studies.sweep.run import SchedulerLostError, run_sweep
     stop = Interrupts("sweep", "cancelling the running points; the finished ones stay in the folder",
@@ -226,6 +227,8 @@ def _run_sweep(args, plan, out, client, t0: float) -> int:
                                 should_stop=stop, plots=not args.no_plots, compile=not args.no_compile)
     except CompilerNotFoundError as exc:   # checked before anything is written
         raise UsageError(str(exc).splitlines()[0] + _NO_COMPILE_HINT) from None
+    except ResultFolderError as exc:   # a point's folder, checked before anything is written
+        raise UsageError(str(exc)) from None
     except SchedulerLostError as exc:   # not finished, like a point that did not converge: a re-run goes on
         warn(f"mphub sweep: {exc}")
         return EXIT_NOT_CONVERGED

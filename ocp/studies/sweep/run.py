@@ -518,12 +518,17 @@ def run_sweep(plan, out, client=None, *, workers: int | None = None, dashboard_a
     A LocalCluster started here is closed on every way out, bounded in time (:data:`CLOSE_S`;
     its workers are then killed).
 
+    The folders of the points to solve are checked first (``store.check_point_folders``: a user's
+    file named like a point's raises ``mphub_sym.atomic.ResultFolderError`` before anything is
+    written); a point's files replace those of its earlier result, a user's other files stay.
+
     Returns a :class:`SweepOutcome`; raises :class:`SchedulerLostError` when the scheduler is lost
     (after writing the table and summary: re-running continues) and re-raises a
     ``KeyboardInterrupt`` after doing the same.
     """
     out = store.check_sweep_folder(out)
     run = _Run(plan, out, None, progress, retry_failed, compile)
+    store.check_point_folders(out, [p for p in plan.points if p.index not in run.settled])
     if compile and client is None and len(run.settled) < len(plan.points):
         from mphub_sym.c_build import check_compiler
         check_compiler()   # CompilerNotFoundError before anything is written

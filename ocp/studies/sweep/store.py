@@ -11,7 +11,9 @@
     OUT/points/<track>/<point>/warm_start.npz      the NLP's primal-dual point (converged laps)
 
 Each point's folder is published as a whole (``mphub_sym.atomic.StagingFolder``) when its solve
-returns, so an interrupted run leaves only complete points; a point is finished when its
+returns, so an interrupted run leaves only complete points; like a lap's folder it lists what it
+wrote in its manifest, and a point solved again replaces exactly those files (:data:`POINT_FILES`),
+keeping every other file a user put there. A point is finished when its
 ``summary.json`` carries the point's key (car, track geometry, step, solver), so a re-run skips it
 and a changed spec solves it again. The summary files are written atomically.
 """
@@ -19,15 +21,18 @@ from __future__ import annotations
 
 import io
 import json
+import os
 from pathlib import Path
 
 import numpy as np
 
-from mphub_sym.atomic import StagingFolder, atomic_write_bytes, atomic_write_text, check_result_folder, read_summary
+from mphub_sym.atomic import (SUMMARY, StagingFolder, atomic_write_bytes, atomic_write_text, check_result_folder,
+                               read_summary)
 
 from .worker import NLPPoint, WarmStart
 
-__all__ = ["SWEEP_SCHEMA", "POINT_ERROR_SCHEMA", "COLUMNS", "check_sweep_folder", "finished_point",
+__all__ = ["SWEEP_SCHEMA", "POINT_ERROR_SCHEMA", "POINT_FILES", "POINT_KINDS", "COLUMNS", "check_sweep_folder",
+           "check_point_folders", "finished_point",
            "write_point", "load_warm_start", "table", "write_table", "write_summary", "write_manifest",
            "pending_row", "result_row", "summary_row", "median_iterations"]
 
@@ -37,12 +42,28 @@ COLUMNS = ("track", "lap_time_s", "status", "iterations", "solve_s", "worker", "
            "warm_from", "wall_s", "compiled", "folder")
 """The columns of ``sweep.csv`` after the varied parameters (named as the car fields)."""
 WARM_FILE = "warm_start.npz"
+POINT_FILES = (SUMMARY, "racing_line.json", WARM_FILE)
+"""Every name a point writes in its folder: a user's file of one of these names is refused, the
+others are kept."""
+POINT_KINDS = ("mphub.lap_summary/1", POINT_ERROR_SCHEMA)
+"""The results a point's folder holds (its summary's schema: a solve's lap summary, or an error)."""
 
 
 def check_sweep_folder(out) -> Path:
     """The output folder (``check_result_folder``), refused if it holds a result of another kind
     (a ``mphub lap`` folder): a sweep continues only its own folder."""
     return check_result_folder(out, "--out", kinds=(SWEEP_SCHEMA,))
+
+
+def check_point_folders(out: Path, points) -> None:
+    """The folders of ``points`` that exist, checked before any work as a lap's output folder is
+    (``check_result_folder`` with :data:`POINT_KINDS` and :data:`POINT_FILES`): a user's file
+    with the name of one a point writes, or a folder that cannot be written, raises
+    ``ResultFolderError`` naming it; the user's other files are kept when the point is solved."""
+    for p in points:
+        folder = out / p.folder
+        if os.path.lexists(folder):
+            check_result_folder(folder, "the point folder", kinds=POINT_KINDS, names=POINT_FILES)
 
 
 def finished_point(out: Path, point) -> dict | None:
@@ -55,9 +76,10 @@ def finished_point(out: Path, point) -> dict | None:
 
 
 def write_point(out: Path, point, result: dict) -> Path:
-    """Publish ``point``'s folder from a :func:`~ocp.studies.sweep.worker.solve_point` result, as a whole."""
+    """Publish ``point``'s files from a :func:`~ocp.studies.sweep.worker.solve_point` result as one
+    set: they replace the files of the point's earlier result, a user's other files stay."""
     target = out / point.folder
-    with StagingFolder(target) as staging:
+    with StagingFolder(target, names=POINT_FILES) as staging:
         if result["summary"] is not None:
             summary = result["summary"]
             atomic_write_text(staging.path / "racing_line.json", json.dumps(result["racing_line"]))
