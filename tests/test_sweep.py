@@ -114,6 +114,47 @@ def test_bad_specs_are_refused_before_anything_is_written(tmp_path, capsys, argv
     assert not out.exists()
 
 
+def _bounded_cli(args, timeout: float = 60.0, memory_bytes: int = 2 << 30) -> subprocess.CompletedProcess:
+    """``mphub sweep ARGS`` in a process of its own, bounded in time and in address space (a
+    refusal that builds what it refuses fails here instead of taking the machine's memory)."""
+    import resource
+
+    def limit() -> None:
+        resource.setrlimit(resource.RLIMIT_AS, (memory_bytes, memory_bytes))
+
+    return subprocess.run([sys.executable, "-m", "mphub_sym.cli", "sweep", *args], env=_env(), text=True,
+                          capture_output=True, timeout=timeout, preexec_fn=limit)
+
+
+CAP = "10,000"
+"""The most points of a sweep (ocp.studies.sweep.spec.MAX_POINTS), as the messages write it."""
+
+
+@pytest.mark.parametrize("argv, count", [
+    (["--vary", "m=1000:1200:1000000"], "1,000,000"),      # the fuzzer's: hung, nothing printed in 120 s
+    (["--vary", "m=1000:1200:1000", "--vary", "Cl=0.8:1.2:1000", "--vary", "mu=1.0:1.4:1000"],
+     "1,000,000,000"),                                     # the fuzzer's: grew 370 MB/s
+    (["--vary", "m=1000:1200:10000000000000000000000"], "10,000,000,000,000,000,000,000"),
+    (["--vary", "m=1000:1200:10001"], "10,001"),
+    (["--vary", "m=1000:1200:100", "--vary", "Cl=0.8:1.2:100", "--track", "handling_track"], "20,000"),
+])
+def test_a_grid_of_more_points_than_the_cap_is_refused_before_it_is_built(tmp_path, argv, count):
+    out = tmp_path / "out"
+    done = _bounded_cli(["--track", TRACK, "--step", "8", "--out", str(out), *argv])
+    assert done.returncode == 2, done.stdout + done.stderr
+    assert done.stderr.count("\n") == 1 and f"{count} points" in done.stderr and CAP in done.stderr, done.stderr
+    assert not out.exists()
+
+
+def test_a_sweep_file_of_more_samples_than_the_cap_is_refused(tmp_path):
+    f = tmp_path / "study.toml"
+    f.write_text(f'tracks = ["{TRACK}"]\nsampling = "lhs"\nsamples = 10000000\n\n[vary]\nm = "1000:1200"\n')
+    done = _bounded_cli([str(f), "--out", str(tmp_path / "out")])
+    assert done.returncode == 2, done.stdout + done.stderr
+    assert done.stderr.count("\n") == 1 and "10,000,000 points" in done.stderr and CAP in done.stderr, done.stderr
+    assert f"{f.resolve()}:3:" in done.stderr
+
+
 def test_bad_sweep_file_names_the_file_and_line(tmp_path, capsys):
     f = tmp_path / "study.toml"
     f.write_text('tracks = ["rounded_rectangle"]\nstep_m = 5.0\n\n[vary]\nCl = [1.0]\nm = "1500:1200:3"\n')

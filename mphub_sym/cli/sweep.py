@@ -32,6 +32,7 @@ _SPEC_OPTIONS = ("track", "car", "step", "vary", "samples", "seed", "max_iter")
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Options of ``mphub sweep``."""
     from ocp.solver.lap import STEP_RANGE_M
+    from ocp.studies.sweep.spec import MAX_POINTS
     parser.add_argument("spec", nargs="?", default=None, metavar="SWEEP.toml",
                         help="sweep file (car, tracks, step_m, [vary], sampling, samples, seed); "
                              "or give the sweep with the options below")
@@ -45,9 +46,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help=f"collocation step in m, {lo:g} to {hi:g} (default 3)")
     parser.add_argument("--vary", action="append", default=None, metavar="NAME=LO:HI:N|NAME=V1,V2",
                         help="a car field to vary: N values from LO to HI, or a list; repeat for several "
-                             "(a grid of every combination)")
-    parser.add_argument("--samples", type=integer("--samples", 1, 1_000_000), default=None,
-                        help="Latin-hypercube sampling: this many points (ranges are then LO:HI)")
+                             f"(a grid of every combination, at most {MAX_POINTS:,} points on all tracks)")
+    parser.add_argument("--samples", type=integer("--samples", 1, MAX_POINTS), default=None,
+                        help=f"Latin-hypercube sampling: this many points, at most {MAX_POINTS:,} "
+                             f"(ranges are then LO:HI)")
     parser.add_argument("--seed", type=integer("--seed", 0, 2 ** 32 - 1), default=None,
                         help="random seed of the Latin-hypercube sampling (default 0)")
     parser.add_argument("--max-iter", type=integer("--max-iter", 0, 100_000), default=None,

@@ -15,6 +15,7 @@ from __future__ import annotations
 import difflib
 import hashlib
 import json
+import math
 import re
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -22,12 +23,19 @@ from pathlib import Path
 import numpy as np
 
 __all__ = ["SweepSpec", "Varied", "SweepPoint", "SweepPlan", "SweepSpecError", "plan", "read_spec_file",
-           "vary_from_text", "latin_hypercube", "warm_start_tree", "slug", "SAMPLINGS", "SPEC_KEYS", "SOLVER"]
+           "vary_from_text", "latin_hypercube", "warm_start_tree", "slug", "point_count", "SAMPLINGS", "SPEC_KEYS",
+           "SOLVER", "MAX_POINTS"]
 
 SAMPLINGS = ("grid", "lhs")
 """``grid``: every combination of the varied values; ``lhs``: Latin-hypercube samples."""
 SPEC_KEYS = ("car", "tracks", "step_m", "sampling", "samples", "seed", "max_iter", "vary")
 """The keys of a sweep file (and of a spec given as a dict)."""
+MAX_POINTS = 10_000
+"""The most points (laps) of one sweep: a grid's combinations, or the Latin-hypercube samples,
+times the tracks (``--samples`` at most this). A spec of more is refused before any point is made:
+the plan costs O(n^2) in its warm-start tree (:func:`warm_start_tree`, 0.8 s for 8,000 points
+on a 2-core machine, hours for a million) and memory in proportion to the points, and each point
+is a lap of a second or more."""
 SOLVER = {"degree": 2, "load_transfer": "exact", "tol": 1e-6}
 """The solve of every point (``ocp.solve_lap``'s defaults); part of each point's key."""
 LAP_CHECK_FIELDS = ("width", "B_f", "C_f", "E_f", "B_r", "C_r", "E_r")
@@ -453,6 +461,35 @@ def _check_varied(varied: list[Varied], spec: SweepSpec, car) -> None:
             raise SweepSpecError(f"{spec.where(v.name)}: {_without_column(str(exc))}") from None
 
 
+def point_count(varied: list[Varied], spec: SweepSpec) -> int:
+    """The number of points of a spec whose entries are checked (:func:`_check_varied`),
+    counted without making them: the grid's combinations (the product of the numbers of values)
+    or the samples, times the tracks (Latin-hypercube draws of listed values that repeat are
+    solved once, so a sweep may have fewer)."""
+    if spec.sampling == "lhs":
+        per_track = int(spec.samples)
+    else:
+        per_track = math.prod(len(v.values) if not v.is_range else int(v.n) for v in varied)
+    return per_track * len(spec.tracks)
+
+
+def _check_count(varied: list[Varied], spec: SweepSpec) -> None:
+    """:class:`SweepSpecError` for a spec of more than :data:`MAX_POINTS` points."""
+    n = point_count(varied, spec)
+    if n <= MAX_POINTS:
+        return
+    tracks = len(spec.tracks)
+    on = f" on {tracks} tracks" if tracks > 1 else ""
+    if spec.sampling == "lhs":
+        where, what = spec.where("samples"), f"{int(spec.samples):,} samples{on}"
+    else:
+        sizes = [(len(v.values) if not v.is_range else int(v.n), v.name) for v in varied]
+        where = spec.where(max(sizes, key=lambda t: t[0])[1])
+        what = " x ".join(f"{name} {size:,}" for size, name in sizes) + on
+    raise SweepSpecError(f"{where}: the sweep has {n:,} points ({what}); at most {MAX_POINTS:,} points are "
+                         f"solved in one sweep: vary fewer values, or split the sweep")
+
+
 def _without_column(msg: str) -> str:
     return re.sub(r" \(column \d+\)", "", msg)
 
@@ -462,7 +499,8 @@ def plan(spec: SweepSpec) -> SweepPlan:
 
     Raises :class:`SweepSpecError` naming the key (file and line, or the option) on the first
     problem: an unknown key or parameter, a malformed or empty range, a value outside a field's
-    physical range (``CarParams.check_vectors``, cross-field checks included), a step or car that
+    physical range (``CarParams.check_vectors``, cross-field checks included), more than
+    :data:`MAX_POINTS` points (counted before any is made), a step or car that
     ``ocp.check_lap_inputs`` refuses on a track, a bad sampling, no track.
     """
     from mphub_sym.params import CarParams
@@ -479,6 +517,7 @@ def plan(spec: SweepSpec) -> SweepPlan:
     car, label, source = _load_car(spec)
     varied = [_varied(k, v, spec) for k, v in spec.vary.items()]
     _check_varied(varied, spec, car)
+    _check_count(varied, spec)   # before anything of that size is made
     tracks = _load_tracks(spec)
     names = tuple(v.name for v in varied)
     values, coords = _samples(varied, spec)
