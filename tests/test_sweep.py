@@ -155,6 +155,40 @@ def test_a_sweep_file_of_more_samples_than_the_cap_is_refused(tmp_path):
     assert f"{f.resolve()}:3:" in done.stderr
 
 
+@pytest.mark.parametrize("address, message", [
+    ("nonsense", "write HOST:PORT"),
+    ("", "write HOST:PORT"),
+    ("127.0.0.1", "write HOST:PORT"),
+    ("127.0.0.1:99999", "0 to 65535"),
+    ("127.0.0.1:-5", "0 to 65535"),
+    ("127.0.0.1:http", "0 to 65535"),
+    ("127.0.0.1:80:80", "write HOST:PORT"),
+    ("8.8.8.8:8787", "not an address of this machine"),
+    ("nonsense.invalid:8787", "not an address of this machine"),
+])
+def test_a_dashboard_address_that_cannot_be_served_is_refused_before_the_cluster_starts(tmp_path, capsys,
+                                                                                        address, message):
+    out = tmp_path / "out"
+    rc = mphub_main(["sweep", "--track", TRACK, "--step", "8", "--vary", "Cl=0.9,1.1", "--out", str(out),
+                     "--dashboard", address])
+    err = capsys.readouterr().err
+    assert rc == 2, err
+    assert err.count("\n") == 1 and err.startswith("mphub sweep: --dashboard") and message in err, err
+    assert not out.exists()
+
+
+def test_the_dashboard_addresses_the_option_documents_are_accepted():
+    from ocp.studies.sweep.run import check_dashboard_address
+    for address in ("127.0.0.1:0", ":0", "localhost:8787", "127.0.0.1:65535", " 127.0.0.1:8787 "):
+        assert check_dashboard_address(address) == address.strip()
+
+
+def test_ocp_sweep_refuses_a_bad_dashboard_address_before_writing(tmp_path):
+    with pytest.raises(ValueError, match="0 to 65535"):
+        ocp.sweep({"tracks": [TRACK], "step_m": 8.0}, out=tmp_path / "out", dashboard_address="127.0.0.1:65536")
+    assert not (tmp_path / "out").exists()
+
+
 def test_bad_sweep_file_names_the_file_and_line(tmp_path, capsys):
     f = tmp_path / "study.toml"
     f.write_text('tracks = ["rounded_rectangle"]\nstep_m = 5.0\n\n[vary]\nCl = [1.0]\nm = "1500:1200:3"\n')

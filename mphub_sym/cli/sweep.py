@@ -62,7 +62,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--workers", type=integer("--workers", 1, 1024), default=None,
                         help="worker processes of the LocalCluster (default: one per core)")
     parser.add_argument("--dashboard", default=None, metavar="HOST:PORT",
-                        help="address of the LocalCluster's dashboard (default 127.0.0.1:8787; :0 any free port)")
+                        help="address of the LocalCluster's dashboard: HOST:PORT of this machine, or :PORT "
+                             "(every interface); port 0 to 65535, 0 any free port (default 127.0.0.1:8787)")
     parser.add_argument("--retry-failed", action="store_true",
                         help="solve again the finished points that did not converge")
     parser.add_argument("--no-compile", action="store_true",
@@ -191,6 +192,14 @@ def _report(outcome, t0: float, wrote_plots: bool) -> None:
 def run(args) -> int:
     """Check everything, run the sweep, report; see the module docstring for the exit status."""
     t0 = time.perf_counter()
+    if args.scheduler is not None and (args.workers is not None or args.dashboard is not None):
+        raise UsageError("--workers and --dashboard are for the LocalCluster; with --scheduler the cluster has its own")
+    if args.dashboard is not None:
+        from ocp.studies.sweep.run import check_dashboard_address
+        try:
+            check_dashboard_address(args.dashboard, "--dashboard")
+        except ValueError as exc:
+            raise UsageError(str(exc)) from None
     from ocp.studies.sweep.spec import SweepSpecError, plan as make_plan
     try:
         plan = make_plan(spec_of_args(args))
@@ -203,8 +212,6 @@ def run(args) -> int:
         check_sweep_folder(out)
     except ResultFolderError as exc:
         raise UsageError(str(exc)) from None
-    if args.scheduler is not None and (args.workers is not None or args.dashboard is not None):
-        raise UsageError("--workers and --dashboard are for the LocalCluster; with --scheduler the cluster has its own")
     client = _connect(args.scheduler) if args.scheduler is not None else None
     try:
         if client is not None and not args.no_compile:
@@ -224,7 +231,7 @@ def _run_sweep(args, plan, out, client, t0: float) -> int:
     try:
         with stop:
             outcome = run_sweep(plan, out, client, workers=args.workers,
-                                dashboard_address=args.dashboard or "127.0.0.1:8787",
+                                dashboard_address="127.0.0.1:8787" if args.dashboard is None else args.dashboard,
                                 retry_failed=args.retry_failed, progress=_printer(args.quiet, plan.names),
                                 should_stop=stop, plots=not args.no_plots, compile=not args.no_compile)
     except CompilerNotFoundError as exc:   # checked before anything is written

@@ -24,6 +24,7 @@ from __future__ import annotations
 import contextlib
 import logging
 import queue
+import re
 import time
 import uuid
 from dataclasses import dataclass, field
@@ -34,7 +35,7 @@ from . import store
 from .worker import PointTask, WarmStart, solve_point
 
 __all__ = ["SchedulerLostError", "NotASchedulerError", "SweepOutcome", "run_sweep", "local_cluster",
-           "local_workers", "connect", "WAIT_S", "CONNECT_S", "CLOSE_S"]
+           "local_workers", "connect", "check_dashboard_address", "WAIT_S", "CONNECT_S", "CLOSE_S"]
 
 WAIT_S = 0.05
 """How often (s) the client looks at its futures, the stop request and the scheduler."""
@@ -72,6 +73,55 @@ class SweepOutcome:
     workers: dict = field(default_factory=dict)
     """The cluster's workers during the run (:meth:`_Run.worker_report`): ``at_start``, ``seen``
     (their addresses), ``lost`` (each with the points it had) and ``rerun_points``."""
+
+
+_DASHBOARD = re.compile(r"^([^:\s]*):([^:]*)$")
+
+
+def check_dashboard_address(address: str | None, what: str = "dashboard_address") -> str | None:
+    """The address of a LocalCluster's dashboard, checked before the cluster starts; returns it
+    stripped (None: no dashboard).
+
+    Accepted: ``HOST:PORT`` (a name or IPv4 address of this machine) or ``:PORT`` (every
+    interface), the port 0 (any free port) to 65535. The host is checked by binding a socket to
+    each of its addresses on a free port, as the dashboard's server (Tornado's ``bind_sockets``)
+    will, then closing it; a port already in use is left to Dask, which serves on another and
+    says so. ``ValueError`` naming ``what``: another form, a port out of range, a host this
+    machine cannot serve on (an unknown name, another machine's address)."""
+    if address is None:
+        return None
+    text = str(address).strip()
+    m = _DASHBOARD.match(text)
+    if not m:
+        raise ValueError(f"{what} {address!r}: write HOST:PORT (e.g. 127.0.0.1:8787) or :PORT (every interface); "
+                         f"port 0 takes any free port")
+    host, port = m.groups()
+    if not re.fullmatch(r"[0-9]+", port) or int(port) > 65535:
+        raise ValueError(f"{what} {address!r}: the port must be a whole number 0 to 65535, got {port!r}")
+    try:
+        _bind_each(host or "0.0.0.0")
+    except OSError as exc:   # an unknown name (gaierror), an address of another machine
+        raise ValueError(f"{what} {address!r}: {host} is not an address of this machine "
+                         f"({exc.strerror or exc})") from None
+    return text
+
+
+def _bind_each(host: str) -> None:
+    """Bind a TCP socket to each address of ``host`` on a free port and close it, as Tornado's
+    ``bind_sockets`` opens the dashboard's (which leaves the socket open when a bind fails); like
+    it, an IPv6 ``::1`` that ``localhost`` names on a machine without IPv6 is skipped."""
+    import errno
+    import socket
+    for family, kind, proto, _, sockaddr in set(socket.getaddrinfo(host, 0, socket.AF_UNSPEC, socket.SOCK_STREAM,
+                                                                   0, socket.AI_PASSIVE)):
+        with socket.socket(family, kind, proto) as sock:
+            if family == socket.AF_INET6 and hasattr(socket, "IPPROTO_IPV6"):
+                sock.setsockopt(socket.IPPROTO_IPV6, socket.IPV6_V6ONLY, 1)
+            try:
+                sock.bind(sockaddr)
+            except OSError as exc:
+                if not (exc.errno == errno.EADDRNOTAVAIL and host == "localhost" and sockaddr[0] == "::1"):
+                    raise
 
 
 def local_cluster(workers: int | None = None, dashboard_address: str = "127.0.0.1:8787"):
@@ -499,8 +549,8 @@ def run_sweep(plan, out, client=None, *, workers: int | None = None, dashboard_a
     ----------
     plan : a checked :class:`~ocp.studies.sweep.spec.SweepPlan`. out : the output folder.
     client : a ``distributed.Client``; None starts a LocalCluster of ``workers`` processes (one
-        per core by default, one thread each, dashboard at ``dashboard_address``) and closes it at
-        the end.
+        per core by default, one thread each, dashboard at ``dashboard_address``, checked first:
+        :func:`check_dashboard_address` raises ``ValueError``) and closes it at the end.
     retry_failed : solve again the finished points that did not converge.
     progress : callable receiving ``{"event": "start" | "point" | "worker lost" | "end", ...}``
         dicts: ``start`` with the counts and the ``workers`` at the start; ``point`` with its
@@ -526,6 +576,8 @@ def run_sweep(plan, out, client=None, *, workers: int | None = None, dashboard_a
     (after writing the table and summary: re-running continues) and re-raises a
     ``KeyboardInterrupt`` after doing the same.
     """
+    if client is None:
+        dashboard_address = check_dashboard_address(dashboard_address)
     out = store.check_sweep_folder(out)
     run = _Run(plan, out, None, progress, retry_failed, compile)
     store.check_point_folders(out, [p for p in plan.points if p.index not in run.settled])
