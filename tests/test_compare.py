@@ -215,3 +215,27 @@ def test_compare_lines_takes_records_or_paths_and_refuses_other_types(tmp_path):
         compare_lines([a, 42])
     with pytest.raises(TypeError, match="list of lines"):
         compare_lines(str(a))
+
+
+@pytest.mark.parametrize("change, message", [
+    (lambda line: line["n_m"].__setitem__(3, 1e6), r"line n_m = 1e\+06 m at node 3 is off its track"),
+    (lambda line: line["n_m"].__setitem__(5, -7.5), r"line n_m = -7\.5 m at node 5 is off its track"),
+    (lambda line: line["vx_mps"].__setitem__(2, -50.0), r"line vx_mps is -50 m/s at node 2: a lap drives forward"),
+    (lambda line: line["t_s"].__setitem__(4, 0.0), r"line t_s must increase along the lap"),
+])
+def test_a_line_off_its_track_or_driving_backwards_is_refused_in_one_line(tmp_path, capsys, change, message):
+    """A line 1,000 km off a track 5 m to either side, or at -50 m/s, was compared as if it were a
+    lap (+0.000 s, the offset plot at 1e6 m)."""
+    tr = ocp.load_track(TRACK)
+    good = constant_speed_line(tr, 20.0, 40, "A")
+    bad = json.loads(json.dumps(good))
+    change(bad["line"])
+    a, b = _write(tmp_path, "a", good), _write(tmp_path, "b", bad)
+    assert mphub_main(["compare", str(a), str(b), "--out", str(tmp_path / "out"), "--no-plots"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and __import__("re").search(message, err[0]), err
+    assert not (tmp_path / "out").exists()
+    # the half-width itself is on the track
+    bad = json.loads(json.dumps(good))
+    bad["line"]["n_m"][5] = -max(bad["track"]["w_tr_right_m"])
+    load_line_record(_write(tmp_path, "edge", bad))

@@ -103,14 +103,33 @@ def _arrays(obj, keys, where: str, what: str, n_min: int = 4, allow_missing=()) 
     return n
 
 
+def _check_on_track(doc: dict, where: str) -> None:
+    """The line of a racing-line document drives forward (``vx_mps > 0``, its time increasing)
+    and stays on its track (``n_m`` within the widest the track is to either side)."""
+    line, track = doc["line"], doc["track"]
+    vx = np.asarray(line["vx_mps"], dtype=float)
+    if np.any(vx <= 0):
+        k = int(np.argmin(vx))
+        raise RacingLineError(f"{where}: line vx_mps is {vx[k]:g} m/s at node {k}: a lap drives forward (vx > 0)")
+    if np.any(np.diff(np.asarray(line["t_s"], dtype=float)) <= 0):
+        raise RacingLineError(f"{where}: line t_s must increase along the lap")
+    n = np.asarray(line["n_m"], dtype=float)
+    left, right = max(track["w_tr_left_m"]), max(track["w_tr_right_m"])
+    off = np.flatnonzero((n > left + 1e-6) | (n < -right - 1e-6))
+    if off.size:
+        k = int(off[0])
+        raise RacingLineError(f"{where}: line n_m = {n[k]:g} m at node {k} is off its track (at most {left:g} m "
+                              f"to the left and {right:g} m to the right of the centre line)")
+
+
 def load_racing_line(path_or_doc, *, need_line: bool = True) -> dict:
     """Read and validate a racing-line document of one of :data:`READ_SCHEMAS` (a path or an
     already parsed dict).
 
     Checks the schema name, the keys, that every array of ``line`` (:data:`JSON_LINE_FIELDS`, and
     in ``/2`` the per-wheel columns :func:`wheel_columns`) and of ``track`` (:data:`TRACK_FIELDS`)
-    is a list of finite numbers of one length, a positive lap time
-    and the ``viaduct`` object (or null: no viaduct). ``need_line = False`` admits ``line = null``
+    is a list of finite numbers of one length, a positive lap time, a line that drives forward on
+    its track (:func:`_check_on_track`) and the ``viaduct`` object (or null: no viaduct). ``need_line = False`` admits ``line = null``
     (a track without a solved line, as the demo uses). Raises :class:`RacingLineError` naming the
     file; ``OSError`` if it cannot be read.
     """
@@ -146,6 +165,7 @@ def load_racing_line(path_or_doc, *, need_line: bool = True) -> dict:
     s = np.asarray(doc["line"]["s_m"], dtype=float)
     if np.any(np.diff(s) <= 0):
         raise RacingLineError(f"{where}: line s_m must increase along the lap")
+    _check_on_track(doc, where)
     v = doc["viaduct"]
     if v is not None:
         if not isinstance(v, dict) or not all(isinstance(v.get(k), (int, float)) and not isinstance(v.get(k), bool)
