@@ -64,7 +64,7 @@ KIND_COMMANDS = {
     "mphub.handling_summary/1": "mphub handling", "mphub.compare_summary/1": "mphub compare",
     "mphub.demo_summary/1": "mphub demo", "legacy-demo": "mphub demo",
     "mphub.codegen/1": "mphub codegen", "mphub.sweep/1": "mphub sweep", "mphub.ggv/1": "mphub ggv",
-    "mphub.optimize/1": "mphub optimize",
+    "mphub.optimize/1": "mphub optimize", "mphub.sweep_plots/1": "mphub sweep",
 }
 """The command that writes each kind of result (for messages)."""
 
@@ -373,6 +373,21 @@ def _write_manifest(folder: Path, kind: str, keep: list[str]) -> None:
                                                     indent=1))
 
 
+def adopt_files(folder, kind: str, names) -> bool:
+    """Give ``folder``, a result written before manifests by a command that replaced it as a
+    whole (the sweep's ``plots/``), a manifest of ``kind`` listing its top-level files that match
+    the glob patterns ``names``: a later result then replaces only those and keeps the others.
+    Does nothing (False) where there is no folder, or it has a manifest or a summary already."""
+    folder = Path(folder)
+    if not folder.is_dir() or folder.is_symlink() or read_manifest(folder) is not None \
+            or read_summary(folder) is not None:
+        return False
+    owned = [e for e in sorted(os.listdir(folder)) if not _ours(e) and _matches(e, names) and (folder / e).is_file()]
+    atomic_write_text(folder / MANIFEST, json.dumps({"schema": MANIFEST_SCHEMA, "kind": kind,
+                                                     "command": KIND_COMMANDS.get(kind), "files": owned}, indent=1))
+    return True
+
+
 class StagingFolder:
     """A temporary folder for one run's files (use as a context manager).
 
@@ -381,7 +396,7 @@ class StagingFolder:
     previous result's files and keeping every other file (module docstring). ``names``: glob
     patterns of the top-level names the command writes (what a result written before manifests
     owns); None keeps the old rule: the result replaces everything in the folder and writes no
-    manifest (the sweep's plots folder). ``merge``: keep the previous result's files that this run does not
+    manifest. ``merge``: keep the previous result's files that this run does not
     write (and list them), for results that add up (``mphub codegen`` of another Function).
     Leaving the ``with`` block without a commit removes the staging folder, so an error or an
     interrupt leaves ``target`` exactly as it was.

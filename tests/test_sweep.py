@@ -275,6 +275,32 @@ def test_a_point_solved_again_replaces_only_the_files_the_sweep_wrote_and_keeps_
         assert path.read_text() == text, path
 
 
+def test_the_plots_folder_keeps_a_users_files_and_adopts_one_written_before_manifests(client, tmp_path, capsys):
+    """``OUT/plots/`` was replaced as a whole by every finished run: a user's file there was
+    deleted. Now the plots replace the sweep's earlier plots only; a plots folder of an older
+    version (no manifest) is taken as the sweep's for its plot names; a user's file with the name
+    of a plot the sweep writes is refused before any work."""
+    out = tmp_path / "out"
+    spec = {"tracks": [TRACK], "step_m": 8.0, "vary": {"m": [1000.0, 1100.0]}}
+    ocp.sweep(spec, client, out=out)
+    plots = out / "plots"
+    assert (plots / "lap_time_vs_m.png").is_file()
+    (plots / ".mphub_manifest.json").unlink()           # as an older version left it
+    (plots / "heatmap_old.png").write_bytes(b"an older version's plot")
+    (plots / "my_notes.txt").write_text("mine")
+    ocp.sweep({**spec, "vary": {"m": [1000.0, 1100.0, 1200.0]}}, client, out=out)
+    assert (plots / "my_notes.txt").read_text() == "mine"
+    assert not (plots / "heatmap_old.png").exists()      # the older version's, replaced
+    assert (plots / "lap_time_vs_m.png").is_file() and (plots / "delta_" f"{TRACK}.png").is_file()
+    # a user's file named like a plot of this sweep: refused, nothing written
+    (plots / "lap_time_vs_Cl.png").write_bytes(b"mine too")
+    before = {p: p.read_bytes() for p in out.rglob("*") if p.is_file()}
+    rc = mphub_main(["sweep", "--track", TRACK, "--step", "8", "--vary", "Cl=0.9,1.1", "--out", str(out)])
+    err = capsys.readouterr().err
+    assert rc == 2 and err.count("\n") == 1 and "lap_time_vs_Cl.png" in err, err
+    assert {p: p.read_bytes() for p in out.rglob("*") if p.is_file()} == before
+
+
 def test_a_users_file_named_like_a_points_file_is_refused_before_any_work(client, tmp_path, capsys):
     """A ``racing_line.json`` of the user's in the folder of a point to solve is not the sweep's
     to replace: refused, exit 2, one line, before the cluster starts and before anything is written."""

@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from mphub_sym.atomic import StagingFolder
+from mphub_sym.atomic import StagingFolder, adopt_files, check_result_folder
 from mphub_sym.plotting import pyplot, save_png
 
 from ...formats.racing_line import RacingLine, load_racing_line
@@ -22,7 +22,12 @@ from ...output.plots import centre_line_corners, corner_labels, title_pad
 from ..compare import time_at
 from .spec import slug
 
-__all__ = ["write_plots", "time_delta"]
+__all__ = ["write_plots", "time_delta", "plot_names", "check_plots_folder", "PLOTS_KIND"]
+
+PLOTS_KIND = "mphub.sweep_plots/1"
+"""The kind of ``OUT/plots/`` in its manifest."""
+PLOT_PATTERNS = ("lap_time_vs_*.png", "heatmap_*.png", "delta_*.png")
+"""What the sweep writes in ``OUT/plots/`` (a folder written before manifests owns these)."""
 
 
 def time_delta(fast, slow) -> tuple[np.ndarray, np.ndarray]:
@@ -102,12 +107,30 @@ def _delta(plt, out: Path, rows, track: str, path: Path) -> None:
     save_png(fig, path)
 
 
+def plot_names(plan) -> tuple[str, ...]:
+    """Every file name :func:`write_plots` may write for ``plan``."""
+    tracks = [slug(t) for t in plan.tracks]
+    return (tuple(f"lap_time_vs_{slug(n)}.png" for n in plan.names)
+            + tuple(f"{kind}_{t}.png" for t in tracks for kind in ("heatmap", "delta")))
+
+
+def check_plots_folder(out: Path, plan) -> None:
+    """``OUT/plots/`` checked before any work (``check_result_folder``): a user's file there with
+    the name of one the sweep writes raises ``ResultFolderError``; the user's other files are kept.
+    A plots folder written before manifests (when the sweep replaced it as a whole) is adopted
+    first: the files matching :data:`PLOT_PATTERNS` are the sweep's."""
+    folder = Path(out) / "plots"
+    adopt_files(folder, PLOTS_KIND, PLOT_PATTERNS)
+    check_result_folder(folder, "the plots folder", kinds=(PLOTS_KIND,), names=plot_names(plan))
+
+
 def write_plots(out: Path, plan, df) -> Path:
-    """Write ``OUT/plots/`` as a whole from the sweep's table (converged points only: with none,
-    the folder is empty)."""
+    """Publish ``OUT/plots/`` from the sweep's table (converged points only): the plots replace
+    those of the sweep's earlier run, a user's other files stay."""
     plt = pyplot()
     conv = df[df["converged"]]
-    with StagingFolder(Path(out) / "plots") as staging:
+    adopt_files(Path(out) / "plots", PLOTS_KIND, PLOT_PATTERNS)
+    with StagingFolder(Path(out) / "plots", kind=PLOTS_KIND, names=PLOT_PATTERNS) as staging:
         for name in plan.names if len(conv) else ():
             _vs_parameter(plt, conv, plan.names, name, staging.path / f"lap_time_vs_{slug(name)}.png")
         for track, rows in conv.groupby("track", sort=False):

@@ -581,6 +581,9 @@ def run_sweep(plan, out, client=None, *, workers: int | None = None, dashboard_a
     out = store.check_sweep_folder(out)
     run = _Run(plan, out, None, progress, retry_failed, compile)
     store.check_point_folders(out, [p for p in plan.points if p.index not in run.settled])
+    if plots:
+        from .plots import check_plots_folder
+        check_plots_folder(out, plan)
     if compile and client is None and len(run.settled) < len(plan.points):
         from mphub_sym.c_build import check_compiler
         check_compiler()   # CompilerNotFoundError before anything is written
