@@ -119,6 +119,9 @@ def world(tmp_path_factory):
     (f / "clash_unconverged").mkdir()
     (f / "clash_unconverged" / "unconverged").write_text("a file where our sub-folder goes")
     (f / "mine.fmu").write_text("my own file, not an FMU")
+    (f / "notes2.txt").write_text("my notes, not a screenshot")
+    (f / "notes.png").write_text("my notes, named like a picture")
+    os.mkfifo(f / "fifo.png")                               # not a regular file (a device, a pipe)
     (f / "clash_link_demo").mkdir()
     os.symlink(f / "a_file", f / "clash_link_demo" / "data.js")
     res = mphub(["codegen", "--out", root / "codegen_out"], env)
@@ -219,7 +222,12 @@ DEMO_CASES = [
     ("demo screenshot folder missing", ["demo", "--screenshot", F + "/nowhere/shot.png"], "does not exist"),
     ("demo chromium missing", ["demo", "--screenshot", F + "/shot.png", "--chromium", "/no/chromium"], "--chromium"),
     ("demo screenshot unwritable", ["demo", "--screenshot", "/proc/mphub-shot.png"], "cannot be written"),
-    ("demo screenshot over its index", ["demo", "--screenshot", "{demo}/index.html"], "would overwrite the demo's own"),
+    ("demo screenshot over its index", ["demo", "--screenshot", "{demo}/index.html"], "must end in .png"),
+    # --step 10: the world's line, from the cache, so that a regression fails in seconds instead of solving
+    ("demo screenshot not .png", ["demo", "--step", "10", "--screenshot", F + "/notes2.txt"], "must end in .png"),
+    ("demo screenshot a user's file", ["demo", "--step", "10", "--screenshot", F + "/notes.png"], "is not a PNG"),
+    ("demo screenshot a FIFO", ["demo", "--step", "10", "--screenshot", F + "/fifo.png"], "not a regular file"),
+    ("demo screenshot empty", ["demo", "--step", "10", "--screenshot", ""], "--screenshot is empty"),
     ("codegen dt nan", ["codegen", "--out", F + "/c", "--dt", "nan"], "--dt"),
     ("codegen dt negative", ["codegen", "--out", F + "/c", "--dt", "-1"], "--dt"),
     ("codegen dt zero", ["codegen", "--out", F + "/c", "--dt", "0"], "--dt"),
@@ -269,6 +277,16 @@ def test_screenshot_without_playwright_is_refused_up_front(world):
     assert res.returncode == 2 and "Traceback" not in res.stderr
     assert res.stderr.count("\n") == 1 and "Playwright" in res.stderr and "'.[browser]'" in res.stderr, res.stderr
     assert snapshot(world["demo"]) == world["demo_before"]
+
+
+def test_a_screenshot_replaces_an_earlier_png_and_keeps_the_files_beside_it(world, tmp_path):
+    """An existing PNG (a screenshot of an earlier run) is what --screenshot may replace."""
+    shot, notes = tmp_path / "shot.png", tmp_path / "notes.txt"
+    shot.write_bytes(b"\x89PNG\r\n\x1a\n an earlier screenshot")
+    notes.write_text("my notes")
+    res = mphub(["demo", "--step", "10", "--out", tmp_path / "demo", "--quiet", "--screenshot", shot], world["env"])
+    assert res.returncode == 0, res.stderr
+    assert _png_complete(shot) and notes.read_text() == "my notes"
 
 
 def test_a_bom_track_and_the_loading_options_are_accepted(world, tmp_path):

@@ -7,9 +7,12 @@
 * ``--track NAME|FILE`` uses another track (a shipped circuit, or the editor's export).
 * ``--serve`` also serves the folder on localhost (:mod:`mphub_sym.cli.serve`); when the page's
   track editor saves an edited track, the lap is re-solved and the served demo rebuilt.
+* ``--screenshot PNG`` also saves a screenshot of the page (``--chromium``: the browser); the name
+  must end in ``.png``, its folder must exist, and an existing file there must be a PNG (an earlier
+  screenshot, replaced): any other file, a device, a FIFO or a folder of that name is refused.
 
 Every input is checked before any work (the track, the step, the output folder, the port, the
-screenshot's needs). The demo folder is written as one set (the previous demo's files replaced,
+screenshot's path and needs). The demo folder is written as one set (the previous demo's files replaced,
 every other file in the folder kept, the same for each ``--serve`` re-solve); a demo built from a
 line that did not converge goes to ``OUT/unconverged/`` and the command exits 1; Ctrl-C during the solve writes
 nothing and exits 130. A line that did not converge is never stored for reuse.
@@ -23,12 +26,14 @@ from pathlib import Path
 
 from .lap import add_step_argument, add_track_arguments, load_track_arg
 from .rules import (EXIT_INTERRUPTED, EXIT_NOT_CONVERGED, EXIT_OK, Interrupts, UsageError, lap_progress,
-                    output_folder, port, say, warn)
+                    output_file, output_folder, port, say, warn)
 
 __all__ = ["add_arguments", "run", "racing_line_for", "write_demo", "screenshot", "CHROMIUM",
            "DEMO_SUMMARY_SCHEMA", "DEMO_KINDS", "demo_files", "publish_demo"]
 
 CHROMIUM = "/usr/bin/chromium"
+PORT = 8765
+"""The port of ``--serve`` by default."""
 DEMO_SUMMARY_SCHEMA = "mphub.demo_summary/1"
 
 
@@ -48,9 +53,11 @@ def add_arguments(parser) -> None:
     parser.add_argument("--resolve", action="store_true", help="solve the lap even if a matching line exists")
     parser.add_argument("--serve", action="store_true",
                         help="serve the demo on localhost and re-solve when the page saves an edited track")
-    parser.add_argument("--port", type=port, default=8765, help="port for --serve (default 8765; 0: any free port)")
+    parser.add_argument("--port", type=port, default=PORT,
+                        help=f"port for --serve (default {PORT}; 0: any free port)")
     parser.add_argument("--screenshot", metavar="PNG",
-                        help="also save a 1400x900 screenshot of the page (headless Chromium via Playwright)")
+                        help="also save a 1400x900 screenshot of the page (headless Chromium via Playwright) "
+                             "into a .png file (an existing file there must be a PNG: it is replaced)")
     parser.add_argument("--chromium", default=CHROMIUM, help=f"Chromium for --screenshot (default {CHROMIUM})")
     parser.add_argument("--quiet", action="store_true", help="no per-iteration progress")
 
@@ -131,7 +138,25 @@ def publish_demo(out: Path, doc: dict, step_m: float) -> Path:
     return target / "index.html"
 
 
+PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
+"""The first eight bytes of every PNG file (ISO/IEC 15948, 5.2)."""
+
+
+def _is_png(path: Path) -> bool:
+    """Whether ``path`` starts with the PNG signature (a picture, e.g. an earlier screenshot, that a
+    new one may replace; any other file is the user's)."""
+    try:
+        with open(path, "rb") as fh:
+            return fh.read(len(PNG_SIGNATURE)) == PNG_SIGNATURE
+    except OSError:
+        return False
+
+
 def _check_screenshot(png: str, chromium: str) -> Path:
+    """The screenshot's path, or :class:`UsageError`: Playwright missing, no such ``chromium``, or
+    ``png`` not a place for a new ``.png`` (:func:`rules.output_file`: a name without ``.png``, a
+    folder, what is not a regular file, an existing file that is not a PNG, a missing folder, an
+    unwritable one)."""
     try:
         import playwright.sync_api  # noqa: F401  (imported now so that a broken install is found before work)
     except ImportError:
@@ -140,17 +165,8 @@ def _check_screenshot(png: str, chromium: str) -> Path:
     exe = shutil.which(chromium) or (chromium if Path(chromium).is_file() else None)
     if exe is None:
         raise UsageError(f"--chromium {chromium}: no such program (install Debian's chromium, or name it)")
-    p = Path(png).expanduser().resolve()
-    if p.is_dir():
-        raise UsageError(f"--screenshot {png} is a directory; name a .png file")
-    if not p.parent.is_dir():
-        raise UsageError(f"--screenshot {png}: the folder {p.parent} does not exist")
-    from mphub_sym.atomic import ResultFolderError, check_can_create
-    try:
-        check_can_create(p, "--screenshot", png)
-    except ResultFolderError as exc:
-        raise UsageError(str(exc)) from None
-    return p
+    return output_file(png, "--screenshot", ".png", _is_png, "a PNG image (no PNG signature)",
+                       example="shot", parents=False)
 
 
 def screenshot(index: Path, png: Path, chromium: str = CHROMIUM, at_s: float = 5.0,
@@ -221,13 +237,15 @@ def run(args) -> int:
         ocp.check_lap_inputs(track, car, args.step)
     except ValueError as exc:
         raise UsageError(str(exc)) from None
-    png = _check_screenshot(args.screenshot, args.chromium) if args.screenshot else None
+    chromium = args.chromium
+    png = _check_screenshot(args.screenshot, chromium) if args.screenshot is not None else None
     if png is not None and png.parent in (out, out / "unconverged") and png.name in demo_files():
         raise UsageError(f"--screenshot {args.screenshot} would overwrite the demo's own {png.name}; name another file")
     server = None
     if args.serve:
         from .serve import bind_server
-        server = bind_server(out, args.port, _server_solver(out, args.step, args.quiet, car, label))
+        server = bind_server(out, args.port,
+                             _server_solver(out, args.step, args.quiet, car, label))
     try:
         with Interrupts("demo", "stopping the solve; nothing will be written") as stop:
             doc, result = racing_line_for(track, car, args.step, args.resolve, should_stop=stop,
@@ -245,7 +263,7 @@ def run(args) -> int:
             warn(f"mphub demo: the racing line did not converge ({doc.get('status')}); the demo in "
                  f"{index.parent} drives its best iterate")
         if png is not None:
-            st = screenshot(index, png, args.chromium)
+            st = screenshot(index, png, chromium)
             say(f"screenshot {png}: t = {st['t']:.1f} s, {st['fps']:.0f} fps, "
                 f"physics {st['physicsMsPerFrame']:.2f} ms/frame")
         if server is None:

@@ -15,10 +15,10 @@ existing FMU there is replaced only by a complete new one. Exit status 0 written
 from __future__ import annotations
 
 import argparse
-import os
 import shutil
 from pathlib import Path
 
+from . import rules
 from .rules import UsageError, real, say
 
 __all__ = ["add_arguments", "run", "output_file"]
@@ -39,30 +39,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def output_file(text: str, option: str = "--out", suffix: str = ".fmu") -> Path:
-    """The output file as an absolute path, or :class:`UsageError`: an empty name, a name without
-    ``suffix``, a folder, a dangling link or a place where no file can be created is refused
-    (missing parent folders are fine: they are created when the file is written)."""
-    if not text.strip():
-        raise UsageError(f"{option} is empty: name a {suffix} file")
-    p = Path(text).expanduser()
-    if p.is_symlink() and not p.exists():
-        raise UsageError(f"{option} {text} is a symbolic link to nothing ({os.readlink(p)})")
-    if p.is_dir():
-        raise UsageError(f"{option} {text} is a folder; name a {suffix} file (e.g. {Path(text) / ('car' + suffix)})")
-    if p.suffix.lower() != suffix:
-        raise UsageError(f"{option} {text}: the file name must end in {suffix} (importers recognise an FMU by it)")
-    if p.exists() and not p.is_file():
-        raise UsageError(f"{option} {text} is not a regular file")
-    p = p.resolve()
-    if p.exists() and not _written_by_us(p):
-        raise UsageError(f"{option} {text} exists and is not an FMU written by mphub fmu (no mphub-sym "
-                         f"modelDescription.xml in it); it is kept: choose another name, or move it away")
-    from mphub_sym.atomic import ResultFolderError, check_can_create
-    try:   # the same check as a result folder's (a real file creation, not os.access)
-        check_can_create(p, option, text)
-    except ResultFolderError as exc:
-        raise UsageError(str(exc)) from None
-    return p
+    """The output file as an absolute path, or :class:`UsageError` (:func:`rules.output_file`: an
+    existing file there must be an FMU this command wrote; missing parent folders are created)."""
+    return rules.output_file(text, option, suffix, _written_by_us,
+                             "an FMU written by mphub fmu (no mphub-sym modelDescription.xml in it)",
+                             why_suffix="importers recognise an FMU by it", example="car")
 
 
 def _written_by_us(path: Path) -> bool:

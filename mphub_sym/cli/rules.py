@@ -21,6 +21,7 @@
 from __future__ import annotations
 
 import argparse
+import os
 import signal
 import sys
 import threading
@@ -29,7 +30,7 @@ from pathlib import Path
 import numpy as np   # loaded already by the mphub_sym package
 
 __all__ = ["UsageError", "Parser", "EXIT_OK", "EXIT_NOT_CONVERGED", "EXIT_BAD_INPUT", "EXIT_INTERNAL",
-           "EXIT_INTERRUPTED", "real", "integer", "port", "output_folder", "input_file", "Interrupts",
+           "EXIT_INTERRUPTED", "real", "integer", "port", "output_folder", "output_file", "input_file", "Interrupts",
            "lap_progress", "say", "warn"]
 
 EXIT_OK = 0
@@ -150,6 +151,40 @@ def output_folder(path, option: str = "--out", kinds: tuple[str, ...] | None = N
         return check_result_folder(path, option, kinds, names)
     except ResultFolderError as exc:
         raise UsageError(str(exc)) from None
+
+
+def output_file(text: str, option: str, suffix: str, replaceable, kind: str, *, why_suffix: str = "",
+                example: str = "out", parents: bool = True) -> Path:
+    """The output file as an absolute path, or :class:`UsageError`: an empty name, a name without
+    ``suffix``, a folder, a dangling link, what is not a regular file (a device, a FIFO), an
+    existing file that ``replaceable(path)`` does not recognise as one this command wrote (the
+    user's, kept; ``kind`` says what it is not) or a place where no file can be created. Missing
+    parent folders are fine when the writer creates them (``parents``), else refused.
+
+    ``why_suffix`` explains the suffix (a parenthesis), ``example`` is the stem of the name
+    suggested for a folder."""
+    if not text.strip():
+        raise UsageError(f"{option} is empty: name a {suffix} file")
+    p = Path(text).expanduser()
+    if p.is_symlink() and not p.exists():
+        raise UsageError(f"{option} {text} is a symbolic link to nothing ({os.readlink(p)})")
+    if p.is_dir():
+        raise UsageError(f"{option} {text} is a folder; name a {suffix} file (e.g. {Path(text) / (example + suffix)})")
+    if p.suffix.lower() != suffix:
+        raise UsageError(f"{option} {text}: the file name must end in {suffix}" + (f" ({why_suffix})" if why_suffix else ""))
+    if p.exists() and not p.is_file():
+        raise UsageError(f"{option} {text} is not a regular file")
+    p = p.resolve()
+    if not parents and not p.parent.is_dir():
+        raise UsageError(f"{option} {text}: the folder {p.parent} does not exist")
+    if p.exists() and not replaceable(p):
+        raise UsageError(f"{option} {text} exists and is not {kind}; it is kept: choose another name, or move it away")
+    from mphub_sym.atomic import ResultFolderError, check_can_create
+    try:   # the same check as a result folder's (a real file creation, not os.access)
+        check_can_create(p, option, text)
+    except ResultFolderError as exc:
+        raise UsageError(str(exc)) from None
+    return p
 
 
 def input_file(path, option: str) -> Path:
