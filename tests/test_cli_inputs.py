@@ -228,6 +228,8 @@ DEMO_CASES = [
     ("demo screenshot a user's file", ["demo", "--step", "10", "--screenshot", F + "/notes.png"], "is not a PNG"),
     ("demo screenshot a FIFO", ["demo", "--step", "10", "--screenshot", F + "/fifo.png"], "not a regular file"),
     ("demo screenshot empty", ["demo", "--step", "10", "--screenshot", ""], "--screenshot is empty"),
+    ("demo chromium without screenshot", ["demo", "--step", "10", "--chromium", "/no/chromium"], "needs --screenshot"),
+    ("demo port without serve", ["demo", "--step", "10", "--port", "80"], "needs --serve"),
     ("codegen dt nan", ["codegen", "--out", F + "/c", "--dt", "nan"], "--dt"),
     ("codegen dt negative", ["codegen", "--out", F + "/c", "--dt", "-1"], "--dt"),
     ("codegen dt zero", ["codegen", "--out", F + "/c", "--dt", "0"], "--dt"),

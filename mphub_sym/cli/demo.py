@@ -10,6 +10,8 @@
 * ``--screenshot PNG`` also saves a screenshot of the page (``--chromium``: the browser); the name
   must end in ``.png``, its folder must exist, and an existing file there must be a PNG (an earlier
   screenshot, replaced): any other file, a device, a FIFO or a folder of that name is refused.
+  ``--chromium`` without ``--screenshot``, and ``--port`` without ``--serve``, are refused: alone
+  they would do nothing.
 
 Every input is checked before any work (the track, the step, the output folder, the port, the
 screenshot's path and needs). The demo folder is written as one set (the previous demo's files replaced,
@@ -53,12 +55,12 @@ def add_arguments(parser) -> None:
     parser.add_argument("--resolve", action="store_true", help="solve the lap even if a matching line exists")
     parser.add_argument("--serve", action="store_true",
                         help="serve the demo on localhost and re-solve when the page saves an edited track")
-    parser.add_argument("--port", type=port, default=PORT,
+    parser.add_argument("--port", type=port, default=None,
                         help=f"port for --serve (default {PORT}; 0: any free port)")
     parser.add_argument("--screenshot", metavar="PNG",
                         help="also save a 1400x900 screenshot of the page (headless Chromium via Playwright) "
                              "into a .png file (an existing file there must be a PNG: it is replaced)")
-    parser.add_argument("--chromium", default=CHROMIUM, help=f"Chromium for --screenshot (default {CHROMIUM})")
+    parser.add_argument("--chromium", default=None, help=f"Chromium for --screenshot (default {CHROMIUM})")
     parser.add_argument("--quiet", action="store_true", help="no per-iteration progress")
 
 
@@ -225,9 +227,19 @@ def _server_solver(out: Path, step_m: float, quiet: bool, car, label: str):
     return solve
 
 
+def _check_companions(args) -> None:
+    """An option that only sets how another one works is refused without it (as ``mphub lap``
+    refuses ``--kinds`` without ``--sensitivities``): it would do nothing."""
+    if args.chromium is not None and args.screenshot is None:
+        raise UsageError(f"--chromium {args.chromium} names the browser of the screenshot: it needs --screenshot")
+    if args.port is not None and not args.serve:
+        raise UsageError(f"--port {args.port} is the port of the server: it needs --serve")
+
+
 def run(args) -> int:
     """Solve the lap if needed, build the demo folder, print the page's address; with ``--serve``
     serve it until interrupted. Exit status: see the module docstring."""
+    _check_companions(args)
     out = output_folder(args.out, kinds=DEMO_KINDS, names=demo_files())
     track = load_track_arg(args)
     import ocp
@@ -237,14 +249,14 @@ def run(args) -> int:
         ocp.check_lap_inputs(track, car, args.step)
     except ValueError as exc:
         raise UsageError(str(exc)) from None
-    chromium = args.chromium
+    chromium = CHROMIUM if args.chromium is None else args.chromium
     png = _check_screenshot(args.screenshot, chromium) if args.screenshot is not None else None
     if png is not None and png.parent in (out, out / "unconverged") and png.name in demo_files():
         raise UsageError(f"--screenshot {args.screenshot} would overwrite the demo's own {png.name}; name another file")
     server = None
     if args.serve:
         from .serve import bind_server
-        server = bind_server(out, args.port,
+        server = bind_server(out, PORT if args.port is None else args.port,
                              _server_solver(out, args.step, args.quiet, car, label))
     try:
         with Interrupts("demo", "stopping the solve; nothing will be written") as stop:
