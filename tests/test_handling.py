@@ -425,6 +425,23 @@ def test_cli_writes_the_documented_files_with_the_api_numbers(tmp_path):
                                                                             ["limit"]["ay_max_m_s2"])
 
 
+def test_cli_writes_one_csv_per_share_even_for_shares_alike_to_two_decimals(tmp_path):
+    """Shares that round alike to 0.01 (0, 0.001, 0.004) each get their own CSV and summary entry
+    (they overwrote each other's ``handling_diagram_tllt_f_0.00.csv``); two-decimal shares keep
+    their names (``0.40``: the test above)."""
+    out = tmp_path / "h"
+    argv = ["--points", "5", "--n-speeds", "3", "--duration", "2", "--shares", "0,0.001,0.004"]
+    assert main(["handling", "--out", str(out), *argv, "--no-plots", "--no-compile"]) == 0
+    names = [f"handling_diagram_tllt_f_{s}.csv" for s in ("0.00", "0.001", "0.004")]
+    doc = json.loads((out / "handling.json").read_text())
+    assert doc["files"]["handling_diagram_csv"] == names
+    assert [c["tllt_f"] for c in doc["handling_diagram"]["curves"]] == [0.0, 0.001, 0.004]
+    texts = [(out / n).read_text() for n in names]
+    assert len(set(texts)) == 3                                    # three curves, none overwritten
+    summary = json.loads((out / "summary.json").read_text())
+    assert list(summary["understeer_gradient_rad_per_m_s2"]) == ["0", "0.001", "0.004"]
+
+
 def test_cli_bicycle_writes_and_prints_the_closed_form_single_track_figures(tmp_path, capsys):
     """``--model bicycle``: the linear figures in handling.json are the textbook single-track
     numbers (the seed car's yaw mode is overdamped, zeta >= 1: no natural frequency), and the table

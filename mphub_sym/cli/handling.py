@@ -172,10 +172,11 @@ def _rollout(args, car):
 def _warn_diagram_steer(report, car) -> None:
     """Say so when a handling diagram's curve steers beyond ``delta_max`` (the diagram follows the
     tyres to the grip limit; a car with a smaller steering limit stops short of its end)."""
+    from mphub_sym.handling.diagram import share_text
     for d in report.diagrams:
         beyond = np.abs(d.delta) > car.delta_max
         if beyond.any():
-            warn(f"mphub handling: the handling diagram for tllt_f = {d.tllt_f:g} steers beyond the car's "
+            warn(f"mphub handling: the handling diagram for tllt_f = {share_text(d.tllt_f)} steers beyond the car's "
                  f"delta_max = {car.delta_max:g} rad above ay = {d.ay[beyond].min():.3g} m/s^2 (up to "
                  f"{np.abs(d.delta).max():.3g} rad): the car cannot reach those points")
 

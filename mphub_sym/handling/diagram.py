@@ -23,7 +23,7 @@ from .model import car_model, car_vector, free_indices
 from .trim import MIN_SPEED, GripLimit, Trim, TrimError, radius_limit, trim, trims_on_radius
 
 __all__ = ["HandlingDiagram", "handling_diagram", "handling_diagrams", "understeer_gradient_at", "understeer_ay",
-           "deg_per_g", "K_AY_G"]
+           "deg_per_g", "share_text", "K_AY_G"]
 
 K_AY_G = 0.4
 """The lateral acceleration of the stated understeer gradient, in units of g: on the linear range
@@ -151,6 +151,15 @@ def handling_diagram(car: CarParams, radius: float = 40.0, n_points: int = 50, *
         max_eig_real=np.array([float(np.max(linearise(car, t).eigenvalues.real)) for t in trims]),
         understeer_gradient=understeer_gradient_at(at_k, car), understeer_gradient_ay=float(at_k.ay),
         limit=limit)
+
+
+def share_text(tllt_f: float, min_digits: int = 0) -> str:
+    """A front share of load transfer as text, with at least ``min_digits`` decimals and as many
+    more as tell it apart from every other float (the shortest that reads back to it): ``0.4`` (or
+    ``0.40`` with 2 digits), ``0.001``. Distinct shares never share a text, so they never share a
+    file name or a key (``f"{s:.2f}"`` gave 0, 0.001 and 0.004 one file)."""
+    return np.format_float_positional(float(tllt_f), unique=True, trim="-" if min_digits == 0 else "k",
+                                      min_digits=min_digits)
 
 
 def handling_diagrams(car: CarParams, radius: float = 40.0, shares=None, n_points: int = 50, *,

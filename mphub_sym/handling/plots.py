@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 
 from ..plotting import pyplot
-from .diagram import deg_per_g
+from .diagram import deg_per_g, share_text
 
 __all__ = ["plot_all", "plot_handling_diagram", "plot_root_locus", "plot_linear_vs_speed", "plot_step_steer"]
 
@@ -19,7 +19,7 @@ def plot_handling_diagram(diagrams, ax, g: float) -> None:
     for d in diagrams:
         K = deg_per_g(d.understeer_gradient, g)
         line, = ax.plot(d.ay, np.degrees(d.understeer_angle), marker=".", ms=3,
-                        label=f"tllt_f = {d.tllt_f:g} (K = {K:.3g} deg/g at {d.understeer_gradient_ay:.3g} m/s²)")
+                        label=f"tllt_f = {share_text(d.tllt_f)} (K = {K:.3g} deg/g at {d.understeer_gradient_ay:.3g} m/s²)")
         ay_k = d.understeer_gradient_ay
         y_k = float(np.interp(ay_k, d.ay, np.degrees(d.understeer_angle)))
         span = 0.15 * d.limit.ay_max

@@ -19,7 +19,7 @@ import numpy as np
 from ..atomic import atomic_write_text
 from ..json_data import json_safe
 from ..params import CarParams
-from .diagram import HandlingDiagram, deg_per_g, handling_diagrams
+from .diagram import HandlingDiagram, deg_per_g, handling_diagrams, share_text
 from .linear import Linearisation, LinearFigures, SpeedSweep, linear_figures, linearise, speed_sweep
 from .step import StepSteer, step_steer
 from .trim import GripLimit, Trim, grip_limit, trim
@@ -130,8 +130,8 @@ def summary_json(report: HandlingReport, plots: bool = True) -> dict:
         "schema": SUMMARY_SCHEMA, "model": report.model, "car": report.car_name,
         "speed_m_s": t.speed, "ay_m_s2": t.ay, "delta_rad": t.delta, "beta_rad": t.beta, "thr": t.thr,
         "ay_max_m_s2": lim.ay_max, "limit_binding": lim.binding,
-        "understeer_gradient_rad_per_m_s2": {f"{d.tllt_f:g}": d.understeer_gradient for d in report.diagrams},
-        "understeer_gradient_at_ay_m_s2": {f"{d.tllt_f:g}": d.understeer_gradient_ay for d in report.diagrams},
+        "understeer_gradient_rad_per_m_s2": {share_text(d.tllt_f): d.understeer_gradient for d in report.diagrams},
+        "understeer_gradient_at_ay_m_s2": {share_text(d.tllt_f): d.understeer_gradient_ay for d in report.diagrams},
         "natural_frequency_rad_s": report.linear.natural_frequency,
         "natural_frequency_hz": report.linear.natural_frequency_hz, "damping": report.linear.damping,
         "yaw_rate_gain_1_s": report.linear.yaw_rate_gain, "sideslip_gain": report.linear.sideslip_gain,
@@ -140,14 +140,16 @@ def summary_json(report: HandlingReport, plots: bool = True) -> dict:
         "step_response_time_s": s.response_time, "step_peak_response_time_s": s.peak_response_time,
         "step_overshoot": s.overshoot, "step_final_yaw_rate_rel_error": s.final_error, "step_engine": s.engine,
         "delta_max_rad": report.car.delta_max, "trim_within_delta_max": bool(abs(t.delta) <= report.car.delta_max),
-        "handling_diagram_max_steer_rad": {f"{d.tllt_f:g}": float(np.max(np.abs(d.delta))) for d in report.diagrams},
+        "handling_diagram_max_steer_rad": {share_text(d.tllt_f): float(np.max(np.abs(d.delta))) for d in report.diagrams},
         "files": _files(report, plots),
     })
 
 
 # ---------------------------------------------------------------- CSV
 def diagram_csv_name(d: HandlingDiagram) -> str:
-    return f"handling_diagram_tllt_f_{d.tllt_f:.2f}.csv"
+    """``handling_diagram_tllt_f_S.csv``: ``S`` the share with two decimals, more if it has them
+    (:func:`share_text`: ``0.40``, ``0.001``), so that every curve has its own file."""
+    return f"handling_diagram_tllt_f_{share_text(d.tllt_f, 2)}.csv"
 
 
 def _csv_text(columns, rows) -> str:
@@ -202,7 +204,7 @@ def summary_table(report: HandlingReport) -> str:
     for d in report.diagrams:
         rows.append((f"understeer gradient at ay {d.understeer_gradient_ay:.4g} m/s^2 "
                      f"({d.understeer_gradient_ay / report.car.g:.3g} g), R = {d.radius:g} m, "
-                     f"tllt_f = {d.tllt_f:g}", _fmt(deg_per_g(d.understeer_gradient, report.car.g)), "deg/g"))
+                     f"tllt_f = {share_text(d.tllt_f)}", _fmt(deg_per_g(d.understeer_gradient, report.car.g)), "deg/g"))
         rows.append((f"  limit on R = {d.radius:g} m", f"{d.limit.ay_max:.4g} at {d.limit.speed:.4g} m/s",
                      "m/s^2"))
     rows += [
