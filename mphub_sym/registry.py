@@ -34,18 +34,26 @@ _OPTS = {"cse": True}
 
 MAX_DT = 0.1
 """Longest admitted integration step in s (10 Hz); the simulation runs at 250 Hz."""
+MIN_DT = 1e-6
+"""Shortest admitted integration step in s (1 MHz): 10,000 steps per period of the viaduct's
+highest default mode (the 6th, about 94 Hz), 4,000 per step of the simulation. A shorter step
+resolves nothing more of the car or the viaduct, only adds rounding error over its many steps; at
+1e-300 s a step's increments vanish below the state's rounding and the state stands still."""
+DT_RANGE = f"between {MIN_DT:g} s and {MAX_DT:g} s"
+"""The admitted steps, as the messages say them."""
 
 
 def check_dt(dt) -> float:
-    """``dt`` as a float if it is a time step in ``(0, MAX_DT]`` s, else ``ValueError`` (NaN, an
-    infinity, zero, a negative step and booleans included)."""
+    """``dt`` as a float if it is a time step in ``[MIN_DT, MAX_DT]`` s, else ``ValueError`` (NaN,
+    an infinity, zero, a negative step and booleans included)."""
     if isinstance(dt, bool) or not isinstance(dt, (int, float)) and not hasattr(dt, "__float__"):
         raise ValueError(f"the time step dt must be a number of seconds, got {dt!r}")
     value = float(dt)
-    if not (value > 0 and value <= MAX_DT):
-        raise ValueError(f"the time step dt must be in (0, {MAX_DT:g}] s, got {value:g} s "
+    if not (MIN_DT <= value <= MAX_DT):
+        raise ValueError(f"the time step dt must be {DT_RANGE}, got {value:g} s "
                          f"(the simulation's own step is 0.004 s, 250 Hz)")
     return value
+
 
 
 def check_steps(n_steps) -> int:

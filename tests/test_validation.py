@@ -1,7 +1,7 @@
 """Bad input refused by the library itself (not only by the command line): time steps, parameter
 vectors, booleans, lap steps and interval counts, and an untrusted compile cache.
 
-References: the admitted ranges documented with each check (``registry.check_dt``: (0, 0.1] s;
+References: the admitted ranges documented with each check (``registry.check_dt``: 1e-6 to 0.1 s;
 ``ocp.check_lap_inputs``: 0.5–20 m and 20,000 intervals; ``CarParams`` field metadata) and the
 ssh-like trust rule of ``mphub_sym.c_build`` (a cache folder or library that another user could
 have written is never loaded).
@@ -21,9 +21,9 @@ from codegen.c import Stepper
 from mphub_sym import registry
 
 
-@pytest.mark.parametrize("dt", [-1.0, 0.0, 10.0, float("nan"), float("inf"), True, "0.004"])
+@pytest.mark.parametrize("dt", [-1.0, 0.0, 1e-300, 9.9e-7, 0.1000001, 10.0, float("nan"), float("inf"), True, "0.004"])
 @pytest.mark.parametrize("builder", [ms.car_step, registry.bridge_step, registry.coupled_step, ms.bicycle_step])
-def test_a_time_step_outside_0_to_0_1_s_is_refused(builder, dt):
+def test_a_time_step_outside_1_us_to_0_1_s_is_refused(builder, dt):
     with pytest.raises(ValueError, match="time step dt"):
         builder(dt)
 
@@ -35,6 +35,7 @@ def test_rollout_needs_a_positive_whole_number_of_steps_and_a_valid_dt():
     with pytest.raises(ValueError, match="time step dt"):
         ms.car_rollout(10, float("nan"))
     assert ms.car_step(0.1) is not None and ms.car_step(np.float64(0.004)) is not None
+    assert ms.car_step(registry.MIN_DT) is not None
 
 
 @pytest.mark.parametrize("field, value", [("m", True), ("mu", False), ("Cl", np.True_)])

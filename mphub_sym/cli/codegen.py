@@ -21,7 +21,7 @@ import argparse
 import shlex
 from pathlib import Path
 
-from .rules import UsageError, real, say
+from .rules import UsageError, say, time_step
 
 __all__ = ["add_arguments", "run", "codegen_files", "CODEGEN_KIND"]
 
@@ -29,15 +29,15 @@ _STEP_FUNCTIONS = ("car_step", "bicycle_step", "bridge_step", "coupled_step", "c
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    from mphub_sym.registry import MAX_DT
+    from mphub_sym.registry import DT_RANGE
     parser.add_argument("--out", required=True, help="folder to write the files into (created)")
     parser.add_argument("--function", action="append", default=None, metavar="NAME",
                         help="registry Function to generate (repeatable; default car_step)")
     parser.add_argument("--math", choices=("exact", "vector"), default="exact",
                         help="batch math: exact (libm, bit-identical to the single step; default) or "
                              "vector (glibc libmvec, AVX2)")
-    parser.add_argument("--dt", type=real("--dt", 0, MAX_DT, lo_open=True, unit="s"), default=None,
-                        help=f"step in s for the step Functions, in (0, {MAX_DT:g}] (default 0.004)")
+    parser.add_argument("--dt", type=time_step(), default=None,
+                        help=f"step in s for the step Functions, {DT_RANGE} (default 0.004)")
     parser.add_argument("--car", default="seed",
                         help="car whose parameter values the example program sets: seed, tum-racecar or a .toml file")
     parser.add_argument("--build", action="store_true", help="also run the build line and the example")

@@ -19,7 +19,7 @@ import shutil
 from pathlib import Path
 
 from . import rules
-from .rules import UsageError, real, say
+from .rules import UsageError, say, time_step
 
 __all__ = ["add_arguments", "run", "output_file"]
 
@@ -27,14 +27,14 @@ _FUNCTIONS = ("car_step", "coupled_step")
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    from mphub_sym.registry import MAX_DT
+    from mphub_sym.registry import DT_RANGE
     parser.add_argument("--car", default="seed", help="car: seed, tum-racecar or a .toml file (mphub car --show seed)")
     parser.add_argument("--function", default="car_step", metavar="NAME",
                         help="registry Function: car_step (the car; default) or coupled_step (the car on the "
                              "three-span viaduct, with the viaduct's modal state, deflections and DAF)")
     parser.add_argument("--out", default="car.fmu", help="the .fmu file to write (default car.fmu; replaced if there)")
-    parser.add_argument("--dt", type=real("--dt", 0, MAX_DT, lo_open=True, unit="s"), default=0.004,
-                        help=f"internal RK4 step in s, in (0, {MAX_DT:g}] (default 0.004, 250 Hz); a "
+    parser.add_argument("--dt", type=time_step(), default=0.004,
+                        help=f"internal RK4 step in s, {DT_RANGE} (default 0.004, 250 Hz); a "
                              "communication step must be a whole multiple of it")
 
 

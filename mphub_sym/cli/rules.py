@@ -30,7 +30,7 @@ from pathlib import Path
 import numpy as np   # loaded already by the mphub_sym package
 
 __all__ = ["UsageError", "Parser", "EXIT_OK", "EXIT_NOT_CONVERGED", "EXIT_BAD_INPUT", "EXIT_INTERNAL",
-           "EXIT_INTERRUPTED", "real", "integer", "port", "output_folder", "output_file", "input_file", "Interrupts",
+           "EXIT_INTERRUPTED", "real", "integer", "time_step", "port", "output_folder", "output_file", "input_file", "Interrupts",
            "lap_progress", "say", "warn"]
 
 EXIT_OK = 0
@@ -134,6 +134,14 @@ def integer(what: str, lo: int | None = None, hi: int | None = None):
 
     parse.__name__ = "whole number"
     return parse
+
+
+def time_step(option: str = "--dt"):
+    """An ``argparse`` type: an integration step in s within ``registry.MIN_DT`` to
+    ``registry.MAX_DT`` (1 us to 0.1 s), the range ``registry.check_dt`` admits; one for every
+    command with a step (``mphub codegen``, ``mphub fmu``)."""
+    from mphub_sym.registry import MAX_DT, MIN_DT
+    return real(option, MIN_DT, MAX_DT, unit="s", why="the simulation's own step is 0.004 s, 250 Hz")
 
 
 def port(text: str) -> int:
