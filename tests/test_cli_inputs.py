@@ -186,6 +186,8 @@ LAP_CASES = [
     ("track not UTF-8", ["lap", "--track", F + "/latin1.csv"], "not UTF-8"),
     ("track empty file", ["lap", "--track", F + "/empty.csv"], "no track points"),
     ("car is a folder", ["lap", "--car", F + "/car_dir.toml"], "is a directory"),
+    ("car empty", ["lap", "--car", ""], "--car is empty: use one of seed, tum-racecar"),
+    ("track empty", ["lap", "--track", ""], "--track: the track file's name is empty"),
     ("car missing", ["lap", "--car", F + "/missing.toml"], "no such file"),
     ("car flat and table", ["lap", "--car", F + "/both.toml"], "not both"),
     ("car unknown table", ["lap", "--car", F + "/table.toml"], "unknown table [engine]"),

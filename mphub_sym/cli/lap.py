@@ -114,6 +114,8 @@ def load_car_arg(text: str):
     from mphub_sym.params import CAR_NAMES, car_by_name, named_car
     if named_car(text) is None:
         p = Path(text)
+        if not text.strip():
+            raise UsageError(f"--car is empty: use one of {', '.join(CAR_NAMES)} or a .toml file")
         if p.is_dir():
             raise UsageError(f"--car {text} is a directory, not a .toml car file")
         if not text.endswith(".toml") and not p.exists():
