@@ -372,7 +372,7 @@ class CarParams(_ParamSet):
     F_brake_rate_max: float = _p("N/s", "rate limit of the brake force", 0, lo_open=True, allow_inf=True, kind="model")
     v_min: float = _p("m/s", "lowest speed allowed in the lap-time problem", 0, lo_open=True, kind="model")
     v_max: float = _p("m/s", "highest speed allowed in the lap-time problem", 0, 400, lo_open=True, kind="model")
-    width: float = _p("m", "vehicle width including the margin kept to each track edge", 0, 10, lo_open=True, kind="setup")
+    width: float = _p("m", "vehicle width including the margin kept to each track edge", 0, 20, lo_open=True, kind="setup")
     ellipse_load_sensitivity: float = _p(
         "-", "share of the tyre's load sensitivity in the radius of the lap-time friction ellipse: "
         "1 = the peak force mu_eff(Fz) Fz, 0 = mu_eff(0) Fz (TUM's mu Fz)", 0, 1, default=1.0, kind="model")

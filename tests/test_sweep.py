@@ -238,7 +238,8 @@ def test_2x2_grid_on_a_local_cluster_matches_separate_mphub_lap_runs(client, tmp
     assert len(manifest["points"]) == 4
     assert json.loads((out / "summary.json").read_text())["state"] == "finished"
     assert {p.name for p in (out / "plots").iterdir()} == {"lap_time_vs_m.png", "lap_time_vs_Cl.png",
-                                                           f"heatmap_{TRACK}.png", f"delta_{TRACK}.png"}
+                                                           f"heatmap_{TRACK}.png", f"delta_{TRACK}.png",
+                                                           ".mphub_manifest.json"}
     # a re-run finds every point finished and solves none
     again = ocp.sweep(spec, client, out=out, plots=False)
     assert again.attrs["sweep"]["solved"] == 0 and again.attrs["sweep"]["skipped"] == 4
