@@ -46,7 +46,7 @@ import threading
 from pathlib import Path
 
 __all__ = ["ResultFolderError", "atomic_write_bytes", "atomic_write_text", "StagingFolder",
-           "check_result_folder", "check_can_create", "read_summary", "read_manifest", "result_kind", "recover",
+           "check_result_folder", "check_can_create", "read_input_file", "read_summary", "read_manifest", "result_kind", "recover",
            "describe_kind",
            "SUMMARY", "MANIFEST", "MANIFEST_SCHEMA", "JOURNAL", "KIND_COMMANDS"]
 
@@ -484,6 +484,28 @@ class StagingFolder:
 
 
 # ---------------------------------------------------------------- reading and checking
+def read_input_file(path, what: str, max_bytes: int, error=ValueError) -> bytes:
+    """The bytes of a user's input file, refused with ``error`` naming ``what`` and the path when
+    it is not a regular file (a FIFO blocks the reader for ever, ``/dev/zero`` fills the memory)
+    or is larger than ``max_bytes`` (every file of its kind is far smaller); ``FileNotFoundError``
+    / ``IsADirectoryError`` for a missing file or a folder."""
+    p = Path(path)
+    if not str(path).strip():
+        raise error(f"the {what}'s name is empty")
+    if p.is_dir():
+        raise IsADirectoryError(f"{what} {path} is a directory, not a file")
+    if not p.exists():
+        raise FileNotFoundError(f"{what} {path}: no such file")
+    if not p.is_file():
+        raise error(f"{what} {path} is not a regular file")
+    size = p.stat().st_size
+    if size > max_bytes:
+        raise error(f"{what} {path} is {size / 2 ** 20:,.1f} MiB, larger than any {what} "
+                    f"({max_bytes / 2 ** 20:,.0f} MiB at most)")
+    with open(p, "rb") as f:
+        return f.read(max_bytes + 1)
+
+
 def read_summary(folder) -> dict | None:
     """The ``summary.json`` of a result folder as a dict, or None if there is none (or it is not
     one of this project's)."""

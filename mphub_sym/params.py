@@ -558,6 +558,10 @@ def toml_key_line(text: str, key: str) -> int | None:
     return None
 
 
+MAX_TOML_BYTES = 16 * 2 ** 20
+"""Largest car, sweep or manifest TOML file read (16 MiB; an aero map of 1,000 levels is 100 kB)."""
+
+
 def read_toml_file(path, what: str) -> tuple[dict, str]:
     """``(data, text)`` of a TOML file (UTF-8, a BOM allowed); ``ValueError`` naming the file (and
     the line of a syntax error) for a folder, a missing file, bytes that are not UTF-8 or invalid
@@ -567,13 +571,16 @@ def read_toml_file(path, what: str) -> tuple[dict, str]:
     except ModuleNotFoundError:  # Python 3.10
         import tomli as tomllib
     from pathlib import Path
+    from .atomic import read_input_file
+    if not str(path).strip():
+        raise ValueError(f"the {what}'s name is empty")
     path = Path(path)
     if path.is_dir():
         raise ValueError(f"{what} {path} is a directory, not a TOML file")
     if not path.exists():
         raise ValueError(f"{what} {path}: no such file")
     try:
-        text = path.read_bytes().decode("utf-8-sig")
+        text = read_input_file(path, what, MAX_TOML_BYTES).decode("utf-8-sig")
     except UnicodeDecodeError:
         raise ValueError(f"{path}: not UTF-8 text (a {what} is TOML)") from None
     except OSError as exc:
@@ -595,8 +602,8 @@ def load_car_toml(path) -> CarParams:
     """
     from pathlib import Path
 
-    path = Path(path)
     data, text = read_toml_file(path, "car file")
+    path = Path(path)
 
     def where(key: str) -> str:
         line = toml_key_line(text, key)
@@ -653,6 +660,8 @@ def car_by_name(name: str) -> CarParams:
     text = str(name)
     if named_car(text):
         return _CAR_SETS[named_car(text)]()
+    if not text.strip():
+        raise ValueError(f"the car's name is empty: use one of {sorted(_CAR_SETS)} or a .toml file")
     if text.endswith(".toml") or "/" in text or Path(text).exists():
         return load_car_toml(text)
     raise ValueError(f"unknown car {text!r}: use one of {sorted(_CAR_SETS)} or a .toml file")

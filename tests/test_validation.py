@@ -9,6 +9,7 @@ have written is never loaded).
 from __future__ import annotations
 
 import os
+import re
 import stat
 
 import numpy as np
@@ -112,6 +113,15 @@ def test_solve_lap_refuses_a_step_that_makes_the_lap_meaningless(step, message):
     ({"ipopt_options": {"print_time": "x"}}, ValueError, "print_time = 'x': Illegal type for print_time"),
     ({"ipopt_options": {"ipopt.linear_solver": "ma27"}}, ValueError, "linear_solver = 'ma27': .*libhsl"),
     ({"ipopt_options": {"ipopt.linear_solver": "ma97"}}, ValueError, "linear_solver = 'ma97': .*libhsl"),
+    ({"ipopt_options": {"ipopt.linear_solver": "ma97", "ipopt.hsllib": "libc.so.6"}}, ValueError,
+     "linear_solver = 'ma97': 'libc.so.6' is not an HSL library with MA97 \\(no ma97_factor_d\\)"),
+    ({"ipopt_options": {"ipopt.tol": float("nan")}}, ValueError, "ipopt.tol = nan: not a finite number"),
+    ({"max_iter": 2 ** 31}, ValueError, "iteration limit must be a whole number from 0 to 100,000, got 2147483648"),
+    ({"max_iter": -1}, ValueError, "iteration limit must be a whole number from 0 to 100,000, got -1"),
+    ({"slip_limit": "no"}, TypeError, "slip_limit must be True or False, got 'no'"),
+    ({"progress": 5}, TypeError, "progress must be a callable or None, got int 5"),
+    ({"should_stop": 5}, TypeError, "should_stop must be a callable or None, got int 5"),
+    ({"ipopt_options": {"ipopt.bound_push": float("inf")}}, ValueError, "ipopt.bound_push = inf: not a finite number"),
     ({"ipopt_options": {"ipopt.linear_solver": "ma57", "ipopt.hsllib": "/nowhere/libcoinhsl.so"}}, ValueError,
      "linear_solver = 'ma57': the HSL library '/nowhere/libcoinhsl.so' does not load"),
 ])
@@ -251,3 +261,36 @@ def test_telemetry_needs_a_racing_line_and_an_existing_folder(short_lap, tmp_pat
 def test_resimulate_names_what_it_drives():
     with pytest.raises(TypeError, match="resimulate drives a solved lap: a LapResult .*got int"):
         ocp.resimulate(3)
+
+
+@pytest.mark.parametrize("reader, message", [
+    (lambda p: ms.load_car_toml(p), "car file {p} is not a regular file"),
+    (lambda p: ms.car_by_name(str(p)), "car file {p} is not a regular file"),
+    (lambda p: ocp.load_racing_line(p), "racing line {p} is not a regular file"),
+    (lambda p: ocp.RacingLine.from_json(p), "racing line {p} is not a regular file"),
+    (lambda p: ocp.solve_lap("rounded_rectangle", ms.seed_car(), step_m=8.0, warm_start=p),
+     "racing line {p} is not a regular file"),
+    (lambda p: __import__("ocp.studies.sweep.spec", fromlist=["x"]).read_spec_file(p),
+     "sweep file {p} is not a regular file"),
+])
+def test_the_api_refuses_a_fifo_or_an_oversized_file_as_an_input_unread(tmp_path, reader, message):
+    """A FIFO given as a car, racing-line or sweep file blocked the reader for ever (the CLI
+    refused it, the Python API did not), and /dev/zero filled the memory."""
+    fifo = tmp_path / "pipe"
+    os.mkfifo(fifo)
+    with pytest.raises(Exception, match=re.escape(message.format(p=fifo))):
+        reader(fifo)
+    big = tmp_path / "big"
+    with open(big, "wb") as f:
+        f.truncate(600 * 2 ** 20)                      # sparse: larger than any input of these kinds
+    with pytest.raises(Exception, match=r"big is 600\.0 MiB, larger than any"):
+        reader(big)
+
+
+def test_an_empty_car_or_racing_line_name_is_refused_as_empty():
+    with pytest.raises(ValueError, match="the car's name is empty"):
+        ms.car_by_name("")
+    with pytest.raises(ValueError, match="the car file's name is empty"):
+        ms.load_car_toml("")
+    with pytest.raises(ValueError, match="the racing line's file name is empty"):
+        ocp.load_racing_line("")

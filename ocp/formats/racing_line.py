@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-from mphub_sym.atomic import atomic_write_text
+from mphub_sym.atomic import atomic_write_text, read_input_file
 from mphub_sym.params import seed_bridge
 from mphub_sym.registry import N_SPANS
 
@@ -50,6 +50,8 @@ WHEEL_FIELDS = ("Fz_N", "Fx_N", "Fy_N", "alpha_rad", "util")
 HELD_FIELDS = ("delta_rad", "F_drive_N", "F_brake_N") + PEDAL_FIELDS
 """Channels held from a node to the next (the controls of the interval that starts there), not
 interpolated between nodes."""
+MAX_LINE_BYTES = 512 * 2 ** 20
+"""Largest ``racing_line.json`` read (512 MiB; a 20 km lap at 0.5 m with every channel is about 40 MiB)."""
 TRACK_FIELDS = ("x_m", "y_m", "w_tr_right_m", "w_tr_left_m")
 """The arrays of its ``track`` object (the track's centre line and widths, CSV column names)."""
 _UNITS = {"m": "m", "s": "s", "rad": "rad", "radpm": "rad/m", "mps": "m/s", "radps": "rad/s", "mps2": "m/s^2",
@@ -138,10 +140,12 @@ def load_racing_line(path_or_doc, *, need_line: bool = True) -> dict:
     else:
         where = str(path_or_doc)
         p = Path(path_or_doc)
+        if not where.strip():
+            raise RacingLineError("the racing line's file name is empty")
         if p.is_dir():
             raise RacingLineError(f"{where} is a directory, not a racing_line.json file")
         try:
-            doc = json.loads(p.read_text(encoding="utf-8-sig"))
+            doc = json.loads(read_input_file(p, "racing line", MAX_LINE_BYTES, RacingLineError).decode("utf-8-sig"))
         except UnicodeDecodeError:
             raise RacingLineError(f"{where}: not UTF-8 text (a racing_line.json is JSON)") from None
         except json.JSONDecodeError as exc:

@@ -17,13 +17,15 @@ from ..formats.circuits import as_track
 from ..formats.track import Track
 from .transcription import NLPSolution, RadauCollocation, ipopt_refusal
 
-__all__ = ["LapResult", "solve_lap", "racing_line_of", "pedal_channels", "wheel_channels", "check_lap_inputs", "check_solver_settings", "STEP_RANGE_M", "MAX_INTERVALS",
+__all__ = ["LapResult", "solve_lap", "racing_line_of", "pedal_channels", "wheel_channels", "check_lap_inputs", "check_solver_settings", "STEP_RANGE_M", "MAX_INTERVALS", "MAX_ITER",
            "memory_estimate_gb"]
 
 STEP_RANGE_M = (0.5, 20.0)
 """Admitted collocation step (m): below 0.5 m the grid only costs time and memory; above 20 m the
 intervals are longer than the shortest corners and the lap is wrong while IPOPT still reports
 success (docs/lap-time.md, "Input limits")."""
+MAX_ITER = 100_000
+"""The largest iteration limit admitted (IPOPT takes a 32-bit ``max_iter``; ``mphub --max-iter``'s cap)."""
 MAX_INTERVALS = 20_000
 """Largest admitted number of collocation intervals (about 2.7 GB of memory)."""
 
@@ -41,7 +43,7 @@ def check_lap_inputs(track: Track | str, car: CarParams, step_m: float, max_iter
 
     Checks the step (a finite number in :data:`STEP_RANGE_M`), the number of intervals it makes
     (at most :data:`MAX_INTERVALS`, the memory it would need named), the iteration limit
-    (a whole number >= 0), the solver's settings (:func:`check_solver_settings`), and the problem
+    (a whole number from 0 to :data:`MAX_ITER`), the solver's settings (:func:`check_solver_settings`), and the problem
     itself (``LapProblem``: a track wider than the car, tyres with a Magic-Formula peak). Returns
     the number of intervals; raises ``ValueError`` (``TypeError`` for an argument of the wrong kind).
     """
@@ -54,8 +56,8 @@ def check_lap_inputs(track: Track | str, car: CarParams, step_m: float, max_iter
         raise ValueError(f"the step must be between {lo:g} m and {hi:g} m, got {step:g} m: longer "
                          f"intervals than {hi:g} m cut corners (the lap comes out too fast), shorter ones "
                          f"than {lo:g} m only cost time")
-    if isinstance(max_iter, bool) or not isinstance(max_iter, (int, np.integer)) or max_iter < 0:
-        raise ValueError(f"the iteration limit must be a whole number >= 0, got {max_iter!r}")
+    if isinstance(max_iter, bool) or not isinstance(max_iter, (int, np.integer)) or not 0 <= max_iter <= MAX_ITER:
+        raise ValueError(f"the iteration limit must be a whole number from 0 to {MAX_ITER:,}, got {max_iter!r}")
     n = max(int(round(track.length / step)), 8)
     if n > MAX_INTERVALS:
         need = int(np.ceil(track.length / MAX_INTERVALS * 10)) / 10
@@ -89,6 +91,16 @@ def check_solver_settings(*, tol: float = 1e-6, degree: int = 2, compile: bool =
         refusal = ipopt_refusal(ipopt_options)
         if refusal:
             raise ValueError(f"ipopt_options: {refusal}")
+
+
+def _check_lap_options(*, slip_limit, progress, should_stop) -> None:
+    """``slip_limit`` True or False (the text "no" was taken for True), the callbacks callables
+    or None (an integer failed once the solve had started)."""
+    if not isinstance(slip_limit, (bool, np.bool_)):
+        raise TypeError(f"slip_limit must be True or False, got {slip_limit!r}")
+    for name, fn in (("progress", progress), ("should_stop", should_stop)):
+        if fn is not None and not callable(fn):
+            raise TypeError(f"{name} must be a callable or None, got {type(fn).__name__} {fn!r}")
 
 
 @dataclass(eq=False)
@@ -257,6 +269,7 @@ def solve_lap(track: Track | str, car: CarParams, step_m: float = 3.0, warm_star
     track = as_track(track)
     check_lap_inputs(track, car, step_m, max_iter, tol=tol, degree=degree, compile=compile, warm_start=warm_start,
                      ipopt_options=ipopt_options)
+    _check_lap_options(slip_limit=slip_limit, progress=progress, should_stop=should_stop)
     if isinstance(warm_start, (str, os.PathLike)):
         warm_start = RacingLine.from_json(warm_start)
     problem = LapProblem(track, car, load_transfer=load_transfer, slip_limit=slip_limit)

@@ -96,6 +96,9 @@ def ipopt_refusal(options) -> str | None:
     message names the option at fault."""
     if not isinstance(options, dict) or not all(isinstance(k, str) for k in options):
         return f"a dict of option names to values, got {options!r}"
+    for key, value in options.items():
+        if isinstance(value, (float, np.floating)) and not np.isfinite(value):
+            return f"{key} = {value!r}: not a finite number (IPOPT's options take 1e20 for no limit)"
     missing = _missing_hsl_library(options)
     if missing:
         return missing
@@ -124,21 +127,27 @@ def ipopt_refusal(options) -> str | None:
     return None
 
 
-HSL_SOLVERS = ("ma27", "ma57", "ma77", "ma86", "ma97")
+HSL_SOLVERS = {"ma27": "ma27ad_", "ma57": "ma57ad_", "ma77": "ma77_factor_d", "ma86": "ma86_factor_d",
+               "ma97": "ma97_factor_d"}
+"""IPOPT's HSL linear solvers and a routine each one calls in its library."""
 
 
 def _missing_hsl_library(options) -> str | None:
     """Why an HSL linear solver of ``options`` cannot be used (its library, ``hsllib``, does not
-    load), or None. Checked before IPOPT is asked: CasADi's IPOPT ends the process with a
-    segmentation fault for MA97 without the library (MA27, MA57 fail with a message)."""
+    load or lacks the solver's routine), or None. Checked before IPOPT is asked: CasADi's IPOPT
+    ends the process with a segmentation fault for MA97 without the library or with another
+    library in its place (MA27, MA57 fail with a message)."""
     solver = options.get("ipopt.linear_solver")
     if not isinstance(solver, str) or solver.lower() not in HSL_SOLVERS:
         return None
     library = options.get("ipopt.hsllib", "libhsl.so")
     try:
-        ctypes.CDLL(library)
+        lib = ctypes.CDLL(library)
     except (OSError, TypeError) as exc:
         return f"ipopt.linear_solver = {solver!r}: the HSL library {library!r} does not load ({exc})"
+    routine = HSL_SOLVERS[solver.lower()]
+    if not hasattr(lib, routine):
+        return f"ipopt.linear_solver = {solver!r}: {library!r} is not an HSL library with {solver.upper()} (no {routine})"
     return None
 
 
