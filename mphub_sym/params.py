@@ -119,6 +119,9 @@ class _ParamSet:
             if isinstance(value, (bool, np.bool_)):
                 raise ValueError(f"{type(self).__name__}.{f.name} must be a real number in {meta['unit']}, "
                                  f"got the boolean {bool(value)}")
+            if isinstance(value, (str, bytes, complex, np.complexfloating)):
+                raise ValueError(f"{type(self).__name__}.{f.name} must be a real number in {meta['unit']}, "
+                                 f"got {value!r}")
             try:
                 value = float(value)
             except (TypeError, ValueError):

@@ -60,6 +60,14 @@ def test_a_car_far_outside_any_cars_range_is_refused_by_name(field, value, limit
         assert car.replace(**{field: getattr(car, field)}) == car
 
 
+@pytest.mark.parametrize("value", ["1300", b"1300", " 1e3 ", 1300 + 0j])
+def test_a_car_value_given_as_text_or_complex_is_refused(value):
+    """float() read '1300', b'1300' and ' 1e3 ' as numbers: a car built from text that was never
+    checked as a number."""
+    with pytest.raises(ValueError, match=r"CarParams\.m must be a real number in kg, got"):
+        ms.seed_car().replace(m=value)
+
+
 @pytest.mark.parametrize("field, value", [("L", 0.0), ("L", -40.0), ("EI", 0.0), ("mbar", -1.0), ("zeta", 1.5)])
 def test_non_physical_bridge_parameter_raises(field, value):
     with pytest.raises(ValueError, match=rf"BridgeParams\.{field} = {value!r}"):

@@ -294,3 +294,24 @@ def test_an_unwritable_cache_only_costs_the_fit(tmp_path, monkeypatch):
     tr = track_from_points(*ellipse(), 5.0, 5.0, smoothing=0)
     assert tr.length == pytest.approx(track_from_points(*ellipse(), 5.0, 5.0, smoothing=0).length)
     assert blocker.read_text() == "in the way"
+
+
+@pytest.mark.parametrize("field, value, message", [
+    ("s", np.nan, "non-finite s"), ("length", -10.0, "its length must be a finite number of m > 0, got -10.0"),
+    ("length", float("nan"), "its length must be a finite number of m > 0, got nan"),
+    ("length", 0.0, "its length must be a finite number of m > 0"),
+    ("length", 100.0, "arc lengths s must increase from 0 to below the length 100 m"),
+])
+def test_a_track_changed_after_construction_is_refused_by_the_lap_problem(field, value, message):
+    """A track whose arrays or length were changed after it was checked (its length set to -10 m
+    with ``object.__setattr__`` gave a lap of -10 s; NaN in ``s`` a RuntimeWarning; 0 a
+    ZeroDivisionError) is checked again by the lap problem."""
+    tr = copy.deepcopy(ocp.load_track("rounded_rectangle"))
+    if field == "s":
+        tr.s[3] = value
+    else:
+        object.__setattr__(tr, field, value)
+    with pytest.raises(TrackError, match=message):
+        ocp.LapProblem(tr, __import__("mphub_sym").seed_car())
+    with pytest.raises(TrackError, match=message):
+        ocp.solve_lap(tr, __import__("mphub_sym").seed_car(), step_m=8.0)

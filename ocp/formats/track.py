@@ -19,6 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from mphub_sym.atomic import atomic_write_text
+from mphub_sym.params import is_real_number
 
 from . import track_cache
 
@@ -253,10 +254,16 @@ def validate_track(track: Track, min_width_m: float = 0.0) -> None:
 
     Raises :class:`TrackError` naming the problem and its arc length on the track.
     """
-    for key in ("x", "y", "heading", "curvature", "w_right", "w_left"):
+    for key in ("s", "x", "y", "heading", "curvature", "w_right", "w_left"):
         v = getattr(track, key)
         if not np.all(np.isfinite(v)):
             raise TrackError(f"track {track.name!r}: non-finite {key}")
+    length = track.length
+    if not (is_real_number(length) and np.isfinite(length) and length > 0):
+        raise TrackError(f"track {track.name!r}: its length must be a finite number of m > 0, got {length!r}")
+    if track.s.size < 4 or track.s[0] < 0 or np.any(np.diff(track.s) <= 0) or track.s[-1] >= length:
+        raise TrackError(f"track {track.name!r}: the samples' arc lengths s must increase from 0 to below the "
+                         f"length {length:g} m")
     width = track.w_right + track.w_left
     if np.any(track.w_right <= 0) or np.any(track.w_left <= 0):
         k = int(np.argmin(np.minimum(track.w_right, track.w_left)))

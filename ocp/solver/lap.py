@@ -14,7 +14,7 @@ from mphub_sym.params import CarParams, is_real_number
 from .problem import LapProblem, body_state, lap_model
 from ..formats.racing_line import RacingLine, line_curvature
 from ..formats.circuits import as_track
-from ..formats.track import Track
+from ..formats.track import Track, validate_track
 from .transcription import NLPSolution, RadauCollocation, ipopt_refusal
 
 __all__ = ["LapResult", "solve_lap", "racing_line_of", "pedal_channels", "wheel_channels", "check_lap_inputs", "check_solver_settings", "STEP_RANGE_M", "MAX_INTERVALS", "MAX_ITER",
@@ -58,6 +58,7 @@ def check_lap_inputs(track: Track | str, car: CarParams, step_m: float, max_iter
                          f"than {lo:g} m only cost time")
     if isinstance(max_iter, bool) or not isinstance(max_iter, (int, np.integer)) or not 0 <= max_iter <= MAX_ITER:
         raise ValueError(f"the iteration limit must be a whole number from 0 to {MAX_ITER:,}, got {max_iter!r}")
+    validate_track(track)   # again: its arrays or length may have changed since it was made
     n = max(int(round(track.length / step)), 8)
     if n > MAX_INTERVALS:
         need = int(np.ceil(track.length / MAX_INTERVALS * 10)) / 10
