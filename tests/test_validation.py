@@ -294,3 +294,24 @@ def test_an_empty_car_or_racing_line_name_is_refused_as_empty():
         ms.load_car_toml("")
     with pytest.raises(ValueError, match="the racing line's file name is empty"):
         ocp.load_racing_line("")
+
+
+@pytest.mark.parametrize("args, message", [
+    ({"result": None}, "result must be a LapResult .*got NoneType"),
+    ({"out_dir": None}, "out_dir must be a folder's path, got NoneType None"),
+    ({"plots": "no"}, "plots must be True or False, got 'no'"),
+    ({"extra_summary": 5}, "extra_summary must be None or a dict, got int"),
+])
+def test_write_outputs_refuses_what_it_cannot_write_before_any_work(tmp_path, monkeypatch, args, message):
+    """None as the result ended in an AttributeError, None as the folder in a TypeError inside the
+    folder check, plots="no" drew the plots and a number as extra_summary failed after the files
+    were staged."""
+    from ocp.output import lap_files
+    lap = ocp.solve_lap("rounded_rectangle", ms.seed_car(), step_m=8.0)
+
+    def no_work(*a, **k):
+        raise AssertionError("files were written before the arguments were checked")
+    monkeypatch.setattr(lap_files, "check_lap_folder", no_work)
+    kwargs = {"result": lap, "out_dir": tmp_path / "out", **args}
+    with pytest.raises(TypeError, match=message):
+        ocp.write_outputs(kwargs.pop("result"), kwargs.pop("out_dir"), **kwargs)

@@ -12,7 +12,10 @@ good lap. Every other file in the folder (the user's) is kept; one with the name
 from __future__ import annotations
 
 import json
+import os
 from pathlib import Path
+
+import numpy as np
 
 from mphub_sym.atomic import SUMMARY, StagingFolder, atomic_write_text, check_result_folder
 from mphub_sym.json_data import json_safe
@@ -72,6 +75,21 @@ def result_target(out_dir, converged: bool) -> Path:
     return out if converged else out / UNCONVERGED
 
 
+def _check_output_arguments(result, out_dir, plots, extra_summary) -> None:
+    """What :func:`write_outputs` is given, checked before any work (``TypeError`` naming it):
+    a ``LapResult``, a folder's path, ``plots`` True or False (the text "no" drew them),
+    ``extra_summary`` None or a dict."""
+    from ..solver.lap import LapResult
+    if not isinstance(result, LapResult):
+        raise TypeError(f"result must be a LapResult (ocp.solve_lap), got {type(result).__name__}")
+    if not isinstance(out_dir, (str, os.PathLike)):
+        raise TypeError(f"out_dir must be a folder's path, got {type(out_dir).__name__} {out_dir!r}")
+    if not isinstance(plots, (bool, np.bool_)):
+        raise TypeError(f"plots must be True or False, got {plots!r}")
+    if extra_summary is not None and not isinstance(extra_summary, dict):
+        raise TypeError(f"extra_summary must be None or a dict, got {type(extra_summary).__name__}")
+
+
 def write_outputs(result, out_dir, plots: bool = True, extra_summary: dict | None = None,
                   extra_files=None, telemetry_hz: float | None = None) -> dict[str, Path]:
     """Write ``racing_line.csv``, ``racing_line.json``, ``summary.json`` (with ``extra_summary``
@@ -83,6 +101,7 @@ def write_outputs(result, out_dir, plots: bool = True, extra_summary: dict | Non
     file named like one of ours raise ``ResultFolderError``). ``extra_files(folder) -> {name: path}``, when given, writes
     further files into the same set (e.g. ``ocp.sensitivities``). Returns the written paths by name.
     """
+    _check_output_arguments(result, out_dir, plots, extra_summary)
     out = check_lap_folder(out_dir)
     target = result_target(out, bool(result.success))
     with StagingFolder(target, kind=LAP_SUMMARY_SCHEMA, names=LAP_FILES) as staging:
