@@ -258,6 +258,28 @@ def test_telemetry_needs_a_racing_line_and_an_existing_folder(short_lap, tmp_pat
         {"telemetry.csv", "telemetry.mf4"}
 
 
+@pytest.mark.parametrize("name, content", [("telemetry.csv", b"my own log\n"), ("telemetry.mf4", b"MDF     4.10 mine"),
+                                           ("telemetry.csv", None)])
+def test_telemetry_keeps_a_users_file_of_its_names_and_replaces_its_own(short_lap, tmp_path, name, content):
+    """``write_telemetry`` replaced whatever ``telemetry.csv`` / ``.mf4`` the folder held (a user's
+    own log, another program's MDF file, a folder of that name)."""
+    from ocp.output.telemetry import write_telemetry
+    line, length = short_lap.racing_line, short_lap.track.length
+    mine = tmp_path / name
+    if content is None:
+        mine.mkdir()
+    else:
+        mine.write_bytes(content)
+    with pytest.raises(FileExistsError, match=f"{name} is not a telemetry file this project wrote: it is kept"):
+        write_telemetry(line, 1.0, length, tmp_path)
+    assert (mine.is_dir() if content is None else mine.read_bytes() == content)
+    other = tmp_path / "other"
+    other.mkdir()
+    first = {n: p.read_bytes() for n, p in write_telemetry(line, 1.0, length, other).items()}
+    again = write_telemetry(line, 2.0, length, other)          # its own files: replaced
+    assert all(again[n].read_bytes() != first[n] for n in first)
+
+
 def test_resimulate_names_what_it_drives():
     with pytest.raises(TypeError, match="resimulate drives a solved lap: a LapResult .*got int"):
         ocp.resimulate(3)

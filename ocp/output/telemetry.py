@@ -11,6 +11,7 @@ length and heading continued across the finish line (``s_m`` reaches the track's
 """
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import numpy as np
@@ -20,7 +21,7 @@ from mphub_sym.params import is_real_number
 
 from ..formats.racing_line import HELD_FIELDS, RacingLine, column_unit
 
-__all__ = ["time_channels", "check_telemetry_inputs", "write_telemetry_csv", "write_telemetry_mf4", "write_telemetry", "DEFAULT_RATE_HZ",
+__all__ = ["time_channels", "check_telemetry_inputs", "check_telemetry_targets", "TELEMETRY_FILES", "write_telemetry_csv", "write_telemetry_mf4", "write_telemetry", "DEFAULT_RATE_HZ",
            "RATE_RANGE_HZ"]
 
 DEFAULT_RATE_HZ = 100.0
@@ -95,6 +96,7 @@ def write_telemetry_mf4(channels: dict[str, np.ndarray], path, comment: str = ""
     signals = [Signal(samples=np.asarray(v, dtype=float), timestamps=t, name=n, unit=column_unit(n))
                for n, v in channels.items() if n != "t_s"]
     mdf = MDF(version="4.10")
+    mdf.header.author = MDF_AUTHOR   # marks the file as this project's (check_telemetry_targets)
     mdf.append(signals, comment=comment)
     path = Path(path)
     mdf.save(path, overwrite=True)
@@ -102,12 +104,44 @@ def write_telemetry_mf4(channels: dict[str, np.ndarray], path, comment: str = ""
     return path
 
 
-def write_telemetry(line: RacingLine, rate_hz: float, length_m: float, folder, comment: str = "") -> dict[str, Path]:
-    """Write ``telemetry.csv`` and ``telemetry.mf4`` of ``line`` at ``rate_hz`` into ``folder`` (an
-    existing folder: ``NotADirectoryError`` naming it otherwise, before any work)."""
+TELEMETRY_FILES = ("telemetry.csv", "telemetry.mf4")
+MDF_AUTHOR = "mphub-sym"
+"""The author in the header of every ``telemetry.mf4`` this project writes."""
+
+
+def _ours(path: Path) -> bool:
+    """Whether an existing ``telemetry.csv`` / ``.mf4`` is one this project wrote (a CSV whose
+    header starts with ``t_s,``; an MDF file whose header names :data:`MDF_AUTHOR`)."""
+    try:
+        with open(path, "rb") as f:
+            head = f.read(4096)
+    except OSError:
+        return False
+    if path.suffix == ".csv":
+        return head.startswith(b"t_s,")
+    return head.startswith(b"MDF     ") and MDF_AUTHOR.encode() in head
+
+
+def check_telemetry_targets(folder) -> Path:
+    """``folder`` for :func:`write_telemetry`: an existing folder (``NotADirectoryError``) where a
+    ``telemetry.csv`` or ``telemetry.mf4`` already there is a regular file this project wrote
+    (``FileExistsError`` naming a user's file, which is kept)."""
     out = Path(folder)
     if not out.is_dir():
         raise NotADirectoryError(f"the telemetry's folder {str(out)!r} is not an existing folder")
+    for name in TELEMETRY_FILES:
+        p = out / name
+        if os.path.lexists(p) and not (p.is_file() and not p.is_symlink() and _ours(p)):
+            raise FileExistsError(f"{p} is not a telemetry file this project wrote: it is kept; write the "
+                                  f"telemetry into another folder")
+    return out
+
+
+def write_telemetry(line: RacingLine, rate_hz: float, length_m: float, folder, comment: str = "") -> dict[str, Path]:
+    """Write ``telemetry.csv`` and ``telemetry.mf4`` of ``line`` at ``rate_hz`` into ``folder``,
+    checked before any work (:func:`check_telemetry_targets`: an existing folder, a file of those
+    names there one this project wrote)."""
+    out = check_telemetry_targets(folder)
     ch = time_channels(line, rate_hz, length_m)   # checks the line, the rate and the length first
     return {"telemetry.csv": write_telemetry_csv(ch, out / "telemetry.csv"),
             "telemetry.mf4": write_telemetry_mf4(ch, out / "telemetry.mf4", comment)}
