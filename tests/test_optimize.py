@@ -52,6 +52,28 @@ def test_the_joint_method_refuses_a_variable_bound_in_one_line(tmp_path, capsys)
     assert not out.exists()
 
 
+@pytest.mark.parametrize("kwargs, error, message", [
+    ({"free": {"wing": "0:1"}}, ValueError, r"wing: the bounds must be two numbers \(LO, HI\), got '0:1'"),
+    ({"free": {"wing": (0.0, 0.5, 1.0)}}, ValueError, "wing: the bounds must be two numbers"),
+    ({"start": {"bogus": 1.0}}, ValueError, "start: 'bogus' is not a free parameter"),
+    ({"start": {"wing": float("nan")}}, ValueError, "start: wing must be a finite number, got nan"),
+    ({"start": [0.5]}, TypeError, "start must be None or a dict"),
+    ({"outer_iterations": -1}, ValueError, "outer_iterations must be a whole number from 1 to 1,000, got -1"),
+    ({"outer_iterations": 2.5}, ValueError, "outer_iterations must be a whole number from 1 to 1,000, got 2.5"),
+])
+def test_optimize_setup_refuses_bad_settings_before_any_lap(kwargs, error, message, monkeypatch):
+    """A bound given as text failed inside float() ("could not convert string to float: ':'"), an
+    unknown start key was ignored and outer_iterations=-1 accepted."""
+    import ocp.studies.optimize as opt
+
+    def no_lap(*a, **k):
+        raise AssertionError("a lap was solved before the settings were checked")
+    monkeypatch.setattr(opt, "solve_lap", no_lap)
+    args = {"free": FREE, **kwargs}
+    with pytest.raises(error, match=message):
+        optimize_setup("rounded_rectangle", CAR, args.pop("free"), step_m=STEP, **args)
+
+
 def test_wing_needs_an_aero_map():
     bare = CAR.replace(**{k: 0.0 for k in ms.params.AERO_MAP_FIELDS})
     with pytest.raises(ValueError, match="the car has no aero map"):

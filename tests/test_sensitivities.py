@@ -250,3 +250,12 @@ def test_ranking_puts_setup_parameters_first_and_shows_the_others_on_request(sho
     assert sens_mod.parse_kinds("all") == KINDS and sens_mod.parse_kinds("model, setup") == ("model", "setup")
     with pytest.raises(ValueError, match="unknown parameter kind 'weather'"):
         sens_mod.parse_kinds("setup,weather")
+
+
+def test_the_parameters_asked_for_are_names_of_the_car():
+    """``[5]`` ended in "sequence item 0: expected str instance" and ``"mu"`` was read as the
+    parameters 'm' and 'u'."""
+    from ocp.studies.sensitivities import _checked_names
+    with pytest.raises(ValueError, match="unknown car parameter\\(s\\) 5; the car has m, Iz"):
+        _checked_names([5])
+    assert _checked_names("mu") == ("mu",)

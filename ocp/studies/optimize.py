@@ -25,7 +25,7 @@ from types import SimpleNamespace
 import casadi as ca
 import numpy as np
 
-from mphub_sym.params import CarParams
+from mphub_sym.params import CarParams, is_real_number
 
 from ..solver.lap import LapResult, check_lap_inputs, solve_lap
 from ..solver.problem import LapProblem
@@ -65,6 +65,9 @@ def check_free(free: dict, car: CarParams) -> dict[str, tuple[float, float]]:
                              f"on the car can be optimised")
         if name == "wing" and not car.has_aero_map():
             raise ValueError("wing is free but the car has no aero map: its wing level changes nothing")
+        if not (isinstance(bounds, (tuple, list, np.ndarray)) and len(bounds) == 2
+                and all(is_real_number(b) for b in bounds)):
+            raise ValueError(f"{name}: the bounds must be two numbers (LO, HI), got {bounds!r}")
         lo, hi = (float(b) for b in bounds)
         if not (np.isfinite(lo) and np.isfinite(hi)):
             raise ValueError(f"{name}={lo:g}:{hi:g}: the bounds must be finite")
@@ -76,6 +79,22 @@ def check_free(free: dict, car: CarParams) -> dict[str, tuple[float, float]]:
                                  f"{range_text(meta)}")
         out[name] = (lo, hi)
     return out
+
+
+def _check_search_settings(free: dict, start, outer_iterations) -> None:
+    """``start`` None or ``{NAME: number}`` for free parameters only (an unknown key was ignored),
+    ``outer_iterations`` a whole number from 1 to 1,000 (-1 was accepted)."""
+    if start is not None:
+        if not isinstance(start, dict):
+            raise TypeError(f"start must be None or a dict of the free parameters' values, got {type(start).__name__}")
+        for name, value in start.items():
+            if name not in free:
+                raise ValueError(f"start: {name!r} is not a free parameter (free: {', '.join(free)})")
+            if not (is_real_number(value) and np.isfinite(value)):
+                raise ValueError(f"start: {name} must be a finite number, got {value!r}")
+    if isinstance(outer_iterations, bool) or not isinstance(outer_iterations, (int, np.integer)) \
+            or not 1 <= outer_iterations <= 1000:
+        raise ValueError(f"outer_iterations must be a whole number from 1 to 1,000, got {outer_iterations!r}")
 
 
 def resolve_method(method: str, names) -> str:
@@ -251,6 +270,7 @@ def optimize_setup(tracks, car: CarParams, free: dict, weights=None, step_m: flo
         raise ValueError("give at least one track")
     w = _weights(tracks, weights)
     free = check_free(free, car)
+    _check_search_settings(free, start, outer_iterations)
     for tr in tracks:
         check_lap_inputs(tr, car, step_m, max_iter)
     names = list(free)

@@ -558,8 +558,10 @@ def _reliability_warnings(result, kkt: dict) -> list[str]:
 def _checked_names(params) -> tuple:
     """The parameter names asked for (every car parameter by default); raises ``ValueError``
     naming an unknown one."""
+    if isinstance(params, str):
+        params = (params,)
     names = tuple(CarParams.names()) if params is None else tuple(params)
-    unknown = [n for n in names if n not in CarParams.names()]
+    unknown = [repr(n) if not isinstance(n, str) else n for n in names if n not in CarParams.names()]
     if unknown:
         raise ValueError(f"unknown car parameter(s) {', '.join(unknown)}; the car has {', '.join(CarParams.names())}")
     return names
