@@ -13,6 +13,7 @@ curvature ``kappa`` is positive in a left turn, heading is measured from the x a
 from __future__ import annotations
 
 import csv
+import hashlib
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -248,9 +249,31 @@ def _segments_intersect(x, y) -> tuple[int, int] | None:
     return None
 
 
+_CROSSINGS: dict[bytes, tuple] = {}
+"""The results of :func:`_crossings` by the digest of the arrays they depend on (a track is
+validated when it is made and again by each lap problem; the same arrays give the same answer)."""
+
+
+def _crossings(track: Track) -> tuple:
+    """``(self-intersection, overlapping surface)`` of the track (:func:`_segments_intersect`,
+    :func:`_surfaces_overlap`), each None when there is none; computed once for the same arrays."""
+    digest = hashlib.blake2b(digest_size=16)
+    for key in ("s", "x", "y", "heading", "w_right", "w_left"):
+        digest.update(np.ascontiguousarray(getattr(track, key), dtype=float).tobytes())
+    digest.update(repr(float(track.length)).encode())
+    key = digest.digest()
+    if key not in _CROSSINGS:
+        hit = _segments_intersect(track.x, track.y)
+        if len(_CROSSINGS) >= 64:
+            _CROSSINGS.clear()
+        _CROSSINGS[key] = (hit, _surfaces_overlap(track) if hit is None else None)
+    return _CROSSINGS[key]
+
+
 def validate_track(track: Track, min_width_m: float = 0.0) -> None:
     """Checks on a fitted track: finite samples, positive widths wider than ``min_width_m``, no
-    self-intersection of the centre line, corner radius larger than the inner half-width.
+    self-intersection of the centre line, corner radius larger than the inner half-width, no part
+    of the surface over another (the last two not with ``allow_crossings``).
 
     Raises :class:`TrackError` naming the problem and its arc length on the track.
     """
@@ -272,7 +295,7 @@ def validate_track(track: Track, min_width_m: float = 0.0) -> None:
         k = int(np.argmin(width))
         raise TrackError(f"track {track.name!r} is {width[k]:.2f} m wide at s = {track.s[k]:.1f} m, "
                          f"not wider than the car plus margin ({min_width_m:.2f} m)")
-    hit = None if track.allow_crossings else _segments_intersect(track.x, track.y)
+    hit, overlap = (None, None) if track.allow_crossings else _crossings(track)
     if hit is not None:
         i, j = hit
         raise TrackError(f"track {track.name!r}: the centre line intersects itself "
@@ -285,7 +308,6 @@ def validate_track(track: Track, min_width_m: float = 0.0) -> None:
                          f"s = {track.s[k]:.1f} m is smaller than the inner half-width {inner[k]:.2f} m "
                          f"(the inner edge would fold over itself); check the widths there, or load the track with "
                          f"clip_inner_width (mphub --clip-inner-width) to clip the inner width to 0.9 times the radius")
-    overlap = None if track.allow_crossings else _surfaces_overlap(track)
     if overlap is not None:
         s_i, s_j, dist, widths = overlap
         raise TrackError(f"track {track.name!r}: its surface overlaps itself: near s = {s_i:.1f} m and s = {s_j:.1f} m "
