@@ -44,7 +44,7 @@ def _edited_csv(dx: float = 6.0) -> str:
 class Served:
     """A demo folder served by a DemoServer in a thread, with a record of the solves."""
 
-    def __init__(self, folder: Path, solve_timeout_s: float = 120.0, step_m: float = STEP_M):
+    def __init__(self, folder: Path, solve_timeout_s: float = 120.0, step_m: float = STEP_M, **server_kw):
         web.build(folder, LINE)
         self.folder = folder
         self.results = []
@@ -56,15 +56,17 @@ class Served:
             self.results.append(out)
             return out
 
-        self.server = DemoServer(folder, 0, solve, solve_timeout_s=solve_timeout_s, body_timeout_s=1.0)
+        server_kw.setdefault("body_timeout_s", 1.0)
+        self.server = DemoServer(folder, 0, solve, solve_timeout_s=solve_timeout_s, **server_kw)
         self.thread = threading.Thread(target=self.server.serve_forever, daemon=True)
         self.thread.start()
         self.port = self.server.port
         self.host = f"127.0.0.1:{self.port}"
         self.origin = f"http://{self.host}"
 
-    def request(self, method: str, path: str, body: bytes | None = None, headers: dict | None = None,
-                host: str | None = None):
+    def fetch(self, method: str, path: str, body: bytes | None = None, headers: dict | None = None,
+              host: str | None = None):
+        """``(status, response headers, body text)`` of one request."""
         conn = http.client.HTTPConnection("127.0.0.1", self.port, timeout=300)
         try:
             conn.putrequest(method, path, skip_host=True, skip_accept_encoding=True)
@@ -73,9 +75,14 @@ class Served:
                 conn.putheader(k, v)
             conn.endheaders(body)
             r = conn.getresponse()
-            return r.status, r.read().decode("utf-8", "replace")
+            return r.status, r.headers, r.read().decode("utf-8", "replace")
         finally:
             conn.close()
+
+    def request(self, method: str, path: str, body: bytes | None = None, headers: dict | None = None,
+                host: str | None = None):
+        status, _, text = self.fetch(method, path, body, headers, host)
+        return status, text
 
     def post(self, body: bytes, token: str | None = "ok", origin: str | None = "ok", **kw):
         headers = {"Content-Type": "text/csv", "Content-Length": str(len(body))}
@@ -137,6 +144,55 @@ def test_no_directory_listing_and_no_server_paths_in_replies(served):
     assert status == 404 and str(served.folder) not in text
     status, text = served.request("GET", "/does-not-exist.js")
     assert status == 404 and str(served.folder) not in text
+
+
+def _status(reply: bytes) -> int:
+    """The status of a raw reply; 0 when the server sent none (it dropped the connection)."""
+    return int(reply.split(b" ", 2)[1]) if reply.startswith(b"HTTP/") else 0
+
+
+@pytest.mark.parametrize("method, path, expected", [
+    ("GET", "/%00", 400),                        # open() raised "embedded null byte"
+    ("HEAD", "/%00", 400),
+    ("GET", "/index.html%00.js", 400),
+    ("GET", "/%ff%fe.js", 400),                  # not UTF-8
+    ("GET", "/%zz.js", 404),                     # not percent-encoding: a name with a '%'
+    pytest.param("GET", "/" + "a" * 300 + ".js", 404, id="GET-name-over-NAME_MAX"),
+    pytest.param("GET", "/" + "a/" * 3000 + "x.js", 404, id="GET-path-over-PATH_MAX"),
+    ("GET", "/%2e%2e/%2e%2e/etc/passwd", 404),
+    ("GET", "/sub", 404),                        # a folder: no listing, no redirect
+    ("GET", "/sub/", 404),
+    ("GET", "/outside.txt", 404),                # a symlink to a file outside the folder
+    ("GET", "/outside/passwd", 404),             # ... and through a symlink to a folder outside it
+])
+def test_a_path_that_maps_to_no_file_gets_400_or_404_and_no_traceback(served, capsys, method, path, expected):
+    """Any web page can make the browser send these (``<img src=...>``): each gets its reply, and
+    the user's terminal at most one line (``socketserver`` printed a 29-line traceback)."""
+    (served.folder / "sub").mkdir()
+    (served.folder / "outside.txt").symlink_to("/etc/passwd")
+    (served.folder / "outside").symlink_to("/etc")
+    reply = served.raw(f"{method} {path} HTTP/1.1\r\nHost: {served.host}\r\n\r\n".encode())
+    assert _status(reply) == expected, reply[:200]
+    assert b"root:" not in reply and str(served.folder).encode() not in reply
+    err = capsys.readouterr().err
+    assert "Traceback" not in err and len(err.splitlines()) <= 1, err
+
+
+def test_files_in_subfolders_and_symlinks_within_the_folder_are_served(served):
+    (served.folder / "mine").mkdir()
+    (served.folder / "mine" / "notes.txt").write_text("my notes")
+    (served.folder / "alias.js").symlink_to(served.folder / "data.js")
+    assert served.request("GET", "/mine/notes.txt") == (200, "my notes")
+    status, text = served.request("GET", "/alias.js")
+    assert status == 200 and text == (served.folder / "data.js").read_text()
+    assert served.request("HEAD", "/data.js")[0] == 200
+
+
+def test_a_missing_index_html_gets_404_and_no_traceback(served, capsys):
+    (served.folder / "index.html").unlink()
+    assert served.request("GET", "/index.html")[0] == 404
+    assert served.request("HEAD", "/")[0] == 404
+    assert "Traceback" not in capsys.readouterr().err
 
 
 @pytest.mark.parametrize("origin, token, why", [

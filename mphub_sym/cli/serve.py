@@ -17,18 +17,25 @@ A local development server that no other web page can drive:
   disconnects, so the lock is always released; a solve that does not converge leaves the served
   demo as it was (422); a converged one replaces the demo's files as one set, keeping every other
   file in the folder (``mphub_sym.atomic``), and is served from then on;
-* no directory listings; the port is bound before the demo folder is touched, so a port in use is
-  reported (exit 2) before any work.
+* ``GET`` and ``HEAD`` serve regular files inside the folder only: a path that is not UTF-8 or
+  holds a NUL byte is refused with 400; one that names no such file (a folder, a ``..``, a name
+  too long for the file system, a symlink that leads out of the folder) gets 404; no directory
+  listings, no redirects; an unexpected error costs the terminal one line, never a traceback;
+* the port is bound before the demo folder is touched, so a port in use is reported (exit 2)
+  before any work.
 """
 from __future__ import annotations
 
 import hmac
 import http.server
 import json
+import os
 import re
 import secrets
 import select
 import socket
+import stat
+import sys
 import threading
 import time
 import urllib.parse
@@ -82,6 +89,18 @@ class DemoServer(http.server.ThreadingHTTPServer):
     def url(self) -> str:
         return f"http://127.0.0.1:{self.port}/index.html"
 
+    def handle_error(self, request, client_address) -> None:
+        """One line on the terminal, not ``socketserver``'s traceback (see ``_log_failure``)."""
+        _log_failure(sys.exc_info()[1])
+
+
+def _log_failure(exc: BaseException | None) -> None:
+    """One line on the terminal for a request that failed unexpectedly (the terminal belongs to
+    the solve's progress); nothing for a client that went away."""
+    if exc is None or isinstance(exc, (ConnectionError, TimeoutError)):
+        return
+    print(f"mphub demo: a request failed ({type(exc).__name__}: {str(exc)[:200]!r})", file=sys.stderr)
+
 
 def bind_server(folder: Path, port: int, solve, solve_timeout_s: float = SOLVE_TIMEOUT_S) -> DemoServer:
     """The bound :class:`DemoServer`, or :class:`UsageError` when the port is in use."""
@@ -112,6 +131,10 @@ class _Handler(http.server.SimpleHTTPRequestHandler):
         pass
 
     # -- replies --------------------------------------------------------------------------
+    def send_response_only(self, code, message=None) -> None:
+        self._replied = True
+        super().send_response_only(code, message)
+
     def _send(self, code: int, body: bytes, content_type: str) -> None:
         self.send_response(code)
         self.send_header("Content-Type", content_type)
@@ -129,10 +152,6 @@ class _Handler(http.server.SimpleHTTPRequestHandler):
     def send_error(self, code, message=None, explain=None) -> None:  # no server paths, plain text
         self._text(code, message or http.HTTPStatus(code).phrase)
 
-    def list_directory(self, path):
-        self.send_error(404, "not found")
-        return None
-
     # -- checks ---------------------------------------------------------------------------
     def _check_host(self) -> None:
         if self.headers.get("Host", "") not in self.server.allowed_hosts():
@@ -141,31 +160,64 @@ class _Handler(http.server.SimpleHTTPRequestHandler):
     def _path(self) -> str:
         return urllib.parse.urlsplit(self.path).path
 
-    # -- GET ------------------------------------------------------------------------------
+    # -- GET and HEAD ---------------------------------------------------------------------
+    def _parts(self) -> list[str]:
+        """The request's path as names below the folder; :class:`_Reply` 400 or 404 if it is none."""
+        try:
+            path = urllib.parse.unquote_to_bytes(self._path()).decode("utf-8")
+        except UnicodeDecodeError:
+            raise _Reply(400, "refused: the path is not UTF-8") from None
+        if "\0" in path:
+            raise _Reply(400, "refused: the path holds a NUL byte")
+        parts = [p for p in path.split("/") if p]
+        if any(p in (".", "..") or "\\" in p for p in parts):
+            raise _Reply(404, "not found")
+        return parts
+
+    def _open(self, parts: list[str]):
+        """The regular file ``parts`` inside the folder (a symlink may not lead out), open for reading."""
+        root = self.server.folder.resolve()
+        try:
+            target = root.joinpath(*parts).resolve(strict=True)
+            if not target.is_relative_to(root):
+                raise _Reply(404, "not found")
+            fd = os.open(target, os.O_RDONLY | os.O_NONBLOCK)   # a FIFO does not block the thread
+        except (OSError, ValueError):                            # ENOENT, ENAMETOOLONG, ELOOP, ...
+            raise _Reply(404, "not found") from None
+        if not stat.S_ISREG(os.fstat(fd).st_mode):               # a folder, a FIFO, a device
+            os.close(fd)
+            raise _Reply(404, "not found")
+        return os.fdopen(fd, "rb")
+
     def _index(self) -> None:
-        html = (self.server.folder / "index.html").read_text(encoding="utf-8")
+        with self._open(["index.html"]) as f:
+            html = f.read().decode("utf-8", "replace")
         tag = f'<meta name="mphub-token" content="{self.server.token}">'
         html = html.replace("<head>", "<head>\n" + tag, 1)
         self._send(200, html.encode(), "text/html; charset=utf-8")
 
+    def _static(self, parts: list[str]) -> None:
+        with self._open(parts) as f:
+            size = os.fstat(f.fileno()).st_size
+            self.send_response(200)
+            self.send_header("Content-Type", self.guess_type(parts[-1]))
+            self.send_header("Content-Length", str(size))
+            self.end_headers()
+            if self.command != "HEAD":
+                self.copyfile(f, self.wfile)
+
     def do_GET(self) -> None:
         try:
             self._check_host()
-            if self._path() in ("/", "/index.html"):
+            parts = self._parts()
+            if parts in ([], ["index.html"]):
                 self._index()
-                return
+            else:
+                self._static(parts)
         except _Reply as r:
             self._text(r.code, str(r))
-            return
-        super().do_GET()
 
-    def do_HEAD(self) -> None:
-        try:
-            self._check_host()
-        except _Reply as r:
-            self._text(r.code, str(r))
-            return
-        super().do_HEAD()
+    do_HEAD = do_GET
 
     # -- POST /solve ----------------------------------------------------------------------
     def _body(self) -> str:
@@ -246,8 +298,17 @@ class _Handler(http.server.SimpleHTTPRequestHandler):
         except (BrokenPipeError, ConnectionResetError, TimeoutError, socket.timeout):
             self.close_connection = True
 
-    def handle_one_request(self) -> None:  # a client that never finishes its headers times out quietly
+    def handle_one_request(self) -> None:
+        self._replied = False
         try:
             super().handle_one_request()
-        except (TimeoutError, socket.timeout):
+        except (TimeoutError, socket.timeout, ConnectionError):   # quietly: the client is slow or gone
             self.close_connection = True
+        except Exception as exc:   # a bug: one line on the terminal, and a 500 if no reply has begun
+            self.close_connection = True
+            _log_failure(exc)
+            if not self._replied:
+                try:
+                    self._text(500, "internal error of the demo server")
+                except OSError:
+                    pass
