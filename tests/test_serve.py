@@ -195,6 +195,21 @@ def test_a_missing_index_html_gets_404_and_no_traceback(served, capsys):
     assert "Traceback" not in capsys.readouterr().err
 
 
+@pytest.mark.parametrize("method, path, host", [
+    ("GET", "/index.html", None), ("GET", "/racing_line.js", None), ("HEAD", "/style.css", None),
+    ("GET", "/nope.js", None), ("GET", "/index.html", "evil.example"), ("POST", "/solve", None),
+])
+def test_every_reply_forbids_framing_and_the_browser_sniffing_or_caching_it(served, method, path, host):
+    """A foreign page could frame index.html and trick the user into "save & re-solve"."""
+    body = b"" if method == "POST" else None
+    headers = {"Content-Length": "0"} if method == "POST" else {}
+    status, h, _ = served.fetch(method, path, body, headers, host=host)
+    assert h.get_all("X-Frame-Options") == ["DENY"], (status, h)
+    assert h.get_all("Content-Security-Policy") == ["frame-ancestors 'none'"]
+    assert h.get_all("X-Content-Type-Options") == ["nosniff"]
+    assert h.get_all("Cache-Control") == ["no-store"]
+
+
 @pytest.mark.parametrize("origin, token, why", [
     ("http://evil.example", "ok", "cross-origin"),
     ("ok", None, "no token"),

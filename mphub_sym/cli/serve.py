@@ -21,6 +21,9 @@ A local development server that no other web page can drive:
   holds a NUL byte is refused with 400; one that names no such file (a folder, a ``..``, a name
   too long for the file system, a symlink that leads out of the folder) gets 404; no directory
   listings, no redirects; an unexpected error costs the terminal one line, never a traceback;
+* every reply forbids framing (``X-Frame-Options: DENY``, ``Content-Security-Policy:
+  frame-ancestors 'none'``: no page can overlay the demo and trick a click on "save & re-solve"),
+  sniffing (``X-Content-Type-Options: nosniff``) and caching (``Cache-Control: no-store``);
 * the port is bound before the demo folder is touched, so a port in use is reported (exit 2)
   before any work.
 """
@@ -111,6 +114,11 @@ def bind_server(folder: Path, port: int, solve, solve_timeout_s: float = SOLVE_T
                          f"choose another port (0 picks a free one)") from None
 
 
+_EVERY_REPLY = (("X-Frame-Options", "DENY"), ("Content-Security-Policy", "frame-ancestors 'none'"),
+                ("X-Content-Type-Options", "nosniff"), ("Cache-Control", "no-store"))
+"""Headers of every reply: no framing (clickjacking of "save & re-solve"), no sniffing, no caching."""
+
+
 class _Reply(Exception):
     def __init__(self, code: int, message: str) -> None:
         super().__init__(message)
@@ -135,12 +143,15 @@ class _Handler(http.server.SimpleHTTPRequestHandler):
         self._replied = True
         super().send_response_only(code, message)
 
+    def end_headers(self) -> None:  # every reply, whoever sends it
+        for name, value in _EVERY_REPLY:
+            self.send_header(name, value)
+        super().end_headers()
+
     def _send(self, code: int, body: bytes, content_type: str) -> None:
         self.send_response(code)
         self.send_header("Content-Type", content_type)
         self.send_header("Content-Length", str(len(body)))
-        self.send_header("Cache-Control", "no-store")
-        self.send_header("X-Content-Type-Options", "nosniff")
         self.end_headers()
         if self.command != "HEAD":
             self.wfile.write(body)
