@@ -210,6 +210,24 @@ def test_every_reply_forbids_framing_and_the_browser_sniffing_or_caching_it(serv
     assert h.get_all("Cache-Control") == ["no-store"]
 
 
+@pytest.mark.parametrize("first, second", [("ok", "evil.example"), ("evil.example", "ok"), ("ok", "ok")])
+def test_a_request_with_two_host_headers_is_refused(served, first, second):
+    """Only the first Host was checked: ``Host: 127.0.0.1:PORT`` then ``Host: evil.example`` was served."""
+    h1, h2 = (served.host if v == "ok" else v for v in (first, second))
+    reply = served.raw(f"GET /racing_line.js HTTP/1.1\r\nHost: {h1}\r\nHost: {h2}\r\n\r\n".encode())
+    assert _status(reply) == 400 and b"Host" in reply and b"MPHUB" not in reply, reply[:300]
+
+
+def test_a_post_with_two_origin_headers_is_refused(served):
+    body = b"0,0,5,5\n1,oops,5,5\n"
+    head = (f"POST /solve HTTP/1.1\r\nHost: {served.host}\r\nOrigin: {served.origin}\r\n"
+            f"Origin: http://evil.example\r\n{TOKEN_HEADER}: {served.server.token}\r\n"
+            f"Content-Length: {len(body)}\r\n\r\n").encode()
+    reply = served.raw(head + body)
+    assert _status(reply) == 400 and b"Origin" in reply, reply[:300]
+    assert served.results == []
+
+
 @pytest.mark.parametrize("origin, token, why", [
     ("http://evil.example", "ok", "cross-origin"),
     ("ok", None, "no token"),

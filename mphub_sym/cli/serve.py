@@ -3,7 +3,9 @@
 A local development server that no other web page can drive:
 
 * bound to 127.0.0.1 only; the ``Host`` header must be ``127.0.0.1:PORT`` or ``localhost:PORT``
-  (a DNS-rebinding page has another name), or the request is refused with 403;
+  (a DNS-rebinding page has another name), or the request is refused with 403; a request with
+  more than one ``Host`` or more than one ``Origin`` header is refused with 400 (only one of them
+  would be checked);
 * ``POST /solve`` (exactly that path) must come from the page itself: a same-origin ``Origin``
   header and the per-run random token that the server writes into the ``index.html`` it serves
   (``<meta name="mphub-token">``), sent back in the ``X-Mphub-Token`` header. A page of another
@@ -164,7 +166,11 @@ class _Handler(http.server.SimpleHTTPRequestHandler):
         self._text(code, message or http.HTTPStatus(code).phrase)
 
     # -- checks ---------------------------------------------------------------------------
-    def _check_host(self) -> None:
+    def _check_request(self) -> None:
+        """The checks of every request: one Host and at most one Origin, and the right Host."""
+        for name in ("Host", "Origin"):
+            if len(self.headers.get_all(name, [])) > 1:
+                raise _Reply(400, f"refused: more than one {name} header")
         if self.headers.get("Host", "") not in self.server.allowed_hosts():
             raise _Reply(403, "refused: wrong Host header (this server answers only 127.0.0.1 and localhost)")
 
@@ -219,7 +225,7 @@ class _Handler(http.server.SimpleHTTPRequestHandler):
 
     def do_GET(self) -> None:
         try:
-            self._check_host()
+            self._check_request()
             parts = self._parts()
             if parts in ([], ["index.html"]):
                 self._index()
@@ -275,7 +281,7 @@ class _Handler(http.server.SimpleHTTPRequestHandler):
 
     def do_POST(self) -> None:
         try:
-            self._check_host()
+            self._check_request()
             if self._path() != "/solve" or urllib.parse.urlsplit(self.path).query:
                 raise _Reply(404, "not found: the only POST is /solve")
             if self.headers.get("Origin", "") not in self.server.allowed_origins():
