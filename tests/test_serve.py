@@ -195,6 +195,42 @@ def test_a_missing_index_html_gets_404_and_no_traceback(served, capsys):
     assert "Traceback" not in capsys.readouterr().err
 
 
+CROSS_SITE = {
+    "fetch-cross-site": {"Sec-Fetch-Site": "cross-site"},
+    "fetch-same-site": {"Sec-Fetch-Site": "same-site"},
+    "foreign-referer": {"Referer": "http://evil.example/page.html"},
+    "lookalike-referer": {"Sec-Fetch-Site": "same-origin", "Referer": "http://127.0.0.1.evil.example/"},
+    "foreign-origin": {"Origin": "http://evil.example"},
+    "null-origin": {"Origin": "null"},
+}
+
+
+@pytest.mark.parametrize("path", ["/racing_line.js", "/data.js", "/index.html", "/racing_line.json"])
+@pytest.mark.parametrize("headers", CROSS_SITE.values(), ids=CROSS_SITE.keys())
+def test_a_request_from_another_site_is_refused_so_no_page_can_include_the_scripts(served, path, headers):
+    """``<script src="http://127.0.0.1:8765/racing_line.js">`` on a foreign page read the line
+    (``window.MPHUB_RACING_LINE``); the browser marks such a request (Fetch Metadata, Referer)."""
+    status, text = served.request("GET", path, headers=headers)
+    assert status == 403 and "MPHUB" not in text and "mphub-token" not in text, (status, text[:200])
+
+
+def test_a_post_from_another_site_is_refused_before_it_is_read(served):
+    status, text = served.post(b"0,0,5,5\n1,oops,5,5\n", headers={"Sec-Fetch-Site": "cross-site"})
+    assert status == 403, (status, text)
+    assert served.results == []
+
+
+def test_the_page_itself_and_a_direct_request_are_served(served):
+    own = {"Sec-Fetch-Site": "same-origin", "Referer": f"{served.origin}/index.html"}
+    for path in ("/racing_line.js", "/data.js", "/style.css"):
+        assert served.request("GET", path, headers=own)[0] == 200
+    alias = {"Sec-Fetch-Site": "same-origin", "Referer": f"http://localhost:{served.port}/",
+             "Origin": f"http://localhost:{served.port}"}
+    assert served.request("GET", "/data.js", headers=alias, host=f"localhost:{served.port}")[0] == 200
+    assert served.request("GET", "/index.html", headers={"Sec-Fetch-Site": "none"})[0] == 200   # typed in
+    assert served.request("GET", "/data.js")[0] == 200                                            # curl
+
+
 @pytest.mark.parametrize("method, path, host", [
     ("GET", "/index.html", None), ("GET", "/racing_line.js", None), ("HEAD", "/style.css", None),
     ("GET", "/nope.js", None), ("GET", "/index.html", "evil.example"), ("POST", "/solve", None),
@@ -450,3 +486,45 @@ def test_the_served_page_re_solves_an_edited_track_with_its_token(served):
             assert problems == []
         finally:
             browser.close()
+
+
+@pytest.mark.browser
+def test_a_foreign_page_in_chromium_can_neither_include_the_scripts_nor_frame_the_demo(served, tmp_path):
+    """A page of another site (``localhost`` on another port: another site than 127.0.0.1) with
+    ``<script src>`` of the demo's data and an ``<iframe>`` of the demo: Chromium's own requests
+    carry ``Sec-Fetch-Site: cross-site`` and are refused (the 403 text is no script: Chromium
+    blocks it), and the frame stays empty (refused, and ``frame-ancestors 'none'``)."""
+    import http.server
+    from playwright import sync_api
+    foreign = tmp_path / "foreign"
+    foreign.mkdir()
+    (foreign / "index.html").write_text(
+        f'<!DOCTYPE html><html><head><script src="{served.origin}/racing_line.js"></script>'
+        f'<script src="{served.origin}/data.js"></script></head>'
+        f'<body><iframe id="f" src="{served.origin}/index.html"></iframe></body></html>')
+    class Foreign(http.server.SimpleHTTPRequestHandler):
+        def __init__(self, *args, **kwargs):
+            super().__init__(*args, directory=str(foreign), **kwargs)
+
+        def log_message(self, *args):
+            pass
+
+    other = http.server.ThreadingHTTPServer(("127.0.0.1", 0), Foreign)
+    threading.Thread(target=other.serve_forever, daemon=True).start()
+    try:
+        with sync_api.sync_playwright() as pw:
+            browser = pw.chromium.launch(executable_path="/usr/bin/chromium", headless=True,
+                                         args=list(web.CHROMIUM_ARGS))
+            try:
+                page = browser.new_page()
+                page.goto(f"http://localhost:{other.server_address[1]}/index.html")
+                page.wait_for_load_state("load")
+                assert page.evaluate("typeof window.MPHUB_RACING_LINE") == "undefined"
+                assert page.evaluate("typeof window.MPHUB_DATA") == "undefined"
+                frame = page.frame_locator("#f")
+                assert frame.locator("#ed-solve").count() == 0
+            finally:
+                browser.close()
+    finally:
+        other.shutdown()
+        other.server_close()

@@ -6,6 +6,11 @@ A local development server that no other web page can drive:
   (a DNS-rebinding page has another name), or the request is refused with 403; a request with
   more than one ``Host`` or more than one ``Origin`` header is refused with 400 (only one of them
   would be checked);
+* no other site can include or read what is served (``<script src=".../racing_line.js">`` would
+  read ``window.MPHUB_RACING_LINE``): a request the browser marks as sent by another site is
+  refused with 403, that is ``Sec-Fetch-Site`` other than ``same-origin`` or ``none`` (typed in),
+  or a ``Referer`` or ``Origin`` of another origin than the server's; a request without these
+  headers (curl) is served;
 * ``POST /solve`` (exactly that path) must come from the page itself: a same-origin ``Origin``
   header and the per-run random token that the server writes into the ``index.html`` it serves
   (``<meta name="mphub-token">``), sent back in the ``X-Mphub-Token`` header. A page of another
@@ -121,6 +126,12 @@ _EVERY_REPLY = (("X-Frame-Options", "DENY"), ("Content-Security-Policy", "frame-
 """Headers of every reply: no framing (clickjacking of "save & re-solve"), no sniffing, no caching."""
 
 
+def _origin_of(url: str) -> str:
+    """``scheme://host[:port]`` of a ``Referer`` or ``Origin`` value (``null`` gives ``://``)."""
+    parts = urllib.parse.urlsplit(url.strip())
+    return f"{parts.scheme}://{parts.netloc}".lower()
+
+
 class _Reply(Exception):
     def __init__(self, code: int, message: str) -> None:
         super().__init__(message)
@@ -167,12 +178,21 @@ class _Handler(http.server.SimpleHTTPRequestHandler):
 
     # -- checks ---------------------------------------------------------------------------
     def _check_request(self) -> None:
-        """The checks of every request: one Host and at most one Origin, and the right Host."""
+        """The checks of every request: one Host and at most one Origin, the right Host, and not
+        sent by another site."""
         for name in ("Host", "Origin"):
             if len(self.headers.get_all(name, [])) > 1:
                 raise _Reply(400, f"refused: more than one {name} header")
         if self.headers.get("Host", "") not in self.server.allowed_hosts():
             raise _Reply(403, "refused: wrong Host header (this server answers only 127.0.0.1 and localhost)")
+        for value in self.headers.get_all("Sec-Fetch-Site", []):
+            if value.strip().lower() not in ("same-origin", "none"):
+                raise _Reply(403, "refused: a request from another site (Sec-Fetch-Site); "
+                                  "open the demo by its address")
+        for name in ("Origin", "Referer"):
+            for value in self.headers.get_all(name, []):
+                if _origin_of(value) not in self.server.allowed_origins():
+                    raise _Reply(403, f"refused: a request from another site ({name})")
 
     def _path(self) -> str:
         return urllib.parse.urlsplit(self.path).path
