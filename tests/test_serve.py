@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import http.client
 import json
+import select
 import socket
 import subprocess
 import sys
@@ -328,6 +329,82 @@ def test_a_body_shorter_than_announced_is_answered_within_10_s(served):
     assert time.monotonic() - t0 < 10
 
 
+def _trickle(sk: socket.socket, data: bytes, gap_s: float, give_up_s: float) -> float | None:
+    """Send ``data`` one byte every ``gap_s`` (less than the server's wait for any one read) until
+    the server answers or closes: the seconds that took, or None if it still held on after ``give_up_s``."""
+    t0 = time.monotonic()
+    for i in range(len(data)):
+        if select.select([sk], [], [], gap_s)[0]:
+            return time.monotonic() - t0
+        try:
+            sk.send(data[i:i + 1])
+        except OSError:
+            return time.monotonic() - t0
+        if time.monotonic() - t0 > give_up_s:
+            return None
+    raise AssertionError("the data ran out before the server answered or the test gave up")
+
+
+@pytest.fixture
+def strict_served(tmp_path, monkeypatch):
+    """A served demo that gives a request 2 s for its line and headers and 1 s for its body."""
+    monkeypatch.setenv("MPHUB_CACHE_DIR", str(tmp_path / "cache"))
+    s = Served(tmp_path / "served", header_timeout_s=2.0)
+    yield s
+    s.close()
+
+
+def test_a_client_that_sends_its_headers_slowly_is_cut_off_at_the_deadline(strict_served):
+    """One byte every 0.4 s, each within the wait for one read: the headers held a thread forever."""
+    s = strict_served
+    head = f"GET /index.html HTTP/1.1\r\nHost: {s.host}\r\nX-Slow: {'a' * 1000}".encode()
+    with socket.create_connection(("127.0.0.1", s.port), timeout=30) as sk:
+        took = _trickle(sk, head, gap_s=0.4, give_up_s=8.0)
+    assert took is not None and took < 2.0 + 3.0, took
+
+
+def test_a_client_that_sends_its_body_slowly_gets_408_at_the_deadline(strict_served):
+    s = strict_served
+    head = (f"POST /solve HTTP/1.1\r\nHost: {s.host}\r\nOrigin: {s.origin}\r\n"
+            f"{TOKEN_HEADER}: {s.server.token}\r\nContent-Length: 1000\r\n\r\n").encode()
+    with socket.create_connection(("127.0.0.1", s.port), timeout=30) as sk:
+        sk.sendall(head)
+        took = _trickle(sk, b"0" * 1000, gap_s=0.4, give_up_s=8.0)
+        assert took is not None and took < 1.0 + 3.0, took
+        assert sk.recv(200).startswith(b"HTTP/1.0 408")
+    assert s.results == []
+
+
+def test_connections_beyond_the_cap_get_503_and_are_served_once_others_close(tmp_path, monkeypatch):
+    """32 connections that never finish their request hold 32 threads; the 33rd is answered 503 at
+    once (not given a thread), and a request after they close is served."""
+    from mphub_sym.cli.serve import MAX_CONNECTIONS
+    monkeypatch.setenv("MPHUB_CACHE_DIR", str(tmp_path / "cache"))
+    s = Served(tmp_path / "served", header_timeout_s=60.0, body_timeout_s=60.0)
+    held = []
+    try:
+        for _ in range(MAX_CONNECTIONS):
+            sk = socket.create_connection(("127.0.0.1", s.port), timeout=30)
+            sk.sendall(b"GET /index.html HTTP/1.1\r\n")        # and nothing more
+            held.append(sk)
+        reply = s.raw(f"GET /index.html HTTP/1.1\r\nHost: {s.host}\r\n\r\n".encode())
+        assert _status(reply) == 503, reply[:200]
+        for sk in held:
+            sk.close()
+        held = []
+
+        def served_again() -> bool:
+            try:
+                return s.request("GET", "/index.html")[0] == 200
+            except OSError:
+                return False
+        _wait(served_again, 30.0, "a request to be served after the held connections closed")
+    finally:
+        for sk in held:
+            sk.close()
+        s.close()
+
+
 def test_oversize_body_is_refused_before_it_is_read(served):
     # The header declares more than the limit and no body follows: a server that read the body
     # would answer 408 after its body timeout, one that trusts the header answers 413 at once.
@@ -486,6 +563,7 @@ def test_the_served_page_re_solves_an_edited_track_with_its_token(served):
             assert problems == []
         finally:
             browser.close()
+
 
 
 @pytest.mark.browser

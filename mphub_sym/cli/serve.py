@@ -20,6 +20,10 @@ A local development server that no other web page can drive:
   the body is read with a timeout; a body that is not UTF-8 or not a track is refused with 400
   and a message that names no server path; a request refused on its headers has its body (within
   the limit) read and dropped first, so closing the connection does not reset it under the reply;
+* a request has :data:`HEADER_TIMEOUT_S` in all for its line and headers to arrive and
+  :data:`BODY_TIMEOUT_S` in all for its body (a client that sends a byte every few seconds is cut
+  off: headers quietly, the body with 408); at most :data:`MAX_CONNECTIONS` connections are served
+  at once, one more is answered 503 and closed without taking a thread;
 * one solve at a time (409 while one runs), with a time limit, stopped as soon as its client
   disconnects, so the lock is always released; a solve that does not converge leaves the served
   demo as it was (422); a converged one replaces the demo's files as one set, keeping every other
@@ -38,6 +42,7 @@ from __future__ import annotations
 
 import hmac
 import http.server
+import io
 import json
 import os
 import re
@@ -53,14 +58,18 @@ from pathlib import Path
 
 from .rules import UsageError
 
-__all__ = ["DemoServer", "MAX_BODY", "SOLVE_TIMEOUT_S", "TOKEN_HEADER", "bind_server"]
+__all__ = ["DemoServer", "MAX_BODY", "MAX_CONNECTIONS", "SOLVE_TIMEOUT_S", "TOKEN_HEADER", "bind_server"]
 
 MAX_BODY = 1_000_000
 """Largest accepted request body (bytes); an edited track of 3,000 points is about 120 kB."""
 SOLVE_TIMEOUT_S = 300.0
 """Longest re-solve (s)."""
 BODY_TIMEOUT_S = 10.0
-"""Longest wait for the rest of a request (s)."""
+"""Longest time (s) for a request's body to arrive, in all; also the longest wait for one send."""
+HEADER_TIMEOUT_S = 10.0
+"""Longest time (s) for a request's line and headers to arrive, in all (an idle connection, too)."""
+MAX_CONNECTIONS = 32
+"""Most connections served at once (a thread each)."""
 TOKEN_HEADER = "X-Mphub-Token"
 _LENGTH = re.compile(r"[0-9]{1,12}")
 """An accepted ``Content-Length`` value (surrounding blanks stripped)."""
@@ -75,7 +84,7 @@ class DemoServer(http.server.ThreadingHTTPServer):
     allow_reuse_address = False
 
     def __init__(self, folder: Path, port: int, solve, solve_timeout_s: float = SOLVE_TIMEOUT_S,
-                 body_timeout_s: float = BODY_TIMEOUT_S) -> None:
+                 body_timeout_s: float = BODY_TIMEOUT_S, header_timeout_s: float = HEADER_TIMEOUT_S) -> None:
         self.folder = Path(folder)
         self.home = self.folder
         """Where a converged re-solve is published (``folder`` may be its ``unconverged/``)."""
@@ -83,7 +92,9 @@ class DemoServer(http.server.ThreadingHTTPServer):
         self.solve = solve
         self.solve_timeout_s = solve_timeout_s
         self.body_timeout_s = body_timeout_s
+        self.header_timeout_s = header_timeout_s
         self.lock = threading.Lock()
+        self.slots = threading.BoundedSemaphore(MAX_CONNECTIONS)
         super().__init__(("127.0.0.1", port), _Handler)
 
     @property
@@ -98,6 +109,24 @@ class DemoServer(http.server.ThreadingHTTPServer):
 
     def url(self) -> str:
         return f"http://127.0.0.1:{self.port}/index.html"
+
+    def process_request(self, request, client_address) -> None:
+        """A thread for the connection while fewer than :data:`MAX_CONNECTIONS` are served, else 503."""
+        if not self.slots.acquire(blocking=False):
+            _refuse_busy(request)
+            self.shutdown_request(request)
+            return
+        try:
+            super().process_request(request, client_address)
+        except BaseException:
+            self.slots.release()
+            raise
+
+    def process_request_thread(self, request, client_address) -> None:
+        try:
+            super().process_request_thread(request, client_address)
+        finally:
+            self.slots.release()
 
     def handle_error(self, request, client_address) -> None:
         """One line on the terminal, not ``socketserver``'s traceback (see ``_log_failure``)."""
@@ -126,6 +155,46 @@ _EVERY_REPLY = (("X-Frame-Options", "DENY"), ("Content-Security-Policy", "frame-
 """Headers of every reply: no framing (clickjacking of "save & re-solve"), no sniffing, no caching."""
 
 
+def _refuse_busy(sock: socket.socket) -> None:
+    """503 on a connection beyond the limit, without blocking the accepting thread: what the
+    client sent so far is read and dropped, so that closing does not reset the reply."""
+    body = b"the demo server is busy (too many connections); try again\n"
+    head = "".join(f"{k}: {v}\r\n" for k, v in _EVERY_REPLY + (
+        ("Content-Type", "text/plain; charset=utf-8"), ("Content-Length", str(len(body))), ("Connection", "close")))
+    try:
+        sock.setblocking(False)
+        try:
+            sock.recv(65536)
+        except BlockingIOError:
+            pass
+        sock.send(f"HTTP/1.0 503 Service Unavailable\r\n{head}\r\n".encode() + body)
+    except OSError:
+        pass
+
+
+class _DeadlineReader(io.RawIOBase):
+    """The socket's reads, each waiting at most until ``deadline`` (``time.monotonic()``): a
+    per-read timeout alone lets a client that sends a byte now and then hold a thread forever."""
+
+    def __init__(self, sock: socket.socket, per_read_s: float) -> None:
+        self.sock = sock
+        self.per_read_s = per_read_s
+        self.deadline = time.monotonic() + per_read_s
+
+    def readable(self) -> bool:
+        return True
+
+    def readinto(self, buf) -> int:
+        left = self.deadline - time.monotonic()
+        if left <= 0:
+            raise TimeoutError("the request did not arrive in time")
+        self.sock.settimeout(left)
+        try:
+            return self.sock.recv_into(buf)
+        finally:
+            self.sock.settimeout(self.per_read_s)   # the replies' sends keep the per-operation limit
+
+
 def _origin_of(url: str) -> str:
     """``scheme://host[:port]`` of a ``Referer`` or ``Origin`` value (``null`` gives ``://``)."""
     parts = urllib.parse.urlsplit(url.strip())
@@ -145,8 +214,14 @@ class _Handler(http.server.SimpleHTTPRequestHandler):
         super().__init__(*args, directory=str(args[2].folder), **kwargs)
 
     def setup(self) -> None:
-        self.timeout = self.server.body_timeout_s   # every read of this connection times out
+        self.timeout = self.server.body_timeout_s   # every send of this connection times out
         super().setup()
+        self._reader = _DeadlineReader(self.connection, self.timeout)
+        self.rfile = io.BufferedReader(self._reader)
+
+    def _deadline(self, seconds: float) -> None:
+        """From now on, reads end ``seconds`` from now."""
+        self._reader.deadline = time.monotonic() + seconds
 
     def log_message(self, fmt, *args) -> None:  # the terminal belongs to the solve's progress
         pass
@@ -267,6 +342,7 @@ class _Handler(http.server.SimpleHTTPRequestHandler):
         if n > MAX_BODY:
             raise _Reply(413, f"refused: the body is {n} bytes, more than {MAX_BODY} allowed")
         self._body_read = True   # read once: no second wait after a timeout
+        self._deadline(self.server.body_timeout_s)
         try:
             data = self.rfile.read(n)
         except (TimeoutError, socket.timeout):
@@ -285,6 +361,7 @@ class _Handler(http.server.SimpleHTTPRequestHandler):
         if getattr(self, "_body_read", False) or not _LENGTH.fullmatch(length):
             return
         if int(length) <= MAX_BODY:
+            self._deadline(self.server.body_timeout_s)
             try:
                 self.rfile.read(int(length))
             except (OSError, TimeoutError, socket.timeout):
@@ -337,6 +414,7 @@ class _Handler(http.server.SimpleHTTPRequestHandler):
 
     def handle_one_request(self) -> None:
         self._replied = False
+        self._deadline(self.server.header_timeout_s)   # for the request line and the headers
         try:
             super().handle_one_request()
         except (TimeoutError, socket.timeout, ConnectionError):   # quietly: the client is slow or gone
