@@ -7,11 +7,15 @@ rebuild the physics.
 """
 from __future__ import annotations
 
+import functools
+import inspect
 from functools import lru_cache
 
 import casadi as ca
+import numpy as np
 
 from . import bridge as _bridge
+from .arguments import real_number, whole_number
 from .aero import car_downforce
 from .bicycle import bicycle_rhs
 from .car import demo_forces, newton_euler, ocp_forces
@@ -23,7 +27,9 @@ from .tyre import friction_headroom
 __all__ = ["car_rhs", "car_step", "car_rollout", "car_diagnostics", "car_forces", "car_ocp_rhs", "car_ocp_step",
            "car_ocp_forces",
            "bicycle_rhs_function", "bicycle_step", "bridge_rhs", "bridge_step", "bridge_response",
-           "coupled_step", "REGISTRY", "get", "N_MODES", "N_SPANS"]
+           "coupled_step", "REGISTRY", "get", "N_MODES", "N_SPANS", "MAX_MODES", "MAX_SPANS", "MAX_POINTS",
+           "MAX_RESPONSE_TERMS",
+           "check_dt", "check_steps", "check_counts"]
 
 N_MODES = 6
 """Modes per span by default (static mid-span deflection within 1e-3 of P L^3/48EI)."""
@@ -45,22 +51,78 @@ DT_RANGE = f"between {MIN_DT:g} s and {MAX_DT:g} s"
 
 def check_dt(dt) -> float:
     """``dt`` as a float if it is a time step in ``[MIN_DT, MAX_DT]`` s, else ``ValueError`` (NaN,
-    an infinity, zero, a negative step and booleans included)."""
-    if isinstance(dt, bool) or not isinstance(dt, (int, float)) and not hasattr(dt, "__float__"):
-        raise ValueError(f"the time step dt must be a number of seconds, got {dt!r}")
-    value = float(dt)
-    if not (MIN_DT <= value <= MAX_DT):
-        raise ValueError(f"the time step dt must be {DT_RANGE}, got {value:g} s "
-                         f"(the simulation's own step is 0.004 s, 250 Hz)")
-    return value
+    an infinity, zero, a negative step) or ``arguments.ArgumentKindError`` (a ``TypeError`` and a
+    ``ValueError``) for what is not a real number: a bool, a string, an array, a CasADi symbol or
+    matrix (a symbolic step cannot be built into a Function)."""
+    return real_number(dt, "the time step dt", MIN_DT, MAX_DT, unit="s",
+                       why="the simulation's own step is 0.004 s, 250 Hz")
 
+
+MAX_MODES = 100
+"""Most modes per span. Mode n adds ``1/n^4`` of the first's share to the static deflection (6 modes
+hold it within 1e-3 of ``P L^3/48EI``) but ``1/n^2`` to the bending moment, which ``mphub verify``
+checks with 99 modes. (RK4 at the simulation's 250 Hz is stable only up to about the 6th mode of the
+seed viaduct, 94 Hz: more modes need a shorter step.)"""
+MAX_SPANS = 10
+"""Most spans of a viaduct (the demo's has 3)."""
+MAX_POINTS = 101
+"""Most points per span of :func:`bridge_response` (at least 2: both ends)."""
+MAX_RESPONSE_TERMS = MAX_MODES * MAX_SPANS * 21
+"""Most mode shapes :func:`bridge_response` sums (``n_modes x n_spans x n_points``): the largest
+viaduct at the default 21 points, some 8 s to build; the build time grows with it."""
+
+
+def check_counts(n_modes=N_MODES, n_spans=N_SPANS, n_points=None) -> tuple:
+    """The viaduct's counts as ints, or ``ValueError``/``arguments.ArgumentKindError`` naming the
+    first that is not a whole number in its range: ``n_modes`` 1 to :data:`MAX_MODES`, ``n_spans``
+    1 to :data:`MAX_SPANS`, ``n_points`` (when given) 2 to :data:`MAX_POINTS` with at most
+    :data:`MAX_RESPONSE_TERMS` mode shapes in all."""
+    counts = (whole_number(n_modes, "n_modes (modes per span)", 1, MAX_MODES),
+              whole_number(n_spans, "n_spans (spans of the viaduct)", 1, MAX_SPANS))
+    if n_points is None:
+        return counts
+    n_points = whole_number(n_points, "n_points (points per span, both ends included)", 2, MAX_POINTS)
+    terms = counts[0] * counts[1] * n_points
+    if terms > MAX_RESPONSE_TERMS:
+        raise ValueError(f"n_modes x n_spans x n_points must be at most {MAX_RESPONSE_TERMS:,} (the mode shapes the "
+                         f"response sums), got {counts[0]} x {counts[1]} x {n_points} = {terms:,}")
+    return counts + (n_points,)
+
+
+def _checked_cache(**checks):
+    """A builder cached per set of options, each option first checked and normalised by its entry
+    in ``checks`` (``dt=check_dt``): a bad option is refused with its own message rather than by
+    the cache (an array is unhashable) or inside CasADi, and ``0.004`` and ``np.float64(0.004)``
+    share one Function."""
+    def decorate(build):
+        signature = inspect.signature(build)
+        cached = lru_cache(maxsize=None)(build)
+
+        @functools.wraps(build)
+        def builder(*args, **kwargs):
+            try:
+                bound = signature.bind(*args, **kwargs)
+            except TypeError as exc:
+                raise TypeError(f"{build.__name__}: {exc}") from None
+            bound.apply_defaults()
+            options = dict(bound.arguments)
+            if {"n_modes", "n_spans"} <= set(options):
+                counts = check_counts(options["n_modes"], options["n_spans"], options.get("n_points"))
+                options.update(zip(("n_modes", "n_spans", "n_points"), counts))
+            for name, check in checks.items():
+                options[name] = check(options[name])
+            return cached(**options)
+
+        builder.cache_clear = cached.cache_clear
+        return builder
+    return decorate
 
 
 def check_steps(n_steps) -> int:
-    """``n_steps`` if it is a whole number >= 1, else ``ValueError``."""
-    if isinstance(n_steps, bool) or not isinstance(n_steps, int) or n_steps < 1:
+    """``n_steps`` as an int if it is a whole number >= 1 (a Python or NumPy integer), else ``ValueError``."""
+    if isinstance(n_steps, (bool, np.bool_)) or not isinstance(n_steps, (int, np.integer)) or n_steps < 1:
         raise ValueError(f"n_steps must be a whole number >= 1, got {n_steps!r}")
-    return n_steps
+    return int(n_steps)
 
 
 def _car_symbols():
@@ -80,7 +142,6 @@ def car_rhs() -> ca.Function:
 
 
 def _step_of(rhs: ca.Function, name: str, dt: float) -> ca.Function:
-    dt = check_dt(dt)
     x = ca.SX.sym("x", rhs.size1_in(0))
     u = ca.SX.sym("u", rhs.size1_in(1))
     pv = ca.SX.sym("p", rhs.size1_in(2))
@@ -88,18 +149,17 @@ def _step_of(rhs: ca.Function, name: str, dt: float) -> ca.Function:
     return ca.Function(name, [x, u, pv], [xn], ["x", "u", "p"], ["x_next"], _OPTS)
 
 
-@lru_cache(maxsize=None)
+@_checked_cache(dt=check_dt)
 def car_step(dt: float = DT) -> ca.Function:
     """``car_step(x, u, p) -> x_next``: one RK4 step of the double-track car (250 Hz by default),
     inputs held over the step."""
     return _step_of(car_rhs(), "car_step", dt)
 
 
-@lru_cache(maxsize=None)
+@_checked_cache(n_steps=check_steps, dt=check_dt)
 def car_rollout(n_steps: int, dt: float = DT) -> ca.Function:
     """``car_rollout(x0, U, p) -> X``: ``n_steps`` RK4 steps, ``U`` is 3 x N, ``X`` is 6 x N (the
     state after each step)."""
-    check_steps(n_steps)
     step = car_step(dt)
     acc = step.mapaccum("car_rollout_acc", n_steps)
     x0 = ca.MX.sym("x0", 6)
@@ -168,7 +228,7 @@ def car_ocp_rhs() -> ca.Function:
                        ["x", "u", "p"], ["xdot"], _OPTS)
 
 
-@lru_cache(maxsize=None)
+@_checked_cache(dt=check_dt)
 def car_ocp_step(dt: float = DT) -> ca.Function:
     """``car_ocp_step(x, u, p) -> x_next``: one RK4 step of the double-track car under the lap-time
     inputs ``[delta, F_drive, F_brake]`` (250 Hz by default), fixed-point load transfer."""
@@ -202,7 +262,7 @@ def bicycle_rhs_function() -> ca.Function:
     return ca.Function("bicycle_rhs", [x, u, pv], [bicycle_rhs(x, u, p)], ["x", "u", "p"], ["xdot"], _OPTS)
 
 
-@lru_cache(maxsize=None)
+@_checked_cache(dt=check_dt)
 def bicycle_step(dt: float = DT) -> ca.Function:
     """``bicycle_step(x, u, p) -> x_next``: one RK4 step of the bicycle."""
     return _step_of(bicycle_rhs_function(), "bicycle_step", dt)
@@ -214,20 +274,21 @@ def _bridge_symbols(n_modes: int, n_spans: int):
     return z, pbv, pb
 
 
-@lru_cache(maxsize=None)
+@_checked_cache()
 def bridge_rhs(n_modes: int = N_MODES, n_spans: int = N_SPANS) -> ca.Function:
-    """``bridge_rhs(z, s, P, pb) -> zdot``: viaduct modal state derivative, load P (N) at s (m)."""
+    """``bridge_rhs(z, s, P, pb) -> zdot``: viaduct modal state derivative, load P (N) at s (m).
+    ``n_modes`` 1 to :data:`MAX_MODES`, ``n_spans`` 1 to :data:`MAX_SPANS` (:func:`check_counts`),
+    as for every viaduct builder."""
     z, pbv, pb = _bridge_symbols(n_modes, n_spans)
     s, P = ca.SX.sym("s"), ca.SX.sym("P")
     return ca.Function("bridge_rhs", [z, s, P, pbv], [_bridge.viaduct_rhs(z, s, P, pb, n_modes, n_spans)],
                        ["z", "s", "P", "pb"], ["zdot"], _OPTS)
 
 
-@lru_cache(maxsize=None)
+@_checked_cache(dt=check_dt)
 def bridge_step(dt: float = DT, n_modes: int = N_MODES, n_spans: int = N_SPANS) -> ca.Function:
     """``bridge_step(z, s, v, P, pb) -> z_next``: one RK4 step of the viaduct with the load moving
     at speed v (m/s) from s, so the stages see it at ``s``, ``s + v dt/2`` and ``s + v dt``."""
-    dt = check_dt(dt)
     z, pbv, pb = _bridge_symbols(n_modes, n_spans)
     s, v, P = ca.SX.sym("s"), ca.SX.sym("v"), ca.SX.sym("P")
     f = lambda t, zz: _bridge.viaduct_rhs(zz, s + v * t, P, pb, n_modes, n_spans)
@@ -235,11 +296,11 @@ def bridge_step(dt: float = DT, n_modes: int = N_MODES, n_spans: int = N_SPANS) 
                        ["z", "s", "v", "P", "pb"], ["z_next"], _OPTS)
 
 
-@lru_cache(maxsize=None)
+@_checked_cache()
 def bridge_response(n_modes: int = N_MODES, n_spans: int = N_SPANS, n_points: int = 21) -> ca.Function:
     """``bridge_response(z, pb)`` -> ``w`` and ``M`` (n_points x n_spans: deflection in m, positive
     down, and sagging bending moment in N m at evenly spaced points of each span) and ``w_mid``
-    (mid-span deflection of each span)."""
+    (mid-span deflection of each span); ``n_points`` 2 to :data:`MAX_POINTS`, both ends included."""
     z, pbv, pb = _bridge_symbols(n_modes, n_spans)
     per = 2 * n_modes
     cols_w, cols_m, mids = [], [], []
@@ -258,13 +319,12 @@ def car_bridge_load(x, p):
     return p.m * p.g + car_downforce(x[3], x[4], p)
 
 
-@lru_cache(maxsize=None)
+@_checked_cache(dt=check_dt)
 def coupled_step(dt: float = DT, n_modes: int = N_MODES, n_spans: int = N_SPANS) -> ca.Function:
     """``coupled_step(x, u, s, z, p, pb) -> (x_next, s_next, z_next)``: one RK4 step of the car and
     the viaduct together. ``s`` is the car's arc-length position along the viaduct (m, negative or
     beyond the last span when the car is off it), advanced at the car's ground speed; the load is
     the car's weight plus its downforce at each stage."""
-    dt = check_dt(dt)
     x, u, pv, p = _car_symbols()
     z, pbv, pb = _bridge_symbols(n_modes, n_spans)
     s = ca.SX.sym("s")
@@ -282,7 +342,7 @@ def coupled_step(dt: float = DT, n_modes: int = N_MODES, n_spans: int = N_SPANS)
                        ["x", "u", "s", "z", "p", "pb"], ["x_next", "s_next", "z_next"], _OPTS)
 
 
-@lru_cache(maxsize=None)
+@_checked_cache()
 def viaduct_outputs(n_modes: int = N_MODES, n_spans: int = N_SPANS) -> ca.Function:
     """``viaduct_outputs(x, s, z, p, pb) -> (w_mid, daf, load)``: what the viaduct shows of a
     ``coupled_step`` state (the coupled FMU's outputs, the demo's DAF): the mid-span deflections of

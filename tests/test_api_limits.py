@@ -1,0 +1,83 @@
+"""Bad numeric input to the public Python API is refused up front, with one line naming the
+argument, its value and the admitted range: never a hang, unbounded memory, a traceback from
+NumPy's or CasADi's internals, or a silently NaN or empty result.
+
+References: the ranges documented with each check (``mphub_sym.registry.check_counts`` and
+``check_dt``, ``mphub_sym.simulate.check_car_state``, ``ocp.solver.checks.RESIM_GAINS``,
+``ocp.solver.ggv.MAX_LATERAL``/``MAX_SPEEDS`` shared with ``mphub ggv``, ``codegen.c.MAX_THREADS``,
+``codegen.web.STEER_TABLE_MAX_SPEED_MPS``).
+"""
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+import pytest
+
+import mphub_sym as ms
+from mphub_sym import registry
+
+
+# ---------------------------------------------------------------- viaduct counts (one checker)
+COUNT = {"n_modes": "n_modes .*between 1 and 100", "n_spans": "n_spans .*between 1 and 10",
+         "n_points": "n_points .*between 2 and 101"}
+
+
+@pytest.mark.parametrize("builder, option, value, error", [
+    (ms.bridge_rhs, "n_modes", 100000, ValueError),
+    (ms.bridge_rhs, "n_modes", 0, ValueError),
+    (ms.bridge_rhs, "n_modes", -1, ValueError),
+    (ms.bridge_rhs, "n_spans", -3, ValueError),
+    (ms.bridge_rhs, "n_modes", 2.5, TypeError),
+    (ms.bridge_rhs, "n_modes", "6", TypeError),
+    (ms.bridge_rhs, "n_modes", None, TypeError),
+    (ms.bridge_rhs, "n_spans", True, TypeError),
+    (ms.bridge_response, "n_points", 10 ** 7, ValueError),
+    (ms.bridge_response, "n_points", 1, ValueError),
+    (ms.bridge_response, "n_points", 0, ValueError),
+    (ms.bridge_response, "n_points", -5, ValueError),
+    (ms.bridge_response, "n_points", 21.0, TypeError),
+    (registry.viaduct_outputs, "n_modes", 0, ValueError),
+    (ms.coupled_step, "n_spans", 10 ** 5, ValueError),
+    (ms.coupled_step, "n_modes", 101, ValueError),
+    (ms.bridge_step, "n_spans", 0, ValueError),
+])
+def test_viaduct_builders_take_whole_counts_in_their_range(builder, option, value, error):
+    """``n_modes = 100000`` and ``coupled_step(n_spans=10**5)`` did not return, ``n_points = 1``
+    gave a symbolic 0/0 (NaN), 0 an empty model, -1 a CasADi sparsity assertion, 2.5 SWIG's
+    NotImplementedError."""
+    with pytest.raises(error, match=rf"{COUNT[option]}, got {value!r}"):
+        builder(**{option: value})
+
+
+def test_a_response_of_too_many_mode_shapes_is_refused_naming_the_product():
+    with pytest.raises(ValueError, match=r"n_modes x n_spans x n_points must be at most 21,000 .*"
+                                         r"got 100 x 10 x 22 = 22,000"):
+        ms.bridge_response(100, 10, 22)
+
+
+def test_viaduct_counts_at_their_limits_build():
+    assert ms.bridge_response(n_modes=1, n_spans=1, n_points=2).size_out(0) == (2, 1)
+    assert ms.bridge_rhs(n_modes=registry.MAX_MODES, n_spans=1).size1_in(0) == 2 * registry.MAX_MODES
+    assert ms.bridge_rhs(np.int64(6), 3) is ms.bridge_rhs()
+
+
+# ---------------------------------------------------------------- a time step is a real number
+@pytest.mark.parametrize("dt", [np.array([0.004]), np.array(0.004), ca.DM(0.004), ca.MX.sym("dt"),
+                                ca.SX.sym("dt"), [0.004], None, "0.004", True])
+@pytest.mark.parametrize("builder", [ms.car_step, registry.car_ocp_step, ms.bicycle_step, ms.bridge_step,
+                                     ms.coupled_step])
+def test_a_time_step_that_is_not_a_real_number_is_a_type_error(builder, dt):
+    """An array gave lru_cache's 'unhashable type', a DM SWIG's NotImplementedError, an MX symbol
+    'to_double', an SX symbol a misleading 'got nan s'."""
+    with pytest.raises(TypeError, match=r"time step dt must be a real number between 1e-06 s and 0.1 s, got "):
+        builder(dt)
+
+
+def test_rollout_refuses_an_array_step_by_name():
+    with pytest.raises(TypeError, match="time step dt must be a real number"):
+        ms.rollout(np.zeros(6), np.zeros((3, 5)), ms.seed_car(), dt=np.array([0.004]))
+
+
+def test_equal_steps_of_any_real_type_share_one_function():
+    assert ms.car_step(np.float64(0.004)) is ms.car_step(0.004) is ms.car_step()
+    assert ms.car_rollout(np.int64(4), dt=0.004) is ms.car_rollout(4)
