@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import ctypes
 import dataclasses
+import math
 import os
 
 import casadi as ca
@@ -31,6 +32,7 @@ import numpy as np
 
 from mphub_sym.c_build import (BuildOptions, CacheError, CodegenError, CompileError, CompilerNotFoundError,
                       cache_dir, compile_cached, load_library)
+from mphub_sym.simulate import MAX_SPEED_MPS, MAX_YAW_RATE_RADPS, check_car_state, check_car_states, checked_array
 from .c_emit import MATH_MODES
 from .c_source import CSource, generate_source
 
@@ -38,6 +40,7 @@ __all__ = ["generate", "compile_function", "CompiledFunction", "Stepper", "CSour
            "CodegenError", "CompilerNotFoundError", "CompileError", "CacheError", "cache_dir", "MATH_MODES"]
 
 _VOIDP = ctypes.c_void_p
+_SPEED2, _YAW = MAX_SPEED_MPS ** 2, MAX_YAW_RATE_RADPS
 _F64 = np.dtype(np.float64)
 
 
@@ -236,7 +239,9 @@ class Stepper:
     math, fast_math, threads, cache, options : see ``CompiledFunction``.
 
     Every method checks shapes and dtypes and raises ``ValueError``/``TypeError`` naming the
-    argument. ``step`` reuses preallocated buffers (no numpy allocation besides the returned copy;
+    argument, and before calling C refuses non-finite states and inputs and, for a car's step, a
+    state no car is in (``mphub_sym.simulate.check_car_state``: a speed above 400 m/s, a yaw rate
+    above 20 rad/s), as ``mphub_sym.rollout`` does. ``step`` reuses preallocated buffers (no numpy allocation besides the returned copy;
     pass ``out`` to avoid that too); ``rollout`` runs the whole loop in C; ``batch`` steps many cars,
     structure of arrays.
 
@@ -262,6 +267,22 @@ class Stepper:
         self._step_args = (1, *self._args)
         self._step = self.compiled._rollout
         self.params = seed_car().vector() if params is None else params
+        from mphub_sym.params import CarParams
+        # a car's state [X, Y, psi, vx, vy, r]: refused where no car is (mphub_sym.simulate.check_car_state)
+        self._car_state = self.nx == 6 and self.np == CarParams.size() and fn.name_in(2) == "p"
+
+    def _check_step_inputs(self) -> None:
+        """The checks of ``mphub_sym.rollout`` on the filled ``x`` and ``u`` buffers, before the C
+        call: everything finite and a car's state within ``check_car_state``'s speed and yaw-rate
+        range (the fast test on plain floats first: this runs on every step)."""
+        if self._car_state:
+            X, Y, psi, vx, vy, r = self._x.tolist()
+            if not (math.isfinite(X + Y + psi) and vx * vx + vy * vy <= _SPEED2 and -_YAW <= r <= _YAW):
+                check_car_state(self._x, "x = [X, Y, psi, vx, vy, r]")
+        elif not math.isfinite(sum(self._x.tolist())):
+            checked_array(self._x, (self.nx,), "x")
+        if not math.isfinite(sum(self._u.tolist())):
+            checked_array(self._u, (self.nu,), "u")
 
     @property
     def params(self) -> np.ndarray:
@@ -290,6 +311,7 @@ class Stepper:
         """One step: ``x`` (nx,), ``u`` (nu,) -> ``x_next`` (nx,)."""
         _fill(self._x, x, "x")
         _fill(self._u, u, "u")
+        self._check_step_inputs()
         if self._step(*self._step_args) != 0:
             raise CodegenError(f"{self.compiled.name} returned an error code")
         if out is None:
@@ -307,6 +329,10 @@ class Stepper:
         if U.ndim != 2 or U.shape[1] != self.nu:
             raise ValueError(f"U must have shape (N, {self.nu}), got {U.shape}")
         U = np.ascontiguousarray(U, dtype=np.float64)
+        if self._car_state:
+            check_car_state(x0, "x0 = [X, Y, psi, vx, vy, r]")
+        checked_array(x0, (self.nx,), "x0")
+        checked_array(U, (None, self.nu), "U")
         n = U.shape[0]
         X = _output(out, (n, self.nx), "rollout")
         if self.compiled._rollout(n, _VOIDP(x0.ctypes.data), _VOIDP(U.ctypes.data), self._args[2],
@@ -323,6 +349,10 @@ class Stepper:
         n = X.shape[1]
         X = _checked(X, (self.nx, n), "X")
         U = _checked(U, (self.nu, n), "U")
+        if self._car_state:
+            check_car_states(X, "X")
+        checked_array(X, (self.nx, n), "X")
+        checked_array(U, (self.nu, n), "U")
         if P is None:
             P = self._bound_params_for(n)
         else:

@@ -81,3 +81,69 @@ def test_rollout_refuses_an_array_step_by_name():
 def test_equal_steps_of_any_real_type_share_one_function():
     assert ms.car_step(np.float64(0.004)) is ms.car_step(0.004) is ms.car_step()
     assert ms.car_rollout(np.int64(4), dt=0.004) is ms.car_rollout(4)
+
+
+# ---------------------------------------------------------------- states no car is in
+@pytest.mark.parametrize("x0, message", [
+    ([0, 0, 0, 1e6, 0, 0], r"speed sqrt\(vx\^2 \+ vy\^2\) must be at most 400 m/s, got 1e\+06 m/s"),
+    ([0, 0, 0, -1e6, 0, 0], r"at most 400 m/s, got 1e\+06 m/s \(vx = -1e\+06"),
+    ([0, 0, 0, 300, 300, 0], r"at most 400 m/s, got 424\.264 m/s"),
+    ([0, 0, 0, 20, 0, 1e6], r"yaw rate r must be between -20 and 20 rad/s, got 1e\+06 rad/s"),
+    ([0, 0, 0, 20, 0, -25], r"yaw rate r must be between -20 and 20 rad/s, got -25 rad/s"),
+])
+def test_rollout_refuses_a_state_no_car_is_in(x0, message):
+    """``x0`` with ``vx = 1e6`` (or ``r = 1e6``) returned a trajectory of NaNs."""
+    with pytest.raises(ValueError, match=r"x0 = \[X, Y, psi, vx, vy, r\]: .*" + message):
+        ms.rollout(x0, np.zeros((3, 5)), ms.seed_car())
+
+
+def test_rollout_at_the_limits_of_the_state_stays_finite():
+    X = ms.rollout([0, 0, 0, 400.0, 0, 20.0], np.zeros((3, 250)), ms.seed_car())
+    assert np.isfinite(X).all()
+
+
+def test_rollout_names_the_first_step_where_the_trajectory_turns_non_finite(monkeypatch):
+    from mphub_sym import simulate
+
+    def diverging(n_steps, dt):
+        def run(x0, U, p):
+            X = np.tile(np.asarray(x0, float)[:, None], (1, n_steps))
+            X[3, 6:] = np.inf
+            X[4, 7:] = np.nan
+            return X
+        return run
+
+    monkeypatch.setattr(simulate, "car_rollout", diverging)
+    with pytest.raises(ValueError, match=r"becomes non-finite at step 7 of 10 \(t = 0.028 s\)"):
+        ms.rollout([0, 0, 0, 20, 0, 0], np.zeros((3, 10)), ms.seed_car())
+
+
+@pytest.fixture(scope="module")
+def stepper(tmp_path_factory):
+    from codegen.c import Stepper
+    return Stepper(cache=tmp_path_factory.mktemp("c-cache"))
+
+
+@pytest.mark.parametrize("x, u, message", [
+    ([0, 0, 0, 1e6, 0, 0], [0, 0, 0], r"x = \[X, Y, psi, vx, vy, r\]: the speed .* at most 400 m/s, got 1e\+06"),
+    ([0, 0, 0, 20, 0, 100], [0, 0, 0], r"yaw rate r must be between -20 and 20 rad/s, got 100"),
+    ([0, 0, 0, np.nan, 0, 0], [0, 0, 0], r"x = \[X, Y, psi, vx, vy, r\] contains a non-finite value nan at index \(3,\)"),
+    ([np.inf, 0, 0, 20, 0, 0], [0, 0, 0], r"non-finite value inf at index \(0,\)"),
+    ([0, 0, 0, 20, 0, 0], [0, np.nan, 0], r"u contains a non-finite value nan at index \(1,\)"),
+])
+def test_the_compiled_step_checks_its_state_like_rollout(stepper, x, u, message):
+    """The generated C returned finite junk at ``vx = 1e6`` and NaN, silently, for a NaN state."""
+    with pytest.raises(ValueError, match=message):
+        stepper.step(np.array(x, float), np.array(u, float))
+
+
+def test_the_compiled_rollout_and_batch_check_their_states(stepper):
+    with pytest.raises(ValueError, match=r"x0 = .*speed .*at most 400 m/s"):
+        stepper.rollout([0, 0, 0, 1e6, 0, 0], np.zeros((4, 3)))
+    with pytest.raises(ValueError, match=r"U contains a non-finite value nan at index \(2, 0\)"):
+        stepper.rollout([0, 0, 0, 20, 0, 0], np.vstack([np.zeros((2, 3)), [np.nan, 0, 0]]))
+    X = np.tile(np.array([0, 0, 0, 20.0, 0, 0])[:, None], (1, 4))
+    X[5, 2] = 50.0
+    with pytest.raises(ValueError, match=r"X column 2 = .*yaw rate r .*got 50 rad/s"):
+        stepper.batch(X, np.zeros((3, 4)))
+    assert np.isfinite(stepper.step(np.array([0, 0, 0, 20.0, 0, 0]), np.zeros(3))).all()
