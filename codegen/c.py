@@ -32,13 +32,18 @@ import numpy as np
 
 from mphub_sym.c_build import (BuildOptions, CacheError, CodegenError, CompileError, CompilerNotFoundError,
                       cache_dir, compile_cached, load_library)
+from mphub_sym.arguments import whole_number
 from mphub_sym.simulate import MAX_SPEED_MPS, MAX_YAW_RATE_RADPS, check_car_state, check_car_states, checked_array
 from .c_emit import MATH_MODES
 from .c_source import CSource, generate_source
 
 __all__ = ["generate", "compile_function", "CompiledFunction", "Stepper", "CSource", "BuildOptions",
-           "CodegenError", "CompilerNotFoundError", "CompileError", "CacheError", "cache_dir", "MATH_MODES"]
+           "CodegenError", "CompilerNotFoundError", "CompileError", "CacheError", "cache_dir", "MATH_MODES",
+           "MAX_THREADS"]
 
+MAX_THREADS = 1024
+"""Most OpenMP threads of a batch (more than the cores of any machine this runs on only
+oversubscribe them)."""
 _VOIDP = ctypes.c_void_p
 _SPEED2, _YAW = MAX_SPEED_MPS ** 2, MAX_YAW_RATE_RADPS
 _F64 = np.dtype(np.float64)
@@ -117,7 +122,8 @@ class CompiledFunction:
     fn : ``casadi.Function`` or registry name.
     math : batch math mode, ``"exact"`` (default) or ``"vector"`` (glibc libmvec).
     fast_math : compile with ``-ffast-math`` (changes results; off by default).
-    threads : OpenMP threads of the batch kernel (``None``: OpenMP's default, all cores).
+    threads : OpenMP threads of the batch kernel, 1 to :data:`MAX_THREADS` (``None``: OpenMP's
+        default, all cores).
     cache : cache folder (default ``mphub_sym.c_build.cache_dir()``).
     options : override the ``BuildOptions`` entirely.
 
@@ -129,6 +135,7 @@ class CompiledFunction:
 
     def __init__(self, fn, math: str = "exact", fast_math: bool = False, threads: int | None = None,
                  cache=None, options: BuildOptions | None = None) -> None:
+        self.threads = threads   # checked before any work
         self.function = _registry_function(fn)
         self.source = generate_source(self.function, math=math)
         self.options = options or self.source.build_options(fast_math=fast_math)
@@ -163,9 +170,18 @@ class CompiledFunction:
         if self.source.has_batch:
             self._batch = self._symbol("batch", 1 + fn.n_in() + fn.n_out(), first=ctypes.c_int)
             self._set_threads = self._symbol("set_threads", 1, first=ctypes.c_int, rest=None)
-        self.threads = int(threads or 0)
         if self.source.has_rollout:
             self._rollout = self._symbol("rollout", 1 + fn.n_in() + 1, first=ctypes.c_int)
+
+    @property
+    def threads(self) -> int:
+        """OpenMP threads of the batch kernel, 1 to :data:`MAX_THREADS` (0: OpenMP's default)."""
+        return self._threads
+
+    @threads.setter
+    def threads(self, value) -> None:
+        self._threads = 0 if value is None else whole_number(
+            value, "threads (OpenMP threads of the batch)", 1, MAX_THREADS, why="or None for OpenMP's default")
 
     def _symbol(self, what: str, n_args: int, first=_VOIDP, rest=_VOIDP):
         f = getattr(self._lib, f"{self.source.prefix}_{what}")

@@ -6,6 +6,7 @@ Nothing here is physics: every number comes from the Function.
 """
 from __future__ import annotations
 
+import re
 import shlex
 from dataclasses import dataclass
 from pathlib import Path
@@ -25,6 +26,25 @@ def c_identifier(name: str) -> str:
     """``name`` made into a C identifier (``-`` and other characters become ``_``)."""
     out = "".join(ch if ch.isalnum() or ch == "_" else "_" for ch in name)
     return out if out and not out[0].isdigit() else "_" + out
+
+
+MAX_PREFIX_LENGTH = 48
+"""Longest C symbol prefix: its symbols (``<prefix>_rollout``, ``<prefix>_casadi_...``) stay within
+the 63 significant characters C guarantees for an identifier."""
+
+
+def check_prefix(prefix) -> str:
+    """``prefix`` if it can prefix the generated C symbols and file names: a str of at most
+    :data:`MAX_PREFIX_LENGTH` characters that starts with a letter and holds only letters, digits
+    and single underscores (a C identifier that CasADi's code generator accepts in
+    ``<prefix>_casadi``); else ``ValueError`` (``TypeError`` for what is not a str)."""
+    if not isinstance(prefix, str):
+        raise TypeError(f"the C prefix must be a str, got {type(prefix).__name__} {prefix!r:.60}")
+    if not (re.fullmatch(r"[A-Za-z][A-Za-z0-9_]*", prefix) and len(prefix) <= MAX_PREFIX_LENGTH
+            and ca.Function.check_name(f"{prefix}_casadi")):
+        raise ValueError(f"the C prefix must be an identifier of at most {MAX_PREFIX_LENGTH} characters: a letter, "
+                         f"then letters, digits and single underscores, not ending in one; got {prefix!r:.80}")
+    return prefix
 
 
 @dataclass(frozen=True)
@@ -273,7 +293,8 @@ def _named_assignments(fn: ca.Function, i: int, prefix: str, car: CarParams | No
     if fields is None:
         return []
     name = fn.name_in(i)
-    what = {"p": f"the car ({car_label}; edit any line to change it)", "pb": "the viaduct span (seed_bridge())"}
+    label = " ".join(car_label.replace("*/", "* /").split())   # inside a C comment
+    what = {"p": f"the car ({label}; edit any line to change it)", "pb": "the viaduct span (seed_bridge())"}
     lines = [f"  /* {name}: {what.get(name, 'by name')} */"]
     sets = [f"  {name}[{index_macro(prefix, name, f.name)}] = {_c_number(v)};"
             for f, v in zip(fields, _default_vector(fn, i, car))]
@@ -339,7 +360,11 @@ def generate_source(fn: ca.Function, math: str = "exact", prefix: str | None = N
         raise TypeError(f"generate_source needs a casadi.Function, got {type(fn).__name__}")
     if math not in MATH_MODES:
         raise ValueError(f"math must be one of {MATH_MODES}, got {math!r}")
-    prefix = c_identifier(prefix or f"mphub_{fn.name()}")
+    prefix = c_identifier(f"mphub_{fn.name()}") if prefix is None else check_prefix(prefix)
+    if car is not None and not isinstance(car, CarParams):
+        raise TypeError(f"car must be a CarParams (or None for the seed car), got {type(car).__name__} {car!r:.60}")
+    if not isinstance(car_label, str):
+        raise TypeError(f"car_label must be a str, got {type(car_label).__name__} {car_label!r:.60}")
     dense = all(fn.sparsity_in(i).is_dense() for i in range(fn.n_in())) and \
         all(fn.sparsity_out(i).is_dense() for i in range(fn.n_out()))
     has_batch = fn.is_a("SXFunction") and dense and not fn.has_free()

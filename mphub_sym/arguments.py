@@ -48,7 +48,7 @@ def real_number(value, what: str, lo: float | None = None, hi: float | None = No
     (not a number) or ``ValueError`` (outside the range), naming ``what``. ``why`` follows the
     range in the message."""
     rng = range_text(lo, hi, unit, lo_open)
-    tail = f": {why}" if why else ""
+    tail = f" ({why})" if why else ""
     if not is_real_number(value):
         raise ArgumentKindError(f"{what} must be a real number {rng}, got {_shown(value)}{tail}")
     x = float(value)
@@ -61,7 +61,7 @@ def real_number(value, what: str, lo: float | None = None, hi: float | None = No
 def whole_number(value, what: str, lo: int, hi: int, why: str = "") -> int:
     """``value`` as an int if it is a whole number (a Python or NumPy integer, not a bool, not a
     float) in ``[lo, hi]``; else :class:`ArgumentKindError` or ``ValueError`` naming ``what``."""
-    tail = f": {why}" if why else ""
+    tail = f" ({why})" if why else ""
     if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)):
         raise ArgumentKindError(f"{what} must be a whole number between {lo} and {hi}, got {_shown(value)}{tail}")
     n = int(value)

@@ -147,3 +147,57 @@ def test_the_compiled_rollout_and_batch_check_their_states(stepper):
     with pytest.raises(ValueError, match=r"X column 2 = .*yaw rate r .*got 50 rad/s"):
         stepper.batch(X, np.zeros((3, 4)))
     assert np.isfinite(stepper.step(np.array([0, 0, 0, 20.0, 0, 0]), np.zeros(3))).all()
+
+
+# ---------------------------------------------------------------- generated C: threads, prefix, car
+@pytest.mark.parametrize("threads, error, message", [
+    (-1, ValueError, "-1"), (0, ValueError, "0"), (10 ** 6, ValueError, "1000000"),
+    (2.5, TypeError, "2.5"), ("2", TypeError, "'2'"), (True, TypeError, "True"),
+])
+def test_stepper_threads_are_a_whole_number_from_1_to_the_cap_refused_before_compiling(tmp_path, threads, error,
+                                                                                      message):
+    from codegen.c import Stepper
+    with pytest.raises(error, match=r"threads \(OpenMP threads of the batch\) must be a whole number between 1 "
+                                    rf"and 1024, got {message} \(or None"):
+        Stepper(threads=threads, cache=tmp_path)
+    assert not any(tmp_path.iterdir()), "refused before compiling"
+
+
+def test_stepper_threads_can_be_set_within_the_cap(stepper):
+    from codegen.c import MAX_THREADS
+    compiled = stepper.compiled
+    compiled.threads = MAX_THREADS
+    compiled.threads = None
+    assert compiled.threads == 0
+    with pytest.raises(ValueError, match="threads"):
+        compiled.threads = -4
+    assert compiled.threads == 0
+
+
+@pytest.mark.parametrize("prefix, error", [("a b;", ValueError), ("a_b_", ValueError), ("a__b", ValueError),
+                                           ("_x", ValueError), ("1x", ValueError), ("", ValueError),
+                                           ("x" * 49, ValueError), (5, TypeError)])
+def test_a_c_prefix_must_be_an_identifier_casadi_accepts(prefix, error):
+    """``prefix="a b;"`` failed CasADi's code_generator assertion ``Function::check_name``."""
+    from codegen import c
+    with pytest.raises(error, match="the C prefix must be"):
+        c.generate("car_step", prefix=prefix)
+
+
+def test_a_valid_prefix_names_the_symbols():
+    from codegen import c
+    assert "int my_car_call(" in c.generate("car_step", prefix="my_car").source
+
+
+@pytest.mark.parametrize("car", [5, "seed", ms.seed_bridge()])
+def test_generate_names_car_when_it_is_not_a_car(car):
+    """``car=5`` was an ``AttributeError`` ('int' object has no attribute 'vector')."""
+    from codegen import c
+    with pytest.raises(TypeError, match=rf"car must be a CarParams \(or None for the seed car\), got {type(car).__name__}"):
+        c.generate("car_step", car=car)
+
+
+def test_a_car_label_cannot_close_the_c_comment():
+    from codegen import c
+    example = c.generate("car_step", car_label="x */ int oops; /*").example
+    assert "* / int oops" in example and "x */" not in example
