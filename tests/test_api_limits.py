@@ -201,3 +201,32 @@ def test_a_car_label_cannot_close_the_c_comment():
     from codegen import c
     example = c.generate("car_step", car_label="x */ int oops; /*").example
     assert "* / int oops" in example and "x */" not in example
+
+
+# ---------------------------------------------------------------- the page's steer-limit table
+@pytest.mark.parametrize("v_mps, error, message", [
+    ([float("nan")], ValueError, "got nan m/s"), ([0.0], ValueError, "got 0 m/s"),
+    ([-10.0], ValueError, "got -10 m/s"), ([1e9], ValueError, r"got 1e\+09 m/s"),
+    ([20.0, float("inf")], ValueError, "got inf m/s"),
+    ("20", TypeError, "got '20'"), ([True], TypeError, r"got \[True\]"), ([], TypeError, r"got \[\]"),
+    ([[10.0]], TypeError, r"got \[\[10.0\]\]"),
+])
+def test_steer_limit_table_takes_speeds_above_0_up_to_20_mps_above_v_max(v_mps, error, message):
+    """NaN gave ``[0.6]``, 0 and -10 m/s gave values, 1e9 m/s a ZeroDivisionError, ``"20"`` a raw
+    TypeError."""
+    from codegen import web
+    rng = r"each speed of v_mps must be a finite number in \(0, 110\] m/s, " if error is ValueError else \
+        "v_mps must be a speed or a list of speeds in m/s, "
+    with pytest.raises(error, match=rng + message):
+        web.steer_limit_table(ms.seed_car(), v_mps=v_mps)
+
+
+def test_steer_limit_tables_default_speeds_are_all_admitted():
+    from codegen import web
+    table = web.steer_limit_table(ms.seed_car())
+    assert table["v_mps"][0] == 0.5 and table["v_mps"][-1] == ms.seed_car().v_max + 20
+    assert table["delta_rad"][0] == ms.seed_car().delta_max
+    assert web.steer_limit_table(ms.seed_car(), v_mps=110.0)["v_mps"] == [110.0]
+    with pytest.raises(ValueError, match=r"in \(0, 110\] m/s, got 110.5 m/s \(a moving car, at most 20 m/s above its "
+                                         r"v_max 90 m/s and 400 m/s\)"):
+        web.steer_limit_table(ms.seed_car(), v_mps=110.5)

@@ -32,7 +32,10 @@ import numpy as np
 
 from mphub_sym import CarParams, DT, registry, seed_bridge, seed_car
 from mphub_sym.aero import car_balance, car_downforce
+from mphub_sym.arguments import real_number
 from mphub_sym.car import static_axle_loads
+from mphub_sym.params import is_real_number
+from mphub_sym.simulate import MAX_SPEED_MPS
 from mphub_sym.tyre import magic_formula_shape, peak_force, peak_slip_angle
 
 from mphub_sym.registry import viaduct_outputs
@@ -43,7 +46,7 @@ from .. import js
 from .crosscheck import crosscheck_data
 
 __all__ = ["build", "steer_limit_table", "STATIC_DIR", "RACING_LINE_SCHEMA",
-           "GRASS_MU_FACTOR", "BARRIER_OFFSET_M", "CHROMIUM_ARGS", "STEER_MARGIN", "STATIC_FILES",
+           "GRASS_MU_FACTOR", "BARRIER_OFFSET_M", "CHROMIUM_ARGS", "STEER_MARGIN", "STEER_TABLE_SPEED_MARGIN_MPS", "STATIC_FILES",
            "OPTIONAL_STATIC_FILES", "GENERATED_FILES", "BUILD_FILES"]
 
 STATIC_DIR = Path(__file__).resolve().parent / "static"
@@ -59,6 +62,9 @@ STEER_MARGIN = 0.1
 """Share of the peak slip angle that the keyboard's steer limit keeps in reserve
 (:func:`steer_limit_table`): at 90 % of its peak slip the seed car's tyre gives 99.9 % of its peak
 force, and it is still on the rising branch of its curve."""
+STEER_TABLE_SPEED_MARGIN_MPS = 20.0
+"""How far above the car's ``v_max`` :func:`steer_limit_table` goes (m/s): its default table's end
+and the highest speed it admits."""
 STATIC_FILES = ("index.html", "app.js", "sim.js", "style.css")
 OPTIONAL_STATIC_FILES = ("flow.js",)
 GENERATED_FILES = ("physics.js", "physics.mjs", "racing_line.json", "racing_line.js", "data.js", "crosscheck.js")
@@ -113,12 +119,29 @@ def steer_limit_table(car: CarParams, v_mps=None, margin: float = STEER_MARGIN) 
     ``delta = L a_lat / v^2 + alpha_f - alpha_r`` (kinematic steer plus the slip-angle
     difference), capped at ``delta_max``, is the limit.
 
+    ``v_mps``: a speed or a list of speeds above 0 and at most :data:`STEER_TABLE_SPEED_MARGIN_MPS`
+    (20 m/s) above the car's ``v_max`` (and :data:`~mphub_sym.simulate.MAX_SPEED_MPS`, 400 m/s, the
+    fastest state the car is simulated from); by default every 0.5 m/s from 0.5 m/s to there (the
+    page holds the first entry, ``delta_max``, below it). Far beyond ``v_max`` the downforce loads
+    the tyres past their load sensitivity (a peak force falling to 0 N, steer limits below 0).
+
     Returns ``{"v_mps", "delta_rad", "a_lat_mps2", "alpha_f_rad", "alpha_r_rad"}`` (lists of one
     length; ``a_lat_mps2`` is the limit lateral acceleration with the tyres at their peak).
     """
+    if not isinstance(car, CarParams):
+        raise TypeError(f"car must be a CarParams, got {type(car).__name__}")
+    v_top = min(car.v_max + STEER_TABLE_SPEED_MARGIN_MPS, MAX_SPEED_MPS)
     if v_mps is None:
-        v_mps = np.arange(0.0, car.v_max + 20.0 + 1e-9, 0.5)
-    if not 0 <= margin < 1:
+        v_mps = np.arange(0.5, v_top + 1e-9, 0.5)
+    listed = None if isinstance(v_mps, (str, bytes)) else np.atleast_1d(np.asarray(v_mps, dtype=object))
+    if listed is None or listed.ndim != 1 or listed.size == 0 or not all(is_real_number(v) for v in listed):
+        raise TypeError(f"v_mps must be a speed or a list of speeds in m/s, got {v_mps!r:.60}")
+    for v in listed:
+        real_number(v, "each speed of v_mps", 0.0, v_top, lo_open=True, unit="m/s",
+                    why=f"a moving car, at most {STEER_TABLE_SPEED_MARGIN_MPS:g} m/s above its v_max "
+                        f"{car.v_max:g} m/s and {MAX_SPEED_MPS:g} m/s")
+    v_mps = listed.astype(float)
+    if not is_real_number(margin) or not 0 <= margin < 1:
         raise ValueError(f"steer margin {margin!r} must lie in [0, 1)")
     L = car.L
     tyres = ((car.B_f, car.C_f, car.E_f), (car.B_r, car.C_r, car.E_r))
@@ -130,6 +153,9 @@ def steer_limit_table(car: CarParams, v_mps=None, margin: float = STEER_MARGIN) 
         down = float(car_downforce(v, 0.0, car))
         D_f = 2 * float(peak_force(0.5 * (front_static + car_balance(car) * down), car.mu, car.k_load, car.Fz0))
         D_r = 2 * float(peak_force(0.5 * (rear_static + (1 - car_balance(car)) * down), car.mu, car.k_load, car.Fz0))
+        if not (D_f > 0 and D_r > 0):
+            raise ValueError(f"at {v:g} m/s the downforce loads the tyres past their load sensitivity (peak forces "
+                             f"{D_f:g} N front, {D_r:g} N rear): no steer limit there")
         a_lat = min(u_star[0] * D_f * L / (car.m * car.b), u_star[1] * D_r * L / (car.m * car.a))
         alpha_f = _slip_for_utilisation(car.m * a_lat * car.b / (L * D_f), *tyres[0], alpha_peak[0])
         alpha_r = _slip_for_utilisation(car.m * a_lat * car.a / (L * D_r), *tyres[1], alpha_peak[1])
