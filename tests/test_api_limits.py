@@ -230,3 +230,45 @@ def test_steer_limit_tables_default_speeds_are_all_admitted():
     with pytest.raises(ValueError, match=r"in \(0, 110\] m/s, got 110.5 m/s \(a moving car, at most 20 m/s above its "
                                          r"v_max 90 m/s and 400 m/s\)"):
         web.steer_limit_table(ms.seed_car(), v_mps=110.5)
+
+
+# ---------------------------------------------------------------- the g-g-V envelope's counts
+@pytest.mark.parametrize("speeds, n_lateral, error, message", [
+    ([20.0], 10 ** 9, ValueError, r"n_lateral \(lateral points per speed\) must be a whole number between 3 and "
+                                  r"400, got 1000000000 \(as mphub ggv --points\)"),
+    ([20.0], 401, ValueError, "between 3 and 400, got 401"),
+    ([20.0], 2, ValueError, "between 3 and 400, got 2"),
+    ([20.0], 9.0, TypeError, "between 3 and 400, got 9.0"),
+    ([20.0], True, TypeError, "between 3 and 400, got True"),
+    (list(np.linspace(2.0, 60.0, 201)), 9, ValueError, r"at most 200 speeds \(as mphub ggv --speeds\), got 201"),
+    ("20", 9, TypeError, "speeds must be a speed or a list of speeds in m/s, got '20'"),
+    ([True], 9, TypeError, r"speeds must be numbers in m/s, got True in \[True\]"),
+    ([20.0, "30"], 9, TypeError, r"speeds must be numbers in m/s, got '30'"),
+    ([[20.0], [30.0, 40.0]], 9, TypeError, r"speeds must be numbers in m/s, got \[20.0\]"),
+    ([[20.0, 30.0]], 9, TypeError, "speeds must be a speed or a list of speeds"),
+])
+def test_ggv_envelope_refuses_counts_and_speeds_before_any_work(speeds, n_lateral, error, message):
+    """``n_lateral=10**9`` allocated GBs, a string or a bool was read as a speed (``"20"``, 1 m/s)."""
+    import ocp
+    from ocp.solver import ggv
+    with pytest.raises(error, match=message):
+        ocp.ggv_envelope(ms.tum_racecar(), speeds, n_lateral=n_lateral)
+    if error is ValueError:
+        with pytest.raises(ggv.GGVError):
+            ocp.ggv_envelope(ms.tum_racecar(), speeds, n_lateral=n_lateral)
+
+
+def test_mphub_ggv_caps_its_counts_with_the_librarys_constants():
+    import argparse
+
+    from mphub_sym.cli import ggv as cli_ggv
+    from ocp.solver import ggv
+    parser = argparse.ArgumentParser()
+    cli_ggv.add_arguments(parser)
+    points = next(a for a in parser._actions if a.dest == "points")
+    assert points.type(str(ggv.MAX_LATERAL)) == ggv.MAX_LATERAL
+    with pytest.raises(argparse.ArgumentTypeError, match=f"between 3 and {ggv.MAX_LATERAL}"):
+        points.type(str(ggv.MAX_LATERAL + 1))
+    assert cli_ggv.speed_range(f"10:60:{ggv.MAX_SPEEDS}")[2] == ggv.MAX_SPEEDS
+    with pytest.raises(argparse.ArgumentTypeError, match=f"between 1 and {ggv.MAX_SPEEDS}"):
+        cli_ggv.speed_range(f"10:60:{ggv.MAX_SPEEDS + 1}")

@@ -18,11 +18,10 @@ from .rules import EXIT_OK, UsageError, integer, output_folder, real, say
 
 __all__ = ["add_arguments", "run", "speed_range"]
 
-MAX_SPEEDS = 200
-
 
 def speed_range(text: str) -> tuple[float, float, int]:
     """An ``argparse`` type: ``LO:HI:N``, ``N`` speeds (m/s) from ``LO`` to ``HI`` (``LO:LO:1`` one)."""
+    from ocp.solver.ggv import MAX_SPEEDS
     parts = str(text).split(":")
     if len(parts) != 3:
         raise argparse.ArgumentTypeError(f"must be LO:HI:N (N speeds in m/s from LO to HI), got {text!r}")
@@ -36,12 +35,13 @@ def speed_range(text: str) -> tuple[float, float, int]:
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    """Options of ``mphub ggv``."""
+    """Options of ``mphub ggv`` (the counts' limits are the library's, ``ocp.solver.ggv``)."""
+    from ocp.solver.ggv import MAX_LATERAL
     parser.add_argument("--car", default="seed", help="car: seed, tum-racecar or a .toml file (mphub car --show seed)")
     parser.add_argument("--speeds", type=speed_range, default=None, metavar="LO:HI:N",
                         help="N speeds in m/s from LO to HI, within the car's v_min and v_max "
                              "(default: 7 up to v_max, the lowest v_max / 7)")
-    parser.add_argument("--points", type=integer("--points", 3, 400), default=40,
+    parser.add_argument("--points", type=integer("--points", 3, MAX_LATERAL), default=40,
                         help="lateral points per speed, from the right-hand to the left-hand cornering limit (default 40)")
     parser.add_argument("--out", default="ggv_out", help="output folder (default ggv_out)")
     parser.add_argument("--no-plots", action="store_true", help="skip ggv.png")

@@ -33,11 +33,12 @@ from functools import lru_cache
 import casadi as ca
 import numpy as np
 
-from mphub_sym.params import CarParams, ParamView
+from mphub_sym.arguments import ArgumentKindError, whole_number
+from mphub_sym.params import CarParams, ParamView, is_real_number
 
 from .problem import LIFT_MARGIN, lap_model, peak_slip_angles
 
-__all__ = ["SCHEMA", "N_LATERAL", "N_SPEEDS", "Envelope", "GGV", "GGVError", "ggv_envelope", "default_speeds",
+__all__ = ["SCHEMA", "N_LATERAL", "N_SPEEDS", "MAX_LATERAL", "MAX_SPEEDS", "Envelope", "GGV", "GGVError", "ggv_envelope", "default_speeds",
            "check_speeds", "check_car", "steady_state", "SteadyState", "path_accelerations", "lap_transients", "write_ggv", "GGV_FILES", "envelope_at", "distance_outside"]
 
 SCHEMA = "mphub.ggv/1"
@@ -45,6 +46,11 @@ N_LATERAL = 40
 """Lateral points of each speed's envelope by default (from the left to the right cornering limit)."""
 N_SPEEDS = 7
 """Speeds by default: evenly spaced up to the car's ``v_max``, the lowest ``v_max / N_SPEEDS``."""
+MAX_LATERAL = 400
+"""Most lateral points per speed (:func:`ggv_envelope`'s ``n_lateral``, ``mphub ggv --points``):
+two small NLPs each, a fraction of a second per point."""
+MAX_SPEEDS = 200
+"""Most speeds of one envelope (:func:`ggv_envelope`, ``mphub ggv --speeds``)."""
 GGV_FILES = ("ggv.json", "ggv.csv", "ggv.png")
 """Every name :func:`write_ggv` writes in its folder."""
 _COLUMNS = ("v_mps", "ay_mps2", "ax_max_mps2", "ax_min_mps2")
@@ -286,12 +292,19 @@ def default_speeds(car: CarParams) -> np.ndarray:
 
 
 def check_speeds(car: CarParams, speeds) -> np.ndarray:
-    """``speeds`` as an ascending array of distinct speeds within the car's ``[v_min, v_max]`` (m/s),
-    or :class:`GGVError` naming the first that is not."""
-    try:
-        v = np.array(speeds, dtype=float).ravel()
-    except (TypeError, ValueError):
-        raise GGVError(f"speeds must be numbers in m/s, got {speeds!r}") from None
+    """``speeds`` (a speed or a list of them) as an ascending array of at most :data:`MAX_SPEEDS`
+    distinct speeds within the car's ``[v_min, v_max]`` (m/s), or :class:`GGVError` naming the first
+    that is not; ``TypeError`` (``mphub_sym.arguments.ArgumentKindError``) for what is not numbers
+    (a string, a bool)."""
+    listed = None if isinstance(speeds, (str, bytes)) else np.atleast_1d(np.asarray(speeds, dtype=object))
+    if listed is None or listed.ndim != 1:
+        raise ArgumentKindError(f"speeds must be a speed or a list of speeds in m/s, got {speeds!r:.60}")
+    if listed.size > MAX_SPEEDS:
+        raise GGVError(f"at most {MAX_SPEEDS} speeds (as mphub ggv --speeds), got {listed.size}")
+    for x in listed:
+        if not is_real_number(x):
+            raise ArgumentKindError(f"speeds must be numbers in m/s, got {x!r:.40} in {speeds!r:.60}")
+    v = listed.astype(float)
     if v.size == 0:
         raise GGVError("name at least one speed")
     for x in v:
@@ -318,17 +331,23 @@ def ggv_envelope(car: CarParams, speeds=None, n_lateral: int = N_LATERAL, car_na
 
     Parameters
     ----------
-    car : the car's parameters. speeds : speeds in m/s within the car's ``[v_min, v_max]``
-        (default :func:`default_speeds`). n_lateral : lateral points per speed (at least 3), from
-        the right-hand to the left-hand cornering limit. car_name : the car's name in the result.
+    car : the car's parameters. speeds : a speed or a list of at most :data:`MAX_SPEEDS` speeds in
+        m/s within the car's ``[v_min, v_max]`` (default :func:`default_speeds`). n_lateral : lateral
+        points per speed, 3 to :data:`MAX_LATERAL`, from the right-hand to the left-hand cornering
+        limit. car_name : the car's name in the result.
 
-    Raises :class:`GGVError` for speeds or a car it cannot be computed for, and where a point has
-    no quasi-steady state.
+    Raises :class:`GGVError` for speeds, counts or a car it cannot be computed for, and where a point
+    has no quasi-steady state; ``TypeError`` for speeds or a count that are not numbers.
     """
     alpha_peak = check_car(car)
     v = default_speeds(car) if speeds is None else check_speeds(car, speeds)
-    if isinstance(n_lateral, bool) or not isinstance(n_lateral, (int, np.integer)) or n_lateral < 3:
-        raise GGVError(f"n_lateral must be a whole number of at least 3, got {n_lateral!r}")
+    try:
+        n_lateral = whole_number(n_lateral, "n_lateral (lateral points per speed)", 3, MAX_LATERAL,
+                                 why="as mphub ggv --points")
+    except ArgumentKindError:
+        raise
+    except ValueError as exc:
+        raise GGVError(str(exc)) from None
     return GGV(str(car_name), tuple(_envelope_at(car, alpha_peak, float(speed), int(n_lateral)) for speed in v),
                float(car.g))
 
