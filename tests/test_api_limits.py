@@ -272,3 +272,63 @@ def test_mphub_ggv_caps_its_counts_with_the_librarys_constants():
     assert cli_ggv.speed_range(f"10:60:{ggv.MAX_SPEEDS}")[2] == ggv.MAX_SPEEDS
     with pytest.raises(argparse.ArgumentTypeError, match=f"between 1 and {ggv.MAX_SPEEDS}"):
         cli_ggv.speed_range(f"10:60:{ggv.MAX_SPEEDS + 1}")
+
+
+# ---------------------------------------------------------------- checks of a solved lap
+@pytest.fixture(scope="module")
+def tiny_lap():
+    import ocp
+    return ocp.solve_lap("rounded_rectangle", ms.seed_car(), step_m=8.0)
+
+
+@pytest.mark.parametrize("options, error, message", [
+    ({"k_v": -1.0, "max_factor": 1e6}, ValueError, r"the gain k_v must be a finite number between 0 1/s and 100 1/s, "
+                                                   r"got -1 1/s"),
+    ({"max_factor": 1e6}, ValueError, r"max_factor must be a finite number between 1 and 10, got 1e\+06"),
+    ({"max_factor": float("nan")}, ValueError, "max_factor must be a finite number between 1 and 10, got nan"),
+    ({"max_factor": 0.0}, ValueError, "max_factor .* got 0 "),
+    ({"max_factor": -1.0}, ValueError, "max_factor .* got -1 "),
+    ({"k_xi": float("nan")}, ValueError, "the gain k_xi must be a finite number between 0 rad/rad and 10 rad/rad, got nan"),
+    ({"k_xi": -0.5}, ValueError, "the gain k_xi .* got -0.5 rad/rad"),
+    ({"k_n": float("inf")}, ValueError, "the gain k_n .* got inf 1/s"),
+    ({"k_r": 5.0}, ValueError, "the gain k_r must be a finite number between 0 s and 2 s, got 5 s"),
+    ({"k_n": "1.5"}, TypeError, "the gain k_n must be a real number between 0 1/s and 100 1/s, got '1.5'"),
+    ({"k_v": None}, TypeError, "the gain k_v must be a real number .* got None"),
+    ({"max_factor": True}, TypeError, "max_factor must be a real number between 1 and 10, got True"),
+])
+def test_resimulate_refuses_gains_and_time_limits_outside_their_ranges(tiny_lap, options, error, message):
+    """``k_v=-1, max_factor=1e6`` never finished (memory grew ~1.5 MB/s); a NaN or non-positive
+    ``max_factor`` or a NaN gain returned ``lap_time_s = None`` silently; ``k_n="1.5"`` a raw
+    TypeError in checks.py."""
+    import ocp
+    with pytest.raises(error, match=message):
+        ocp.resimulate(tiny_lap, **options)
+
+
+@pytest.mark.parametrize("substeps, error, message", [
+    (10 ** 6, ValueError, "got 1000000"), (0, ValueError, "got 0"), (-1, ValueError, "got -1"),
+    (257, ValueError, "got 257"), (2.7, TypeError, "got 2.7"), ("4", TypeError, "got '4'"),
+    (True, TypeError, "got True"),
+])
+@pytest.mark.parametrize("check", ["interval_defects", "time_domain_defects"])
+def test_defects_take_a_whole_number_of_substeps_from_1_to_256(tiny_lap, check, substeps, error, message):
+    """``substeps=10**6`` hung, 0 was a ZeroDivisionError, -1 a CasADi sparsity assertion, 2.7 and
+    ``"4"`` were silently rounded."""
+    from ocp.solver import checks
+    with pytest.raises(error, match=r"substeps \(RK4 steps per interval\) must be a whole number between 1 and 256, "
+                                    + message):
+        getattr(checks, check)(tiny_lap, substeps=substeps)
+
+
+@pytest.mark.parametrize("check", ["interval_defects", "time_domain_defects"])
+def test_defects_need_a_solved_lap(check):
+    """``interval_defects(None)`` was an AttributeError."""
+    from ocp.solver import checks
+    with pytest.raises(TypeError, match=rf"{check} checks a solved lap: a LapResult \(ocp.solve_lap\), got NoneType"):
+        getattr(checks, check)(None)
+
+
+def test_defects_and_resimulation_at_admitted_settings_run(tiny_lap):
+    import ocp
+    assert ocp.interval_defects(tiny_lap, substeps=np.int64(1))["relative"] >= 0
+    assert ocp.resimulate(tiny_lap, k_xi=0.0, k_n=0, k_r=0.05, k_v=np.float64(2.0), max_factor=1).max_offset_error_m >= 0

@@ -22,6 +22,7 @@ import casadi as ca
 import numpy as np
 
 from mphub_sym import car_diagnostics, car_step
+from mphub_sym.arguments import real_number, whole_number
 from mphub_sym.registry import car_ocp_diagnostics, car_ocp_forces, car_ocp_rhs, car_ocp_step
 from mphub_sym.tyre import ellipse_radius
 from mphub_sym.integrate import DT, rk4
@@ -31,7 +32,23 @@ from .problem import STATE_NAMES, lap_model
 
 __all__ = ["interval_defects", "time_domain_defects", "geometric_lap_time", "limit_report", "resimulate",
            "Resimulation", "demo_rear_headroom", "projection_window",
-           "PROJECTION_SPEED_MARGIN"]
+           "PROJECTION_SPEED_MARGIN", "MAX_SUBSTEPS", "RESIM_GAINS", "MAX_FACTOR_RANGE"]
+
+MAX_SUBSTEPS = 256
+"""Most RK4 steps per interval of :func:`interval_defects` and :func:`time_domain_defects` (the
+default 16 already resolves an 8 m interval to round-off; the expression grows with each step)."""
+
+
+def _solved_lap(result, what: str):
+    """``result`` if it has what a check reads (``car``, ``racing_line``, ``track``), else
+    ``TypeError`` naming ``what``."""
+    if not all(hasattr(result, name) for name in ("car", "racing_line", "track")):
+        raise TypeError(f"{what} checks a solved lap: a LapResult (ocp.solve_lap), got {type(result).__name__}")
+    return result
+
+
+def _substeps(substeps) -> int:
+    return whole_number(substeps, "substeps (RK4 steps per interval)", 1, MAX_SUBSTEPS)
 
 
 def interval_defects(result, substeps: int = 16) -> dict:
@@ -40,12 +57,13 @@ def interval_defects(result, substeps: int = 16) -> dict:
     Integrates ``dz/ds`` of :func:`~ocp.solver.problem.lap_model` (fixed-point load transfer, the
     explicit model) with classical RK4 over ``substeps`` steps per interval, with the interval's
     mean curvature (as in the transcription), controls held. Returns ``{"max": {state: value}, "argmax_s_m":
-    {state: s}, "relative": largest defect / (range of that state over the lap)}``.
+    {state: s}, "relative": largest defect / (range of that state over the lap)}``. ``substeps`` is
+    a whole number from 1 to :data:`MAX_SUBSTEPS`.
     """
-    line, tr = result.racing_line, result.track
+    m = _substeps(substeps)
+    line, tr = _solved_lap(result, "interval_defects").racing_line, result.track
     N = line.s_m.size
     h = tr.length / N
-    m = int(substeps)
     model = lap_model("fixed_point")
     z = ca.SX.sym("z", 5)
     u = ca.SX.sym("u", 3)
@@ -95,9 +113,9 @@ def time_domain_defects(result, substeps: int = 16) -> dict:
     "vx_max_mps", "vy_max_mps", "r_max_radps", "argmax_s_m"}`` (``along``/``across``: the position
     defect split along and across the car's heading at the next node).
     """
-    line = result.racing_line
+    m = _substeps(substeps)
+    line = _solved_lap(result, "time_domain_defects").racing_line
     N = line.s_m.size
-    m = int(substeps)
     x = ca.SX.sym("x", 6)
     u = ca.SX.sym("u", 3)
     p = ca.SX.sym("p", CarParams.size())
@@ -331,6 +349,20 @@ def _project(track, position, near: int, window: np.ndarray) -> tuple[int, float
     return j, (track.s[j] + along) % track.length, -ex * np.sin(th[j]) + ey * np.cos(th[j])
 
 
+RESIM_GAINS = {
+    "k_xi": (0.0, 10.0, "rad/rad", "steer per rad of heading error"),
+    "k_n": (0.0, 100.0, "1/s", "lateral offset error times k_n over vx is a steer angle"),
+    "k_r": (0.0, 2.0, "s", "steer per rad/s of yaw-rate error"),
+    "k_v": (0.0, 100.0, "1/s", "acceleration per m/s of speed error; a time constant down to 10 ms"),
+}
+"""Admitted range, unit and meaning of each feedback gain of :func:`resimulate`. A negative gain
+feeds the error back with the wrong sign (the car runs away from the line); above these the
+feedback at 250 Hz only saturates the steer or the pedal (``k_v`` is stable below ``2 / DT``)."""
+MAX_FACTOR_RANGE = (1.0, 10.0)
+"""Admitted ``max_factor`` of :func:`resimulate`: the simulated lap may take from once to 10 times
+the optimal lap time (which bounds the steps simulated)."""
+
+
 def resimulate(result, k_xi: float = 1.0, k_n: float = 1.5, k_r: float = 0.05, k_v: float = 2.0,
                max_factor: float = 1.5, layer: str = "auto") -> Resimulation:
     """Drive one lap with ``mphub_sym.car_step`` (RK4, 250 Hz, demo inputs ``[delta, thr, hb]``).
@@ -343,6 +375,10 @@ def resimulate(result, k_xi: float = 1.0, k_n: float = 1.5, k_r: float = 0.05, k
     (:func:`demo_rear_headroom`), clipped to [-1, 1]. References are interpolated at the car's
     projection on the centre line, searched near the previous one (:func:`projection_window`).
 
+    The gains are finite numbers >= 0 within :data:`RESIM_GAINS` (``k_xi`` rad/rad, ``k_n`` 1/s,
+    ``k_r`` s, ``k_v`` 1/s); ``max_factor`` (the time limit as a multiple of the optimal lap time,
+    after which ``lap_time_s`` is None) is within :data:`MAX_FACTOR_RANGE`, 1 to 10.
+
     ``layer``: ``"demo"`` drives the demo's stepper (rear-driven, rear-braked cars only, e.g.
     ``seed_car()``: the demo layer has no front longitudinal force); ``"ocp"`` the lap-time
     layer's ``car_ocp_step`` (any car, e.g. ``tum_racecar()`` with front brakes); ``"auto"`` the
@@ -350,6 +386,11 @@ def resimulate(result, k_xi: float = 1.0, k_n: float = 1.5, k_r: float = 0.05, k
     """
     if not all(hasattr(result, name) for name in ("car", "racing_line", "track")):
         raise TypeError(f"resimulate drives a solved lap: a LapResult (ocp.solve_lap), got {type(result).__name__}")
+    gains = {name: real_number(value, f"the gain {name}", lo, hi, unit=unit, why=why)
+             for (name, (lo, hi, unit, why)), value in zip(RESIM_GAINS.items(), (k_xi, k_n, k_r, k_v))}
+    k_xi, k_n, k_r, k_v = gains.values()
+    max_factor = real_number(max_factor, "max_factor", *MAX_FACTOR_RANGE,
+                             why="the simulated lap's time limit over the optimal lap time")
     car, line, tr = result.car, result.racing_line, result.track
     rear_only = car.drive_split_f == 0 and car.brake_split_f == 0
     if layer == "auto":
