@@ -46,7 +46,7 @@ import threading
 from pathlib import Path
 
 __all__ = ["ResultFolderError", "atomic_write_bytes", "atomic_write_text", "StagingFolder",
-           "check_result_folder", "check_can_create", "read_input_file", "read_summary", "read_manifest", "result_kind", "recover",
+           "check_result_folder", "check_can_create", "check_input_file", "read_input_file", "read_summary", "read_manifest", "result_kind", "recover",
            "describe_kind",
            "SUMMARY", "MANIFEST", "MANIFEST_SCHEMA", "JOURNAL", "KIND_COMMANDS"]
 
@@ -484,20 +484,29 @@ class StagingFolder:
 
 
 # ---------------------------------------------------------------- reading and checking
+def check_input_file(path, what: str, error=ValueError, *, missing=None, folder=None) -> Path:
+    """``path`` as a :class:`~pathlib.Path` when it names an existing regular file; else ``error``
+    (``missing`` for a missing file, ``folder`` for a folder, when given) naming ``what`` and the
+    path: an empty name, a folder, a missing file, a FIFO or a device."""
+    text = str(path)
+    p = Path(text).expanduser()
+    if not text.strip():
+        raise error(f"{what} is empty: name a file")
+    if p.is_dir():
+        raise (folder or error)(f"{what} {text} is a directory, not a file")
+    if not p.exists():
+        raise (missing or error)(f"{what} {text}: no such file")
+    if not p.is_file():
+        raise error(f"{what} {text} is not a regular file")
+    return p
+
+
 def read_input_file(path, what: str, max_bytes: int, error=ValueError) -> bytes:
     """The bytes of a user's input file, refused with ``error`` naming ``what`` and the path when
     it is not a regular file (a FIFO blocks the reader for ever, ``/dev/zero`` fills the memory)
     or is larger than ``max_bytes`` (every file of its kind is far smaller); ``FileNotFoundError``
     / ``IsADirectoryError`` for a missing file or a folder."""
-    p = Path(path)
-    if not str(path).strip():
-        raise error(f"the {what}'s name is empty")
-    if p.is_dir():
-        raise IsADirectoryError(f"{what} {path} is a directory, not a file")
-    if not p.exists():
-        raise FileNotFoundError(f"{what} {path}: no such file")
-    if not p.is_file():
-        raise error(f"{what} {path} is not a regular file")
+    p = check_input_file(path, what, error, missing=FileNotFoundError, folder=IsADirectoryError)
     size = p.stat().st_size
     if size > max_bytes:
         raise error(f"{what} {path} is {size / 2 ** 20:,.1f} MiB, larger than any {what} "

@@ -29,6 +29,8 @@ from pathlib import Path
 
 import numpy as np   # loaded already by the mphub_sym package
 
+from ..atomic import check_input_file
+
 __all__ = ["UsageError", "Parser", "EXIT_OK", "EXIT_NOT_CONVERGED", "EXIT_BAD_INPUT", "EXIT_INTERNAL",
            "EXIT_INTERRUPTED", "real", "integer", "time_step", "port", "output_folder", "output_file", "input_file", "Interrupts",
            "lap_progress", "say", "warn"]
@@ -198,15 +200,7 @@ def output_file(text: str, option: str, suffix: str, replaceable, kind: str, *, 
 def input_file(path, option: str) -> Path:
     """An existing readable regular file, or :class:`UsageError` naming the option and the path."""
     text = str(path)
-    p = Path(text).expanduser()
-    if not text.strip():
-        raise UsageError(f"{option} is empty: name a file")
-    if p.is_dir():
-        raise UsageError(f"{option} {text} is a directory, not a file")
-    if not p.exists():
-        raise UsageError(f"{option} {text}: no such file")
-    if not p.is_file():
-        raise UsageError(f"{option} {text} is not a regular file")
+    p = check_input_file(text, option, UsageError)
     try:
         with open(p, "rb"):
             pass
