@@ -9,13 +9,11 @@ it got and the admitted range.
 """
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
 from .params import is_real_number
 
-__all__ = ["ArgumentKindError", "real_number", "whole_number", "range_text"]
+__all__ = ["ArgumentKindError", "real_number", "whole_number"]
 
 
 class ArgumentKindError(TypeError, ValueError):
@@ -30,7 +28,7 @@ def _shown(value) -> str:
     return text if plain else f"{type(value).__module__.split('.')[0]}.{type(value).__name__} {text}"
 
 
-def range_text(lo, hi, unit: str = "", lo_open: bool = False) -> str:
+def _range_words(lo, hi, unit: str = "", lo_open: bool = False) -> str:
     """The admitted range as the messages say it: ``between 1 and 20``, ``in (0, 10] 1/s``,
     ``at least 1``, ``above 0 m/s``."""
     u = f" {unit}" if unit else ""
@@ -47,13 +45,13 @@ def real_number(value, what: str, lo: float | None = None, hi: float | None = No
     a bool) in ``[lo, hi]`` (``(lo, hi]`` with ``lo_open``); else :class:`ArgumentKindError`
     (not a number) or ``ValueError`` (outside the range), naming ``what``. ``why`` follows the
     range in the message."""
-    rng = range_text(lo, hi, unit, lo_open)
+    rng = _range_words(lo, hi, unit, lo_open)
     tail = f" ({why})" if why else ""
     if not is_real_number(value):
         raise ArgumentKindError(f"{what} must be a real number {rng}, got {_shown(value)}{tail}")
     x = float(value)
     below = lo is not None and (x <= lo if lo_open else x < lo)
-    if not math.isfinite(x) or below or (hi is not None and x > hi):
+    if not np.isfinite(x) or below or (hi is not None and x > hi):
         raise ValueError(f"{what} must be a finite number {rng}, got {x:g}{' ' + unit if unit else ''}{tail}")
     return x
 

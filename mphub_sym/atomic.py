@@ -501,12 +501,13 @@ def check_input_file(path, what: str, error=ValueError, *, missing=None, folder=
     return p
 
 
-def read_input_file(path, what: str, max_bytes: int, error=ValueError) -> bytes:
+def read_input_file(path, what: str, max_bytes: int, error=ValueError, *, missing=FileNotFoundError,
+                    folder=IsADirectoryError) -> bytes:
     """The bytes of a user's input file, refused with ``error`` naming ``what`` and the path when
-    it is not a regular file (a FIFO blocks the reader for ever, ``/dev/zero`` fills the memory)
-    or is larger than ``max_bytes`` (every file of its kind is far smaller); ``FileNotFoundError``
-    / ``IsADirectoryError`` for a missing file or a folder."""
-    p = check_input_file(path, what, error, missing=FileNotFoundError, folder=IsADirectoryError)
+    its name is empty, it is not a regular file (a FIFO blocks the reader for ever, ``/dev/zero``
+    fills the memory) or is larger than ``max_bytes`` (every file of its kind is far smaller);
+    ``missing`` / ``folder`` for a missing file or a folder (:func:`check_input_file`)."""
+    p = check_input_file(path, what, error, missing=missing, folder=folder)
     size = p.stat().st_size
     if size > max_bytes:
         raise error(f"{what} {path} is {size / 2 ** 20:,.1f} MiB, larger than any {what} "

@@ -567,23 +567,15 @@ MAX_TOML_BYTES = 16 * 2 ** 20
 
 def read_toml_file(path, what: str) -> tuple[dict, str]:
     """``(data, text)`` of a TOML file (UTF-8, a BOM allowed); ``ValueError`` naming the file (and
-    the line of a syntax error) for a folder, a missing file, bytes that are not UTF-8 or invalid
-    TOML. ``what`` names the kind of file in the messages (``"car file"``)."""
+    the line of a syntax error) for an empty name, a folder, a missing file, one that is not a
+    regular file or is larger than :data:`MAX_TOML_BYTES`, bytes that are not UTF-8 or invalid TOML. ``what`` names the kind of file in the messages (``"car file"``)."""
     try:
         import tomllib
     except ModuleNotFoundError:  # Python 3.10
         import tomli as tomllib
-    from pathlib import Path
     from .atomic import read_input_file
-    if not str(path).strip():
-        raise ValueError(f"the {what}'s name is empty")
-    path = Path(path)
-    if path.is_dir():
-        raise ValueError(f"{what} {path} is a directory, not a TOML file")
-    if not path.exists():
-        raise ValueError(f"{what} {path}: no such file")
     try:
-        text = read_input_file(path, what, MAX_TOML_BYTES).decode("utf-8-sig")
+        text = read_input_file(path, what, MAX_TOML_BYTES, missing=ValueError, folder=ValueError).decode("utf-8-sig")
     except UnicodeDecodeError:
         raise ValueError(f"{path}: not UTF-8 text (a {what} is TOML)") from None
     except OSError as exc:

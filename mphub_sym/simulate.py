@@ -7,8 +7,6 @@ naming the step, so a NaN never turns silently into a trajectory of NaNs.
 """
 from __future__ import annotations
 
-import math
-from dataclasses import fields
 
 import numpy as np
 
@@ -19,7 +17,7 @@ from .registry import car_rollout
 __all__ = ["checked_array", "check_car_state", "check_car_states", "first_non_finite", "rollout", "MAX_SPEED_MPS",
            "MAX_YAW_RATE_RADPS"]
 
-MAX_SPEED_MPS = next(f for f in fields(CarParams) if f.name == "v_max").metadata["hi"]
+MAX_SPEED_MPS = CarParams.field_docs()["v_max"]["hi"]
 """Highest speed ``sqrt(vx^2 + vy^2)`` of a state the car is simulated from (m/s): the highest top
 speed ``v_max`` a car may have (``CarParams``), 400 m/s. At 1e6 m/s the tyre and aero forces of one
 step are so large that the trajectory turns to NaN."""
@@ -40,6 +38,14 @@ def checked_array(a, shape: tuple, what: str) -> np.ndarray:
     return arr
 
 
+def _states_in_range(X: np.ndarray) -> np.ndarray:
+    """Per column of ``X`` (6, n): finite, speed at most :data:`MAX_SPEED_MPS`, ``|r|`` at most
+    :data:`MAX_YAW_RATE_RADPS`."""
+    with np.errstate(invalid="ignore", over="ignore"):
+        return (np.isfinite(X).all(axis=0) & (np.hypot(X[3], X[4]) <= MAX_SPEED_MPS)
+                & (np.abs(X[5]) <= MAX_YAW_RATE_RADPS))
+
+
 def check_car_state(x, what: str = "x0 = [X, Y, psi, vx, vy, r]") -> np.ndarray:
     """``x`` as a float array of shape (6,) if it is a state a car can be simulated from: finite,
     a speed ``sqrt(vx^2 + vy^2)`` of at most :data:`MAX_SPEED_MPS` and a yaw rate ``|r|`` of at most
@@ -58,10 +64,7 @@ def check_car_state(x, what: str = "x0 = [X, Y, psi, vx, vy, r]") -> np.ndarray:
 def check_car_states(X, what: str = "X") -> None:
     """:func:`check_car_state` for every column of ``X`` (6, n), ``ValueError`` naming the first
     column that fails."""
-    X = np.asarray(X, dtype=float)
-    with np.errstate(invalid="ignore", over="ignore"):
-        ok = (np.isfinite(X).all(axis=0) & (np.hypot(X[3], X[4]) <= MAX_SPEED_MPS)
-              & (np.abs(X[5]) <= MAX_YAW_RATE_RADPS))
+    ok = _states_in_range(np.asarray(X, dtype=float))
     if not ok.all():
         k = int(np.argmin(ok))
         check_car_state(X[:, k], f"{what} column {k} = [X, Y, psi, vx, vy, r]")

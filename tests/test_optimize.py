@@ -58,8 +58,8 @@ def test_the_joint_method_refuses_a_variable_bound_in_one_line(tmp_path, capsys)
     ({"start": {"bogus": 1.0}}, ValueError, "start: 'bogus' is not a free parameter"),
     ({"start": {"wing": float("nan")}}, ValueError, "start: wing must be a finite number, got nan"),
     ({"start": [0.5]}, TypeError, "start must be None or a dict"),
-    ({"outer_iterations": -1}, ValueError, "outer_iterations must be a whole number from 1 to 1,000, got -1"),
-    ({"outer_iterations": 2.5}, ValueError, "outer_iterations must be a whole number from 1 to 1,000, got 2.5"),
+    ({"outer_iterations": -1}, ValueError, "outer_iterations must be a whole number between 1 and 1000, got -1"),
+    ({"outer_iterations": 2.5}, ValueError, "outer_iterations must be a whole number between 1 and 1000, got 2.5"),
 ])
 def test_optimize_setup_refuses_bad_settings_before_any_lap(kwargs, error, message, monkeypatch):
     """A bound given as text failed inside float() ("could not convert string to float: ':'"), an

@@ -739,3 +739,11 @@ def test_many_workers_starting_on_few_cores_stop_at_once_without_a_traceback(tmp
     assert json.loads((out / "summary.json").read_text())["state"] == "interrupted"
     assert left == [], left
     print(f"stopped {took:.1f} s after {signal.Signals(sig).name}")
+
+
+def test_a_sweeps_iteration_limit_is_the_laps_refused_before_any_point():
+    """A sweep file's max_iter above the lap's limit (ocp.solver.lap.MAX_ITER) passed the spec and
+    failed in every worker."""
+    from ocp.studies.sweep.spec import SweepSpecError, plan, spec_from_dict
+    with pytest.raises(SweepSpecError, match="max_iter must be a whole number from 0 to 100,000, got 200000"):
+        plan(spec_from_dict({"tracks": [TRACK], "step_m": 8.0, "max_iter": 200000, "vary": {"m": [1000.0, 1100.0]}}))

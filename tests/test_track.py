@@ -212,12 +212,12 @@ def test_a_track_file_that_is_not_a_regular_file_or_has_no_name_is_refused_unrea
     __import__("os").mkfifo(fifo)
     with pytest.raises(TrackError, match="pipe.csv is not a regular file"):
         read_track_csv(fifo)
-    with pytest.raises(FileNotFoundError, match="the track file's name is empty"):
+    with pytest.raises(TrackError, match="track file is empty: name a file"):
         read_track_csv("")
     big = tmp_path / "big.csv"
     with open(big, "wb") as f:
         f.truncate(65 * 2 ** 20)                       # sparse: nothing is written
-    with pytest.raises(TrackError, match="big.csv is 65 MiB, larger than any circuit's CSV"):
+    with pytest.raises(TrackError, match=r"big.csv is 65\.0 MiB, larger than any track file \(64 MiB at most\)"):
         read_track_csv(big)
 
 

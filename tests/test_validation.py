@@ -116,8 +116,8 @@ def test_solve_lap_refuses_a_step_that_makes_the_lap_meaningless(step, message):
     ({"ipopt_options": {"ipopt.linear_solver": "ma97", "ipopt.hsllib": "libc.so.6"}}, ValueError,
      "linear_solver = 'ma97': 'libc.so.6' is not an HSL library with MA97 \\(no ma97_factor_d\\)"),
     ({"ipopt_options": {"ipopt.tol": float("nan")}}, ValueError, "ipopt.tol = nan: not a finite number"),
-    ({"max_iter": 2 ** 31}, ValueError, "iteration limit must be a whole number from 0 to 100,000, got 2147483648"),
-    ({"max_iter": -1}, ValueError, "iteration limit must be a whole number from 0 to 100,000, got -1"),
+    ({"max_iter": 2 ** 31}, ValueError, "iteration limit max_iter must be a whole number between 0 and 100000, got 2147483648"),
+    ({"max_iter": -1}, ValueError, "iteration limit max_iter must be a whole number between 0 and 100000, got -1"),
     ({"slip_limit": "no"}, TypeError, "slip_limit must be True or False, got 'no'"),
     ({"progress": 5}, TypeError, "progress must be a callable or None, got int 5"),
     ({"should_stop": 5}, TypeError, "should_stop must be a callable or None, got int 5"),
@@ -312,9 +312,9 @@ def test_the_api_refuses_a_fifo_or_an_oversized_file_as_an_input_unread(tmp_path
 def test_an_empty_car_or_racing_line_name_is_refused_as_empty():
     with pytest.raises(ValueError, match="the car's name is empty"):
         ms.car_by_name("")
-    with pytest.raises(ValueError, match="the car file's name is empty"):
+    with pytest.raises(ValueError, match="car file is empty: name a file"):
         ms.load_car_toml("")
-    with pytest.raises(ValueError, match="the racing line's file name is empty"):
+    with pytest.raises(ValueError, match="racing line is empty: name a file"):
         ocp.load_racing_line("")
 
 

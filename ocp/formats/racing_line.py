@@ -139,13 +139,9 @@ def load_racing_line(path_or_doc, *, need_line: bool = True) -> dict:
         doc, where = path_or_doc, "racing line"
     else:
         where = str(path_or_doc)
-        p = Path(path_or_doc)
-        if not where.strip():
-            raise RacingLineError("the racing line's file name is empty")
-        if p.is_dir():
-            raise RacingLineError(f"{where} is a directory, not a racing_line.json file")
         try:
-            doc = json.loads(read_input_file(p, "racing line", MAX_LINE_BYTES, RacingLineError).decode("utf-8-sig"))
+            doc = json.loads(read_input_file(path_or_doc, "racing line", MAX_LINE_BYTES, RacingLineError,
+                                             folder=RacingLineError).decode("utf-8-sig"))
         except UnicodeDecodeError:
             raise RacingLineError(f"{where}: not UTF-8 text (a racing_line.json is JSON)") from None
         except json.JSONDecodeError as exc:

@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-from mphub_sym.atomic import atomic_write_text
+from mphub_sym.atomic import atomic_write_text, read_input_file
 from mphub_sym.params import is_real_number
 
 from . import track_cache
@@ -501,23 +501,13 @@ def read_track_csv(path, text: str | None = None) -> tuple[np.ndarray, np.ndarra
     given, is read instead of the file and ``path`` only names it in messages.
 
     Raises ``FileNotFoundError`` for a missing file, ``IsADirectoryError`` for a folder and
-    :class:`TrackError` for a malformed one; every message names the file (and the line).
+    :class:`TrackError` for an empty name, a file that is not a regular one or is larger than
+    :data:`MAX_TRACK_FILE_BYTES` (``mphub_sym.atomic.read_input_file``) and a malformed one; every
+    message names the file (and the line).
     """
-    if text is None and not str(path).strip():
-        raise FileNotFoundError("the track file's name is empty")
-    path = Path(path)
     if text is None:
-        if path.is_dir():
-            raise IsADirectoryError(f"track file {path} is a directory, not a CSV file")
-        if not path.exists():
-            raise FileNotFoundError(f"track file {path} not found")
-        if not path.is_file():   # a FIFO or a device would block or never end
-            raise TrackError(f"track file {path} is not a regular file")
-        size = path.stat().st_size
-        if size > MAX_TRACK_FILE_BYTES:
-            raise TrackError(f"track file {path} is {size / 2 ** 20:,.0f} MiB, larger than any circuit's CSV "
-                             f"({MAX_TRACK_FILE_BYTES / 2 ** 20:.0f} MiB at most)")
-        raw = path.read_bytes()
+        raw = read_input_file(path, "track file", MAX_TRACK_FILE_BYTES, TrackError)
+        path = Path(path)
         try:
             text = raw.decode("utf-8-sig")
         except UnicodeDecodeError as exc:
@@ -526,6 +516,7 @@ def read_track_csv(path, text: str | None = None) -> tuple[np.ndarray, np.ndarra
                              f"{exc.start}): a track is a CSV text file") from None
     elif text.startswith("\ufeff"):
         text = text[1:]
+    path = Path(path)
     rows, lines, lineno = [], [], 0
     delim = ";" if text.count(";") > text.count(",") else ","
     try:

@@ -9,6 +9,7 @@ import casadi as ca
 import numpy as np
 
 from mphub_sym import car_ocp_diagnostics, car_ocp_forces
+from mphub_sym.arguments import whole_number
 from mphub_sym.params import CarParams, is_real_number
 
 from .problem import LapProblem, body_state, lap_model
@@ -56,8 +57,7 @@ def check_lap_inputs(track: Track | str, car: CarParams, step_m: float, max_iter
         raise ValueError(f"the step must be between {lo:g} m and {hi:g} m, got {step:g} m: longer "
                          f"intervals than {hi:g} m cut corners (the lap comes out too fast), shorter ones "
                          f"than {lo:g} m only cost time")
-    if isinstance(max_iter, bool) or not isinstance(max_iter, (int, np.integer)) or not 0 <= max_iter <= MAX_ITER:
-        raise ValueError(f"the iteration limit must be a whole number from 0 to {MAX_ITER:,}, got {max_iter!r}")
+    whole_number(max_iter, "the iteration limit max_iter", 0, MAX_ITER)
     validate_track(track)   # again: its arrays or length may have changed since it was made
     n = max(int(round(track.length / step)), 8)
     if n > MAX_INTERVALS:

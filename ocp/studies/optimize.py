@@ -25,6 +25,7 @@ from types import SimpleNamespace
 import casadi as ca
 import numpy as np
 
+from mphub_sym.arguments import whole_number
 from mphub_sym.params import CarParams, is_real_number
 
 from ..solver.lap import LapResult, check_lap_inputs, solve_lap
@@ -92,9 +93,7 @@ def _check_search_settings(free: dict, start, outer_iterations) -> None:
                 raise ValueError(f"start: {name!r} is not a free parameter (free: {', '.join(free)})")
             if not (is_real_number(value) and np.isfinite(value)):
                 raise ValueError(f"start: {name} must be a finite number, got {value!r}")
-    if isinstance(outer_iterations, bool) or not isinstance(outer_iterations, (int, np.integer)) \
-            or not 1 <= outer_iterations <= 1000:
-        raise ValueError(f"outer_iterations must be a whole number from 1 to 1,000, got {outer_iterations!r}")
+    whole_number(outer_iterations, "outer_iterations", 1, 1000)
 
 
 def resolve_method(method: str, names) -> str:

@@ -505,13 +505,15 @@ def plan(spec: SweepSpec) -> SweepPlan:
     """
     from mphub_sym.params import CarParams
 
-    from ...solver.lap import check_lap_inputs
+    from ...solver.lap import MAX_ITER, check_lap_inputs
 
     if not isinstance(spec, SweepSpec):
         raise TypeError(f"spec must be a SweepSpec, got {type(spec).__name__}")
     _check_scalars(spec)
-    if isinstance(spec.max_iter, bool) or not isinstance(spec.max_iter, (int, np.integer)) or spec.max_iter < 0:
-        raise SweepSpecError(f"{spec.where('max_iter')}: max_iter must be a whole number >= 0, got {spec.max_iter!r}")
+    if isinstance(spec.max_iter, bool) or not isinstance(spec.max_iter, (int, np.integer)) \
+            or not 0 <= spec.max_iter <= MAX_ITER:
+        raise SweepSpecError(f"{spec.where('max_iter')}: max_iter must be a whole number from 0 to {MAX_ITER:,}, "
+                             f"got {spec.max_iter!r}")
     if isinstance(spec.step_m, bool) or not isinstance(spec.step_m, (int, float, np.floating, np.integer)):
         raise SweepSpecError(f"{spec.where('step_m')}: the step must be a number of m, got {spec.step_m!r}")
     car, label, source = _load_car(spec)
