@@ -247,7 +247,8 @@ async def _identity(address: str, timeout: float):
     except CommClosedError:
         raise NotASchedulerError(f"{address} closed the connection without answering: is it a Dask scheduler?") from None
     except OSError as exc:   # refused until the timeout, unreachable, unknown host
-        raise NotASchedulerError(f"cannot connect to {address}: {_first_line(exc)}") from None
+        raise NotASchedulerError(f"cannot connect to {address}: {_first_line(exc)}: is a Dask scheduler "
+                                 f"running there?") from None
     except Exception as exc:   # bytes that are not Dask's protocol
         raise NotASchedulerError(f"{address} does not speak Dask's protocol ({type(exc).__name__}: "
                                  f"{_first_line(exc)}): is it a Dask scheduler?") from None
